@@ -1,0 +1,3 @@
+from darkpath.cli import main
+
+raise SystemExit(main())

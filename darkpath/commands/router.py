@@ -1,0 +1,32 @@
+"""`darkpath router --site S`: a router-mode Zenoh session for development sites."""
+
+from __future__ import annotations
+
+import argparse
+
+from bus.service import Service
+from darkpath.common import add_site_argument, site_or_exit
+
+
+class RouterService(Service):
+    """Routes for the site's clients; production sites may run the upstream zenohd instead."""
+
+    name = "router"
+
+    def session_overrides(self) -> dict[str, object]:
+        return {"mode": "router", "connect": [], "listen": list(self.site.zenoh.router_listen)}
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("router", help="run a router-mode Zenoh session for the site")
+    add_site_argument(p)
+    p.add_argument("--listen", action="append", help="endpoint(s) to listen on (repeatable)")
+    p.add_argument("--id", default=None, help="instance id (default host-pid)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    site = site_or_exit(args.site)
+    if args.listen:
+        site.zenoh.router_listen = args.listen
+    return RouterService(site, args.id).run()

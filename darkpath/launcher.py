@@ -1,0 +1,169 @@
+"""The local launcher behind `darkpath up`: a site's router and services as child processes.
+
+Each child's output is prefixed with its name; a child that dies is restarted with exponential
+backoff (logged); SIGINT/SIGTERM stops them all (SIGTERM, then SIGKILL after a grace period).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from schemas.config import SiteConfig
+
+BACKOFF_START_S = 0.5
+BACKOFF_MAX_S = 30.0
+HEALTHY_AFTER_S = 20.0
+STOP_GRACE_S = 3.0
+
+# service name -> the module whose presence means the service is built
+SERVICE_MODULES = {
+    "edge": "edge.service",
+    "fusion": "fusion.service",
+    "scorer": "scorer.service",
+    "bridge": "bridge.service",
+}
+
+
+def built(service: str) -> bool:
+    return importlib.util.find_spec(SERVICE_MODULES[service]) is not None
+
+
+@dataclass
+class ChildSpec:
+    name: str
+    argv: list[str]
+
+
+@dataclass
+class Child:
+    spec: ChildSpec
+    proc: subprocess.Popen[str] | None = None
+    started_at: float = 0.0
+    restarts: int = 0
+    backoff_s: float = BACKOFF_START_S
+    restart_at: float | None = None
+    readers: list[threading.Thread] = field(default_factory=list)
+
+
+def site_children(site: SiteConfig, site_path: Path, router: bool = True,
+                  extra: list[str] | None = None) -> tuple[list[ChildSpec], list[str]]:
+    """The children a site needs, and the services not built yet (reported, not started)."""
+    py = [sys.executable, "-m", "darkpath"]
+    sp = str(site_path)
+    specs: list[ChildSpec] = []
+    missing: list[str] = []
+    if router:
+        specs.append(ChildSpec("router", [*py, "router", "--site", sp, "--id", "main"]))
+    wanted: list[tuple[str, list[str]]] = [
+        (f"edge:{cam}", ["edge", "--site", sp, "--camera", cam, "--id", cam]) for cam in site.cameras
+    ]
+    wanted += [("fusion", ["fusion", "--site", sp, "--id", "main"]),
+               ("scorer", ["scorer", "--site", sp, "--id", "main"])]
+    if site.robot.enabled:
+        wanted.append(("bridge", ["bridge", "--site", sp, "--id", "main"]))
+    for name, args in wanted:
+        service = name.split(":")[0]
+        if built(service):
+            specs.append(ChildSpec(name, [*py, *args, *(extra or [])]))
+        else:
+            missing.append(name)
+    return specs, missing
+
+
+class Launcher:
+    def __init__(self, specs: list[ChildSpec], out=None) -> None:  # type: ignore[no-untyped-def]
+        self.children = [Child(s) for s in specs]
+        self.out = out or sys.stdout
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+
+    def say(self, name: str, line: str) -> None:
+        with self._lock:
+            print(f"[{name}] {line}", file=self.out, flush=True)
+
+    def _reader(self, child: Child, stream) -> None:  # type: ignore[no-untyped-def]
+        for line in iter(stream.readline, ""):
+            self.say(child.spec.name, line.rstrip())
+        stream.close()
+
+    def _start(self, child: Child) -> None:
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        child.proc = subprocess.Popen(
+            child.spec.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            env=env, start_new_session=True,
+        )
+        child.started_at = time.monotonic()
+        child.restart_at = None
+        t = threading.Thread(target=self._reader, args=(child, child.proc.stdout), daemon=True)
+        t.start()
+        child.readers = [t]
+        self.say("up", f"started {child.spec.name} (pid {child.proc.pid})")
+
+    def poll(self) -> None:
+        now = time.monotonic()
+        for child in self.children:
+            if child.proc is None:
+                continue
+            code = child.proc.poll()
+            if code is None:
+                if now - child.started_at > HEALTHY_AFTER_S:
+                    child.backoff_s = BACKOFF_START_S
+                continue
+            if child.restart_at is None:
+                child.restart_at = now + child.backoff_s
+                self.say("up", f"{child.spec.name} exited with code {code}; "
+                               f"restarting in {child.backoff_s:.1f} s")
+                child.backoff_s = min(child.backoff_s * 2, BACKOFF_MAX_S)
+            elif now >= child.restart_at:
+                child.restarts += 1
+                self._start(child)
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def run(self, duration_s: float | None = None) -> int:
+        previous = {}
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                previous[s] = signal.signal(s, lambda *_: self.stop())
+        try:
+            for i, child in enumerate(self.children):
+                self._start(child)
+                if i == 0 and child.spec.name == "router":
+                    time.sleep(0.3)
+            end = None if duration_s is None else time.monotonic() + duration_s
+            while not self._stop.is_set() and (end is None or time.monotonic() < end):
+                self.poll()
+                self._stop.wait(0.1)
+        finally:
+            self.shutdown()
+            for s, h in previous.items():
+                signal.signal(s, h)
+        return 0
+
+    def shutdown(self) -> None:
+        live = [c for c in self.children if c.proc is not None and c.proc.poll() is None]
+        for c in reversed(live):
+            assert c.proc is not None
+            c.proc.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + STOP_GRACE_S
+        for c in live:
+            assert c.proc is not None
+            try:
+                c.proc.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                self.say("up", f"{c.spec.name} did not stop in {STOP_GRACE_S:.0f} s; killing")
+                c.proc.kill()
+                c.proc.wait()
+        for c in self.children:
+            for t in c.readers:
+                t.join(timeout=1.0)
+        self.say("up", "all stopped")

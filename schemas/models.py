@@ -1,0 +1,269 @@
+"""The wire contract: every message darkpath services exchange, as pydantic models.
+
+Per-item quantities travel as columnar numpy arrays (one row per blob or track), encoded by
+``schemas.codec`` as (dtype, shape, bytes), never as lists of floats.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, ClassVar, Literal
+
+import numpy as np
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PlainSerializer, model_validator
+
+SCHEMA_VERSION = 1
+
+_ALLOWED_KINDS = set("biuf")
+
+
+def _to_array(value: Any) -> np.ndarray:
+    if isinstance(value, np.ndarray):
+        arr = value
+    elif isinstance(value, dict) and {"dtype", "shape", "data"} <= value.keys():
+        from schemas.codec import array_from_wire
+
+        arr = array_from_wire(value)
+    elif isinstance(value, (list, tuple)):
+        arr = np.asarray(value)
+        if arr.dtype.kind == "f":
+            arr = arr.astype(np.float64)
+    else:
+        raise ValueError(f"expected an array, got {type(value).__name__}")
+    if arr.dtype.kind not in _ALLOWED_KINDS:
+        raise ValueError(f"array dtype {arr.dtype} is not numeric")
+    return arr
+
+
+NDArray = Annotated[
+    np.ndarray,
+    BeforeValidator(_to_array),
+    PlainSerializer(lambda a: a, return_type=Any),
+]
+
+
+class Message(BaseModel):
+    """Base of every wire message; ``kind`` names it inside the envelope."""
+
+    model_config = ConfigDict(arbitrary_types_allowed=True, extra="forbid", frozen=False)
+    kind: ClassVar[str] = "message"
+
+    def _rows(self, n: int, columns: dict[str, tuple[int, ...]]) -> None:
+        for name, tail in columns.items():
+            arr = getattr(self, name)
+            if arr.shape != (n, *tail):
+                raise ValueError(f"{name} must have shape {(n, *tail)}, got {arr.shape}")
+            if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} holds NaN or infinite values")
+
+
+def _empty(*shape: int, dtype: Any = np.float64) -> np.ndarray:
+    return np.zeros(shape, dtype=dtype)
+
+
+class BlobBatch(Message):
+    """Ground-plane blobs of one camera frame (one row per blob)."""
+
+    kind: ClassVar[str] = "blobs"
+    site: str
+    camera: str
+    seq: int = Field(ge=0)
+    t: float = Field(description="capture time, seconds (edge clock)")
+    image_size: tuple[int, int] = Field(description="(width, height) in pixels")
+    ground_xy: NDArray = Field(default_factory=lambda: _empty(0, 2), description="(B,2) metres")
+    bbox: NDArray = Field(default_factory=lambda: _empty(0, 4), description="(B,4) x0,y0,x1,y1 px")
+    foot_px: NDArray = Field(default_factory=lambda: _empty(0, 2), description="(B,2) raw pixels")
+    area_px: NDArray = Field(default_factory=lambda: _empty(0), description="(B,) pixels")
+    area_m2: NDArray = Field(default_factory=lambda: _empty(0), description="(B,) m² on ground")
+    marker: NDArray = Field(default_factory=lambda: _empty(0), description="(B,) friendly score")
+    state: Literal["training", "running", "calibrating"] = "running"
+
+    @model_validator(mode="after")
+    def _shapes(self) -> BlobBatch:
+        n = int(self.ground_xy.shape[0]) if self.ground_xy.ndim else -1
+        self._rows(
+            n,
+            {"ground_xy": (2,), "bbox": (4,), "foot_px": (2,), "area_px": (), "area_m2": (),
+             "marker": ()},
+        )
+        if not np.isfinite(self.t):
+            raise ValueError("t must be finite")
+        return self
+
+    def __len__(self) -> int:
+        return int(self.ground_xy.shape[0])
+
+
+TRACK_TENTATIVE = 0
+TRACK_CONFIRMED = 1
+
+
+class TrackSet(Message):
+    """All tracks of a site after one fusion cycle (one row per track)."""
+
+    kind: ClassVar[str] = "tracks"
+    site: str
+    seq: int = Field(ge=0)
+    t: float
+    ids: NDArray = Field(default_factory=lambda: _empty(0, dtype=np.int64))
+    status: NDArray = Field(
+        default_factory=lambda: _empty(0, dtype=np.uint8), description="0 tentative, 1 confirmed"
+    )
+    mean: NDArray = Field(default_factory=lambda: _empty(0, 2))
+    cov: NDArray = Field(default_factory=lambda: _empty(0, 2, 2))
+    spread: NDArray = Field(default_factory=lambda: _empty(0), description="particle std, m")
+    velocity: NDArray = Field(default_factory=lambda: _empty(0, 2))
+    age: NDArray = Field(default_factory=lambda: _empty(0), description="seconds since start")
+    hits: NDArray = Field(default_factory=lambda: _empty(0, dtype=np.int64))
+    last_update: NDArray = Field(default_factory=lambda: _empty(0))
+    friendly: NDArray = Field(default_factory=lambda: _empty(0), description="evidence in [0,1]")
+
+    @model_validator(mode="after")
+    def _shapes(self) -> TrackSet:
+        n = int(self.ids.shape[0]) if self.ids.ndim else -1
+        self._rows(
+            n,
+            {"ids": (), "status": (), "mean": (2,), "cov": (2, 2), "spread": (), "velocity": (2,),
+             "age": (), "hits": (), "last_update": (), "friendly": ()},
+        )
+        return self
+
+    def __len__(self) -> int:
+        return int(self.ids.shape[0])
+
+    def rows(self) -> list[dict[str, Any]]:
+        """Per-track dicts of plain Python values (for JSON and CSV)."""
+        return [
+            {
+                "id": int(self.ids[i]),
+                "status": "confirmed" if self.status[i] == TRACK_CONFIRMED else "tentative",
+                "x": float(self.mean[i, 0]),
+                "y": float(self.mean[i, 1]),
+                "cov": self.cov[i].tolist(),
+                "spread": float(self.spread[i]),
+                "vx": float(self.velocity[i, 0]),
+                "vy": float(self.velocity[i, 1]),
+                "age": float(self.age[i]),
+                "hits": int(self.hits[i]),
+                "last_update": float(self.last_update[i]),
+                "friendly": float(self.friendly[i]),
+            }
+            for i in range(len(self))
+        ]
+
+
+class TrackQueryReply(Message):
+    """Reply of the tracks queryable: the current set, optionally history and particles."""
+
+    kind: ClassVar[str] = "track_query"
+    tracks: TrackSet
+    history: dict[int, NDArray] = Field(default_factory=dict, description="id -> (n,3) t,x,y")
+    particles: dict[int, NDArray] = Field(default_factory=dict, description="id -> (P,2)")
+
+
+Role = Literal["guard", "intruder", "robot", "unknown"]
+Verdict = Literal["covert", "overt", "unknown"]
+
+
+class TrackScore(Message):
+    kind: ClassVar[str] = "track_score"
+    track_id: int
+    role: Role = "unknown"
+    covert_score: float | None = None
+    verdict: Verdict = "unknown"
+    metrics: dict[str, float | None] = Field(default_factory=dict)
+
+
+class ScoreSet(Message):
+    kind: ClassVar[str] = "scores"
+    site: str
+    seq: int = Field(ge=0)
+    t: float
+    scores: list[TrackScore] = Field(default_factory=list)
+
+
+class Alert(Message):
+    kind: ClassVar[str] = "alert"
+    site: str
+    t: float
+    track_id: int
+    state: Literal["raised", "cleared"]
+    covert_score: float
+    position: tuple[float, float]
+    evidence: dict[str, float | None] = Field(default_factory=dict)
+
+
+class InterceptTarget(Message):
+    """A reachable free cell where the intruder is predicted to be at ``t_target``."""
+
+    kind: ClassVar[str] = "intercept"
+    site: str
+    t: float
+    t_target: float
+    track_id: int
+    x: float
+    y: float
+    covert_score: float
+    confirmed: bool = True
+
+
+class RoleAssignment(Message):
+    """An operator override: ``role`` for ``track_id`` (``unknown`` clears the override)."""
+
+    kind: ClassVar[str] = "role"
+    site: str
+    track_id: int
+    role: Role
+    t: float = 0.0
+
+
+class ServiceStatus(Message):
+    kind: ClassVar[str] = "status"
+    site: str
+    service: str
+    instance: str
+    t: float
+    uptime_s: float
+    state: str = "running"
+    rates: dict[str, float] = Field(default_factory=dict, description="messages per second")
+    counters: dict[str, int] = Field(default_factory=dict)
+    info: dict[str, float | int | str | None] = Field(default_factory=dict)
+
+
+class EdgeFrame(Message):
+    """Reply of an edge's frame queryable."""
+
+    kind: ClassVar[str] = "edge_frame"
+    site: str
+    camera: str
+    seq: int
+    t: float
+    jpeg: bytes
+    mask_png: bytes | None = None
+    bbox: NDArray = Field(default_factory=lambda: _empty(0, 4))
+
+
+class VisibilityMapReply(Message):
+    kind: ClassVar[str] = "visibility_map"
+    site: str
+    resolution: float
+    origin: tuple[float, float]
+    visibility: NDArray = Field(description="(rows, cols) int32 visible-cell counts, -1 obstacle")
+    max_value: int
+
+
+class VisibilityPointReply(Message):
+    kind: ClassVar[str] = "visibility_point"
+    site: str
+    x: float
+    y: float
+    value: int | None
+    normalized: float | None
+
+
+MESSAGE_TYPES: dict[str, type[Message]] = {
+    m.kind: m
+    for m in (
+        BlobBatch, TrackSet, TrackQueryReply, TrackScore, ScoreSet, Alert, InterceptTarget,
+        RoleAssignment, ServiceStatus, EdgeFrame, VisibilityMapReply, VisibilityPointReply,
+    )
+}

@@ -1,0 +1,84 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from schemas.config import ConfigError, load_site, summary
+from tests.conftest import ROOT
+
+EXAMPLE = ROOT / "deploy" / "site.example.yaml"
+
+
+def write(tmp_path: Path, data: object) -> Path:
+    example = yaml.safe_load(EXAMPLE.read_text())
+    example["map"]["path"] = str(EXAMPLE.parent / example["map"]["path"])
+    if callable(data):
+        data(example)
+        data = example
+    p = tmp_path / "site.yaml"
+    p.write_text(yaml.safe_dump(data) if not isinstance(data, str) else data)
+    return p
+
+
+def problems(path: Path) -> str:
+    with pytest.raises(ConfigError) as info:
+        load_site(path)
+    text = str(info.value)
+    assert str(path) in text, "the error must name the file"
+    return text
+
+
+def test_example_is_valid_and_summarised() -> None:
+    cfg = load_site(EXAMPLE)
+    assert cfg.site == "example" and "cam0" in cfg.cameras
+    assert cfg.map.path.is_absolute() and cfg.map.path.is_file()
+    text = summary(cfg)
+    assert "cam0" in text and "fusion" in text and "scorer" in text
+
+
+def test_missing_field(tmp_path: Path) -> None:
+    text = problems(write(tmp_path, lambda d: d.pop("map")))
+    assert "map: required field is missing" in text
+
+
+def test_wrong_type(tmp_path: Path) -> None:
+    text = problems(write(tmp_path, lambda d: d["fusion"].update(particles="many")))
+    assert "fusion.particles" in text and "integer" in text
+
+
+def test_unknown_key(tmp_path: Path) -> None:
+    text = problems(write(tmp_path, lambda d: d["cameras"]["cam0"]["background"].update(kk=4)))
+    assert "cameras.cam0.background.kk: unknown field" in text
+
+
+def test_bad_path(tmp_path: Path) -> None:
+    text = problems(write(tmp_path, lambda d: d["map"].update(path="nowhere/map.yaml")))
+    assert "map.path" in text and "does not exist" in text
+
+
+def test_bad_source_file(tmp_path: Path) -> None:
+    text = problems(write(tmp_path, lambda d: d["cameras"]["cam0"].update(source="missing.avi")))
+    assert "cameras.cam0.source" in text
+
+
+def test_camera_needs_calibration(tmp_path: Path) -> None:
+    def no_points(d: dict) -> None:
+        d["cameras"]["cam0"]["ground_points"] = d["cameras"]["cam0"]["ground_points"][:2]
+
+    text = problems(write(tmp_path, no_points))
+    assert "cameras.cam0" in text and "ground_points" in text
+
+
+def test_bad_site_name_and_yaml(tmp_path: Path) -> None:
+    assert "site" in problems(write(tmp_path, lambda d: d.update(site="a/b")))
+    bad = tmp_path / "broken.yaml"
+    bad.write_text("site: [unclosed\n")
+    assert "line" in problems(bad)
+    assert "not found" in problems(tmp_path / "absent.yaml")
+
+
+def test_relative_paths_resolve_against_the_file(tmp_path: Path) -> None:
+    cfg = load_site(EXAMPLE)
+    assert cfg.map.path == (EXAMPLE.parent / "maps" / "example.yaml").resolve()

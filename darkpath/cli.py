@@ -15,6 +15,7 @@ COMMANDS = [
     "check_config",
     "query",
     "demo",
+    "bridge",
 ]
 
 

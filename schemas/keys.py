@@ -10,6 +10,7 @@
 | ``darkpath/<site>/alerts`` | Alert |
 | ``darkpath/<site>/intercept`` | InterceptTarget |
 | ``darkpath/<site>/roles`` | RoleAssignment (operator overrides) |
+| ``darkpath/<site>/robot/pose`` | RobotPose (from the bridge) |
 | ``darkpath/<site>/map/visibility`` | queryable: VisibilityMapReply / VisibilityPointReply |
 | ``darkpath/<site>/status/<service>/<id>`` | ServiceStatus |
 | ``darkpath/<site>/alive/<service>/<id>`` | liveliness token |
@@ -92,6 +93,10 @@ def intercept(site: str) -> str:
 
 def roles(site: str) -> str:
     return f"{site_root(site)}/roles"
+
+
+def robot_pose(site: str) -> str:
+    return f"{site_root(site)}/robot/pose"
 
 
 def visibility_map(site: str) -> str:

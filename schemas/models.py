@@ -216,6 +216,18 @@ class RoleAssignment(Message):
     t: float = 0.0
 
 
+class RobotPose(Message):
+    """The robot's pose in the site frame, as the bridge read it from the robot."""
+
+    kind: ClassVar[str] = "robot_pose"
+    site: str
+    t: float
+    x: float
+    y: float
+    yaw: float
+    frame_id: str = "map"
+
+
 class ServiceStatus(Message):
     kind: ClassVar[str] = "status"
     site: str
@@ -264,6 +276,6 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
     m.kind: m
     for m in (
         BlobBatch, TrackSet, TrackQueryReply, TrackScore, ScoreSet, Alert, InterceptTarget,
-        RoleAssignment, ServiceStatus, EdgeFrame, VisibilityMapReply, VisibilityPointReply,
+        RoleAssignment, RobotPose, ServiceStatus, EdgeFrame, VisibilityMapReply, VisibilityPointReply,
     )
 }

@@ -16,6 +16,9 @@ COMMANDS = [
     "query",
     "demo",
     "bridge",
+    "fusion",
+    "edge",
+    "record",
 ]
 
 

@@ -57,19 +57,19 @@ cameras:                          # one entry per camera; `darkpath edge --camer
       hsv_upper: [22, 255, 255]
       min_score: 0.1              # fraction of blob pixels in range to count as evidence
 
-fusion:
+fusion:                           # null = the tracker's tuned default (fusion/tracker.py)
   cycle_hz: 10.0                  # tracker cycle (publishes the track set every cycle)
-  particles: 500                  # per track
-  measurement_sigma: 0.15         # σ_m of eq. 20, metres
-  process_noise: 0.5              # motion noise density
-  motion_model: constant_velocity # random_walk (the paper's A = I) or constant_velocity
-  gate_sigmas: 1.5                # association gate (PAPER.md §3)
-  max_batch_age_s: 2.0            # older blob batches are dropped and counted
-  reorder_window_s: 0.1           # hold batches this long to put cameras in time order
-  confirm_hits: 5                 # tentative -> confirmed
-  delete_tau: 15                  # deletion window τ (frames)
-  delete_log_likelihood: -8.0     # weak-likelihood threshold (log of the marginal)
-  history_length: 300             # positions kept per track (bounded memory)
+  particles: null                 # per track (default 500)
+  measurement_sigma: null         # σ_m of eq. 20, metres (default 0.15)
+  process_noise: null             # motion noise (constant velocity: acceleration density)
+  motion_model: null              # random_walk (the paper's A = I) or constant_velocity
+  gate_sigmas: null               # association gate in standard deviations (default 1.5)
+  max_batch_age_s: null           # older blob batches are dropped and counted
+  reorder_window_s: null          # hold batches this long to put cameras in time order
+  confirm_hits: null              # tentative -> confirmed
+  delete_tau: null                # deletion window τ (frames)
+  delete_log_likelihood: null     # weak-likelihood threshold (log of the marginal)
+  history_length: null            # positions kept per track (bounded memory)
   seed: 0
 
 scorer:

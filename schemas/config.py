@@ -165,19 +165,34 @@ class CameraConfig(_Section):
 
 
 class FusionConfig(_Section):
+    """Tracker settings; a field left null takes the tracker's own default
+    (fusion.tracker.TrackerParams), so tuned defaults live in one place."""
+
     cycle_hz: float = Field(10.0, gt=0)
-    particles: int = Field(500, ge=10)
-    measurement_sigma: float = Field(0.15, gt=0, description="σ_m of eq. 20, metres")
-    process_noise: float = Field(0.5, gt=0, description="m/s^0.5 random-walk density")
-    motion_model: Literal["random_walk", "constant_velocity"] = "constant_velocity"
-    gate_sigmas: float = Field(1.5, gt=0)
-    max_batch_age_s: float = Field(2.0, gt=0)
-    reorder_window_s: float = Field(0.1, ge=0)
-    confirm_hits: int = Field(5, ge=1)
-    delete_tau: int = Field(15, ge=1)
-    delete_log_likelihood: float = Field(-8.0)
-    history_length: int = Field(300, ge=1)
+    particles: int | None = Field(None, ge=10)
+    measurement_sigma: float | None = Field(None, gt=0, description="σ_m of eq. 20, metres")
+    process_noise: float | None = Field(None, gt=0)
+    motion_model: Literal["random_walk", "constant_velocity"] | None = None
+    gate_sigmas: float | None = Field(None, gt=0)
+    max_batch_age_s: float | None = Field(None, gt=0)
+    reorder_window_s: float | None = Field(None, ge=0)
+    confirm_hits: int | None = Field(None, ge=1)
+    delete_tau: int | None = Field(None, ge=1)
+    delete_log_likelihood: float | None = None
+    history_length: int | None = Field(None, ge=1)
     seed: int = 0
+
+    def tracker_overrides(self) -> dict[str, Any]:
+        """The set fields under fusion.tracker.TrackerParams' names."""
+        names = {
+            "particles": "n_particles", "measurement_sigma": "measurement_sigma",
+            "process_noise": "process_noise", "motion_model": "motion_model",
+            "gate_sigmas": "gate_sigmas", "max_batch_age_s": "max_batch_age_s",
+            "reorder_window_s": "reorder_window_s", "confirm_hits": "confirm_hits",
+            "delete_tau": "deletion_tau", "delete_log_likelihood": "log_lik_threshold",
+            "history_length": "history_length", "seed": "seed",
+        }
+        return {dst: getattr(self, src) for src, dst in names.items() if getattr(self, src) is not None}
 
 
 class ScorerConfig(_Section):
@@ -359,10 +374,8 @@ def summary(cfg: SiteConfig) -> str:
             f"k={cam.background.k:g} D={cam.background.d_mode}"
         )
     f = cfg.fusion
-    lines.append(
-        f"  fusion: {f.cycle_hz:g} Hz, {f.particles} particles, {f.motion_model}, "
-        f"σ_m={f.measurement_sigma:g} m, gate {f.gate_sigmas:g}σ"
-    )
+    tuned = ", ".join(f"{k}={v}" for k, v in f.tracker_overrides().items()) or "tracker defaults"
+    lines.append(f"  fusion: {f.cycle_hz:g} Hz cycle, {tuned}")
     s = cfg.scorer
     thr = f"calibration {s.calibration}" if s.calibration else f"threshold {s.threshold:g}"
     lines.append(f"  scorer: FOV {s.fov_deg:g}°, roles by {s.role_rule}, {thr}")

@@ -130,6 +130,11 @@ class TrackSet(Message):
     def __len__(self) -> int:
         return int(self.ids.shape[0])
 
+    def select(self, index: np.ndarray) -> TrackSet:
+        """The tracks at ``index`` (indices or a boolean mask)."""
+        arrays = {k: getattr(self, k)[index] for k in _TRACK_COLUMNS}
+        return TrackSet(site=self.site, seq=self.seq, t=self.t, **arrays)
+
     def rows(self) -> list[dict[str, Any]]:
         """Per-track dicts of plain Python values (for JSON and CSV)."""
         return [
@@ -149,6 +154,10 @@ class TrackSet(Message):
             }
             for i in range(len(self))
         ]
+
+
+_TRACK_COLUMNS = ("ids", "status", "mean", "cov", "spread", "velocity", "age", "hits",
+                  "last_update", "friendly")
 
 
 class TrackQueryReply(Message):

@@ -1,0 +1,31 @@
+"""`darkpath edge --site S --camera C`: one camera's agent (run one per camera host)."""
+
+from __future__ import annotations
+
+import argparse
+
+from darkpath.common import CommandError, add_site_argument, site_or_exit
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("edge", help="run the edge agent of one camera")
+    add_site_argument(p)
+    p.add_argument("--camera", required=True, help="camera name in the site file")
+    p.add_argument("--id", default=None, help="instance id (default: the camera name)")
+    p.add_argument("--exit-at-end", action="store_true", help="stop when a video file ends")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from edge.pipeline import EdgeConfigError
+    from edge.service import EdgeService
+
+    site = site_or_exit(args.site)
+    if args.camera not in site.cameras:
+        raise CommandError(f"{args.site}: cameras.{args.camera}: no such camera "
+                           f"(known: {', '.join(site.cameras) or 'none'})")
+    try:
+        service = EdgeService(site, args.camera, args.id, exit_at_end=args.exit_at_end)
+    except EdgeConfigError as exc:
+        raise CommandError(f"{args.site}: cameras.{args.camera}: {exc}") from None
+    return service.run()

@@ -1,0 +1,84 @@
+"""`darkpath score (--site S | --map M.yaml) --tracks FILE.csv [--calibration F.json]`.
+
+Scores every track of a tracks CSV (columns ``t,track_id,x,y`` and optionally ``role``; t in
+seconds, x, y in metres in the site frame; role ``guard`` marks a guard, ``robot`` the robot,
+neither is scored) and prints per-track metrics, covert score and verdict as JSON. Missing
+metrics (e.g. sentry visibility with no guard) are null and listed under ``missing``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from darkpath.common import CommandError, print_json
+
+
+def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
+    p = sub.add_parser("score", help="score a tracks CSV offline (metrics, covert score, verdict)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--site", type=Path, help="site YAML (its map, scorer settings, calibration)")
+    src.add_argument("--map", type=Path, help="ROS map_server YAML")
+    p.add_argument("--tracks", type=Path, required=True, help="CSV t,track_id,x,y[,role]")
+    p.add_argument("--calibration", type=Path, help="calibration JSON (darkpath scorer calibrate)")
+    p.add_argument("--cache", type=Path, help="visibility cache folder")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from scorer.classifier import Calibration, CalibrationError
+    from scorer.dark_path import normalised_visibility
+    from scorer.grid import MapError, load_map
+    from scorer.metrics import MetricParams
+    from scorer.offline import TracksError, read_tracks_csv, score_tracks
+    from scorer.visibility import load_or_build_general_visibility
+
+    params = MetricParams()
+    cal_path = args.calibration
+    cache = args.cache
+    if args.site is not None:
+        import math
+
+        from darkpath.common import site_or_exit
+
+        site = site_or_exit(args.site)
+        map_path = Path(site.map.path)
+        sc = site.scorer
+        params = MetricParams(
+            fov=math.radians(sc.fov_deg),
+            max_range=sc.max_range_m,
+            d_max=sc.proximity_d_max_m,
+            alpha=sc.dark_path_alpha,
+        )
+        cal_path = cal_path or sc.calibration
+        cache = cache or sc.visibility_cache
+    else:
+        map_path = args.map
+    cache = cache or map_path.parent / ".darkpath-cache"
+    try:
+        grid = load_map(map_path)
+        if not grid.free.any():
+            raise MapError(f"{map_path}: the map has no free cells")
+        tracks = read_tracks_csv(args.tracks)
+        cal = Calibration.load(cal_path) if cal_path else Calibration.default()
+        vis = load_or_build_general_visibility(grid, cache, _progress)
+        results = score_tracks(grid, tracks, normalised_visibility(vis), cal, params)
+    except (MapError, TracksError, CalibrationError) as exc:
+        raise CommandError(str(exc)) from None
+    print_json(
+        {
+            "map": str(map_path),
+            "tracks_file": str(args.tracks),
+            "calibrated": cal_path is not None,
+            "threshold": cal.threshold,
+            "tracks": results,
+        }
+    )
+    return 0
+
+
+def _progress(frac: float) -> None:
+    print(f"\rgeneralized visibility {100 * frac:5.1f}%", end="", file=sys.stderr, flush=True)
+    if frac >= 1.0:
+        print(file=sys.stderr)

@@ -1,0 +1,160 @@
+"""The edge agent: one camera's frames -> ground-plane blobs on Zenoh.
+
+A worker thread reads the source (blocking OpenCV I/O, pacing) and runs the pipeline; each
+frame becomes one BlobBatch on ``darkpath/<site>/edge/<camera>/blobs`` with its capture time
+and sequence number. The loop answers ``darkpath/<site>/edge/<camera>/frame`` (latest frame as
+JPEG, ``?mask=1`` adds the foreground mask as PNG) and publishes the status.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+
+import cv2
+import numpy as np
+import zenoh
+
+from bus.service import Service
+from edge.pipeline import EdgeParams, EdgePipeline
+from edge.sources import FrameSource, SourceError, open_source
+from schemas import keys
+from schemas.codec import encode
+from schemas.config import CameraConfig, SiteConfig
+from schemas.models import BlobBatch, EdgeFrame
+
+
+def edge_params(cam: CameraConfig) -> EdgeParams:
+    return EdgeParams.from_mapping(cam.model_dump(mode="python"))
+
+
+def blob_batch(site: str, camera: str, seq: int, t: float, size: tuple[int, int], blobs,  # type: ignore[no-untyped-def]
+               state: str) -> BlobBatch:
+    return BlobBatch(
+        site=site, camera=camera, seq=seq, t=t, image_size=size,
+        ground_xy=blobs.ground_xy, bbox=blobs.bbox, foot_px=blobs.foot_px,
+        area_px=blobs.area_px, area_m2=blobs.area_m2, marker=blobs.marker,
+        state=state if state in ("training", "running", "calibrating") else "running",
+    )
+
+
+class EdgeService(Service):
+    name = "edge"
+
+    def __init__(self, site: SiteConfig, camera: str, instance: str | None = None,
+                 exit_at_end: bool = False) -> None:
+        super().__init__(site, instance or camera)
+        self.camera = camera
+        self.cam = site.camera(camera)
+        self.exit_at_end = exit_at_end
+        self.pipeline = EdgePipeline(edge_params(self.cam), progress=self._progress)
+        self.source: FrameSource | None = None
+        self._latest: tuple[int, float, np.ndarray, np.ndarray | None, np.ndarray] | None = None
+        self._lock = threading.Lock()
+        self._frame_times: deque[float] = deque(maxlen=60)
+        self._blob_counts: deque[int] = deque(maxlen=60)
+        self._ended = threading.Event()
+
+    def _progress(self, fraction: float) -> None:
+        pct = int(fraction * 100)
+        if pct % 25 == 0:
+            self.log.info("training background model: %d%%", pct)
+
+    async def setup(self) -> None:
+        self.blobs_pub = self.publisher(keys.blobs(self.site.site, self.camera))
+        self.queryable(keys.edge_frame(self.site.site, self.camera), self.answer_frame)
+        try:
+            self.source = open_source(
+                self.cam.source, self.camera, fps=self.cam.fps, pace=self.cam.pace,
+                loop=self.cam.loop, start_time=self.cam.start_time,
+            )
+        except SourceError as exc:
+            self.log.error("%s", exc)
+            raise
+        self.worker = threading.Thread(target=self._work, name=f"edge-{self.camera}", daemon=True)
+        self.worker.start()
+
+    def _work(self) -> None:
+        assert self.source is not None and self.stopping is not None
+        size = tuple(self.cam.image_size)
+        seq = 0
+        try:
+            for frame in self.source:
+                if self.stopping.is_set():
+                    break
+                img = frame.image
+                h, w = img.shape[:2]
+                if (w, h) != size:
+                    self.count("resized")
+                    img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+                try:
+                    blobs = self.pipeline.process(img)
+                except ValueError as exc:
+                    self.count("frames_rejected")
+                    self.log.warning("frame %d rejected: %s", frame.index, exc)
+                    continue
+                batch = blob_batch(self.site.site, self.camera, seq, frame.capture_time, size, blobs,
+                                   self.pipeline.state)
+                self.blobs_pub.put(encode(batch))
+                self.count("out.blobs")
+                self.count("blobs", len(blobs))
+                seq += 1
+                self._frame_times.append(time.monotonic())
+                self._blob_counts.append(len(blobs))
+                with self._lock:
+                    self._latest = (seq - 1, frame.capture_time, img, self.pipeline.foreground, blobs.bbox)
+        except Exception:
+            self.count("worker_errors")
+            self.log.exception("frame loop failed")
+        finally:
+            self._ended.set()
+            self.state = "ended"
+            self.log.info("source ended after %d frames", seq)
+            if self.exit_at_end:
+                self.request_stop()
+
+    def answer_frame(self, query: zenoh.Query) -> None:
+        with self._lock:
+            latest = self._latest
+        if latest is None:
+            raise ValueError(f"no frame from {self.camera} yet")
+        seq, t, img, mask, bbox = latest
+        ok, jpeg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 85])
+        if not ok:
+            raise ValueError("JPEG encoding failed")
+        mask_png = None
+        if str(dict(query.parameters).get("mask", "0")) in ("1", "true") and mask is not None:
+            ok, png = cv2.imencode(".png", mask.astype(np.uint8) * 255 if mask.dtype == bool else mask)
+            mask_png = png.tobytes() if ok else None
+        reply = EdgeFrame(site=self.site.site, camera=self.camera, seq=seq, t=t, jpeg=jpeg.tobytes(),
+                          mask_png=mask_png, bbox=np.asarray(bbox, np.float64).reshape(-1, 4))
+        query.reply(keys.edge_frame(self.site.site, self.camera), encode(reply))
+
+    async def teardown(self) -> None:
+        if self.source is not None:
+            self.source.close()
+
+    def status_info(self) -> dict[str, float | int | str | None]:
+        times = list(self._frame_times)
+        fps = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 and times[-1] > times[0] else 0.0
+        counts = list(self._blob_counts)
+        info: dict[str, float | int | str | None] = {
+            "camera": self.camera,
+            "fps": round(fps, 2),
+            "blobs_per_frame": round(float(np.mean(counts)), 2) if counts else 0.0,
+            "model": str(self.pipeline.state),
+        }
+        if self.source is not None:
+            st = self.source.stats
+            info.update(source=str(st.state), frames=st.frames, corrupt_skipped=st.corrupt_skipped,
+                        reopens=st.reopen_count, stalled_s=round(st.stalled_s, 1))
+        for stage, sec in self.pipeline.timings.items():
+            info[f"ms.{stage}"] = round(sec * 1e3, 3)
+        return info
+
+    def status_message(self):  # type: ignore[no-untyped-def]
+        msg = super().status_message()
+        if self.state != "ended" and str(self.pipeline.state) in ("training", "calibrating"):
+            msg.state = str(self.pipeline.state)
+        return msg

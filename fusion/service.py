@@ -1,0 +1,143 @@
+"""The fusion service: blob batches of every camera -> tracks, every cycle, over Zenoh.
+
+Subscribes ``darkpath/<site>/edge/*/blobs``; pushes each batch into the tracker as it arrives;
+every ``1 / cycle_hz`` seconds runs a tracker cycle and publishes the TrackSet on
+``darkpath/<site>/tracks``. The queryable ``darkpath/<site>/tracks/**`` answers the current
+set (or ``tracks/<id>``), with ``history=N`` and ``particles=1``.
+
+Time base: the tracker runs on capture times. A cycle's ``now`` is the newest capture time
+seen plus the wall time elapsed since it arrived, so the tracker advances when cameras are
+quiet and never runs ahead of the cameras' own clock by more than the silence.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import numpy as np
+import zenoh
+
+from bus.service import Service
+from fusion.tracker import Tracker, TrackerParams, TrackTable, UnknownTrackError
+from schemas import keys
+from schemas.codec import encode
+from schemas.models import BlobBatch, TrackQueryReply, TrackSet
+
+MAX_HISTORY_QUERY = 10_000
+
+
+def track_set(site: str, seq: int, table: TrackTable) -> TrackSet:
+    """The wire form of a tracker table."""
+    return TrackSet(
+        site=site, seq=seq, t=float(table.time) if np.isfinite(table.time) else 0.0,
+        ids=table.ids.astype(np.int64), status=table.status.astype(np.uint8),
+        mean=table.mean.astype(np.float64), cov=table.cov.astype(np.float64),
+        spread=table.spread.astype(np.float64), velocity=table.velocity.astype(np.float64),
+        age=table.age.astype(np.float64), hits=table.hits.astype(np.int64),
+        last_update=table.last_update.astype(np.float64),
+        friendly=table.friendly.astype(np.float64),
+    )
+
+
+def tracker_from_site(site_cfg) -> Tracker:  # type: ignore[no-untyped-def]
+    return Tracker(TrackerParams(**site_cfg.fusion.tracker_overrides()))
+
+
+class FusionService(Service):
+    name = "fusion"
+
+    async def setup(self) -> None:
+        self.tracker = tracker_from_site(self.site)
+        self.seq = 0
+        self.cycle_ms = 0.0
+        self._newest_arrival = time.monotonic()
+        self._newest_t = -np.inf
+        self.last_set = track_set(self.site.site, 0, self.tracker.table())
+        self.tracks_pub = self.publisher(keys.tracks(self.site.site))
+        self.subscribe(keys.all_blobs(self.site.site), self.on_blobs)
+        self.queryable(keys.tracks_query(self.site.site), self.answer)
+
+    def on_blobs(self, samples: list[zenoh.Sample]) -> None:
+        for s in samples:
+            batch = self.decode_sample(s, BlobBatch)
+            if batch is None:
+                continue
+            if batch.site != self.site.site:
+                self.count("wrong_site")
+                continue
+            ok = self.tracker.push(batch.camera, batch.seq, batch.t, batch.ground_xy, batch.marker)
+            if ok and batch.t > self._newest_t:
+                self._newest_t = batch.t
+                self._newest_arrival = time.monotonic()
+
+    def now(self) -> float:
+        if not np.isfinite(self._newest_t):
+            return -np.inf
+        return self._newest_t + (time.monotonic() - self._newest_arrival)
+
+    def run_cycle(self) -> None:
+        now = self.now()
+        if not np.isfinite(now):
+            return
+        t0 = time.perf_counter()
+        table = self.tracker.cycle(now)
+        self.cycle_ms = (time.perf_counter() - t0) * 1e3
+        self.seq += 1
+        self.last_set = track_set(self.site.site, self.seq, table)
+        self.tracks_pub.put(encode(self.last_set))
+        self.count("out.tracks")
+
+    async def main(self) -> None:
+        assert self.stopping is not None
+        period = 1.0 / self.site.fusion.cycle_hz
+        next_t = time.monotonic()
+        while not self.stopping.is_set():
+            next_t += period
+            self.run_cycle()
+            await asyncio.sleep(max(0.0, next_t - time.monotonic()))
+            if time.monotonic() - next_t > 5 * period:
+                self.count("cycles_skipped")
+                next_t = time.monotonic()
+
+    def answer(self, query: zenoh.Query) -> None:
+        params = dict(query.parameters)
+        track_id = keys.track_id_of_key(str(query.key_expr))
+        n_hist = int(params.get("history", 0) or 0)
+        if n_hist < 0 or n_hist > MAX_HISTORY_QUERY:
+            raise ValueError(f"history must be in 0..{MAX_HISTORY_QUERY}")
+        want_particles = str(params.get("particles", "0")).lower() in ("1", "true", "yes")
+        ts = self.last_set
+        if track_id is not None:
+            idx = np.flatnonzero(ts.ids == track_id)
+            if idx.size == 0:
+                raise ValueError(f"no track with id {track_id}")
+            ts = ts.select(idx)
+        history, particles = {}, {}
+        for tid in ts.ids.tolist():
+            try:
+                if n_hist:
+                    history[tid] = self.tracker.history(tid, n_hist)[:, :3].astype(np.float64)
+                if want_particles:
+                    particles[tid] = self.tracker.particles(tid)
+            except UnknownTrackError:
+                continue
+        reply = TrackQueryReply(tracks=ts, history=history, particles=particles)
+        key = keys.tracks(self.site.site) if track_id is None else keys.track(self.site.site, track_id)
+        query.reply(key, encode(reply))
+
+    def status_info(self) -> dict[str, float | int | str | None]:
+        c = self.tracker.counters
+        return {
+            "cycle_ms": round(self.cycle_ms, 3),
+            "tracks": len(self.last_set),
+            "confirmed": int((self.last_set.status == 1).sum()),
+            "measurements_in": c.get("measurements_in", 0),
+            "measurements_dropped": c.get("measurements_dropped", 0),
+            "pending": self.tracker.n_pending,
+        }
+
+    def status_message(self):  # type: ignore[no-untyped-def]
+        msg = super().status_message()
+        msg.counters.update({f"tracker.{k}": int(v) for k, v in self.tracker.counters.items()})
+        return msg

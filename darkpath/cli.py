@@ -19,6 +19,11 @@ COMMANDS = [
     "fusion",
     "edge",
     "record",
+    "scorer",
+    "replay",
+    "score",
+    "visibility",
+    "experiment",
 ]
 
 

@@ -17,16 +17,13 @@ import numpy as np
 import zenoh
 
 from bus.service import Service
-from edge.pipeline import EdgeParams, EdgePipeline
+from edge.configure import edge_params
+from edge.pipeline import EdgePipeline
 from edge.sources import FrameSource, SourceError, open_source
 from schemas import keys
 from schemas.codec import encode
-from schemas.config import CameraConfig, SiteConfig
+from schemas.config import SiteConfig
 from schemas.models import BlobBatch, EdgeFrame
-
-
-def edge_params(cam: CameraConfig) -> EdgeParams:
-    return EdgeParams.from_mapping(cam.model_dump(mode="python"))
 
 
 def blob_batch(site: str, camera: str, seq: int, t: float, size: tuple[int, int], blobs,  # type: ignore[no-untyped-def]

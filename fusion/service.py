@@ -19,7 +19,8 @@ import numpy as np
 import zenoh
 
 from bus.service import Service
-from fusion.tracker import Tracker, TrackerParams, TrackTable, UnknownTrackError
+from fusion.configure import tracker_from_site
+from fusion.tracker import TrackTable, UnknownTrackError
 from schemas import keys
 from schemas.codec import encode
 from schemas.models import BlobBatch, TrackQueryReply, TrackSet
@@ -38,10 +39,6 @@ def track_set(site: str, seq: int, table: TrackTable) -> TrackSet:
         last_update=table.last_update.astype(np.float64),
         friendly=table.friendly.astype(np.float64),
     )
-
-
-def tracker_from_site(site_cfg) -> Tracker:  # type: ignore[no-untyped-def]
-    return Tracker(TrackerParams(**site_cfg.fusion.tracker_overrides()))
 
 
 class FusionService(Service):

@@ -1,0 +1,189 @@
+"""Recorded footage through the same edge, fusion and scorer cores, as fast as possible.
+
+Deterministic: frames of every camera are merged in capture-time order (from the video's frame
+rate, or the site's ``fps`` override), each goes through its camera's EdgePipeline, the
+tracker cycles every ``1 / fusion.cycle_hz`` of capture time, and the online scorer sees every
+cycle's confirmed tracks, exactly as the services do over Zenoh.
+"""
+
+from __future__ import annotations
+
+import csv
+import heapq
+import json
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from edge.configure import edge_params
+from edge.pipeline import EdgePipeline
+from edge.sources import Frame, open_source
+from fusion.configure import tracker_from_site
+from fusion.tracker import CONFIRMED, TrackTable
+from schemas.config import SiteConfig
+from scorer.configure import online_scorer, site_grid_and_visibility
+from scorer.online import AlertEvent, OnlineScorer
+
+Progress = Callable[[float, str], None]
+
+
+@dataclass
+class ReplayResult:
+    out_dir: Path
+    frames: int
+    cycles: int
+    duration_s: float
+    wall_s: float
+    scores: list[dict] = field(default_factory=list)
+    alerts: list[dict] = field(default_factory=list)
+    intercepts: list[dict] = field(default_factory=list)
+
+    @property
+    def tracks_csv(self) -> Path:
+        return self.out_dir / "tracks.csv"
+
+
+def _frames(name: str, source: Iterator[Frame]) -> Iterator[tuple[float, str, Frame]]:
+    for f in source:
+        yield f.capture_time, name, f
+
+
+def _event_row(ev: AlertEvent, scorer: OnlineScorer) -> dict:
+    st = scorer.tracks.get(ev.track_id)
+    return {"t": ev.t, "track_id": ev.track_id, "state": ev.kind, "covert_score": ev.score,
+            "position": None if st is None else [float(st.xy[0]), float(st.xy[1])],
+            "reason": ev.reason, "evidence": _clean(ev.metrics)}
+
+
+def _clean(metrics: dict) -> dict:
+    return {k: (None if v is None or not np.isfinite(v) else float(v)) for k, v in metrics.items()}
+
+
+class SiteReplay:
+    """A whole site in one process; ``step_cycle`` hooks let callers watch (the demo)."""
+
+    def __init__(self, site: SiteConfig, progress: Progress | None = None) -> None:
+        self.site = site
+        self.progress = progress
+        self.pipelines = {n: EdgePipeline(edge_params(c)) for n, c in site.cameras.items()}
+        self.tracker = tracker_from_site(site)
+        vis_progress = (lambda f: progress(f, "visibility map")) if progress else None
+        grid, vis = site_grid_and_visibility(site, vis_progress)
+        self.scorer = online_scorer(site, grid, vis)
+        self.last_frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.final: dict[int, dict] = {}
+
+    def run(self, out_dir: Path, on_cycle: Callable[[float, TrackTable], None] | None = None) -> ReplayResult:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        site = self.site
+        t_wall = time.perf_counter()
+        sources = {n: open_source(c.source, n, fps=c.fps, pace=False, loop=False, start_time=c.start_time)
+                   for n, c in site.cameras.items()}
+        total = sum(_frame_count(c.source) for c in site.cameras.values()) or 1
+        merged = heapq.merge(*(_frames(n, iter(s)) for n, s in sources.items()), key=lambda x: (x[0], x[1]))
+        period = 1.0 / site.fusion.cycle_hz
+        intercept_period = 1.0 / site.scorer.publish_hz
+        seqs = dict.fromkeys(sources, 0)
+        next_cycle: float | None = None
+        next_intercept = -np.inf
+        frames = cycles = 0
+        t_first = t_last = 0.0
+        alerts: list[dict] = []
+        intercepts: list[dict] = []
+        with (out_dir / "tracks.csv").open("w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(["t", "track_id", "x", "y", "role"])
+
+            def cycle(now: float) -> None:
+                nonlocal cycles, next_intercept
+                table = self.tracker.cycle(now)
+                cycles += 1
+                conf = table.status == CONFIRMED
+                events = self.scorer.update(now, table.ids[conf], table.mean[conf], table.velocity[conf],
+                                            None, table.friendly[conf])
+                for row in self.scorer.state():
+                    self.final[row["track_id"]] = row
+                for ev in events:
+                    alerts.append(_event_row(ev, self.scorer))
+                    if ev.kind == "raised" and ev.intercept is not None:
+                        intercepts.append(self._intercept(now, ev.track_id, ev.intercept, ev.score))
+                if now >= next_intercept:
+                    next_intercept = now + intercept_period
+                    for tid, st in self.scorer.tracks.items():
+                        xy = self.scorer.intercept_target(tid) if st.alerted else None
+                        if xy is not None:
+                            intercepts.append(self._intercept(now, tid, xy, st.score))
+                rep = table.reported()
+                for i in np.flatnonzero(rep):
+                    tid = int(table.ids[i])
+                    st = self.scorer.tracks.get(tid)
+                    writer.writerow([f"{now:.3f}", tid, f"{table.mean[i, 0]:.3f}", f"{table.mean[i, 1]:.3f}",
+                                     st.role if st is not None else "unknown"])
+                if on_cycle is not None:
+                    on_cycle(now, table)
+
+            for t, name, frame in merged:
+                if next_cycle is None:
+                    next_cycle, t_first = t + period, t
+                while t >= next_cycle:
+                    cycle(next_cycle)
+                    next_cycle += period
+                cam = site.cameras[name]
+                img = frame.image
+                if (img.shape[1], img.shape[0]) != tuple(cam.image_size):
+                    img = cv2.resize(img, tuple(cam.image_size), interpolation=cv2.INTER_AREA)
+                blobs = self.pipelines[name].process(img)
+                self.tracker.push(name, seqs[name], t, blobs.ground_xy, blobs.marker)
+                self.last_frames[name] = (img, blobs.bbox)
+                seqs[name] += 1
+                frames += 1
+                t_last = t
+                if self.progress is not None and frames % 100 == 0:
+                    self.progress(frames / total, "frames")
+            if next_cycle is not None:
+                end = t_last + 2 * period + self.tracker.params.reorder_window_s
+                while next_cycle <= end:
+                    cycle(next_cycle)
+                    next_cycle += period
+        for s in sources.values():
+            s.close()
+        result = ReplayResult(out_dir, frames, cycles, t_last - t_first, time.perf_counter() - t_wall,
+                              sorted(self.final.values(), key=lambda r: r["track_id"]), alerts, intercepts)
+        _write_outputs(result)
+        return result
+
+    def _intercept(self, t: float, tid: int, xy: tuple[float, float], score: float) -> dict:
+        ahead = self.site.scorer.intercept_lookahead_s
+        return {"t": t, "t_target": t + ahead, "track_id": tid, "x": xy[0], "y": xy[1],
+                "covert_score": float(score)}
+
+
+def _frame_count(source: str) -> int:
+    p = Path(source)
+    if p.is_dir():
+        return sum(1 for _ in p.iterdir())
+    if p.is_file():
+        cap = cv2.VideoCapture(str(p))
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+        cap.release()
+        return max(n, 0)
+    return 0
+
+
+def _write_outputs(r: ReplayResult) -> None:
+    scores = [dict(row, metrics=_clean(row["metrics"])) for row in r.scores]
+    (r.out_dir / "scores.json").write_text(json.dumps(scores, indent=2))
+    with (r.out_dir / "alerts.jsonl").open("w") as fh:
+        for a in r.alerts:
+            fh.write(json.dumps(a) + "\n")
+    with (r.out_dir / "intercepts.jsonl").open("w") as fh:
+        for i in r.intercepts:
+            fh.write(json.dumps(i) + "\n")
+
+
+def replay_site(site: SiteConfig, out_dir: Path, progress: Progress | None = None) -> ReplayResult:
+    return SiteReplay(site, progress).run(out_dir)

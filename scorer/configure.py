@@ -1,0 +1,60 @@
+"""Site configuration -> scorer core objects (the boundary between pydantic and the core)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import replace
+
+import numpy as np
+
+from schemas.config import ScorerConfig, SiteConfig
+from scorer.classifier import Calibration
+from scorer.dark_path import normalised_visibility
+from scorer.grid import OccupancyGrid, load_map
+from scorer.metrics import MetricParams
+from scorer.online import OnlineParams, OnlineScorer
+from scorer.visibility import load_or_build_general_visibility
+
+
+def metric_params(cfg: ScorerConfig) -> MetricParams:
+    return MetricParams(
+        fov=math.radians(cfg.fov_deg),
+        max_range=cfg.max_range_m,
+        d_max=cfg.proximity_d_max_m,
+        alpha=cfg.dark_path_alpha,
+    )
+
+
+def online_params(cfg: ScorerConfig) -> OnlineParams:
+    return OnlineParams(
+        metric=metric_params(cfg),
+        min_duration_s=cfg.min_track_s,
+        alert_margin=cfg.alert_margin,
+        guard_evidence_threshold=cfg.friendly_threshold,
+        second_entry_is_intruder=cfg.role_rule == "second_entity",
+        intercept_horizon_s=cfg.intercept_lookahead_s,
+    )
+
+
+def calibration(cfg: ScorerConfig) -> Calibration:
+    """The calibrated classifier if the site names one, else the default prior with the
+    site's threshold."""
+    if cfg.calibration is not None:
+        return Calibration.load(cfg.calibration)
+    return replace(Calibration.default(), threshold=cfg.threshold)
+
+
+def site_grid_and_visibility(
+    site: SiteConfig, progress: Callable[[float], None] | None = None
+) -> tuple[OccupancyGrid, np.ndarray]:
+    grid = load_map(site.map.path)
+    assert site.scorer.visibility_cache is not None
+    vis = load_or_build_general_visibility(grid, site.scorer.visibility_cache, progress)
+    return grid, vis
+
+
+def online_scorer(site: SiteConfig, grid: OccupancyGrid, general_vis: np.ndarray) -> OnlineScorer:
+    return OnlineScorer(
+        grid, normalised_visibility(general_vis), calibration(site.scorer), online_params(site.scorer)
+    )

@@ -1,0 +1,196 @@
+"""The paper's experiment over simulator run folders: per-run metrics, figures 4 and 5 (mean
+sentry visibility and mean general visibility per run, covert blue, overt red), a table, the
+accuracy and the ROC AUC. Threshold from a given calibration, else leave-one-out calibration
+(each run scored by a calibration fitted on the other runs)."""
+
+from __future__ import annotations
+
+import csv
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from scorer.classifier import DEFAULT_FEATURES, Calibration, CalibrationError, calibrate
+from scorer.dark_path import normalised_visibility
+from scorer.grid import OccupancyGrid, load_map
+from scorer.metrics import MetricParams
+from scorer.offline import RunResult, TracksError, score_run
+from scorer.visibility import load_or_build_general_visibility
+
+__all__ = [
+    "ExperimentResult",
+    "calibrate_runs",
+    "roc_auc",
+    "run_dirs",
+    "run_experiment",
+    "score_runs",
+]
+
+
+def roc_auc(scores: np.ndarray, positive: np.ndarray) -> float:
+    """Area under the ROC curve (Mann-Whitney, ties count half); NaN with one class only."""
+    s = np.asarray(scores, dtype=float)
+    y = np.asarray(positive, dtype=bool)
+    pos, neg = s[y], s[~y]
+    if len(pos) == 0 or len(neg) == 0:
+        return float("nan")
+    diff = pos[:, None] - neg[None, :]
+    return float(((diff > 0) + 0.5 * (diff == 0)).mean())
+
+
+def run_dirs(runs_dir: str | Path) -> list[Path]:
+    """Run folders (those holding a run.json) directly under runs_dir, by name."""
+    runs_dir = Path(runs_dir)
+    if not runs_dir.is_dir():
+        raise TracksError(f"{runs_dir}: not a folder")
+    dirs = sorted(p for p in runs_dir.iterdir() if (p / "run.json").is_file())
+    if not dirs:
+        raise TracksError(f"{runs_dir}: no run folders (sub-folders with run.json)")
+    return dirs
+
+
+def score_runs(
+    runs_dir: str | Path,
+    params: MetricParams | None = None,
+    cache_dir: Path | None = None,
+    log: Callable[[str], None] | None = None,
+) -> list[RunResult]:
+    """Metrics of every run's intruder; the generalized map is cached per map content."""
+    runs_dir = Path(runs_dir)
+    cache = cache_dir or runs_dir / ".darkpath-cache"
+    vhats: dict[str, np.ndarray] = {}
+    out = []
+    dirs = run_dirs(runs_dir)
+    for i, d in enumerate(dirs):
+        grid: OccupancyGrid = load_map(d / "map.yaml")
+        key = grid.digest()
+        if key not in vhats:
+            vhats[key] = normalised_visibility(load_or_build_general_visibility(grid, cache))
+        out.append(score_run(d, grid, vhats[key], params))
+        if log:
+            log(f"scored {d.name} ({i + 1}/{len(dirs)})")
+    return out
+
+
+def _labels(results: list[RunResult]) -> np.ndarray:
+    known = [r for r in results if r.label not in ("covert", "overt")]
+    if known:
+        raise CalibrationError(f"runs need label covert or overt; {known[0].name} has {known[0].label!r}")
+    return np.array([r.label == "covert" for r in results])
+
+
+def calibrate_runs(
+    runs_dir: str | Path,
+    features: tuple[str, ...] = DEFAULT_FEATURES,
+    params: MetricParams | None = None,
+) -> Calibration:
+    """A calibration fitted on every labelled run under runs_dir (`darkpath scorer calibrate`)."""
+    from scorer.classifier import feature_matrix
+
+    results = score_runs(runs_dir, params)
+    return calibrate(feature_matrix([r.metrics for r in results], features), _labels(results), features)
+
+
+@dataclass
+class ExperimentResult:
+    results: list[RunResult]
+    scores: np.ndarray
+    predicted_covert: np.ndarray
+    accuracy: float
+    auc: float
+    feature_auc: dict[str, float]
+    threshold_source: str
+    files: list[Path] = field(default_factory=list)
+
+
+def _figure(results: list[RunResult], key: str, title: str, ylabel: str, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    vals = [r.metrics.get(key) for r in results]
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.5 * len(results) + 2), 4.0))
+    x = np.arange(len(results))
+    heights = [v if v is not None else 0.0 for v in vals]
+    colours = ["tab:blue" if r.label == "covert" else "tab:red" for r in results]
+    ax.bar(x, heights, color=colours)
+    for xi, v in zip(x, vals, strict=True):
+        if v is None:
+            ax.text(xi, 0, "n/a", ha="center", va="bottom", fontsize=7)
+    ax.set_xticks(x, [r.name for r in results], rotation=60, ha="right", fontsize=7)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    from matplotlib.patches import Patch
+
+    ax.legend(handles=[Patch(color="tab:blue", label="covert"), Patch(color="tab:red", label="overt")])
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def run_experiment(
+    runs_dir: str | Path,
+    out_dir: str | Path,
+    calibration: Calibration | None = None,
+    params: MetricParams | None = None,
+    log: Callable[[str], None] | None = None,
+) -> ExperimentResult:
+    """Score every run, write fig4_sentry_visibility.png, fig5_general_visibility.png and
+    runs.csv to out_dir; accuracy and ROC AUC of the covert score."""
+    from scorer.classifier import feature_matrix
+
+    log = log or (lambda s: print(s, file=sys.stderr))
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results = score_runs(runs_dir, params, log=log)
+    y = _labels(results)
+    feats = calibration.features if calibration else DEFAULT_FEATURES
+    x = feature_matrix([r.metrics for r in results], feats)
+    if calibration is not None:
+        scores = calibration.scores(x)
+        pred = scores >= calibration.threshold
+        source = "given calibration"
+    else:
+        scores = np.full(len(results), np.nan)
+        pred = np.zeros(len(results), dtype=bool)
+        for i in range(len(results)):
+            rest = np.arange(len(results)) != i
+            cal = calibrate(x[rest], y[rest], feats)
+            scores[i] = cal.scores(x[i : i + 1])[0]
+            pred[i] = scores[i] >= cal.threshold
+        source = "leave-one-out calibration"
+    accuracy = float((pred == y).mean())
+    auc = roc_auc(scores, y)
+    feature_auc = {}
+    for j, f in enumerate(feats):
+        ok = np.isfinite(x[:, j])
+        feature_auc[f] = roc_auc(-x[ok, j], y[ok])  # lower visibility = covert
+    files = [
+        _figure(results, "mean_sentry_proximity", "Mean sentry visibility per run (cf. paper fig. 4)",
+                "mean sentry-visibility proximity", out_dir / "fig4_sentry_visibility.png"),
+        _figure(results, "mean_general_visibility", "Mean general visibility per run (cf. paper fig. 5)",
+                "mean normalised general visibility", out_dir / "fig5_general_visibility.png"),
+    ]  # fmt: skip
+    table = out_dir / "runs.csv"
+    cols = [
+        "mean_sentry_proximity",
+        "time_in_view_fraction",
+        "mean_general_visibility",
+        "dark_path_conformity",
+        "mean_speed",
+        "slow_fraction",
+    ]
+    with table.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["run", "label", "source", *cols, "covert_score", "predicted", "correct"])
+        for r, s, p, yi in zip(results, scores, pred, y, strict=True):
+            vals = ["" if r.metrics.get(c) is None else f"{r.metrics[c]:.4f}" for c in cols]
+            verdict = "covert" if p else "overt"
+            w.writerow([r.name, r.label, r.source, *vals, f"{s:.4f}", verdict, int(p == yi)])
+    files.append(table)
+    return ExperimentResult(results, scores, pred, accuracy, auc, feature_auc, source, files)

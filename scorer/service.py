@@ -1,0 +1,215 @@
+"""The scorer service: tracks -> roles, covert scores, alerts and intercept targets.
+
+Subscribes ``darkpath/<site>/tracks`` (confirmed tracks are scored), ``.../roles`` (operator
+overrides) and ``.../robot/pose`` (the robot is a friendly: the confirmed track nearest its
+pose, within ROBOT_MATCH_M); publishes ``.../scores`` at ``scorer.publish_hz``, ``.../alerts``
+on every raise or clear, and ``.../intercept`` for every alerted intruder (on the raise and
+then at ``publish_hz``). Serves the generalized visibility map on ``.../map/visibility``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import numpy as np
+import zenoh
+
+from bus.service import Service
+from schemas import keys
+from schemas.codec import encode
+from schemas.models import (
+    TRACK_CONFIRMED,
+    Alert,
+    InterceptTarget,
+    RobotPose,
+    RoleAssignment,
+    ScoreSet,
+    TrackScore,
+    TrackSet,
+    VisibilityMapReply,
+    VisibilityPointReply,
+)
+from scorer.configure import online_scorer, site_grid_and_visibility
+from scorer.online import AlertEvent, OnlineScorer
+
+ROBOT_MATCH_M = 1.0
+ROBOT_POSE_FRESH_S = 2.0
+
+
+def robot_roles(mean: np.ndarray, robot_xy: np.ndarray | None) -> list[str]:
+    """'robot' for the track nearest the robot's pose (within ROBOT_MATCH_M), else 'unknown'."""
+    roles = ["unknown"] * len(mean)
+    if robot_xy is not None and len(mean):
+        d = np.linalg.norm(mean - robot_xy, axis=1)
+        i = int(np.argmin(d))
+        if d[i] <= ROBOT_MATCH_M:
+            roles[i] = "robot"
+    return roles
+
+
+def score_set(site: str, seq: int, t: float, scorer: OnlineScorer) -> ScoreSet:
+    scores = []
+    for row in scorer.state():
+        verdict = row["verdict"] if row["verdict"] in ("covert", "overt") else "unknown"
+        metrics = {
+            k: (None if v is None or not np.isfinite(v) else float(v)) for k, v in row["metrics"].items()
+        }
+        scores.append(
+            TrackScore(
+                track_id=row["track_id"],
+                role=row["role"],
+                covert_score=row["score"],
+                verdict=verdict,
+                metrics=metrics,
+            )
+        )
+    return ScoreSet(site=site, seq=seq, t=t, scores=scores)
+
+
+class ScorerService(Service):
+    name = "scorer"
+
+    async def setup(self) -> None:
+        self.state = "building visibility map"
+        last = [0.0]
+
+        def progress(f: float) -> None:
+            if f - last[0] >= 0.1 or f >= 1.0:
+                last[0] = f
+                self.log.info("generalized visibility map: %d%%", int(f * 100))
+
+        self.grid, self.general_vis = await asyncio.to_thread(site_grid_and_visibility, self.site, progress)
+        self.scorer = online_scorer(self.site, self.grid, self.general_vis)
+        self.state = "running"
+        self.robot: RobotPose | None = None
+        self.robot_seen = -np.inf
+        self.t = 0.0
+        self.seq = 0
+        self.alerts_out = 0
+        s = self.site.site
+        self.scores_pub = self.publisher(keys.scores(s))
+        self.alerts_pub = self.publisher(keys.alerts(s))
+        self.intercept_pub = self.publisher(keys.intercept(s))
+        self.subscribe(keys.tracks(s), self.on_tracks)
+        self.subscribe(keys.roles(s), self.on_roles)
+        self.subscribe(keys.robot_pose(s), self.on_robot)
+        self.queryable(keys.visibility_map(s), self.answer_visibility)
+
+    def on_tracks(self, samples: list[zenoh.Sample]) -> None:
+        for s in samples:
+            ts = self.decode_sample(s, TrackSet)
+            if ts is None:
+                continue
+            self.update(ts.select(ts.status == TRACK_CONFIRMED))
+
+    def update(self, ts: TrackSet) -> None:
+        self.t = ts.t
+        robot_xy = None
+        if self.robot is not None and time.monotonic() - self.robot_seen < ROBOT_POSE_FRESH_S:
+            robot_xy = np.array([self.robot.x, self.robot.y])
+        roles = robot_roles(ts.mean, robot_xy)
+        events = self.scorer.update(ts.t, ts.ids, ts.mean, ts.velocity, roles, ts.friendly)
+        for ev in events:
+            self.publish_event(ev)
+
+    def publish_event(self, ev: AlertEvent) -> None:
+        st = self.scorer.tracks.get(ev.track_id)
+        pos = (float(st.xy[0]), float(st.xy[1])) if st is not None else (float("nan"),) * 2
+        evidence = {k: (None if v is None or not np.isfinite(v) else float(v)) for k, v in ev.metrics.items()}
+        alert = Alert(
+            site=self.site.site,
+            t=ev.t,
+            track_id=ev.track_id,
+            state=ev.kind,  # type: ignore[arg-type]
+            covert_score=float(ev.score),
+            position=pos,
+            evidence=evidence,
+        )
+        self.put("", alert, self.alerts_pub)
+        self.alerts_out += 1
+        self.log.info("alert %s: track %d, covert score %.2f %s", ev.kind, ev.track_id, ev.score, ev.reason)
+        if ev.kind == "raised" and ev.intercept is not None:
+            self.publish_intercept(ev.track_id, ev.t, ev.intercept, float(ev.score))
+
+    def publish_intercept(self, tid: int, t: float, xy: tuple[float, float], score: float) -> None:
+        ahead = self.site.scorer.intercept_lookahead_s
+        target = InterceptTarget(
+            site=self.site.site,
+            t=t,
+            t_target=t + ahead,
+            track_id=tid,
+            x=xy[0],
+            y=xy[1],
+            covert_score=score,
+            confirmed=True,
+        )
+        self.put("", target, self.intercept_pub)
+
+    def on_roles(self, samples: list[zenoh.Sample]) -> None:
+        for s in samples:
+            msg = self.decode_sample(s, RoleAssignment)
+            if msg is not None:
+                self.scorer.set_role(msg.track_id, None if msg.role == "unknown" else msg.role)
+                self.log.info("operator set track %d to %s", msg.track_id, msg.role)
+
+    def on_robot(self, samples: list[zenoh.Sample]) -> None:
+        for s in samples:
+            msg = self.decode_sample(s, RobotPose)
+            if msg is not None:
+                self.robot, self.robot_seen = msg, time.monotonic()
+
+    async def main(self) -> None:
+        assert self.stopping is not None
+        period = 1.0 / self.site.scorer.publish_hz
+        while not self.stopping.is_set():
+            await asyncio.sleep(period)
+            self.seq += 1
+            self.put("", score_set(self.site.site, self.seq, self.t, self.scorer), self.scores_pub)
+            for tid, st in list(self.scorer.tracks.items()):
+                if st.alerted:
+                    xy = self.scorer.intercept_target(tid)
+                    if xy is not None:
+                        self.publish_intercept(tid, self.t, xy, float(st.score))
+
+    def answer_visibility(self, query: zenoh.Query) -> None:
+        params = dict(query.parameters)
+        vis = self.general_vis
+        top = int(vis.max()) if vis.size else 0
+        if "x" in params or "y" in params:
+            try:
+                xy = np.array([float(params["x"]), float(params["y"])])
+            except (KeyError, ValueError):
+                raise ValueError("a point query needs numeric x and y, e.g. ?x=1.5;y=2") from None
+            rc = self.grid.world_to_cell(xy)
+            if not self.grid.in_bounds(rc):
+                raise ValueError(f"({xy[0]}, {xy[1]}) is outside the map {self.grid.extent}")
+            v = int(vis[rc[0], rc[1]])
+            value = None if v < 0 else v
+            reply: VisibilityMapReply | VisibilityPointReply = VisibilityPointReply(
+                site=self.site.site,
+                x=float(xy[0]),
+                y=float(xy[1]),
+                value=value,
+                normalized=None if value is None or top <= 0 else value / top,
+            )
+        else:
+            reply = VisibilityMapReply(
+                site=self.site.site,
+                resolution=self.grid.resolution,
+                origin=self.grid.origin,
+                visibility=vis.astype(np.int32),
+                max_value=top,
+            )
+        query.reply(keys.visibility_map(self.site.site), encode(reply))
+
+    def status_info(self) -> dict[str, float | int | str | None]:
+        if not hasattr(self, "scorer"):
+            return {}
+        tracks = self.scorer.tracks.values()
+        return {
+            "tracks": len(self.scorer.tracks),
+            "alerted": sum(st.alerted for st in tracks),
+            "alerts_out": self.alerts_out,
+            "outside_map": self.scorer.dropped_outside,
+        }

@@ -1,0 +1,146 @@
+"""Per-track metrics and the covert classifier."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from scorer.classifier import Calibration, CalibrationError, calibrate, feature_matrix
+from scorer.dark_path import dark_path
+from scorer.grid import MapError, OccupancyGrid
+from scorer.metrics import GuardTrack, headings_from_track, speeds, track_metrics
+from tests.scorer.scorer_fixtures import (
+    GOAL,
+    START,
+    guard_patrol,
+    hall_vhat,
+    hall_with_corridor,
+    walk,
+)
+
+
+@pytest.fixture(scope="module")
+def hall():
+    grid = hall_with_corridor()
+    return grid, hall_vhat(grid)
+
+
+def test_metrics_missing_without_guard_never_zero(hall):
+    grid, vhat = hall
+    t, xy = walk(dark_path(grid, START, GOAL, None, 0.0).xy, 1.0, 0.2)
+    m = track_metrics(grid, t, xy, guards=(), vhat=vhat)
+    assert np.isnan(m.mean_sentry_proximity) and np.isnan(m.time_in_view_fraction)
+    d = m.to_dict()
+    assert d["mean_sentry_proximity"] is None and "mean_sentry_proximity" in d["missing"]
+    assert d["mean_general_visibility"] is not None and 0 < d["mean_general_visibility"] <= 1
+    m2 = track_metrics(grid, t, xy, guards=(), vhat=None)
+    assert np.isnan(m2.mean_general_visibility) and np.isnan(m2.dark_path_conformity)
+    # a guard who left before the track started is no guard either
+    gt, gxy = guard_patrol(5.0, 0.2)
+    m3 = track_metrics(grid, t + 100.0, xy, [GuardTrack(gt, gxy)], vhat)
+    assert np.isnan(m3.mean_sentry_proximity)
+
+
+def test_covert_route_scores_lower_visibility_than_overt(hall):
+    grid, vhat = hall
+    gt, gxy = guard_patrol(60.0, 0.2)
+    guard = GuardTrack(gt, gxy)
+    t_o, xy_o = walk(dark_path(grid, START, GOAL, vhat, 0.0).xy, 1.2, 0.2)
+    t_c, xy_c = walk(dark_path(grid, START, GOAL, vhat, 6.0).xy, 0.7, 0.2)
+    mo = track_metrics(grid, t_o, xy_o, [guard], vhat)
+    mc = track_metrics(grid, t_c, xy_c, [guard], vhat)
+    assert mc.mean_sentry_proximity < mo.mean_sentry_proximity
+    assert mc.time_in_view_fraction < mo.time_in_view_fraction
+    assert mc.mean_general_visibility < mo.mean_general_visibility
+    assert mc.dark_path_conformity > 0.8 > -0.8 > mo.dark_path_conformity
+    assert mo.mean_speed == pytest.approx(1.2, rel=0.05)
+    assert mc.mean_speed == pytest.approx(0.7, rel=0.05)
+    assert 0 <= mo.time_in_view_fraction <= 1 and mo.time_in_view_s > 0
+
+
+def test_speed_statistics_and_stops():
+    t = np.arange(0, 20.0, 0.1)
+    x = np.where(t < 10, t * 1.0, 10.0)  # walks 10 s at 1 m/s, then stands 10 s
+    xy = np.stack([x, np.zeros_like(x)], 1)
+    sp = speeds(t, xy, 0.5)
+    assert np.median(sp[(t > 1) & (t < 9)]) == pytest.approx(1.0)
+    grid = OccupancyGrid(np.zeros((10, 60), dtype=bool), 0.25, (-1.0, -1.0))
+    m = track_metrics(grid, t, xy)
+    assert m.stopped_fraction == pytest.approx(0.5, abs=0.05)
+    assert m.mean_speed == pytest.approx(0.5, abs=0.05)
+
+
+def test_guard_heading_from_motion_held_when_stopped():
+    t = np.arange(0, 12.0, 0.2)
+    x = np.where(t < 6, 0.0, 0.0)
+    y = np.where(t < 6, t, 6.0)  # walks +y, then stops
+    h = headings_from_track(t, np.stack([x, y], 1))
+    assert np.allclose(h[t < 5], np.pi / 2) and np.allclose(h[t > 8], np.pi / 2)
+    t2 = np.arange(0, 5.0, 0.5)
+    assert np.isnan(headings_from_track(t2, np.zeros((len(t2), 2)))).all()
+
+
+def test_guard_fov_faces_motion(hall):
+    grid, vhat = hall
+    t = np.arange(0, 10.0, 0.2)
+    guard = GuardTrack(t, np.stack([4.0 + 0.5 * t, np.full_like(t, 2.0)], 1))  # walks +x
+    ahead = np.stack([np.full_like(t, 12.0), np.full_like(t, 2.5)], 1)
+    behind = np.stack([np.full_like(t, 1.0), np.full_like(t, 2.5)], 1)
+    assert track_metrics(grid, t, ahead, [guard], vhat).time_in_view_fraction == 1.0
+    assert track_metrics(grid, t, behind, [guard], vhat).time_in_view_fraction == 0.0
+
+
+def test_track_errors(hall):
+    grid, vhat = hall
+    t = np.arange(5.0)
+    with pytest.raises(MapError, match="outside the map"):
+        track_metrics(grid, t, np.stack([t, t * 10], 1), vhat=vhat)
+    with pytest.raises(ValueError, match="increasing"):
+        track_metrics(grid, t[::-1], np.ones((5, 2)), vhat=vhat)
+    with pytest.raises(ValueError, match="NaN"):
+        track_metrics(grid, t, np.full((5, 2), np.nan), vhat=vhat)
+    with pytest.raises(MapError, match="no free cells"):
+        track_metrics(OccupancyGrid(np.ones((4, 4), bool), 1.0), t[:2], np.ones((2, 2)))
+    # a point inside an obstacle (tracking noise) is read at the nearest free cell
+    xy = np.array([[3.0, 7.2], [3.2, 7.2], [3.4, 7.3]])  # the wall spans y 7.0-7.5
+    m = track_metrics(grid, t[:3], xy, vhat=vhat)
+    assert 0 < m.mean_general_visibility <= 1
+
+
+def test_calibration_fits_separates_and_round_trips(tmp_path):
+    rng = np.random.default_rng(7)
+    covert = np.column_stack([rng.normal(0.05, 0.02, 8), rng.normal(0.3, 0.05, 8)])
+    overt = np.column_stack([rng.normal(0.25, 0.05, 8), rng.normal(0.7, 0.05, 8)])
+    x = np.vstack([covert, overt])
+    y = np.r_[np.ones(8), np.zeros(8)]
+    cal = calibrate(x, y)
+    s = cal.scores(x)
+    assert ((s >= cal.threshold) == (y == 1)).all()
+    assert all(w < 0 for w in cal.weights)  # lower visibility -> more covert
+    assert ((s >= 0) & (s <= 1)).all()
+    back = Calibration.load(cal.save(tmp_path / "cal.json"))
+    assert back == cal
+    # a missing feature neither raises nor lowers the score: as if at the training mean
+    row = {"mean_sentry_proximity": None, "mean_general_visibility": 0.3}
+    at_mean = {"mean_sentry_proximity": cal.mean[0], "mean_general_visibility": 0.3}
+    assert cal.score(row) == pytest.approx(cal.score(at_mean))
+    assert np.isnan(feature_matrix([row])[0, 0])
+
+
+def test_calibration_errors(tmp_path):
+    with pytest.raises(CalibrationError, match="both covert and overt"):
+        calibrate(np.ones((4, 2)), np.ones(4))
+    with pytest.raises(CalibrationError, match="do not match"):
+        calibrate(np.ones((4, 3)), np.r_[1, 0, 1, 0])
+    with pytest.raises(CalibrationError, match="missing on every run"):
+        calibrate(np.column_stack([np.full(4, np.nan), np.arange(4.0)]), np.r_[1, 0, 1, 0])
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"features": ["a"], "mean": [0], "std": [0], "weights": [1],
+                               "bias": 0, "threshold": 0.5}))  # fmt: skip
+    with pytest.raises(CalibrationError, match="std"):
+        Calibration.load(bad)
+    bad.write_text("{not json")
+    with pytest.raises(CalibrationError, match="not valid JSON"):
+        Calibration.load(bad)

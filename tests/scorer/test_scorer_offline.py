@@ -1,0 +1,139 @@
+"""Offline scoring: tracks CSV, `darkpath score`, `darkpath visibility build`, the experiment."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+
+from darkpath.commands import experiment as experiment_cmd
+from darkpath.commands import score as score_cmd
+from darkpath.commands import visibility as visibility_cmd
+from darkpath.common import CommandError
+from scorer.dark_path import dark_path
+from scorer.experiment import calibrate_runs, roc_auc, run_experiment
+from scorer.grid import OccupancyGrid, save_map
+from scorer.offline import TracksError, read_tracks_csv
+from tests.scorer.scorer_fixtures import (
+    GOAL,
+    START,
+    guard_patrol,
+    hall_vhat,
+    hall_with_corridor,
+    walk,
+    write_run,
+)
+
+
+def cli(module, argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="darkpath")
+    module.add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def write_tracks(path, rows, header="t,track_id,x,y,role"):
+    path.write_text(header + "\n" + "\n".join(",".join(str(v) for v in r) for r in rows) + "\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("site")
+    grid = hall_with_corridor()
+    save_map(grid, folder / "map.yaml")
+    return folder, grid
+
+
+def test_tracks_csv_errors(tmp_path):
+    with pytest.raises(TracksError, match="missing column"):
+        read_tracks_csv(write_tracks(tmp_path / "a.csv", [[0, 1, 2]], "t,track_id,x"))
+    with pytest.raises(TracksError, match="line 3"):
+        read_tracks_csv(write_tracks(tmp_path / "b.csv", [[0, 1, 2, 3, ""], [1, 1, "x", 3, ""]]))
+    with pytest.raises(TracksError, match="two rows at t=0"):
+        read_tracks_csv(write_tracks(tmp_path / "c.csv", [[0, 1, 2, 3, ""], [0, 1, 2, 3, ""]]))
+    with pytest.raises(TracksError, match="no track rows"):
+        read_tracks_csv(write_tracks(tmp_path / "d.csv", []))
+    with pytest.raises(TracksError, match="not found"):
+        read_tracks_csv(tmp_path / "none.csv")
+    (tmp_path / "e.csv").write_text("")
+    with pytest.raises(TracksError, match="empty"):
+        read_tracks_csv(tmp_path / "e.csv")
+    tr = read_tracks_csv(write_tracks(tmp_path / "f.csv", [[1, 4, 2, 3, "guard"], [0, 4, 1, 3, ""]]))
+    assert tr[4].role == "guard" and tr[4].t.tolist() == [0.0, 1.0]
+
+
+def test_score_command_prints_metrics_json(site, tmp_path, capsys):
+    folder, grid = site
+    vhat = hall_vhat(grid)
+    t, xy = walk(dark_path(grid, START, GOAL, vhat, 6.0).xy, 0.8, 0.2)
+    gt, gxy = guard_patrol(t[-1], 0.2)
+    rows = [[f"{a:.2f}", 1, f"{p[0]:.3f}", f"{p[1]:.3f}", "guard"] for a, p in zip(gt, gxy, strict=True)]
+    rows += [[f"{a:.2f}", 2, f"{p[0]:.3f}", f"{p[1]:.3f}", ""] for a, p in zip(t, xy, strict=True)]
+    csv = write_tracks(tmp_path / "tracks.csv", rows)
+    assert cli(score_cmd, ["score", "--map", str(folder / "map.yaml"), "--tracks", str(csv)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [tr["track_id"] for tr in out["tracks"]] == [2]  # the guard is not scored
+    m = out["tracks"][0]["metrics"]
+    assert m["mean_sentry_proximity"] is not None and m["dark_path_conformity"] > 0.5
+    assert 0 <= out["tracks"][0]["covert_score"] <= 1
+    assert out["tracks"][0]["verdict"] in ("covert", "overt")
+    # without the guard the sentry metric is missing, not zero
+    csv2 = write_tracks(tmp_path / "t2.csv", rows[len(gt) :])
+    cli(score_cmd, ["score", "--map", str(folder / "map.yaml"), "--tracks", str(csv2)])
+    m2 = json.loads(capsys.readouterr().out)["tracks"][0]["metrics"]
+    assert m2["mean_sentry_proximity"] is None and "mean_sentry_proximity" in m2["missing"]
+
+
+def test_score_command_clear_errors(site, tmp_path):
+    folder, _ = site
+    csv = write_tracks(tmp_path / "out.csv", [[0, 1, 1.0, 1.0, ""], [1, 1, 40.0, 1.0, ""]])
+    with pytest.raises(CommandError, match=r"track 1: .*outside the map"):
+        cli(score_cmd, ["score", "--map", str(folder / "map.yaml"), "--tracks", str(csv)])
+    bad = write_tracks(tmp_path / "bad.csv", [[0, 1, 1.0]], "t,track_id,x")
+    with pytest.raises(CommandError, match="missing column"):
+        cli(score_cmd, ["score", "--map", str(folder / "map.yaml"), "--tracks", str(bad)])
+    solid = tmp_path / "solid"
+    save_map(OccupancyGrid(np.ones((5, 5), bool), 0.5), solid / "map.yaml")
+    with pytest.raises(CommandError, match="no free cells"):
+        cli(score_cmd, ["score", "--map", str(solid / "map.yaml"), "--tracks", str(csv)])
+    with pytest.raises(CommandError, match="not found"):
+        cli(score_cmd, ["score", "--map", str(tmp_path / "nomap.yaml"), "--tracks", str(csv)])
+
+
+def test_visibility_build_command(site, tmp_path, capsys):
+    folder, grid = site
+    cache = tmp_path / "cache"
+    argv = ["visibility", "build", "--map", str(folder / "map.yaml"), "--cache", str(cache)]
+    assert cli(visibility_cmd, argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["free_cells"] == int(grid.free.sum())
+    assert (cache / f"genvis_{grid.digest()}.npy").is_file()
+
+
+def test_experiment_on_crafted_runs(tmp_path, capsys):
+    grid = hall_with_corridor()
+    vhat = hall_vhat(grid)
+    runs = tmp_path / "runs"
+    for i in range(8):
+        write_run(runs / f"run{i:02d}", grid, vhat, covert=i % 2 == 0, seed=i)
+    res = run_experiment(runs, tmp_path / "out", log=lambda s: None)
+    names = {p.name for p in res.files}
+    assert {"fig4_sentry_visibility.png", "fig5_general_visibility.png", "runs.csv"} <= names
+    assert all(p.stat().st_size > 1000 for p in res.files if p.suffix == ".png")
+    covert = [r.metrics["mean_sentry_proximity"] for r in res.results if r.label == "covert"]
+    overt = [r.metrics["mean_sentry_proximity"] for r in res.results if r.label == "overt"]
+    assert max(covert) < min(overt)
+    assert res.accuracy == 1.0 and res.auc == 1.0
+    cal = calibrate_runs(runs)
+    assert cal.n_runs == 8 and 0 <= cal.threshold <= 1
+    assert cli(experiment_cmd, ["experiment", "--runs", str(runs), "--out", str(tmp_path / "o2")]) == 0
+    assert "ROC AUC 1.000" in capsys.readouterr().out
+
+
+def test_roc_auc():
+    assert roc_auc(np.array([0.9, 0.8, 0.1, 0.2]), np.array([1, 1, 0, 0])) == 1.0
+    assert roc_auc(np.array([0.5, 0.5]), np.array([1, 0])) == 0.5
+    assert np.isnan(roc_auc(np.array([0.5]), np.array([1])))

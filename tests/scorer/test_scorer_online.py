@@ -1,0 +1,118 @@
+"""The online scorer: running metrics, hysteresis, intercept targets, roles."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from scorer.classifier import Calibration
+from scorer.grid import MapError, OccupancyGrid, free_components
+from scorer.online import OnlineParams, OnlineScorer
+from tests.scorer.scorer_fixtures import hall_vhat, hall_with_corridor
+
+# covert score from general visibility alone: low visibility -> high score
+CAL = Calibration(("mean_general_visibility",), (0.5,), (0.1,), (-3.0,), 0.0, 0.5)
+
+
+@pytest.fixture(scope="module")
+def hall():
+    grid = hall_with_corridor()
+    return grid, hall_vhat(grid)
+
+
+def test_hysteresis_and_min_duration(hall):
+    grid, vhat = hall
+    params = OnlineParams(min_duration_s=4.0, alert_margin=0.1)
+    sc = OnlineScorer(grid, vhat, CAL, params)
+    history = []
+    dt = 0.5
+    # 12 s along the hidden corridor (y = 8 m), then 30 s out in the open hall (y = 3 m)
+    for k in range(84):
+        t = k * dt
+        xy = np.array([[1.0 + 0.3 * t % 13, 8.0 if t < 12 else 3.0]])
+        events = sc.update(t, [7], xy, np.array([[0.6, 0.0]]))
+        st = sc.tracks[7]
+        history.append((t, st.score, st.alerted, [e.kind for e in events]))
+    thr, m = CAL.threshold, params.alert_margin
+    raised = [h for h in history if "raised" in h[3]]
+    cleared = [h for h in history if "cleared" in h[3]]
+    assert len(raised) == 1 and len(cleared) == 1
+    assert raised[0][0] >= 4.0 and raised[0][1] >= thr + m
+    assert cleared[0][1] <= thr - m and cleared[0][0] > raised[0][0]
+    for (_, _, a0, _), (_, s1, a1, _) in itertools.pairwise(history):
+        if a0 and not a1:
+            assert s1 <= thr - m
+        if not a0 and a1:
+            assert s1 >= thr + m
+        if thr - m < s1 < thr + m:
+            assert a1 == a0  # inside the band nothing changes
+    assert sc.verdict(7) == "overt"
+    mets = sc.tracks[7].metrics()
+    assert mets["mean_sentry_proximity"] is None  # no guard: missing, not zero
+    assert mets["mean_general_visibility"] is not None
+
+
+def test_alert_carries_reachable_free_intercept(hall):
+    grid, vhat = hall
+    sc = OnlineScorer(grid, vhat, CAL, OnlineParams(min_duration_s=1.0, intercept_horizon_s=5.0))
+    labels = free_components(grid)
+    raised = []
+    for k in range(20):
+        # in the corridor heading +y at 1 m/s: straight ahead is solid wall and the map edge
+        raised += sc.update(k * 0.5, [3], np.array([[6.0, 8.2]]), np.array([[0.2, 1.0]]))
+    ev = [e for e in raised if e.kind == "raised"]
+    assert ev and ev[0].intercept is not None
+    target = np.array(ev[0].intercept)
+    rc = grid.world_to_cell(target)
+    here = grid.world_to_cell(np.array([6.0, 8.2]))
+    assert grid.free[rc[0], rc[1]]
+    assert labels[rc[0], rc[1]] == labels[here[0], here[1]]
+    assert np.hypot(*(target - [7.0, 8.2])) < 1.0  # nearest reachable cell to the prediction
+    # in the open, the target is simply the prediction's cell
+    sc.tracks[3].xy = np.array([5.0, 3.0])
+    sc.tracks[3].vel = np.array([1.0, 0.0])
+    assert np.allclose(sc.intercept_target(3), grid.cell_to_world(grid.world_to_cell([10.0, 3.0])))
+
+
+def test_guard_gives_sentry_metrics_and_roles(hall):
+    grid, vhat = hall
+    sc = OnlineScorer(grid, vhat, CAL)
+    for k in range(20):
+        t = k * 0.5
+        xy = np.array([[2.0 + 0.5 * t, 2.0], [9.0, 3.0], [5.0, 8.2]])
+        vel = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+        sc.update(t, [1, 2, 3], xy, vel, friendly=np.array([0.9, 0.1, np.nan]))
+    assert sc.tracks[1].role == "guard" and sc.tracks[2].role == "unknown"
+    m2, m3 = sc.tracks[2].metrics(), sc.tracks[3].metrics()
+    assert m2["time_in_view_fraction"] == pytest.approx(1.0)  # in front of the guard, in the hall
+    assert m3["time_in_view_fraction"] == 0.0  # behind the wall: seen never, but not missing
+    assert m2["mean_sentry_proximity"] > m3["mean_sentry_proximity"] == 0.0
+    assert sc.verdict(1) == "friendly"
+    sc.set_role(2, "guard")
+    sc.update(10.0, [1, 2, 3], np.array([[7.0, 2.0], [9.0, 3.0], [5.0, 8.2]]), np.zeros((3, 2)))
+    assert sc.tracks[2].role == "guard"
+    sc.set_role(2, None)
+    with pytest.raises(ValueError, match="role"):
+        sc.set_role(2, "boss")
+    # the paper's rule: the first to enter is the guard, the second the intruder
+    sc2 = OnlineScorer(grid, vhat, CAL, OnlineParams(second_entry_is_intruder=True))
+    sc2.update(0.0, [10], np.array([[2.0, 2.0]]), np.zeros((1, 2)))
+    sc2.update(1.0, [10, 11, 12], np.array([[2.0, 2.0], [3, 3], [4, 4]]), np.zeros((3, 2)))
+    assert [sc2.tracks[i].role for i in (10, 11, 12)] == ["guard", "intruder", "unknown"]
+
+
+def test_bad_updates_do_not_crash(hall):
+    grid, vhat = hall
+    sc = OnlineScorer(grid, vhat, CAL)
+    sc.update(0.0, [1, 2], np.array([[100.0, 2.0], [np.nan, 1.0]]), np.zeros((2, 2)))
+    assert sc.dropped_outside == 2 and not sc.tracks
+    with pytest.raises(ValueError, match="roles"):
+        sc.update(1.0, [1], np.array([[2.0, 2.0]]), np.zeros((1, 2)), roles=["guard", "robot"])
+    with pytest.raises(MapError, match="no free cells"):
+        OnlineScorer(OccupancyGrid(np.ones((3, 3), bool), 1.0), None)
+    # lost tracks are forgotten after the timeout
+    sc.update(2.0, [5], np.array([[2.0, 2.0]]), np.zeros((1, 2)))
+    sc.update(20.0, [6], np.array([[2.0, 2.0]]), np.zeros((1, 2)))
+    assert 5 not in sc.tracks and 6 in sc.tracks

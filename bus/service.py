@@ -211,12 +211,14 @@ class Service:
         overrides = self.session_overrides()
         self.log.info("opening Zenoh session %s", overrides or self.site.zenoh.connect)
         self.session = await asyncio.to_thread(open_session, self.site.zenoh, **overrides)
-        token = self.session.liveliness().declare_token(
-            keys.alive(self.site.site, self.name, self.instance)
-        )
+        token: zenoh.LivelinessToken | None = None
         code = 0
         try:
             await self.setup()
+            # alive means ready: subscriptions and queryables are declared
+            token = self.session.liveliness().declare_token(
+                keys.alive(self.site.site, self.name, self.instance)
+            )
             self.state = "running" if self.state == "starting" else self.state
             self._tasks.append(asyncio.ensure_future(self._status_loop()))
             main = asyncio.ensure_future(self.main())
@@ -239,10 +241,11 @@ class Service:
             await self._close(token)
         return code
 
-    async def _close(self, token: zenoh.LivelinessToken) -> None:
+    async def _close(self, token: zenoh.LivelinessToken | None) -> None:
         def close() -> None:
-            with contextlib.suppress(Exception):
-                token.undeclare()
+            if token is not None:
+                with contextlib.suppress(Exception):
+                    token.undeclare()
             for d in reversed(self._declared):
                 with contextlib.suppress(Exception):
                     d.undeclare()

@@ -47,7 +47,7 @@ class EdgeService(Service):
         self.exit_at_end = exit_at_end
         self.pipeline = EdgePipeline(edge_params(self.cam), progress=self._progress)
         self.source: FrameSource | None = None
-        self._latest: tuple[int, float, np.ndarray, np.ndarray | None, np.ndarray] | None = None
+        self._latest: tuple[int, float, np.ndarray, np.ndarray | None, object] | None = None
         self._lock = threading.Lock()
         self._frame_times: deque[float] = deque(maxlen=60)
         self._blob_counts: deque[int] = deque(maxlen=60)
@@ -100,7 +100,7 @@ class EdgeService(Service):
                 self._frame_times.append(time.monotonic())
                 self._blob_counts.append(len(blobs))
                 with self._lock:
-                    self._latest = (seq - 1, frame.capture_time, img, self.pipeline.foreground, blobs.bbox)
+                    self._latest = (seq - 1, frame.capture_time, img, self.pipeline.foreground, blobs)
         except Exception:
             self.count("worker_errors")
             self.log.exception("frame loop failed")
@@ -116,7 +116,7 @@ class EdgeService(Service):
             latest = self._latest
         if latest is None:
             raise ValueError(f"no frame from {self.camera} yet")
-        seq, t, img, mask, bbox = latest
+        seq, t, img, mask, blobs = latest
         ok, jpeg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 85])
         if not ok:
             raise ValueError("JPEG encoding failed")
@@ -125,7 +125,8 @@ class EdgeService(Service):
             ok, png = cv2.imencode(".png", mask.astype(np.uint8) * 255 if mask.dtype == bool else mask)
             mask_png = png.tobytes() if ok else None
         reply = EdgeFrame(site=self.site.site, camera=self.camera, seq=seq, t=t, jpeg=jpeg.tobytes(),
-                          mask_png=mask_png, bbox=np.asarray(bbox, np.float64).reshape(-1, 4))
+                          mask_png=mask_png, bbox=np.asarray(blobs.bbox, np.float64).reshape(-1, 4),
+                          ground_xy=np.nan_to_num(np.asarray(blobs.ground_xy, np.float64)).reshape(-1, 2))
         query.reply(keys.edge_frame(self.site.site, self.camera), encode(reply))
 
     async def teardown(self) -> None:

@@ -260,7 +260,8 @@ class EdgeFrame(Message):
     t: float
     jpeg: bytes
     mask_png: bytes | None = None
-    bbox: NDArray = Field(default_factory=lambda: _empty(0, 4))
+    bbox: NDArray = Field(default_factory=lambda: _empty(0, 4), description="(B,4) this frame's blobs")
+    ground_xy: NDArray = Field(default_factory=lambda: _empty(0, 2), description="(B,2) metres")
 
 
 class VisibilityMapReply(Message):

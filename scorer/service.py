@@ -2,9 +2,10 @@
 
 Subscribes ``darkpath/<site>/tracks`` (confirmed tracks are scored), ``.../roles`` (operator
 overrides) and ``.../robot/pose`` (the robot is a friendly: the confirmed track nearest its
-pose, within ROBOT_MATCH_M); publishes ``.../scores`` at ``scorer.publish_hz``, ``.../alerts``
-on every raise or clear, and ``.../intercept`` for every alerted intruder (on the raise and
-then at ``publish_hz``). Serves the generalized visibility map on ``.../map/visibility``.
+pose, within ROBOT_MATCH_M, kept while that track lives); publishes ``.../scores`` at
+``scorer.publish_hz``, ``.../alerts`` on every raise or clear, and ``.../intercept`` for every
+alerted intruder (on the raise and then at ``publish_hz``). Serves the generalized visibility
+map on ``.../map/visibility``.
 """
 
 from __future__ import annotations
@@ -37,15 +38,16 @@ ROBOT_MATCH_M = 1.0
 ROBOT_POSE_FRESH_S = 2.0
 
 
-def robot_roles(mean: np.ndarray, robot_xy: np.ndarray | None) -> list[str]:
-    """'robot' for the track nearest the robot's pose (within ROBOT_MATCH_M), else 'unknown'."""
-    roles = ["unknown"] * len(mean)
+def match_robot(ids: np.ndarray, mean: np.ndarray, robot_xy: np.ndarray | None,
+                previous: int | None) -> int | None:
+    """The robot's track: the one nearest a fresh robot pose (within ROBOT_MATCH_M); without
+    a fresh pose, the previously matched track while it lives."""
     if robot_xy is not None and len(mean):
         d = np.linalg.norm(mean - robot_xy, axis=1)
         i = int(np.argmin(d))
         if d[i] <= ROBOT_MATCH_M:
-            roles[i] = "robot"
-    return roles
+            return int(ids[i])
+    return previous if previous is not None and previous in ids else None
 
 
 def score_set(site: str, seq: int, t: float, scorer: OnlineScorer) -> ScoreSet:
@@ -84,6 +86,7 @@ class ScorerService(Service):
         self.state = "running"
         self.robot: RobotPose | None = None
         self.robot_seen = -np.inf
+        self.robot_track: int | None = None
         self.t = 0.0
         self.seq = 0
         self.alerts_out = 0
@@ -108,7 +111,8 @@ class ScorerService(Service):
         robot_xy = None
         if self.robot is not None and time.monotonic() - self.robot_seen < ROBOT_POSE_FRESH_S:
             robot_xy = np.array([self.robot.x, self.robot.y])
-        roles = robot_roles(ts.mean, robot_xy)
+        self.robot_track = match_robot(ts.ids, ts.mean, robot_xy, self.robot_track)
+        roles = ["robot" if tid == self.robot_track else "unknown" for tid in ts.ids.tolist()]
         events = self.scorer.update(ts.t, ts.ids, ts.mean, ts.velocity, roles, ts.friendly)
         for ev in events:
             self.publish_event(ev)

@@ -24,6 +24,7 @@ COMMANDS = [
     "score",
     "visibility",
     "experiment",
+    "snapshot",
 ]
 
 

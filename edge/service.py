@@ -53,10 +53,9 @@ class EdgeService(Service):
         self._blob_counts: deque[int] = deque(maxlen=60)
         self._ended = threading.Event()
 
-    def _progress(self, fraction: float) -> None:
-        pct = int(fraction * 100)
-        if pct % 25 == 0:
-            self.log.info("training background model: %d%%", pct)
+    def _progress(self, done: int, total: int) -> None:
+        if done == total or done % max(total // 4, 1) == 0:
+            self.log.info("training background model: %d/%d frames", done, total)
 
     async def setup(self) -> None:
         self.blobs_pub = self.publisher(keys.blobs(self.site.site, self.camera))

@@ -25,6 +25,7 @@ COMMANDS = [
     "visibility",
     "experiment",
     "snapshot",
+    "calibrate",
 ]
 
 

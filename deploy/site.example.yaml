@@ -26,6 +26,7 @@ cameras:                          # one entry per camera; `darkpath edge --camer
     loop: false                   # loop a video file
     pace: true                    # play files at their frame rate (false: as fast as possible)
     start_time: 0.0               # capture time of a file's first frame
+    speed: 1.0                    # paced playback speed of a file (2.0: twice real time)
     image_size: [640, 480]        # [width, height]
     intrinsics:                   # optional; from `darkpath calibrate intrinsics`
       camera_matrix: [[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]]
@@ -40,7 +41,7 @@ cameras:                          # one entry per camera; `darkpath edge --camer
     background:
       train_frames: 40            # frames of empty scene to learn min/max/max-difference
       k: 4.0                      # band width in units of D (PAPER.md §1)
-      d_mode: global              # global (median of D(x)) or pixel (per-pixel D)
+      d_mode: pixel               # pixel (per-pixel D, measured better) or global (median of D(x))
       color: false                # segment in colour (all channels) instead of gray
       min_area_px: 60             # smallest blob in pixels
       min_area_m2: 0.02           # smallest blob on the ground

@@ -63,7 +63,7 @@ class EdgeService(Service):
         try:
             self.source = open_source(
                 self.cam.source, self.camera, fps=self.cam.fps, pace=self.cam.pace,
-                loop=self.cam.loop, start_time=self.cam.start_time,
+                loop=self.cam.loop, start_time=self.cam.start_time, speed=self.cam.speed,
             )
         except SourceError as exc:
             self.log.error("%s", exc)

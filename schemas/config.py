@@ -100,7 +100,7 @@ class GroundPoint(_Section):
 class BackgroundConfig(_Section):
     train_frames: int = Field(40, ge=2)
     k: float = Field(4.0, gt=0)
-    d_mode: Literal["global", "pixel"] = "global"
+    d_mode: Literal["global", "pixel"] = Field("pixel", description="per-pixel D measured better")
     color: bool = False
     min_area_px: int = Field(60, ge=1)
     min_area_m2: float = Field(0.02, ge=0)
@@ -134,6 +134,7 @@ class CameraConfig(_Section):
     loop: bool = False
     pace: bool = Field(True, description="play files at their frame rate (False: as fast as possible)")
     start_time: float = Field(0.0, description="capture time of a file's first frame")
+    speed: float = Field(1.0, gt=0, description="paced playback speed of a file (2: twice real time)")
     image_size: tuple[int, int] = (640, 480)
     intrinsics: Intrinsics | None = None
     homography: list[list[float]] | None = None

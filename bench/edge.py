@@ -1,0 +1,250 @@
+"""bench/edge: the whole per-frame edge step against OpenCV's MOG2 alone, one thread, one run.
+
+    python bench/edge.py [--frames 300] [--skip-dmode] [--skip-rss]
+
+Per frame (640×480, real frames of /work/shared/data/bgslibrary_traffic, resized): our step is
+segmentation, shadows, morphology, blobs, foot points, undistortion, homography and msgpack
+encoding of the BlobArrays; the anchor is cv2.createBackgroundSubtractorMOG2().apply. Both run
+on the same decoded frame, interleaved, so load from other processes hits both alike. Prints
+the frame-rate ratio for gray and colour (targets ≥ 3× and ≥ 2×).
+
+Also: the resident memory of an edge process (a child running source → pipeline on a video,
+colour), and the d_mode measurement (per-pixel vs global D, pixel-level F1 on objects with
+known masks pasted into real footage and in simulated footage) behind the default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import msgpack
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from edge.background import BackgroundModel, BackgroundParams  # noqa: E402
+from edge.calibration import CameraIntrinsics  # noqa: E402
+from edge.pipeline import BlobArrays, EdgeParams, EdgePipeline  # noqa: E402
+
+DATA = ROOT.parent / "shared" / "data" / "bgslibrary_traffic"
+VIDEOS = ("video.avi", "video02.avi", "video03.avi")
+SIZE = (640, 480)
+H_BENCH = np.array([[0.02, 0.0, -6.4], [0.0, 0.05, -2.0], [0.0, 0.002, 1.0]])
+K_BENCH = CameraIntrinsics(np.array([[520.0, 0, 320], [0, 520, 240], [0, 0, 1]]),
+                           np.array([-0.25, 0.08, 0.0, 0.0, 0.0]))
+
+
+def frames(limit: int):
+    """Real frames, resized to 640×480, cycling through the three videos."""
+    n = 0
+    while n < limit:
+        for name in VIDEOS:
+            cap = cv2.VideoCapture(str(DATA / name))
+            while n < limit:
+                ok, f = cap.read()
+                if not ok:
+                    break
+                yield cv2.resize(f, SIZE)
+                n += 1
+            cap.release()
+
+
+def encode(b: BlobArrays) -> bytes:
+    return msgpack.packb({k: (v.dtype.str, list(v.shape), v.tobytes())
+                          for k, v in b.as_dict().items()})
+
+
+def bench_speed(n: int, colour: bool) -> tuple[float, float, dict[str, float], float]:
+    params = EdgeParams(background=BackgroundParams(color=colour), intrinsics=K_BENCH,
+                        homography=H_BENCH, fps=25.0)
+    pipe = EdgePipeline(params)
+    mog = cv2.createBackgroundSubtractorMOG2()
+    t_ours = t_mog = 0.0
+    stage = dict.fromkeys(EdgePipeline.STAGES, 0.0)
+    timed = 0
+    blobs_total = 0
+    for f in frames(n):
+        img = f if colour else cv2.cvtColor(f, cv2.COLOR_BGR2GRAY)
+        t0 = time.perf_counter()
+        mog.apply(img)
+        t1 = time.perf_counter()
+        b = pipe.process(img)
+        payload = encode(b)
+        t2 = time.perf_counter()
+        if pipe.state != "running" or pipe.frames <= params.background.train_frames + 1:
+            continue  # our training frames are excluded; MOG2 has no training phase
+        timed += 1
+        t_mog += t1 - t0
+        t_ours += t2 - t1
+        blobs_total += len(b)
+        for k, v in pipe.timings.items():
+            stage[k] += v
+        stage.setdefault("encode", 0.0)
+        stage["encode"] += (t2 - t1) - pipe.timings["total"]
+        assert len(payload) > 0
+    return (t_mog / timed, t_ours / timed, {k: v / timed for k, v in stage.items()},
+            blobs_total / timed)
+
+
+# ---------------------------------------------------------------- resident memory of an edge
+
+CHILD = r"""
+import sys, cv2
+sys.path.insert(0, {root!r})
+cv2.setNumThreads(1)
+from edge.sources import open_source
+from edge.background import BackgroundParams
+from edge.pipeline import EdgeParams, EdgePipeline
+p = EdgePipeline(EdgeParams(background=BackgroundParams(color=True)))
+for fr in open_source({video!r}, "bench", loop=True):
+    p.process(cv2.resize(fr.image, (640, 480)))
+    if fr.index >= 600:
+        break
+"""
+
+
+def bench_rss() -> float:
+    code = CHILD.format(root=str(ROOT), video=str(DATA / "video.avi"))
+    subprocess.run([sys.executable, "-c", code], check=True)
+    return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+
+
+# ---------------------------------------------------------------- per-pixel vs global D
+
+def _f1(pred: np.ndarray, gt: np.ndarray) -> tuple[float, float, float]:
+    tp = float(np.count_nonzero(pred & gt))
+    fp = float(np.count_nonzero(pred & ~gt))
+    fn = float(np.count_nonzero(~pred & gt))
+    p = tp / max(tp + fp, 1.0)
+    r = tp / max(tp + fn, 1.0)
+    return p, r, 2 * p * r / max(p + r, 1e-9)
+
+
+def _paste(frame: np.ndarray, patch: np.ndarray, x: int, y: int) -> np.ndarray:
+    h, w = patch.shape[:2]
+    out = frame.copy()
+    out[y:y + h, x:x + w] = patch
+    return out
+
+
+def _objects(rng: np.random.Generator, colour: bool) -> list[np.ndarray]:
+    """Person-sized patches: a dark and a light one with some texture (values 0-255)."""
+    pats = []
+    for base in (45.0, 200.0):
+        p = base + rng.normal(0, 12, (90, 30, 3 if colour else 1))
+        pats.append(np.clip(p, 0, 255).astype(np.uint8).squeeze())
+    return pats
+
+
+def _eval(train: list[np.ndarray], test: list[np.ndarray], gts: list[np.ndarray],
+          d_mode: str, colour: bool) -> tuple[float, float, float]:
+    m = BackgroundModel(BackgroundParams(train_frames=len(train), d_mode=d_mode, color=colour,
+                                         update_rate=0.0))
+    m.fit(np.stack(train))
+    agg = np.zeros(3)
+    tp = fp = fn = 0.0
+    for f, g in zip(test, gts, strict=True):
+        fg = m.foreground(m.compensate_gain(f)) > 0
+        tp += np.count_nonzero(fg & g)
+        fp += np.count_nonzero(fg & ~g)
+        fn += np.count_nonzero(~fg & g)
+    p, r = tp / max(tp + fp, 1), tp / max(tp + fn, 1)
+    agg[:] = p, r, 2 * p * r / max(p + r, 1e-9)
+    return tuple(agg)
+
+
+def _moving(frames_: list[np.ndarray], rng: np.random.Generator, colour: bool):
+    pats = _objects(rng, colour)
+    H_, W_ = frames_[0].shape[:2]
+    test, gts = [], []
+    for i, f in enumerate(frames_):
+        g = np.zeros((H_, W_), bool)
+        out = f
+        for j, p in enumerate(pats):
+            x = int((40 + 9 * i + 260 * j) % (W_ - 40))
+            y = int(120 + 150 * j) % (H_ - 100)
+            out = _paste(out, p, x, y)
+            g[y:y + p.shape[0], x:x + p.shape[1]] = True
+        test.append(out)
+        gts.append(g)
+    return test, gts
+
+
+def dmode_real(colour: bool) -> dict[str, tuple[float, float, float]]:
+    """video.avi frames 0-59 show an empty road: train on 0-39, paste objects into 40-59."""
+    cap = cv2.VideoCapture(str(DATA / "video.avi"))
+    fr = []
+    for _ in range(60):
+        _ok, f = cap.read()
+        fr.append(cv2.resize(f, SIZE) if colour else cv2.cvtColor(cv2.resize(f, SIZE),
+                                                                  cv2.COLOR_BGR2GRAY))
+    cap.release()
+    rng = np.random.default_rng(0)
+    test, gts = _moving(fr[40:], rng, colour)
+    return {d: _eval(fr[:40], test, gts, d, colour) for d in ("global", "pixel")}
+
+
+def dmode_sim(colour: bool) -> dict[str, tuple[float, float, float]]:
+    """A textured floor; noise σ 1.5 (dark) to 4 (bright), a flickering lamp, JPEG coding."""
+    rng = np.random.default_rng(1)
+    C = 3 if colour else 1
+    tex = rng.normal(0, 1, (60, 80, C)).astype(np.float32)
+    tex = cv2.resize(tex, SIZE, interpolation=cv2.INTER_CUBIC).reshape(480, 640, C)
+    base = np.clip(120 + 40 * tex / np.abs(tex).max(), 0, 255)
+    base[:, :200] *= 0.5  # a dim part of the room
+    sigma = 1.5 + 2.5 * (base / 255.0)
+    frames_ = []
+    for i in range(70):
+        f = base + rng.normal(0, 1, base.shape) * sigma
+        f[40:120, 500:600] += 10 * np.sin(i * 1.3)  # a flickering lamp / monitor
+        f = np.clip(np.rint(f), 0, 255).astype(np.uint8).squeeze()
+        _ok, buf = cv2.imencode(".jpg", f, [cv2.IMWRITE_JPEG_QUALITY, 85])
+        frames_.append(cv2.imdecode(buf, cv2.IMREAD_COLOR if colour else cv2.IMREAD_GRAYSCALE))
+    test, gts = _moving(frames_[40:], rng, colour)
+    return {d: _eval(frames_[:40], test, gts, d, colour) for d in ("global", "pixel")}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--frames", type=int, default=300)
+    ap.add_argument("--skip-dmode", action="store_true")
+    ap.add_argument("--skip-rss", action="store_true")
+    args = ap.parse_args()
+    cv2.setNumThreads(1)
+    print(f"bench/edge: {args.frames} real frames at 640x480, one thread "
+          f"(cv2 {cv2.__version__})")
+    for colour in (False, True):
+        t_mog, t_ours, stage, bpf = bench_speed(args.frames, colour)
+        name = "colour" if colour else "gray"
+        target = 2.0 if colour else 3.0
+        ratio = t_mog / t_ours
+        print(f"{name:6s}: MOG2.apply {1e3 * t_mog:6.2f} ms ({1 / t_mog:6.1f} fps) | "
+              f"edge step {1e3 * t_ours:6.2f} ms ({1 / t_ours:6.1f} fps) | "
+              f"ratio {ratio:4.2f}x (target >= {target:.0f}x: "
+              f"{'met' if ratio >= target else 'NOT met'}) | {bpf:.1f} blobs/frame")
+        print("        stages ms: " + ", ".join(f"{k} {1e3 * v:.3f}" for k, v in stage.items()
+                                                if k != "total"))
+    if not args.skip_rss:
+        rss = bench_rss()
+        print(f"edge process (colour, 640x480, source+pipeline, 600 frames): peak RSS "
+              f"{rss:.0f} MB (limit 200 MB: {'met' if rss < 200 else 'NOT met'})")
+    if not args.skip_dmode:
+        print("d_mode, pixel-level precision / recall / F1 of the band rule (k=4):")
+        for label, fn in (("real (video.avi + pasted objects)", dmode_real),
+                          ("simulated (varying noise, flicker, JPEG)", dmode_sim)):
+            for colour in (False, True):
+                res = fn(colour)
+                txt = "; ".join(f"{d}: P {p:.3f} R {r:.3f} F1 {f:.3f}"
+                                for d, (p, r, f) in res.items())
+                print(f"  {label:42s} {'colour' if colour else 'gray  '}  {txt}")
+
+
+if __name__ == "__main__":
+    main()

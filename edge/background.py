@@ -1,0 +1,354 @@
+"""The W4-style background model (paper section 2), vectorised, for gray and colour frames.
+
+Training over N frames gives, per pixel, the minimum N(x), the maximum M(x), the largest
+inter-frame difference D(x) and the mean I_b(x). As in W4 (Haritaoglu et al. 2000), a training
+sample counts only where it lies within ``reject_sigma`` standard deviations of the pixel's
+median, so something moving through the view while the model trains does not widen the band.
+
+Foreground (the band form adopted in PAPER.md; eq. 1 as printed is inverted):
+
+    I(x) < N(x) − k·D  or  I(x) > M(x) + k·D,      k = 4
+
+D is either the pixel's own D(x) (``d_mode="pixel"``) or one global D, the median of D(x)
+over the image, per channel (``d_mode="global"``, W4's choice). Colour frames: the band is
+applied per channel and a pixel is foreground when *any* channel is out of its band (a change
+in hue alone is a change). D is floored at ``d_floor`` grey levels.
+
+Default ``d_mode="pixel"``, chosen by measurement (bench/edge.py, recorded in
+bench/RESULTS.md): pixel-level F1 of the band rule on objects with known masks pasted into the
+real bgslibrary footage (video.avi's empty road) is equal for both (0.941 gray, 0.938 colour:
+MPEG-4 coding copies static blocks, so D(x) is 0 almost everywhere and the floor ``d_floor``
+sets the band for both), and on simulated footage whose noise grows with brightness (σ 1.5-4,
+a dim region, a flickering lamp, JPEG coding) per-pixel D is better (F1 0.918 vs 0.912 gray,
+0.986 vs 0.979 colour): one global D is the median noise, too wide for the quiet dim parts,
+where it misses dark objects. Per-pixel D(x) under-estimates the noise only where training saw
+none, which the floor ``d_floor`` (2 grey levels, so a band of at least ±8) covers. W4's
+global D remains available.
+
+Maintenance (the paper is silent; W4 has pixel and object updates):
+- slow update: I_b ← I_b + α (I − I_b) where the pixel is background (the band moves with
+  I_b, its widths stay those of training);
+- absorption: a pixel foreground for ``absorb_after_s`` without a break takes the current
+  value as its background (an object that stopped and stays becomes background);
+- exposure (gain) compensation: cameras with automatic gain brighten or darken the whole frame
+  when a large object enters; the frame's gain against the background, the median of
+  I/I_b over a sparse grid of pixels, is divided out (a 256-entry lookup table)
+  before the band rule, so a gain step does not turn the frame into foreground;
+- global retrain: when more than ``retrain_fraction`` of the frame is foreground for
+  ``retrain_after_frames`` frames in a row (lights switched), the model retrains from the
+  next N frames; meanwhile its state is "calibrating".
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import cv2
+import numpy as np
+
+DMode = Literal["global", "pixel"]
+State = Literal["training", "running", "calibrating"]
+ProgressFn = Callable[[int, int], None]
+
+
+class BackgroundError(ValueError):
+    """Bad background-model input (wrong frame size or channels, bad parameters)."""
+
+
+@dataclass
+class BackgroundParams:
+    """Mirrors the ``background`` section of a camera in the site YAML."""
+
+    train_frames: int = 40
+    k: float = 4.0
+    d_mode: DMode = "pixel"
+    color: bool = False
+    update_rate: float = 0.02
+    absorb_after_s: float = 30.0
+    retrain_fraction: float = 0.6
+    retrain_after_frames: int = 2
+    update_every: int = 8
+    reject_sigma: float = 2.0
+    d_floor: float = 2.0
+    gain_compensation: bool = True
+    gain_sample_step: int = 8
+
+    def __post_init__(self) -> None:
+        if self.train_frames < 2:
+            raise BackgroundError(f"train_frames must be >= 2, got {self.train_frames}")
+        if self.k <= 0:
+            raise BackgroundError(f"k must be > 0, got {self.k}")
+        if self.d_mode not in ("global", "pixel"):
+            raise BackgroundError(f"d_mode must be 'global' or 'pixel', got {self.d_mode!r}")
+        if not 0.0 <= self.update_rate <= 1.0:
+            raise BackgroundError(f"update_rate must be in [0, 1], got {self.update_rate}")
+        if not 0.0 < self.retrain_fraction <= 1.0:
+            raise BackgroundError(f"retrain_fraction must be in (0, 1], "
+                                  f"got {self.retrain_fraction}")
+        if self.absorb_after_s <= 0:
+            raise BackgroundError(f"absorb_after_s must be > 0, got {self.absorb_after_s}")
+        if self.update_every < 1 or self.retrain_after_frames < 1:
+            raise BackgroundError("update_every and retrain_after_frames must be >= 1")
+
+
+@dataclass
+class W4Stats:
+    """Per-pixel training statistics: min N, max M, max inter-frame difference D, mean I_b."""
+
+    N: np.ndarray  # uint8
+    M: np.ndarray  # uint8
+    D: np.ndarray  # uint8
+    mean: np.ndarray  # float32
+
+
+def in_range_all(img: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """uint8 mask, 255 where lower ≤ img ≤ upper in every channel (= cv2.inRange), faster.
+
+    For (H, W, 3) images the test runs on the interleaved bytes as one (H, 3W) plane, and the
+    three per-channel answers (0/255) are combined by a gray conversion: its weights sum to
+    one, so only 255 in all three channels gives 255.
+    """
+    if img.ndim == 2:
+        return cv2.inRange(img, lower, upper)
+    h, w, c = img.shape
+    flat = cv2.inRange(img.reshape(h, w * c), lower.reshape(h, w * c), upper.reshape(h, w * c))
+    both = cv2.cvtColor(flat.reshape(h, w, c), cv2.COLOR_BGR2GRAY)
+    return cv2.threshold(both, 254, 255, cv2.THRESH_BINARY)[1]
+
+
+def train_w4(stack: np.ndarray, reject_sigma: float = 2.0, rows_per_chunk: int = 8) -> W4Stats:
+    """W4 statistics of a (T, H, W[, C]) uint8 stack of training frames.
+
+    A sample is used where |I − median| ≤ max(reject_sigma·σ, 1); D(x) is the largest
+    |I_t − I_{t−1}| over consecutive frames whose samples are both used. Worked in row chunks
+    so the float temporaries stay small.
+    """
+    if stack.ndim not in (3, 4) or stack.dtype != np.uint8 or stack.shape[0] < 2:
+        raise BackgroundError(f"training stack must be (T>=2, H, W[, C]) uint8, got "
+                              f"{stack.shape} {stack.dtype}")
+    shape = stack.shape[1:]
+    N = np.empty(shape, np.uint8)
+    M = np.empty(shape, np.uint8)
+    D = np.empty(shape, np.uint8)
+    mean = np.empty(shape, np.float32)
+    for r0 in range(0, shape[0], rows_per_chunk):
+        s = stack[:, r0:r0 + rows_per_chunk].astype(np.int16)
+        med = np.median(s, axis=0)
+        sd = s.std(axis=0, dtype=np.float32)
+        used = np.abs(s - med) <= np.maximum(reject_sigma * sd, 1.0)
+        N[r0:r0 + rows_per_chunk] = np.where(used, s, 255).min(axis=0)
+        M[r0:r0 + rows_per_chunk] = np.where(used, s, 0).max(axis=0)
+        both = used[1:] & used[:-1]
+        d = np.where(both, np.abs(s[1:] - s[:-1]), 0).max(axis=0)
+        D[r0:r0 + rows_per_chunk] = d
+        cnt = used.sum(axis=0)
+        mean[r0:r0 + rows_per_chunk] = (np.where(used, s, 0).sum(axis=0, dtype=np.float32)
+                                        / np.maximum(cnt, 1))
+    return W4Stats(N=N, M=M, D=D, mean=mean)
+
+
+def band_width(stats: W4Stats, d_mode: DMode, d_floor: float = 1.0) -> np.ndarray:
+    """D used in the band rule: D(x) itself, or the median of D(x) per channel (float32)."""
+    D = stats.D.astype(np.float32)
+    if d_mode == "pixel":
+        return np.maximum(D, d_floor)
+    if D.ndim == 3:
+        g = np.median(D.reshape(-1, D.shape[2]), axis=0).astype(np.float32)
+        return np.broadcast_to(np.maximum(g, d_floor), D.shape).copy()
+    return np.full(D.shape, max(float(np.median(D)), d_floor), np.float32)
+
+
+class BackgroundModel:
+    """Band-rule foreground with training, slow update, absorption and global retrain.
+
+    Call ``apply(frame)`` once per frame: it returns None while training or calibrating and
+    otherwise the foreground mask (uint8 0/255) before shadow removal, and it keeps the model
+    up to date. ``state`` is "training", "running" or "calibrating"; ``version`` increases each
+    time the background (``mean``) changes, so dependent bounds can be refreshed.
+    """
+
+    def __init__(self, params: BackgroundParams | None = None, fps: float = 15.0,
+                 progress: ProgressFn | None = None) -> None:
+        self.params = params or BackgroundParams()
+        if fps <= 0:
+            raise BackgroundError(f"fps must be > 0, got {fps}")
+        self.fps = float(fps)
+        self.progress = progress
+        self.state: State = "training"
+        self.version = 0
+        self.retrain_count = 0
+        self._stack: np.ndarray | None = None
+        self._n_train = 0
+        self._shape: tuple[int, ...] | None = None
+        self.mean: np.ndarray | None = None
+        self.lower: np.ndarray | None = None
+        self.upper: np.ndarray | None = None
+        self._lo_off: np.ndarray | None = None
+        self._hi_off: np.ndarray | None = None
+        self._fg_run: np.ndarray | None = None
+        self._big_run = 0
+        self._frame_no = 0
+        self.last_fraction = 0.0
+        self.gain = 1.0
+        self.last_input: np.ndarray | None = None  # last frame as segmented (gain removed)
+        self._grid: tuple[slice, slice] = (slice(None), slice(None))
+        self.absorb_frames = max(1, round(self.params.absorb_after_s * self.fps))
+
+    # ------------------------------------------------------------------ training
+    @property
+    def channels(self) -> int:
+        return 3 if self.params.color else 1
+
+    @property
+    def training_progress(self) -> float:
+        return self._n_train / self.params.train_frames
+
+    def _check(self, frame: np.ndarray) -> np.ndarray:
+        if frame is None or frame.dtype != np.uint8:
+            raise BackgroundError("frames must be uint8 arrays")
+        want = 3 if self.params.color else 2
+        if frame.ndim != want or (want == 3 and frame.shape[2] != 3):
+            raise BackgroundError(f"expected a {'BGR (H, W, 3)' if want == 3 else 'gray (H, W)'}"
+                                  f" frame, got shape {frame.shape}")
+        if self._shape is not None and frame.shape != self._shape:
+            raise BackgroundError(f"frame shape {frame.shape} differs from the model's "
+                                  f"{self._shape}")
+        return frame
+
+    def train_step(self, frame: np.ndarray) -> bool:
+        """Add one training frame; True when this frame completed training."""
+        frame = self._check(frame)
+        T = self.params.train_frames
+        if self._stack is None or self._stack.shape[1:] != frame.shape:
+            self._stack = np.empty((T, *frame.shape), np.uint8)
+            self._shape = frame.shape
+        self._stack[self._n_train] = frame
+        self._n_train += 1
+        if self.progress is not None:
+            self.progress(self._n_train, T)
+        if self._n_train < T:
+            return False
+        self.fit(self._stack)
+        self._stack = None
+        self._n_train = 0
+        return True
+
+    def fit(self, stack: np.ndarray) -> None:
+        """Train at once from a (T, H, W[, C]) stack; the model is then running."""
+        p = self.params
+        stats = train_w4(stack, p.reject_sigma)
+        Dk = p.k * band_width(stats, p.d_mode, p.d_floor)
+        self.stats = stats
+        self._shape = stack.shape[1:]
+        self.mean = stats.mean.copy()
+        # I < L for integer I and real L  ⇔  I < ceil(L): the in-band range is [ceil L, floor U];
+        # the ±0.4999 turns cv2's round-to-nearest into ceil / floor
+        self._lo_off = stats.N.astype(np.float32) - stats.mean - Dk + np.float32(0.4999)
+        self._hi_off = stats.M.astype(np.float32) - stats.mean + Dk - np.float32(0.4999)
+        self._fg_run = np.zeros(self._shape[:2], np.uint16)
+        self._big_run = 0
+        step = p.gain_sample_step
+        self._grid = (slice(step // 2, None, step), slice(step // 2, None, step))
+        self.gain = 1.0
+        self._refresh()
+        self.state = "running"
+
+    def _refresh(self) -> None:
+        self.lower = cv2.add(self.mean, self._lo_off, dtype=cv2.CV_8U)
+        self.upper = cv2.add(self.mean, self._hi_off, dtype=cv2.CV_8U)
+        self._ref_grid = self.mean[self._grid].reshape(-1).copy()
+        self.version += 1
+
+    def start_retrain(self) -> None:
+        """Forget the model and train again from the next frames (state "calibrating")."""
+        self.state = "calibrating"
+        self.retrain_count += 1
+        self._n_train = 0
+        self._stack = None
+
+    # ------------------------------------------------------------------ per frame
+    def in_band(self, frame: np.ndarray) -> np.ndarray:
+        """uint8 mask, 255 where every channel lies inside its band (background)."""
+        return in_range_all(frame, self.lower, self.upper)
+
+    def foreground(self, frame: np.ndarray) -> np.ndarray:
+        """The band rule: 255 where I < N − kD or I > M + kD in any channel."""
+        return cv2.bitwise_not(self.in_band(frame))
+
+    def apply(self, frame: np.ndarray) -> np.ndarray | None:
+        """Train, or segment and maintain; the foreground mask, or None while (re)training.
+
+        The frame actually compared (after gain compensation) is kept in ``last_input``.
+        """
+        frame = self._check(frame)
+        if self.state != "running":
+            self.train_step(frame)
+            return None
+        if self.params.gain_compensation:
+            frame = self.compensate_gain(frame)
+        self.last_input = frame
+        bg = self.in_band(frame)
+        fg = cv2.bitwise_not(bg)
+        if self.maintain(frame, fg, bg):
+            return None
+        return fg
+
+    def compensate_gain(self, frame: np.ndarray) -> np.ndarray:
+        """The frame with the camera's global gain against the background divided out.
+
+        One gain for all channels (automatic gain control scales them alike): the median of
+        I/I_b over a sparse pixel grid where I_b > 8. Left as is when within 1 % of unity.
+        """
+        ref = self._ref_grid
+        samp = frame[self._grid].reshape(-1)
+        ok = ref > 8.0
+        g = float(np.median(samp[ok] / ref[ok])) if np.count_nonzero(ok) > 16 else 1.0
+        self.gain = g
+        if abs(g - 1.0) < 0.01:
+            return frame
+        lut = np.clip(np.rint(np.arange(256, dtype=np.float32) / g), 0, 255).astype(np.uint8)
+        return cv2.LUT(frame, lut)
+
+    def maintain(self, frame: np.ndarray, fg: np.ndarray, bg: np.ndarray | None = None) -> bool:
+        """Slow update, absorption and the retrain trigger; True when a retrain started."""
+        p = self.params
+        if bg is None:
+            bg = cv2.bitwise_not(fg)
+        self._frame_no += 1
+        npix = fg.shape[0] * fg.shape[1]
+        self.last_fraction = cv2.countNonZero(fg) / npix
+        if self.last_fraction > p.retrain_fraction:
+            self._big_run += 1
+            if self._big_run >= p.retrain_after_frames:
+                self.start_retrain()
+                return True
+        else:
+            self._big_run = 0
+        run = self._fg_run
+        cv2.add(run, 1, dst=run, mask=fg)
+        cv2.subtract(run, run, dst=run, mask=bg)
+        if self._frame_no % p.update_every:
+            return False
+        changed = False
+        if p.update_rate > 0:
+            a = 1.0 - (1.0 - p.update_rate) ** p.update_every
+            cv2.accumulateWeighted(frame, self.mean, a, mask=bg)
+            changed = True
+        absorb = cv2.compare(run, self.absorb_frames, cv2.CMP_GE)
+        if cv2.countNonZero(absorb):
+            np.copyto(self.mean, frame, where=(absorb > 0) if frame.ndim == 2
+                      else (absorb > 0)[..., None])
+            cv2.subtract(run, run, dst=run, mask=absorb)
+            changed = True
+        if changed:
+            self._refresh()
+        return False
+
+    @property
+    def background(self) -> np.ndarray:
+        """The background image I_b as uint8."""
+        if self.mean is None:
+            raise BackgroundError("the model is not trained yet")
+        return cv2.convertScaleAbs(self.mean)

@@ -1,0 +1,147 @@
+"""Foreground mask → blobs with tight bounding boxes and foot points.
+
+Connected components are the costly step of the edge pipeline, so morphology and labelling
+run on the mask reduced by ``scale`` (2: a quarter of the pixels; each reduced pixel is on
+when at least ``min_fill`` of its block is on, which also drops isolated noise pixels).
+Each component's box is then made tight again at full resolution: inside the component's
+(slightly grown) support, the box of the full-resolution foreground pixels. The foot point is
+the bottom centre of that box (PAPER.md: the box must be tight for a good ground point).
+
+Boxes are (x0, y0, x1, y1) with x1, y1 exclusive (x1 = last column + 1); in OpenCV's
+continuous pixel coordinates (pixel centres at integers) the box spans [x0 − ½, x1 − ½] and
+the foot point is its bottom centre ((x0 + x1 − 1)/2, y1 − ½).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+
+class BlobError(ValueError):
+    """Bad blob-extraction parameters or input."""
+
+
+@dataclass
+class BlobParams:
+    scale: int = 2
+    min_fill: float = 0.3
+    morph_kernel: int = 3
+    open_iterations: int = 0
+    close_iterations: int = 1
+    min_area_px: int = 60
+    connectivity: int = 8
+
+    def __post_init__(self) -> None:
+        if self.scale < 1:
+            raise BlobError(f"scale must be >= 1, got {self.scale}")
+        if not 0.0 < self.min_fill <= 1.0:
+            raise BlobError(f"min_fill must be in (0, 1], got {self.min_fill}")
+        if self.morph_kernel < 1:
+            raise BlobError(f"morph_kernel must be >= 1, got {self.morph_kernel}")
+        if self.connectivity not in (4, 8):
+            raise BlobError(f"connectivity must be 4 or 8, got {self.connectivity}")
+
+
+@dataclass
+class Blobs:
+    """Blobs of one frame: tight boxes, pixel areas, and each blob's mask cropped to its box."""
+
+    bbox: np.ndarray  # (B, 4) int32, x0 y0 x1 y1 (x1, y1 exclusive)
+    area_px: np.ndarray  # (B,) int32, full-resolution foreground pixels in the blob
+    masks: list[np.ndarray] = field(default_factory=list)  # uint8 0/255, shape (y1-y0, x1-x0)
+
+    def __len__(self) -> int:
+        return int(self.bbox.shape[0])
+
+
+def foot_points(bbox: np.ndarray) -> np.ndarray:
+    """Bottom centre of each box (B, 2) float64, in continuous pixel coordinates."""
+    b = np.asarray(bbox, dtype=np.float64).reshape(-1, 4)
+    return np.stack([(b[:, 0] + b[:, 2] - 1.0) * 0.5, b[:, 3] - 0.5], axis=1)
+
+
+class BlobExtractor:
+    """Morphology, connected components and tight boxes, with buffers reused across frames."""
+
+    def __init__(self, params: BlobParams | None = None) -> None:
+        self.params = params or BlobParams()
+        k = self.params.morph_kernel
+        self._kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
+        self.last_small: np.ndarray | None = None
+
+    def reduce(self, mask: np.ndarray) -> np.ndarray:
+        """The cleaned, reduced mask that is labelled (uint8 0/255)."""
+        p = self.params
+        s = p.scale
+        if s > 1:
+            h, w = mask.shape
+            small = cv2.resize(mask, (w // s, h // s), interpolation=cv2.INTER_AREA)
+            cv2.threshold(small, p.min_fill * 255.0 - 0.5, 255, cv2.THRESH_BINARY, dst=small)
+        else:
+            small = mask.copy()
+        if p.open_iterations:
+            small = cv2.morphologyEx(small, cv2.MORPH_OPEN, self._kernel,
+                                     iterations=p.open_iterations)
+        if p.close_iterations:
+            small = cv2.morphologyEx(small, cv2.MORPH_CLOSE, self._kernel,
+                                     iterations=p.close_iterations)
+        return small
+
+    def extract(self, mask: np.ndarray) -> Blobs:
+        """Blobs of a uint8 foreground mask (nonzero = foreground)."""
+        if mask.ndim != 2 or mask.dtype != np.uint8:
+            raise BlobError(f"mask must be a 2-D uint8 array, got {mask.shape} {mask.dtype}")
+        p = self.params
+        s = p.scale
+        small = self.reduce(mask)
+        self.last_small = small
+        ltype = cv2.CV_16U if small.size < 65535 * 2 else cv2.CV_32S
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(
+            small, connectivity=p.connectivity, ltype=ltype)
+        if n <= 1:
+            return _empty_blobs()
+        # a reduced pixel stands for up to s² pixels; keep candidates generously, then count
+        keep = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] * s * s >= 0.5 * p.min_area_px) + 1
+        H, W = mask.shape
+        boxes, areas, masks = [], [], []
+        for i in keep:
+            x, y, w, h = (int(v) for v in stats[i, :4])
+            sub = labels[y:y + h, x:x + w] == i
+            if s > 1:
+                # grow the support by one reduced pixel so blob edges lost to min_fill return
+                sub8 = cv2.dilate(sub.astype(np.uint8), self._kernel)
+                sub8 = np.pad(sub8, 1)  # the dilation may reach one pixel beyond the box
+                x0f, y0f = (x - 1) * s, (y - 1) * s
+                sup = np.repeat(np.repeat(sub8, s, axis=0), s, axis=1)
+                # clip the support window to the frame
+                cx0, cy0 = max(x0f, 0), max(y0f, 0)
+                cx1, cy1 = min(x0f + sup.shape[1], W), min(y0f + sup.shape[0], H)
+                sup = sup[cy0 - y0f:cy1 - y0f, cx0 - x0f:cx1 - x0f]
+                roi = cv2.bitwise_and(mask[cy0:cy1, cx0:cx1], mask[cy0:cy1, cx0:cx1],
+                                      mask=sup)
+            else:
+                cx0, cy0 = x, y
+                roi = np.where(sub, mask[y:y + h, x:x + w], 0).astype(np.uint8)
+            bx, by, bw, bh = cv2.boundingRect(roi)
+            if bw == 0 or bh == 0:
+                continue
+            blob = roi[by:by + bh, bx:bx + bw]
+            if blob.max() > 1:
+                blob = cv2.threshold(blob, 0, 255, cv2.THRESH_BINARY)[1]
+            area = cv2.countNonZero(blob)
+            if area < p.min_area_px:
+                continue
+            boxes.append((cx0 + bx, cy0 + by, cx0 + bx + bw, cy0 + by + bh))
+            areas.append(area)
+            masks.append(blob)
+        if not boxes:
+            return _empty_blobs()
+        return Blobs(bbox=np.asarray(boxes, np.int32), area_px=np.asarray(areas, np.int32),
+                     masks=masks)
+
+
+def _empty_blobs() -> Blobs:
+    return Blobs(bbox=np.zeros((0, 4), np.int32), area_px=np.zeros(0, np.int32), masks=[])

@@ -1,0 +1,67 @@
+"""Friendly-marker score: the fraction of a blob's pixels whose colour is the guards' marker.
+
+Colours are OpenCV HSV (H 0–179, S and V 0–255). The range is set per camera, since the
+paper found the cameras' colour responses differ. A range whose lower H exceeds its upper H
+wraps around red: H ≥ lower_H or H ≤ upper_H. Only the pixels inside each blob's box are
+converted to HSV, and only those in the blob's own mask are counted.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+class MarkerError(ValueError):
+    """Bad marker colour range."""
+
+
+@dataclass
+class MarkerParams:
+    """Mirrors the ``marker`` section of a camera in the site YAML."""
+
+    hsv_lower: tuple[int, int, int] = (5, 150, 120)
+    hsv_upper: tuple[int, int, int] = (22, 255, 255)
+    min_score: float = 0.1
+
+    def __post_init__(self) -> None:
+        self.hsv_lower = tuple(int(v) for v in self.hsv_lower)  # type: ignore[assignment]
+        self.hsv_upper = tuple(int(v) for v in self.hsv_upper)  # type: ignore[assignment]
+        for name, v in (("hsv_lower", self.hsv_lower), ("hsv_upper", self.hsv_upper)):
+            if len(v) != 3 or not 0 <= v[0] <= 179 or not all(0 <= c <= 255 for c in v[1:]):
+                raise MarkerError(f"{name} must be (H 0-179, S 0-255, V 0-255), got {v}")
+        for c, name in ((1, "S"), (2, "V")):
+            if self.hsv_lower[c] > self.hsv_upper[c]:
+                raise MarkerError(f"marker {name} range is empty: lower {self.hsv_lower[c]} > "
+                                  f"upper {self.hsv_upper[c]}")
+
+
+def hsv_in_range(hsv: np.ndarray, lower: Sequence[int], upper: Sequence[int]) -> np.ndarray:
+    """uint8 0/255 mask of HSV pixels in [lower, upper], with hue wrap-around."""
+    lo = np.array(lower, np.uint8)
+    hi = np.array(upper, np.uint8)
+    if lo[0] <= hi[0]:
+        return cv2.inRange(hsv, lo, hi)
+    a = cv2.inRange(hsv, lo, np.array([179, hi[1], hi[2]], np.uint8))
+    b = cv2.inRange(hsv, np.array([0, lo[1], lo[2]], np.uint8), hi)
+    return cv2.bitwise_or(a, b)
+
+
+def marker_scores(frame_bgr: np.ndarray, bbox: np.ndarray, masks: Sequence[np.ndarray],
+                  params: MarkerParams) -> np.ndarray:
+    """(B,) float32: for each blob, marker pixels / blob pixels (0 for an empty mask)."""
+    if frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3:
+        raise MarkerError(f"marker scores need a BGR frame, got shape {frame_bgr.shape}")
+    out = np.zeros(len(masks), np.float32)
+    for i, (box, m) in enumerate(zip(bbox, masks, strict=True)):
+        x0, y0, x1, y1 = (int(v) for v in box)
+        n = cv2.countNonZero(m)
+        if n == 0:
+            continue
+        hsv = cv2.cvtColor(frame_bgr[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
+        hit = hsv_in_range(hsv, params.hsv_lower, params.hsv_upper)
+        out[i] = cv2.countNonZero(cv2.bitwise_and(hit, m)) / n
+    return out

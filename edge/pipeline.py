@@ -1,0 +1,226 @@
+"""The per-frame edge step: frame → ground-plane blobs (paper sections 2–3).
+
+background model (band rule) → shadow removal (eq. 2) → morphology and connected components →
+tight boxes and foot points → undistortion → homography (eq. 3) → ground point and ground area
+→ friendly-marker score. ``EdgePipeline.process(frame)`` trains itself on the first
+``train_frames`` frames (state "training"), then runs ("running"); a global retrain after a
+light switch shows as "calibrating". While not running it returns no blobs.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import cv2
+import numpy as np
+
+from edge.background import BackgroundModel, BackgroundParams, ProgressFn, State
+from edge.blobs import BlobExtractor, BlobParams, foot_points
+from edge.calibration import (
+    CalibrationError,
+    CameraIntrinsics,
+    fit_homography,
+    image_to_ground,
+    undistort_points,
+)
+from edge.marker import MarkerParams, marker_scores
+from edge.shadows import ShadowFilter, ShadowParams
+
+_DU = np.array([1.0, 0.0])
+_DV = np.array([0.0, 1.0])
+
+
+class EdgeConfigError(ValueError):
+    """A camera section that cannot configure the pipeline; the message names the field."""
+
+
+@dataclass
+class BlobArrays:
+    """Blobs of one frame as columns (one row per blob); ground values NaN without H."""
+
+    ground_xy: np.ndarray  # (B, 2) float64, metres
+    bbox: np.ndarray  # (B, 4) int32, x0 y0 x1 y1 raw pixels (x1, y1 exclusive)
+    foot_px: np.ndarray  # (B, 2) float64, raw (distorted) pixels
+    area_px: np.ndarray  # (B,) int32
+    area_m2: np.ndarray  # (B,) float64
+    marker: np.ndarray  # (B,) float32 in [0, 1]
+
+    def __len__(self) -> int:
+        return int(self.ground_xy.shape[0])
+
+    @classmethod
+    def empty(cls) -> BlobArrays:
+        return cls(np.zeros((0, 2)), np.zeros((0, 4), np.int32), np.zeros((0, 2)),
+                   np.zeros(0, np.int32), np.zeros(0), np.zeros(0, np.float32))
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def select(self, keep: np.ndarray) -> BlobArrays:
+        return BlobArrays(**{k: v[keep] for k, v in self.as_dict().items()})
+
+
+@dataclass
+class EdgeParams:
+    """The pipeline's share of a camera section of the site YAML."""
+
+    background: BackgroundParams = field(default_factory=BackgroundParams)
+    shadow: ShadowParams = field(default_factory=ShadowParams)
+    marker: MarkerParams = field(default_factory=MarkerParams)
+    blobs: BlobParams = field(default_factory=BlobParams)
+    min_area_m2: float = 0.02
+    intrinsics: CameraIntrinsics | None = None
+    homography: np.ndarray | None = None
+    fps: float = 15.0
+
+    def __post_init__(self) -> None:
+        if self.homography is not None:
+            H = np.asarray(self.homography, dtype=np.float64)
+            if H.shape != (3, 3) or not np.all(np.isfinite(H)):
+                raise EdgeConfigError(f"homography must be a finite 3x3 matrix, got {H.shape}")
+            if abs(np.linalg.det(H)) < 1e-15:
+                raise EdgeConfigError("homography is singular")
+            self.homography = H
+
+    @classmethod
+    def from_mapping(cls, camera: Mapping[str, Any]) -> EdgeParams:
+        """From a camera section (a plain dict, e.g. ``CameraConfig.model_dump()``).
+
+        Keys the pipeline does not use at the top level (source, loop, ...) are ignored;
+        unknown keys inside background/shadow/marker are an error. Without a homography,
+        one is fitted from ``ground_points`` (pixels undistorted with the intrinsics first).
+        """
+        bg = dict(camera.get("background") or {})
+        blob_kw = {k: bg.pop(k) for k in ("min_area_px", "morph_kernel") if k in bg}
+        min_area_m2 = float(bg.pop("min_area_m2", 0.02))
+        try:
+            background = BackgroundParams(**bg)
+            shadow = ShadowParams(**(camera.get("shadow") or {}))
+            marker = MarkerParams(**(camera.get("marker") or {}))
+            blobs = BlobParams(**blob_kw)
+        except TypeError as exc:
+            raise EdgeConfigError(f"camera section: {exc}") from exc
+        intr = camera.get("intrinsics")
+        intrinsics = CameraIntrinsics.from_mapping(intr) if intr else None
+        H = camera.get("homography")
+        if H is None and camera.get("ground_points"):
+            gp = camera["ground_points"]
+            px = np.array([p["pixel"] for p in gp], np.float64)
+            gr = np.array([p["ground"] for p in gp], np.float64)
+            try:
+                H = fit_homography(undistort_points(px, intrinsics), gr).H
+            except CalibrationError as exc:
+                raise EdgeConfigError(f"ground_points: {exc}") from exc
+        fps = camera.get("fps") or 15.0
+        return cls(background=background, shadow=shadow, marker=marker, blobs=blobs,
+                   min_area_m2=min_area_m2, intrinsics=intrinsics,
+                   homography=None if H is None else np.asarray(H, np.float64),
+                   fps=float(fps))
+
+
+class EdgePipeline:
+    """Frames in, ``BlobArrays`` out; ``timings`` holds the last frame's seconds per stage."""
+
+    STAGES = ("convert", "segment", "shadow", "blobs", "ground", "marker", "total")
+
+    def __init__(self, params: EdgeParams | None = None,
+                 progress: ProgressFn | None = None) -> None:
+        self.params = params or EdgeParams()
+        self.model = BackgroundModel(self.params.background, fps=self.params.fps,
+                                     progress=progress)
+        self.shadows = ShadowFilter(self.params.shadow)
+        self.extractor = BlobExtractor(self.params.blobs)
+        self._shadow_version = -1
+        self.timings: dict[str, float] = dict.fromkeys(self.STAGES, 0.0)
+        self.frames = 0
+        self.foreground: np.ndarray | None = None  # last mask after shadow removal
+
+    @property
+    def state(self) -> State:
+        return self.model.state
+
+    def process(self, frame: np.ndarray) -> BlobArrays:
+        """One frame (BGR (H, W, 3) or gray (H, W) uint8) → the frame's blobs."""
+        tm = self.timings
+        t0 = time.perf_counter()
+        if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8:
+            raise ValueError("frame must be a uint8 numpy array")
+        colour_in = frame.ndim == 3 and frame.shape[2] == 3
+        if self.params.background.color:
+            if not colour_in:
+                raise ValueError(f"background.color is true but the frame has shape "
+                                 f"{frame.shape}; colour mode needs BGR frames")
+            img = frame
+        elif colour_in:
+            img = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        elif frame.ndim == 2:
+            img = frame
+        else:
+            raise ValueError(f"frame must be gray (H, W) or BGR (H, W, 3), got {frame.shape}")
+        t1 = time.perf_counter()
+        tm["convert"] = t1 - t0
+        self.frames += 1
+        fg = self.model.apply(img)
+        t2 = time.perf_counter()
+        tm["segment"] = t2 - t1
+        if fg is None:
+            for k in ("shadow", "blobs", "ground", "marker"):
+                tm[k] = 0.0
+            tm["total"] = t2 - t0
+            self.foreground = None
+            return BlobArrays.empty()
+        if self.params.shadow.enabled:
+            if self._shadow_version != self.model.version:
+                self.shadows.refresh(self.model.mean)
+                self._shadow_version = self.model.version
+            mask = self.shadows.remove(self.model.last_input, fg)
+        else:
+            mask = fg
+        self.foreground = mask
+        t3 = time.perf_counter()
+        tm["shadow"] = t3 - t2
+        blobs = self.extractor.extract(mask)
+        foot = foot_points(blobs.bbox)
+        t4 = time.perf_counter()
+        tm["blobs"] = t4 - t3
+        ground, area_m2 = self.to_ground(foot, blobs.area_px)
+        keep = None
+        if self.params.homography is not None and self.params.min_area_m2 > 0:
+            keep = area_m2 >= self.params.min_area_m2
+        t5 = time.perf_counter()
+        tm["ground"] = t5 - t4
+        bbox, area_px, masks = blobs.bbox, blobs.area_px, blobs.masks
+        if keep is not None and not keep.all():
+            bbox, area_px, foot = bbox[keep], area_px[keep], foot[keep]
+            ground, area_m2 = ground[keep], area_m2[keep]
+            masks = [m for m, k in zip(masks, keep, strict=True) if k]
+        if colour_in and len(masks):
+            marker = marker_scores(frame, bbox, masks, self.params.marker)
+        else:
+            marker = np.zeros(len(masks), np.float32)
+        t6 = time.perf_counter()
+        tm["marker"] = t6 - t5
+        tm["total"] = t6 - t0
+        return BlobArrays(ground_xy=ground, bbox=bbox, foot_px=foot, area_px=area_px,
+                          area_m2=area_m2, marker=marker)
+
+    def to_ground(self, foot_px: np.ndarray, area_px: np.ndarray) -> tuple[np.ndarray,
+                                                                            np.ndarray]:
+        """Raw foot pixels → ground metres, and blob area in m² at the foot point.
+
+        The ground area of a pixel is |det J| of raw pixel → undistorted → ground at the foot,
+        by finite differences over one pixel (undistortion included).
+        """
+        B = foot_px.shape[0]
+        H = self.params.homography
+        if H is None or B == 0:
+            nan = np.full(B, np.nan)
+            return np.full((B, 2), np.nan), nan
+        pts = np.concatenate([foot_px, foot_px + _DU, foot_px + _DV])
+        g = image_to_ground(H, undistort_points(pts, self.params.intrinsics))
+        g0, gu, gv = g[:B], g[B:2 * B] - g[:B], g[2 * B:] - g[:B]
+        scale = np.abs(gu[:, 0] * gv[:, 1] - gu[:, 1] * gv[:, 0])
+        return g0, area_px * scale

@@ -362,9 +362,7 @@ class Window:
         return int(self.status1.counters.get(name, 0) - self.status0.counters.get(name, 0))
 
     def processed_rate(self) -> float:
-        if self.status0 is None or self.status1 is None or self.status1.t <= self.status0.t:
-            return float("nan")
-        return self.counter_delta("tracker.batches_processed") / (self.status1.t - self.status0.t)
+        return self.processed_ratio() * self.put_rate()
 
     def processed_ratio(self) -> float:
         """Batches fusion processed between two status messages over the batches put in the

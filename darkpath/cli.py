@@ -26,6 +26,7 @@ COMMANDS = [
     "experiment",
     "snapshot",
     "calibrate",
+    "sim",
 ]
 
 

@@ -40,6 +40,7 @@ def built(service: str) -> bool:
 class ChildSpec:
     name: str
     argv: list[str]
+    restart_on_success: bool = True  # False: a child that exits with 0 has finished its job
 
 
 @dataclass
@@ -54,7 +55,7 @@ class Child:
 
 
 def site_children(site: SiteConfig, site_path: Path, router: bool = True,
-                  extra: list[str] | None = None) -> tuple[list[ChildSpec], list[str]]:
+                  edges_exit_at_end: bool = False) -> tuple[list[ChildSpec], list[str]]:
     """The children a site needs, and the services not built yet (reported, not started)."""
     py = [sys.executable, "-m", "darkpath"]
     sp = str(site_path)
@@ -71,10 +72,12 @@ def site_children(site: SiteConfig, site_path: Path, router: bool = True,
         wanted.append(("bridge", ["bridge", "--site", sp, "--id", "main"]))
     for name, args in wanted:
         service = name.split(":")[0]
-        if built(service):
-            specs.append(ChildSpec(name, [*py, *args, *(extra or [])]))
-        else:
+        if not built(service):
             missing.append(name)
+        elif service == "edge" and edges_exit_at_end:
+            specs.append(ChildSpec(name, [*py, *args, "--exit-at-end"], restart_on_success=False))
+        else:
+            specs.append(ChildSpec(name, [*py, *args]))
     return specs, missing
 
 
@@ -117,6 +120,11 @@ class Launcher:
                 if now - child.started_at > HEALTHY_AFTER_S:
                     child.backoff_s = BACKOFF_START_S
                 continue
+            if code == 0 and not child.spec.restart_on_success:
+                if child.restart_at is None:
+                    child.restart_at = float("inf")
+                    self.say("up", f"{child.spec.name} finished")
+                continue
             if child.restart_at is None:
                 child.restart_at = now + child.backoff_s
                 self.say("up", f"{child.spec.name} exited with code {code}; "
@@ -128,6 +136,11 @@ class Launcher:
 
     def stop(self) -> None:
         self._stop.set()
+
+    def finished(self, prefix: str) -> bool:
+        """True when every child whose name starts with ``prefix`` has exited with 0."""
+        kids = [c for c in self.children if c.spec.name.startswith(prefix)]
+        return bool(kids) and all(c.proc is not None and c.proc.poll() == 0 for c in kids)
 
     def run(self, duration_s: float | None = None) -> int:
         previous = {}

@@ -20,6 +20,9 @@ import numpy as np
 
 DistortionModel = Literal["standard", "fisheye"]
 
+# iterate undistortion to convergence: the default leaves ~0.6 px in wide-angle corners
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+
 
 class CalibrationError(ValueError):
     """Calibration input that cannot give a unique, well-defined answer."""
@@ -275,9 +278,9 @@ def undistort_points(pixels: np.ndarray, intrinsics: CameraIntrinsics | None) ->
         return p.reshape(-1, 2).copy()
     K, D = intrinsics.camera_matrix, intrinsics.distortion
     if intrinsics.model == "fisheye":
-        out = cv2.fisheye.undistortPoints(p, K, D, P=K)
+        out = cv2.fisheye.undistortPoints(p, K, D, R=np.eye(3), P=K, criteria=_UNDISTORT_CRITERIA)
     else:
-        out = cv2.undistortPoints(p, K, D, P=K)
+        out = cv2.undistortPoints(p, K, D, R=np.eye(3), P=K, criteria=_UNDISTORT_CRITERIA)
     return out.reshape(-1, 2).astype(np.float64)
 
 

@@ -1,46 +1,24 @@
-"""`darkpath demo`: run the built-in default site end to end."""
+"""`darkpath demo`: the paper's arena experiment end to end (see darkpath/demo.py)."""
 
 from __future__ import annotations
 
 import argparse
-import threading
-import time
 from pathlib import Path
-
-import zenoh
-
-from darkpath.commands.status import live_services
-from darkpath.launcher import Launcher, site_children
-from schemas.config import load_site
-
-EXAMPLE = Path(__file__).resolve().parents[2] / "deploy" / "site.example.yaml"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run the built-in demo site")
-    p.add_argument("--duration", type=float, default=8.0)
+    p = sub.add_parser("demo", help="run the arena experiment end to end on the built-in site")
+    p.add_argument("--out", type=Path, default=Path("demo-out"), help="output folder")
+    p.add_argument("--runs", type=int, default=8, help="simulated runs (half covert, half overt)")
+    p.add_argument("--live", type=int, default=2, help="runs to play through the live services")
+    p.add_argument("--speed", type=float, default=2.0, help="playback speed of the live runs")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=float, default=None, help="cap each run's length, seconds")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    site = load_site(EXAMPLE)
-    specs, missing = site_children(site, EXAMPLE)
-    print(f"[demo] site {site.site}: starting {', '.join(s.name for s in specs)}")
-    if missing:
-        print(f"[demo] not built yet (so not part of this demo): {', '.join(missing)}")
-    launcher = Launcher(specs)
-    t = threading.Thread(target=launcher.run, args=(args.duration,), daemon=True)
-    t.start()
-    time.sleep(min(3.0, args.duration / 2))
-    rows: list[dict[str, object]] = []
-    for _ in range(3):
-        try:
-            rows = live_services(site)
-            break
-        except zenoh.ZError:
-            time.sleep(0.5)
-    for row in rows:
-        st = row["status"]
-        print(f"[demo] live: {row['service']}/{row['id']} {getattr(st, 'state', '(no status)')}")
-    t.join()
-    return 0
+    from darkpath.demo import run_demo
+
+    return run_demo(args.out, runs=args.runs, live=args.live, speed=args.speed, seed=args.seed,
+                    duration_s=args.duration)

@@ -56,8 +56,10 @@ def prepare_site(run_dir: Path, calibration: Path | None, speed: float, port: in
     return out
 
 
-def live_run(run_dir: Path, site_path: Path, out_dir: Path, budget_s: float) -> dict:
-    """One run through the services over Zenoh; returns what the monitor saw."""
+def live_run(run_dir: Path, site_path: Path, out_dir: Path, budget_s: float,
+             echo: bool = True) -> tuple[dict, SiteMonitor]:
+    """One run through the services over Zenoh (router, edges, fusion, scorer, bridge as
+    processes); returns a summary and the monitor with everything it saw."""
     from darkpath.commands.snapshot import snapshot
 
     site = load_site(site_path)
@@ -83,14 +85,19 @@ def live_run(run_dir: Path, site_path: Path, out_dir: Path, budget_s: float) -> 
             mon.start(session)
             while time.monotonic() - t0 < budget_s:
                 time.sleep(1.0)
-                say(f"{run_dir.name} {mon.line()}")
+                if echo:
+                    say(f"{run_dir.name} {mon.line()}")
                 raised = [a for a in mon.alerts if a.state == "raised"]
                 elapsed = time.monotonic() - t0
                 if not snapped and (raised or elapsed > 0.5 * duration + 5):
-                    snapshot(session, site, snap, timeout=2.0, scores_wait=0.6, report=lambda m: None)
                     snapped = True
-                    say(f"{run_dir.name} figure 3 snapshot -> {snap}"
-                        + (" (at the alert)" if raised else " (mid-run, no alert)"))
+                    try:
+                        snapshot(session, site, snap, timeout=2.0, scores_wait=0.6, report=lambda m: None)
+                    except Exception as exc:  # a picture must never stop the run
+                        say(f"{run_dir.name} snapshot failed: {exc}")
+                    if echo:
+                        say(f"{run_dir.name} figure 3 snapshot -> {snap}"
+                            + (" (at the alert)" if raised else " (mid-run, no alert)"))
                 if launcher.finished("edge:"):
                     time.sleep(1.5)
                     break
@@ -99,8 +106,10 @@ def live_run(run_dir: Path, site_path: Path, out_dir: Path, budget_s: float) -> 
         launcher.stop()
         th.join(15)
     raised = sorted({a.track_id for a in mon.alerts if a.state == "raised"})
-    return {"run": run_dir.name, "label": run_info.get("label"), "alerted_tracks": raised,
-            "goals_sent": len(mon.goals), "track_sets": mon.track_sets, "snapshot": str(snap)}
+    summary = {"run": run_dir.name, "label": run_info.get("label"), "alerted_tracks": raised,
+               "goals_sent": len(mon.goals), "track_sets": mon.track_sets,
+               "snapshot": str(snap) if snap.exists() else None}
+    return summary, mon
 
 
 def _replay_one(args: tuple[str, str]) -> tuple[str, float, int]:
@@ -134,7 +143,7 @@ def run_demo(out: Path, runs: int = 8, live: int = 2, speed: float = 2.0, seed: 
     for i, run_dir in enumerate(live_dirs, 1):
         site_path = prepare_site(run_dir, calibration, speed, _free_port())
         say(f"2/4 live over Zenoh ({i}/{len(live_dirs)}): {run_dir.name} at {speed:g}x real time")
-        summaries.append(live_run(run_dir, site_path, figures, budget_s=150.0))
+        summaries.append(live_run(run_dir, site_path, figures, budget_s=150.0)[0])
         say(f"  {run_dir.name}: alerted tracks {summaries[-1]['alerted_tracks'] or 'none'}, "
             f"{summaries[-1]['goals_sent']} robot goals")
     say(f"3/4 replaying all {len(paths)} runs through the same cores (deterministic)")

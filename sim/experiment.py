@@ -192,10 +192,12 @@ def simulate(site: Site, *, label: str, seed: int, duration_s: float | None = No
 def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
              duration_s: float | None = None, fps: float = 15.0, site_seed: int = 0,
              walkers: int = 0, standing_guards: int = 0, robots: int = 0,
-             progress: Callable[[float], None] | None = None) -> Path:
+             progress: Callable[[float], None] | None = None, render: bool = True) -> Path:
     """Write one run folder: a patrolling guard and a ``label`` (covert | overt) intruder (the
     second entity to enter), optionally walkers, standing guards and robots. ``duration_s``
-    None: the run ends 2.5 s after the intruder reaches the goal. Returns ``out_dir``."""
+    None: the run ends 2.5 s after the intruder reaches the goal. ``render`` False writes the
+    ground truth, map and run.json only (no videos, no truth_camera.csv): enough to score the
+    true trajectories. Returns ``out_dir``."""
     if label not in LABELS:
         raise ExperimentError(f"label must be one of {LABELS}, got {label!r}")
     out = Path(out_dir)
@@ -218,6 +220,8 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
             for uv, xy in rows:
                 w.writerow([cam, f"{uv[0]:.1f}", f"{uv[1]:.1f}", f"{xy[0]:.3f}", f"{xy[1]:.3f}"])
 
+    if not render:
+        renderers = []
     writers = []
     for r in renderers:
         vw = cv2.VideoWriter(str(out / f"{r.cam.name}.avi"), cv2.VideoWriter_fourcc(*"MJPG"),
@@ -256,7 +260,8 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
         for vw in writers:
             vw.release()
     (out / "truth.csv").write_text("\n".join(truth_rows) + "\n")
-    (out / "truth_camera.csv").write_text("\n".join(cam_rows) + "\n")
+    if render:
+        (out / "truth_camera.csv").write_text("\n".join(cam_rows) + "\n")
     run = {
         "label": label, "intruder_id": intruder.id,
         "guard_ids": [a.id for a in actors if a.role == "guard"],
@@ -272,16 +277,16 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
 
 
 def _one(args: tuple) -> str:
-    out, site, label, seed, duration_s, site_seed = args
+    out, site, label, seed, duration_s, site_seed, render = args
     make_run(Path(out), site=site, label=label, seed=seed, duration_s=duration_s,
-             site_seed=site_seed)
+             site_seed=site_seed, render=render)
     return str(out)
 
 
 def make_experiment(out_dir: Path, runs: int = 16, site: str = "arena", seed: int = 0,
                     duration_s: float | None = None,
                     progress: Callable[[int, int, str], None] | None = None,
-                    workers: int | None = None) -> list[Path]:
+                    workers: int | None = None, render: bool = True) -> list[Path]:
     """``runs`` run folders run01, run02, ... alternating covert/overt labels (covert first).
     Run i has seed ``seed * 1000 + i``, so another ``seed`` gives a held-out set (other
     start/goal pairs, guard beats and appearances); the site layout (office) comes from
@@ -291,7 +296,7 @@ def make_experiment(out_dir: Path, runs: int = 16, site: str = "arena", seed: in
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(str(out / f"run{i + 1:02d}"), site, LABELS[i % 2], seed * 1000 + i + 1,
-             duration_s, seed) for i in range(runs)]
+             duration_s, seed, render) for i in range(runs)]
     n_workers = workers if workers is not None else min(2, os.cpu_count() or 1, runs)
     paths = []
     if n_workers <= 1:

@@ -1,6 +1,7 @@
 """Benchmark: the fusion service over Zenoh: frame-to-tracks latency and camera capacity.
 
-    .venv/bin/python bench/pipeline.py [--quick] [--write] [--profile N]
+    .venv/bin/python bench/pipeline.py [--quick] [--write] [--profile N] [--steps 8,16,32]
+                                       [--cycle-hz HZ] [--fusion-script SCRIPT]
 
 In one run, on 127.0.0.1 with multicast scouting off:
 1. starts ``darkpath router`` and the real ``darkpath fusion`` as separate processes
@@ -12,7 +13,7 @@ In one run, on 127.0.0.1 with multicast scouting off:
    smooth paths in a 20 m square, sigma 0.1 m noise per camera); a frame's latency is the
    arrival of the first TrackSet with TrackSet.t >= the frame's capture time minus that time
    (capture time = time.time() at the put; same host, same clock). Run at the shipped
-   reorder window (0.05 s) and at 0.01 s;
+   reorder window (0.05 s), at 0.01 s, and (full runs) at the site's default cycle_hz 10;
 4. capacity: 1, 2, 4, ... cameras (every camera sees the same 8 walkers, with its own noise;
    cameras are evenly staggered in phase), fusion restarted per step; over each window the
    track-set lag (arrival minus TrackSet.t), its slope, fusion's status counters, and the CPU
@@ -402,7 +403,7 @@ class Bench:
         self.port = free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.children = Children(self.tmp)
-        self.sites: dict[float | None, Path] = {}
+        self.sites: dict[tuple[float | None, float], Path] = {}
         self.rng = np.random.default_rng(11)
         self.walkers = Walkers()
         self.session: zenoh.Session | None = None
@@ -410,18 +411,19 @@ class Bench:
         self.observer: Observer | None = None
         self.t_start = time.monotonic()
 
-    def site_file(self, reorder_s: float | None) -> Path:
-        if reorder_s not in self.sites:
+    def site_file(self, reorder_s: float | None, cycle_hz: float | None = None) -> Path:
+        hz = float(cycle_hz or self.args.cycle_hz)
+        if (reorder_s, hz) not in self.sites:
             folder = self.tmp / f"site-{len(self.sites)}"
             path = write_minimal_site(folder, self.port, site=SITE)
             data = yaml.safe_load(path.read_text())
-            data["fusion"] = {"cycle_hz": float(self.args.cycle_hz)}
+            data["fusion"] = {"cycle_hz": hz}
             if reorder_s is not None:
                 data["fusion"]["reorder_window_s"] = float(reorder_s)
             data["zenoh"]["multicast_scouting"] = False
             path.write_text(yaml.safe_dump(data, sort_keys=False))
-            self.sites[reorder_s] = path
-        return self.sites[reorder_s]
+            self.sites[(reorder_s, hz)] = path
+        return self.sites[(reorder_s, hz)]
 
     # -- lifecycle --
     def start_router(self) -> None:
@@ -433,10 +435,11 @@ class Bench:
         self.cam_session = zenoh.open(client_config(self.endpoint))
         self.observer = Observer(self.session)
 
-    def start_fusion(self, reorder_s: float | None, profile: Path | None = None) -> int:
+    def start_fusion(self, reorder_s: float | None, profile: Path | None = None,
+                     cycle_hz: float | None = None) -> int:
         assert self.observer is not None
         self.children.stop("fusion")
-        site = self.site_file(reorder_s)
+        site = self.site_file(reorder_s, cycle_hz)
         head = [self.args.fusion_script] if self.args.fusion_script else ["-m", "darkpath"]
         argv = [*head, "fusion", "--site", str(site), "--id", "main"]
         if profile is not None:
@@ -503,9 +506,9 @@ class Bench:
 
     # -- one window of n cameras --
     def window(self, n_cams: int, reorder_s: float | None, warmup: float, duration: float,
-               profile: Path | None = None) -> Window:
+               profile: Path | None = None, cycle_hz: float | None = None) -> Window:
         assert self.cam_session is not None and self.observer is not None
-        fusion_pid = self.start_fusion(reorder_s, profile)
+        fusion_pid = self.start_fusion(reorder_s, profile, cycle_hz)
         router_pid = self.children.procs["router"].pid
         names = [f"cam{k:02d}" for k in range(n_cams)]
         pubs = [self.cam_session.declare_publisher(keys.blobs(SITE, c), encoding=MSGPACK,
@@ -541,8 +544,10 @@ class Bench:
         frac = duration / max(warmup + duration, 1e-9)
         pub.thread_cpu_s *= frac
         pub.process_cpu_s *= frac
-        return self._analyse(n_cams, reorder_s, pub, tracks, status, t_begin, t_end,
-                             (f1 - box["f0"]) / span, (r1 - box["r0"]) / span)
+        w = self._analyse(n_cams, reorder_s, pub, tracks, status, t_begin, t_end,
+                          (f1 - box["f0"]) / span, (r1 - box["r0"]) / span)
+        w.extra["cycle_hz"] = float(cycle_hz or self.args.cycle_hz)
+        return w
 
     def _analyse(self, n_cams: int, reorder_s: float | None, pub: Published,
                  tracks: list[tuple[float, bytes]], status: list[tuple[float, bytes]],
@@ -587,6 +592,7 @@ def latency_row(w: Window, anchor_p50: float, anchor_p99: float) -> dict[str, st
     lat, unmatched = w.latency()
     p50, p99 = pct(lat, 50), pct(lat, 99)
     return {
+        "cycle_hz": f"{w.extra['cycle_hz']:g}",
         "reorder window": "0.05 s (default)" if w.reorder_s is None else f"{w.reorder_s:g} s",
         "frames": str(lat.size),
         "p50 ms": ms(p50), "p99 ms": ms(p99), "max ms": ms(pct(lat, 100)),
@@ -640,13 +646,15 @@ def profile_summary(path: Path, n: int = 14) -> str:
     for (file, line, fn), (_, nc, tt, ct, _) in sorted(
         st.stats.items(), key=lambda kv: -kv[1][3]  # type: ignore[attr-defined]
     ):
-        if "/fusion/" not in file and "/schemas/" not in file and "/bus/" not in file:
+        if not any(f"/{d}/" in file for d in ("fusion", "schemas", "bus")) or fn == "<module>" \
+                or fn in ("run", "run_async", "main", "_pump"):
             continue
         rel = file.split("/main/")[-1]
         rows.append(f"| {rel}:{line} {fn} | {nc} | {tt:.2f} | {ct:.2f} | {100 * ct / total:.0f}% |")
         if len(rows) >= n:
             break
-    head = f"cProfile of fusion's loop thread, {total:.1f} s in total:\n\n"
+    head = (f"cProfile of fusion's loop thread ({total:.1f} s of wall time, start-up and idle "
+            "included; project functions by cumulative time):\n\n")
     return head + "| function | calls | own s | cum s | cum share |\n|---|---|---|---|---|\n" + \
         "\n".join(rows) + "\n"
 
@@ -688,10 +696,12 @@ def run(args: argparse.Namespace) -> int:
             f"p50 {ms(a50)} ms, p99 {ms(a99)} ms")
 
         lat_rows = []
-        for rw in ((None,) if quick else (None, 0.01)):
-            w = bench.window(2, rw, lat_warm, lat_dur)
+        configs = ((None, None),) if quick else ((None, None), (0.01, None), (None, 10.0))
+        for rw, hz in configs:
+            w = bench.window(2, rw, lat_warm, lat_dur, cycle_hz=hz)
             lat_rows.append(latency_row(w, a50, a99))
-            say(f"latency, 2 cameras, reorder {lat_rows[-1]['reorder window']}: "
+            say(f"latency, 2 cameras, cycle {lat_rows[-1]['cycle_hz']} Hz, reorder "
+                f"{lat_rows[-1]['reorder window']}: "
                 f"p50 {lat_rows[-1]['p50 ms']} ms, p99 {lat_rows[-1]['p99 ms']} ms")
 
         cap_rows: list[dict[str, str]] = []
@@ -730,13 +740,17 @@ def run(args: argparse.Namespace) -> int:
             f"{'met' if lat_ok else 'NOT met'}; capacity {best} cameras vs target >= 32: "
             f"{'met' if best >= 32 else 'NOT met'}."
         )
+        if len(lat_rows) > 1:
+            verdict += (f" With reorder_window_s 0.01 the p99 is {lat_rows[1]['p99 ms']} ms; the "
+                        "default window alone puts 50 ms under every frame.")
         cmd = " ".join([".venv/bin/python", "bench/pipeline.py", *sys.argv[1:]])
         lines += [
             "## fusion over Zenoh: frame-to-tracks latency and camera capacity (issue 7)",
             "",
             f"Command: `{cmd}` — 2026-12-13, 2-core machine shared with other agents (load "
             f"average {load0[0]:.1f} at the start). Router and fusion are separate processes "
-            f"(`python -m darkpath router|fusion`), fusion.cycle_hz = {args.cycle_hz:g}; the "
+            f"(`python -m darkpath router|fusion`), fusion.cycle_hz = {args.cycle_hz:g} unless a row "
+            "says otherwise; the "
             "simulated cameras are this process (one client session shared by all cameras, one "
             "publisher each, pre-built wire bytes identical to schemas.codec.encode); 15 fps, 8 "
             "walkers on smooth paths in a 20 m square seen by every camera with its own sigma "
@@ -756,7 +770,7 @@ def run(args: argparse.Namespace) -> int:
             table(cap_rows),
         ]
         if prof_text:
-            lines += [f"Profile at {args.profile} cameras: " + prof_text]
+            lines += [f"Profile at {args.profile} cameras, {prof_text}"]
         lines += [f"Verdict: {verdict}", ""]
         text = "\n".join(lines)
         say()

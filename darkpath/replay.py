@@ -87,6 +87,8 @@ class SiteReplay:
         merged = heapq.merge(*(_frames(n, iter(s)) for n, s in sources.items()), key=lambda x: (x[0], x[1]))
         period = 1.0 / site.fusion.cycle_hz
         intercept_period = 1.0 / site.scorer.publish_hz
+        score_period = 1.0 / site.scorer.update_hz
+        next_score = -np.inf
         seqs = dict.fromkeys(sources, 0)
         next_cycle: float | None = None
         next_intercept = -np.inf
@@ -99,9 +101,13 @@ class SiteReplay:
             writer.writerow(["t", "track_id", "x", "y", "role"])
 
             def cycle(now: float) -> None:
-                nonlocal cycles, next_intercept
+                nonlocal cycles, next_intercept, next_score
                 table = self.tracker.cycle(now)
                 cycles += 1
+                if now < next_score - 1e-9:  # the scorer service scores at update_hz too
+                    write_rows(now, table)
+                    return
+                next_score = now + score_period
                 conf = table.status == CONFIRMED
                 events = self.scorer.update(now, table.ids[conf], table.mean[conf], table.velocity[conf],
                                             None, table.friendly[conf])
@@ -117,14 +123,16 @@ class SiteReplay:
                         xy = self.scorer.intercept_target(tid) if st.alerted else None
                         if xy is not None:
                             intercepts.append(self._intercept(now, tid, xy, st.score))
-                rep = table.reported()
-                for i in np.flatnonzero(rep):
+                write_rows(now, table)
+                if on_cycle is not None:
+                    on_cycle(now, table)
+
+            def write_rows(now: float, table: TrackTable) -> None:
+                for i in np.flatnonzero(table.reported()):
                     tid = int(table.ids[i])
                     st = self.scorer.tracks.get(tid)
                     writer.writerow([f"{now:.3f}", tid, f"{table.mean[i, 0]:.3f}", f"{table.mean[i, 1]:.3f}",
                                      st.role if st is not None else "unknown"])
-                if on_cycle is not None:
-                    on_cycle(now, table)
 
             for t, name, frame in merged:
                 if next_cycle is None:

@@ -59,7 +59,7 @@ cameras:                          # one entry per camera; `darkpath edge --camer
       min_score: 0.1              # fraction of blob pixels in range to count as evidence
 
 fusion:                           # null = the tracker's tuned default (fusion/tracker.py)
-  cycle_hz: 10.0                  # tracker cycle (publishes the track set every cycle)
+  cycle_hz: 50.0                  # tracker cycle (publishes the track set every cycle)
   particles: null                 # per track (default 500)
   measurement_sigma: null         # σ_m of eq. 20, metres (default 0.15)
   process_noise: null             # motion noise (constant velocity: acceleration density)
@@ -86,7 +86,8 @@ scorer:
   role_rule: friendly             # friendly (marker evidence) or second_entity (paper's rule)
   friendly_threshold: 0.5
   visibility_cache: null          # folder for the generalized map cache (default .darkpath-cache)
-  publish_hz: 2.0
+  publish_hz: 2.0                 # scores and intercept updates per second
+  update_hz: 10.0                 # track sets scored per second (fusion publishes faster)
 
 robot:
   enabled: true

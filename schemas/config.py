@@ -169,7 +169,7 @@ class FusionConfig(_Section):
     """Tracker settings; a field left null takes the tracker's own default
     (fusion.tracker.TrackerParams), so tuned defaults live in one place."""
 
-    cycle_hz: float = Field(10.0, gt=0)
+    cycle_hz: float = Field(50.0, gt=0, description="tracker cycles (and track sets) per second")
     particles: int | None = Field(None, ge=10)
     measurement_sigma: float | None = Field(None, gt=0, description="σ_m of eq. 20, metres")
     process_noise: float | None = Field(None, gt=0)
@@ -209,7 +209,8 @@ class ScorerConfig(_Section):
     role_rule: Literal["friendly", "second_entity"] = "friendly"
     friendly_threshold: float = Field(0.5, ge=0, le=1)
     visibility_cache: Path | None = None
-    publish_hz: float = Field(2.0, gt=0)
+    publish_hz: float = Field(2.0, gt=0, description="scores and intercept updates per second")
+    update_hz: float = Field(10.0, gt=0, description="track sets scored per second (the rest skipped)")
 
 
 class RobotConfig(_Section):

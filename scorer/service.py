@@ -87,7 +87,7 @@ class ScorerService(Service):
         self.robot: RobotPose | None = None
         self.robot_seen = -np.inf
         self.robot_track: int | None = None
-        self.t = 0.0
+        self.t = -np.inf
         self.seq = 0
         self.alerts_out = 0
         s = self.site.site
@@ -103,6 +103,9 @@ class ScorerService(Service):
         for s in samples:
             ts = self.decode_sample(s, TrackSet)
             if ts is None:
+                continue
+            if ts.t < self.t + 1.0 / self.site.scorer.update_hz - 1e-9 and ts.t >= self.t:
+                self.count("track_sets_skipped")
                 continue
             self.update(ts.select(ts.status == TRACK_CONFIRMED))
 
@@ -169,12 +172,13 @@ class ScorerService(Service):
         while not self.stopping.is_set():
             await asyncio.sleep(period)
             self.seq += 1
-            self.put("", score_set(self.site.site, self.seq, self.t, self.scorer), self.scores_pub)
+            t = self.t if np.isfinite(self.t) else 0.0
+            self.put("", score_set(self.site.site, self.seq, t, self.scorer), self.scores_pub)
             for tid, st in list(self.scorer.tracks.items()):
                 if st.alerted:
                     xy = self.scorer.intercept_target(tid)
                     if xy is not None:
-                        self.publish_intercept(tid, self.t, xy, float(st.score))
+                        self.publish_intercept(tid, t, xy, float(st.score))
 
     def answer_visibility(self, query: zenoh.Query) -> None:
         params = dict(query.parameters)

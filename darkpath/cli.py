@@ -27,6 +27,7 @@ COMMANDS = [
     "snapshot",
     "calibrate",
     "sim",
+    "evaluate",
 ]
 
 

@@ -1,0 +1,386 @@
+"""The particle filter bank: every filter's particles in one array (paper section 4).
+
+One filter per target. All filters live in ``state`` of shape (capacity, particles, D), with
+D = 2 for the paper's random walk, x_t = x_{t-1} + ν (A = I, eq. 19), or D = 4 for the
+constant-velocity option [x, y, vx, vy]. Per filter the bank keeps normalised log weights,
+the time its state refers to, and the log marginal likelihood of its last update. Filters are
+added into free slots (the arrays double when full) and removed by clearing the slot, so no
+per-particle or per-filter Python loop runs anywhere.
+
+Process noise, per filter with its own time step dt (filters may be at different times):
+- random walk: ν ~ N(0, q² dt I), q in m/√s (a Wiener process: the per-frame noise of eq. 19
+  scaled with the frame interval, so irregular batches keep the same physics);
+- constant velocity: an acceleration a ~ N(0, q/dt) held over the step (q in m²/s³), so per
+  axis Q = q [[dt³/4, dt²/2], [dt²/2, dt]]. Its velocity variance q·dt is that of the
+  continuous white-noise-acceleration model (Stone Soup's ConstantVelocity, position variance
+  q·dt³/3); drawing one normal per axis instead of two halves the cost of the bank's largest
+  step, the random numbers.
+
+Manoeuvres: people stop, turn and reverse, which a single small q follows only slowly. With
+``manoeuvre_fraction`` > 0, that fraction of each filter's particles (fixed particle indices;
+which ancestors fill them changes at every resampling) draws ``manoeuvre_scale`` × the noise
+std, a cheap two-level mixture: the cloud keeps a few fast-turning hypotheses that take over
+when the person turns, with no extra random numbers.
+
+Storage is component-major, (D, capacity, particles), exposed as the (capacity, particles, D)
+view ``state``: every arithmetic step then runs over contiguous rows of particles. When the
+filters asked for form an ascending run of slots, steps work on views in place.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fusion.errors import FusionInputError
+
+RANDOM_WALK = "random_walk"
+CONSTANT_VELOCITY = "constant_velocity"
+MOTION_MODELS = (RANDOM_WALK, CONSTANT_VELOCITY)
+
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+def gaussian_log_likelihood(d2: np.ndarray, sigma: float) -> np.ndarray:
+    """Eq. 20 in log form for a ground-plane measurement: log N(z; x_i, σ_m² I).
+
+    ``d2`` holds squared particle–measurement distances Δm². The paper writes the 1-D
+    normaliser 1/(σ_m√2π); a 2-D measurement's density has 1/(2πσ_m²). Normalised weights
+    are the same either way; the 2-D form makes the log marginal likelihood a density in 1/m².
+    """
+    var = float(sigma) ** 2
+    return (-0.5 / var) * d2 - np.asarray(_LOG_2PI + math.log(var), dtype=d2.dtype)
+
+
+def systematic_resample(weights: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Systematic resampling of every row of ``weights`` (K, P) at once.
+
+    Row k draws the P points (j + u_k) / P, j = 0..P-1, with one uniform u_k in [0, 1); the
+    point p goes to the particle i with C_{i-1} <= p < C_i (C the normalised cumulative
+    weights). Particle i so receives ceil(C_i P − u_k) − ceil(C_{i-1} P − u_k) copies, which
+    ``np.repeat`` turns into indices for all rows in one pass: O(K·P), no search.
+    Returns (K, P) int64 indices into each row.
+    """
+    w = np.asarray(weights, dtype=np.float64)
+    if w.ndim != 2:
+        raise FusionInputError(f"weights must be (K, P), got shape {w.shape}")
+    k, p = w.shape
+    u = np.asarray(u, dtype=np.float64).reshape(-1)
+    if u.shape[0] != k:
+        raise FusionInputError(f"u must have one value per row ({k}), got {u.shape[0]}")
+    if k == 0:
+        return np.zeros((0, p), dtype=np.int64)
+    if np.any(w < 0):
+        raise FusionInputError("weights must be >= 0")
+    total = w.sum(axis=1)
+    if np.any(~np.isfinite(total)) or np.any(total <= 0):
+        raise FusionInputError("every row of weights needs a positive finite sum")
+    flat = _systematic_flat(w, u)
+    return flat.reshape(k, p) - (np.arange(k, dtype=np.int64) * p)[:, None]
+
+
+def _systematic_flat(w: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """systematic_resample without checks, as indices into the flattened (K·P) rows."""
+    k, p = w.shape
+    c = np.cumsum(w, axis=1)
+    c *= p / c[:, -1:]
+    c -= u[:, None]
+    np.ceil(c, out=c)
+    below = np.clip(c, 0, p).astype(np.int64)
+    below[:, -1] = p
+    below[:, 1:] -= below[:, :-1].copy()
+    return np.repeat(np.arange(k * p, dtype=np.int64), below.ravel())
+
+
+class ParticleBank:
+    """All particle filters of a tracker in one (capacity × particles × D) array.
+
+    ``state`` is that array, a view of storage laid out component-major (D, capacity,
+    particles), so every arithmetic step runs over long contiguous rows of particles rather
+    than over an inner axis of length 2 or 4.
+    """
+
+    def __init__(
+        self,
+        n_particles: int,
+        motion: str = CONSTANT_VELOCITY,
+        capacity: int = 16,
+        dtype: type = np.float32,
+        manoeuvre_fraction: float = 0.0,
+        manoeuvre_scale: float = 1.0,
+    ) -> None:
+        if not (0.0 <= manoeuvre_fraction <= 1.0 and manoeuvre_scale >= 1.0):
+            raise FusionInputError("manoeuvre_fraction must be in [0, 1], manoeuvre_scale >= 1")
+        if int(n_particles) < 1:
+            raise FusionInputError(f"n_particles must be >= 1, got {n_particles}")
+        if motion not in MOTION_MODELS:
+            raise FusionInputError(f"motion must be one of {MOTION_MODELS}, got {motion!r}")
+        if int(capacity) < 1:
+            raise FusionInputError(f"capacity must be >= 1, got {capacity}")
+        self.n_particles = int(n_particles)
+        self.motion = motion
+        self.dim = 2 if motion == RANDOM_WALK else 4
+        self.dtype = np.dtype(dtype)
+        # Process-noise multiplier per particle index: the first manoeuvre_fraction of every
+        # filter's particles get manoeuvre_scale × the noise std each step.
+        self._noise_scale = np.ones(self.n_particles, dtype=self.dtype)
+        self._noise_scale[: round(manoeuvre_fraction * self.n_particles)] = manoeuvre_scale
+        self._scaled = bool(manoeuvre_scale != 1.0 and manoeuvre_fraction > 0)
+        cap = int(capacity)
+        self._s = np.zeros((self.dim, cap, self.n_particles), dtype=self.dtype)
+        self.log_weight = np.full((cap, self.n_particles), self._uniform_lw, dtype=self.dtype)
+        self.uniform = np.ones(cap, dtype=bool)  # weights known to be 1/P (after resampling)
+        self.time = np.zeros(cap, dtype=np.float64)
+        self.active = np.zeros(cap, dtype=bool)
+        self.log_marginal = np.full(cap, -np.inf, dtype=np.float64)
+
+    @property
+    def state(self) -> np.ndarray:
+        """(capacity, particles, D) view of every filter's particles."""
+        return np.moveaxis(self._s, 0, -1)
+
+    @property
+    def _uniform_lw(self) -> float:
+        return -math.log(self.n_particles)
+
+    @property
+    def capacity(self) -> int:
+        return int(self.active.shape[0])
+
+    @property
+    def n_active(self) -> int:
+        return int(np.count_nonzero(self.active))
+
+    def slots(self) -> np.ndarray:
+        """Indices of the active filters, ascending."""
+        return np.flatnonzero(self.active)
+
+    @staticmethod
+    def _index(slots: np.ndarray) -> slice | np.ndarray:
+        """A slice when ``slots`` is an ascending run (views, no copies), else the array."""
+        n = slots.shape[0]
+        if n and slots[0] + n - 1 == slots[-1] and (n < 3 or np.all(np.diff(slots) == 1)):
+            return slice(int(slots[0]), int(slots[-1]) + 1)
+        return slots
+
+    def _grow(self, capacity: int) -> None:
+        extra = capacity - self.capacity
+        pad = np.zeros((self.dim, extra, self.n_particles), dtype=self.dtype)
+        self._s = np.concatenate([self._s, pad], axis=1)
+        self.log_weight = np.concatenate(
+            [self.log_weight,
+             np.full((extra, self.n_particles), self._uniform_lw, dtype=self.dtype)]
+        )
+        self.uniform = np.concatenate([self.uniform, np.ones(extra, dtype=bool)])
+        self.time = np.concatenate([self.time, np.zeros(extra)])
+        self.active = np.concatenate([self.active, np.zeros(extra, dtype=bool)])
+        self.log_marginal = np.concatenate([self.log_marginal, np.full(extra, -np.inf)])
+
+    def add(
+        self,
+        xy: np.ndarray,
+        t: np.ndarray | float,
+        rng: np.random.Generator,
+        pos_sigma: float | np.ndarray = 0.15,
+        velocity: np.ndarray | None = None,
+        vel_sigma: float | np.ndarray = 0.5,
+    ) -> np.ndarray:
+        """Start one filter per row of ``xy`` (k, 2): particles ~ N(xy, pos_sigma² I) and,
+        for constant velocity, velocities ~ N(velocity, vel_sigma² I); the sigmas are scalars
+        or one per filter. Returns the slots."""
+        xy = np.asarray(xy, dtype=np.float64)
+        if xy.ndim != 2 or xy.shape[1] != 2:
+            raise FusionInputError(f"xy must be (k, 2), got shape {xy.shape}")
+        k = xy.shape[0]
+        t = np.broadcast_to(np.asarray(t, dtype=np.float64), (k,))
+        if not (np.all(np.isfinite(xy)) and np.all(np.isfinite(t))):
+            raise FusionInputError("xy and t must be finite")
+        ps = np.broadcast_to(np.asarray(pos_sigma, dtype=np.float64), (k,))
+        vs = np.broadcast_to(np.asarray(vel_sigma, dtype=np.float64), (k,))
+        if np.any(~(ps >= 0)) or np.any(~(vs >= 0)):
+            raise FusionInputError("pos_sigma and vel_sigma must be finite and >= 0")
+        v = None
+        if self.dim == 4:
+            v = np.zeros((k, 2)) if velocity is None else np.asarray(velocity, dtype=np.float64)
+            if v.shape != (k, 2) or not np.all(np.isfinite(v)):
+                raise FusionInputError(f"velocity must be finite (k, 2) = ({k}, 2), got {v.shape}")
+        free = np.flatnonzero(~self.active)
+        if free.shape[0] < k:
+            self._grow(max(2 * self.capacity, self.n_active + k))
+            free = np.flatnonzero(~self.active)
+        slots = free[:k]
+        noise = rng.standard_normal((self.dim, k, self.n_particles), dtype=self.dtype)
+        new = np.empty_like(noise)
+        new[:2] = xy.T[:, :, None] + ps[None, :, None] * noise[:2]
+        if v is not None:
+            new[2:] = v.T[:, :, None] + vs[None, :, None] * noise[2:]
+        self._s[:, slots] = new
+        self.log_weight[slots] = self._uniform_lw
+        self.uniform[slots] = True
+        self.time[slots] = t
+        self.active[slots] = True
+        self.log_marginal[slots] = -np.inf
+        return slots
+
+    def remove(self, slots: np.ndarray) -> None:
+        """Free the given slots (their particles are simply no longer read)."""
+        self.active[np.asarray(slots, dtype=np.int64)] = False
+
+    def predict(
+        self, slots: np.ndarray, dt: np.ndarray, process_noise: float, rng: np.random.Generator
+    ) -> None:
+        """Move filters ``slots`` forward by their own ``dt`` (k,) >= 0 seconds (eq. 19)."""
+        slots = np.asarray(slots, dtype=np.int64)
+        dt = np.broadcast_to(np.asarray(dt, dtype=np.float64), slots.shape)
+        if np.any(dt < 0) or not np.all(np.isfinite(dt)):
+            raise FusionInputError("predict needs finite dt >= 0 (use positions() to look back)")
+        go = dt > 0
+        if not np.any(go):
+            return
+        if not np.all(go):
+            slots, dt = slots[go], dt[go]
+        q = float(process_noise)
+        ix = self._index(slots)
+        s = self._s[:, ix]
+        n = rng.standard_normal((2, *s.shape[1:]), dtype=self.dtype)
+        if self._scaled:
+            n *= self._noise_scale
+        if self.dim == 2:
+            s += (q * np.sqrt(dt)).astype(self.dtype)[None, :, None] * n
+        else:
+            col = (slice(None), None)
+            dv = np.sqrt(q * dt).astype(self.dtype)[col]  # velocity kick a·dt, a ~ N(0, q/dt)
+            dtc = dt.astype(self.dtype)[col]
+            half = (0.5 * dt).astype(self.dtype)[col]
+            for a in (0, 1):
+                kick = dv * n[a]
+                s[a] += (s[a + 2] + half * kick) * dtc
+                s[a + 2] += kick
+        if not isinstance(ix, slice):
+            self._s[:, ix] = s
+        self.time[slots] += dt
+
+    def positions(self, slots: np.ndarray, lag: np.ndarray | None = None) -> np.ndarray:
+        """Particle positions (2, k, P); with ``lag`` (k,) seconds (<= 0 to look back), each
+        filter's particles are moved deterministically by velocity × lag (constant velocity
+        only; a random walk has no drift). Used for measurements older than a filter."""
+        ix = self._index(np.asarray(slots, dtype=np.int64))
+        pos = self._s[:2, ix]
+        if lag is not None and self.dim == 4:
+            lag = np.asarray(lag, dtype=self.dtype)
+            if np.any(lag != 0):
+                pos = pos + self._s[2:, ix] * lag[None, :, None]
+        return pos
+
+    def update(
+        self, slots: np.ndarray, z: np.ndarray, sigma: float, lag: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Weight filters ``slots`` by one measurement each, ``z`` (k, 2), with eq. 20.
+
+        Returns the log marginal likelihood log Σ_i w_i N(z; x_i, σ²I) per filter (the log of
+        the paper's cumulative unnormalised weight), also kept in ``log_marginal``.
+        """
+        slots = np.asarray(slots, dtype=np.int64)
+        z = np.asarray(z, dtype=np.float64)
+        if z.shape != (slots.shape[0], 2):
+            raise FusionInputError(f"z must be ({slots.shape[0]}, 2), got {z.shape}")
+        if slots.shape[0] == 0:
+            return np.zeros(0)
+        pos = self.positions(slots, lag)
+        dx = pos[0] - z[:, 0:1].astype(self.dtype)
+        dy = pos[1] - z[:, 1:2].astype(self.dtype)
+        d2 = dx * dx + dy * dy
+        lw = self.log_weight[slots] + gaussian_log_likelihood(d2, sigma)
+        m = lw.max(axis=1, keepdims=True)
+        lml = m[:, 0].astype(np.float64) + np.log(
+            np.exp(lw - m).sum(axis=1, dtype=np.float64)
+        )
+        self.log_weight[slots] = lw - lml[:, None].astype(self.dtype)
+        self.uniform[slots] = False
+        self.log_marginal[slots] = lml
+        return lml
+
+    def _weights(self, slots: np.ndarray) -> np.ndarray:
+        lw = self.log_weight[slots]
+        w = np.exp(lw - lw.max(axis=1, keepdims=True))
+        w /= w.sum(axis=1, keepdims=True)
+        return w
+
+    def ess(self, slots: np.ndarray) -> np.ndarray:
+        """Effective sample size 1 / Σ w_i² per filter."""
+        w = self._weights(np.asarray(slots, dtype=np.int64)).astype(np.float64)
+        return 1.0 / np.sum(w * w, axis=1)
+
+    def resample(
+        self, slots: np.ndarray, rng: np.random.Generator, ess_fraction: float = 1.0
+    ) -> np.ndarray:
+        """Systematic resampling of the filters whose ESS is below ess_fraction × P (1.0:
+        every filter given, as the paper resamples each frame). Returns the resampled slots.
+        """
+        slots = np.asarray(slots, dtype=np.int64)
+        if slots.shape[0] == 0:
+            return slots
+        w = self._weights(slots).astype(np.float64)
+        if ess_fraction < 1.0:
+            ess = 1.0 / np.sum(w * w, axis=1)
+            need = ess < ess_fraction * self.n_particles
+            if not np.any(need):
+                return slots[:0]
+            slots, w = slots[need], w[need]
+        k = slots.shape[0]
+        flat = _systematic_flat(w, rng.random(k))
+        ix = self._index(slots)
+        s = self._s[:, ix].reshape(self.dim, -1)
+        self._s[:, ix] = np.take(s, flat, axis=1).reshape(self.dim, k, self.n_particles)
+        self.log_weight[slots] = self._uniform_lw
+        self.uniform[slots] = True
+        return slots
+
+    def moments(self, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Weighted mean (k, 2) and covariance (k, 2, 2) of each filter's positions."""
+        slots = np.asarray(slots, dtype=np.int64)
+        k = slots.shape[0]
+        if k == 0:
+            return np.zeros((0, 2)), np.zeros((0, 2, 2))
+        ix = self._index(slots)
+        x, y = self._s[0, ix], self._s[1, ix]
+        cov = np.empty((k, 2, 2))
+        if np.all(self.uniform[slots]):
+            mx = x.mean(axis=1, dtype=np.float64)
+            my = y.mean(axis=1, dtype=np.float64)
+            dx = x - mx[:, None].astype(self.dtype)
+            dy = y - my[:, None].astype(self.dtype)
+            p = float(self.n_particles)
+            cov[:, 0, 0] = np.einsum("kp,kp->k", dx, dx, dtype=np.float64) / p
+            cov[:, 0, 1] = cov[:, 1, 0] = np.einsum("kp,kp->k", dx, dy, dtype=np.float64) / p
+            cov[:, 1, 1] = np.einsum("kp,kp->k", dy, dy, dtype=np.float64) / p
+            return np.stack([mx, my], axis=1), cov
+        w = self._weights(slots)
+        mx = np.einsum("kp,kp->k", w, x, dtype=np.float64)
+        my = np.einsum("kp,kp->k", w, y, dtype=np.float64)
+        dx = x - mx[:, None].astype(self.dtype)
+        dy = y - my[:, None].astype(self.dtype)
+        wdx = w * dx
+        cov[:, 0, 0] = np.einsum("kp,kp->k", wdx, dx, dtype=np.float64)
+        cov[:, 0, 1] = cov[:, 1, 0] = np.einsum("kp,kp->k", wdx, dy, dtype=np.float64)
+        cov[:, 1, 1] = np.einsum("kp,kp->k", w * dy, dy, dtype=np.float64)
+        return np.stack([mx, my], axis=1), cov
+
+    def velocity(self, slots: np.ndarray) -> np.ndarray:
+        """Weighted mean velocity (k, 2); zeros for the random walk (no velocity state)."""
+        slots = np.asarray(slots, dtype=np.int64)
+        if self.dim == 2:
+            return np.zeros((slots.shape[0], 2))
+        ix = self._index(slots)
+        if np.all(self.uniform[slots]):
+            return self._s[2:, ix].mean(axis=2, dtype=np.float64).T
+        w = self._weights(slots)
+        vx = np.einsum("kp,kp->k", w, self._s[2, ix], dtype=np.float64)
+        vy = np.einsum("kp,kp->k", w, self._s[3, ix], dtype=np.float64)
+        return np.stack([vx, vy], axis=1)
+
+
+def spread_of(cov: np.ndarray) -> np.ndarray:
+    """The paper's per-filter standard deviation: sqrt(trace(Σ)/2), the RMS per-axis std."""
+    return np.sqrt(np.maximum(0.5 * (cov[:, 0, 0] + cov[:, 1, 1]), 0.0))

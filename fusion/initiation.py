@@ -1,0 +1,213 @@
+"""Track initiation from unassociated measurements (paper section 4).
+
+"Cluster unassociated measurements over a few frames; a cluster that persists starts a new
+filter." Read here as: each frame (one tracker cycle, gathering the leftovers of every camera),
+leftovers closer than ``radius_m`` are joined into clusters (connected components, so one
+person seen by two cameras is one cluster). Clusters are matched one-to-one, nearest first, to
+candidates from earlier frames, predicted with the velocity their points show; a candidate
+with a single point may have moved up to ``max_speed_mps`` since. A candidate matched in at
+least ``hits`` of the last ``window`` frames (K of N) whose first and last points are at least
+``min_span_s`` apart becomes a birth; one with no match in the last ``window`` frames is
+forgotten. The time span makes persistence mean the same at 2.5 Hz and at 15 Hz (K of N alone
+counts frames, so a fast camera would start filters on a fraction of a second of clutter).
+Candidates are a bounded array store.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from fusion.association import greedy_assign
+from fusion.errors import FusionInputError
+
+
+@dataclass(frozen=True)
+class InitiationParams:
+    """K-of-N persistence of clustered leftovers."""
+
+    radius_m: float = 0.5
+    max_speed_mps: float = 2.5
+    window: int = 3
+    hits: int = 2
+    min_span_s: float = 0.3
+    max_candidates: int = 4096
+
+    def __post_init__(self) -> None:
+        if not self.radius_m > 0:
+            raise FusionInputError(f"init radius_m must be > 0, got {self.radius_m}")
+        if not self.max_speed_mps >= 0:
+            raise FusionInputError(f"init max_speed_mps must be >= 0, got {self.max_speed_mps}")
+        if not 1 <= self.window <= 62:
+            raise FusionInputError(f"init window must be in 1..62 frames, got {self.window}")
+        if not 1 <= self.hits <= self.window:
+            raise FusionInputError(
+                f"init hits must be in 1..window ({self.window}), got {self.hits}"
+            )
+        if not self.min_span_s >= 0:
+            raise FusionInputError(f"init min_span_s must be >= 0, got {self.min_span_s}")
+        if self.max_candidates < 1:
+            raise FusionInputError(f"max_candidates must be >= 1, got {self.max_candidates}")
+
+
+@dataclass
+class Births:
+    """Candidates that persisted: where, when, how fast, on how many points."""
+
+    xy: np.ndarray  # (k, 2) last cluster position
+    t: np.ndarray  # (k,) time of that position
+    velocity: np.ndarray  # (k, 2) first-to-last estimate (0 for a single time)
+    baseline_s: np.ndarray  # (k,) time between first and last point
+    hits: np.ndarray  # (k,) frames the candidate was matched in
+    marker_sum: np.ndarray  # (k,) sum of marker scores of its measurements
+    marker_count: np.ndarray  # (k,) number of its measurements
+
+    def __len__(self) -> int:
+        return int(self.xy.shape[0])
+
+
+_NO_BIRTHS = Births(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)), np.zeros(0),
+                    np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64))
+
+
+def cluster_frame(xy: np.ndarray, radius_m: float) -> tuple[np.ndarray, int]:
+    """Connected components of the graph joining measurements closer than ``radius_m``.
+    Returns (label per measurement, number of clusters)."""
+    m = xy.shape[0]
+    if m == 0:
+        return np.zeros(0, dtype=np.int64), 0
+    d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+    i, j = np.nonzero(np.triu(d < radius_m, 1))
+    graph = coo_matrix((np.ones(i.shape[0], dtype=np.int8), (i, j)), shape=(m, m))
+    n, labels = connected_components(graph, directed=False)
+    return labels.astype(np.int64), int(n)
+
+
+class Initiator:
+    """Candidate store and the per-frame K-of-N step."""
+
+    def __init__(self, params: InitiationParams = InitiationParams()) -> None:
+        self.params = params
+        self.first_xy = np.zeros((0, 2))
+        self.first_t = np.zeros(0)
+        self.last_xy = np.zeros((0, 2))
+        self.last_t = np.zeros(0)
+        self.mask = np.zeros(0, dtype=np.int64)
+        self.hits = np.zeros(0, dtype=np.int64)
+        self.marker_sum = np.zeros(0)
+        self.marker_count = np.zeros(0, dtype=np.int64)
+        self.dropped = 0
+
+    def __len__(self) -> int:
+        return int(self.mask.shape[0])
+
+    def _velocity(self) -> tuple[np.ndarray, np.ndarray]:
+        base = self.last_t - self.first_t
+        ok = base > 1e-6
+        v = np.zeros_like(self.last_xy)
+        v[ok] = (self.last_xy[ok] - self.first_xy[ok]) / base[ok, None]
+        return v, base
+
+    def _keep(self, keep: np.ndarray) -> None:
+        for name in ("first_xy", "first_t", "last_xy", "last_t", "mask", "hits", "marker_sum",
+                     "marker_count"):
+            setattr(self, name, getattr(self, name)[keep])
+
+    def step(self, xy: np.ndarray, t: np.ndarray, marker: np.ndarray) -> Births:
+        """Feed one frame's leftovers (M, 2) with their times (M,) and marker scores (M,)."""
+        p = self.params
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        t = np.asarray(t, dtype=np.float64).reshape(-1)
+        marker = np.asarray(marker, dtype=np.float64).reshape(-1)
+        if not (t.shape[0] == xy.shape[0] == marker.shape[0]):
+            raise FusionInputError("xy, t and marker must have one row per measurement")
+        if xy.shape[0] == 0 and len(self) == 0:
+            return _NO_BIRTHS
+        labels, n_clusters = cluster_frame(xy, p.radius_m)
+        count = np.bincount(labels, minlength=n_clusters).astype(np.float64)
+        c_xy = np.stack(
+            [np.bincount(labels, xy[:, 0], n_clusters), np.bincount(labels, xy[:, 1], n_clusters)],
+            axis=1,
+        ) / np.maximum(count, 1)[:, None]
+        c_t = np.bincount(labels, t, n_clusters) / np.maximum(count, 1)
+        c_marker = np.bincount(labels, marker, n_clusters)
+
+        q = len(self)
+        match = np.full(n_clusters, -1, dtype=np.int64)
+        if q and n_clusters:
+            v, _ = self._velocity()
+            dt = c_t[None, :] - self.last_t[:, None]
+            pred = self.last_xy[:, None, :] + v[:, None, :] * dt[..., None]
+            d = np.hypot(*(c_xy[None, :, :] - pred).transpose(2, 0, 1))
+            single = (self.hits == 1)[:, None]
+            gate = p.radius_m + np.where(single, p.max_speed_mps * np.abs(dt), 0.0)
+            col = greedy_assign(np.where(d <= gate, d, np.inf))  # candidate -> cluster
+            has = col >= 0
+            match[col[has]] = np.flatnonzero(has)
+
+        full = (1 << p.window) - 1
+        self.mask = (self.mask << 1) & full
+        hit = match >= 0
+        cand = match[hit]
+        self.mask[cand] |= 1
+        self.hits[cand] += 1
+        self.last_xy[cand] = c_xy[hit]
+        self.last_t[cand] = c_t[hit]
+        self.marker_sum[cand] += c_marker[hit]
+        self.marker_count[cand] += count[hit].astype(np.int64)
+
+        new = ~hit
+        k = int(np.count_nonzero(new))
+        if k:
+            self.first_xy = np.concatenate([self.first_xy, c_xy[new]])
+            self.first_t = np.concatenate([self.first_t, c_t[new]])
+            self.last_xy = np.concatenate([self.last_xy, c_xy[new]])
+            self.last_t = np.concatenate([self.last_t, c_t[new]])
+            self.mask = np.concatenate([self.mask, np.ones(k, dtype=np.int64)])
+            self.hits = np.concatenate([self.hits, np.ones(k, dtype=np.int64)])
+            self.marker_sum = np.concatenate([self.marker_sum, c_marker[new]])
+            self.marker_count = np.concatenate([self.marker_count, count[new].astype(np.int64)])
+
+        v, base = self._velocity()
+        persisted = (np.bitwise_count(self.mask) >= p.hits) & (base >= p.min_span_s - 1e-9)
+        births = Births(
+            xy=self.last_xy[persisted].copy(),
+            t=self.last_t[persisted].copy(),
+            velocity=v[persisted],
+            baseline_s=base[persisted],
+            hits=self.hits[persisted].copy(),
+            marker_sum=self.marker_sum[persisted].copy(),
+            marker_count=self.marker_count[persisted].copy(),
+        )
+        keep = ~persisted & (self.mask != 0)
+        if np.count_nonzero(keep) > p.max_candidates:
+            # Oldest first to go: keep the most recently seen candidates.
+            order = np.argsort(-self.last_t[keep], kind="stable")
+            idx = np.flatnonzero(keep)[order[: p.max_candidates]]
+            self.dropped += int(np.count_nonzero(keep)) - p.max_candidates
+            keep = np.zeros_like(keep)
+            keep[idx] = True
+        self._keep(keep)
+        return births
+
+
+def shrink_velocity(
+    v: np.ndarray, baseline_s: np.ndarray, measurement_sigma: float, prior_speed_sigma: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Combine a two-point velocity estimate with a zero-mean prior N(0, s0² I) per axis.
+
+    The estimate from positions ``baseline_s`` apart has per-axis std s_m = √2 σ_m / baseline;
+    the posterior mean is v s0² / (s0² + s_m²) and its std s0 s_m / sqrt(s0² + s_m²). A short
+    baseline (high frame rate, K = 2) then starts from a near-zero velocity with the prior's
+    spread instead of a velocity that is mostly measurement noise.
+    Returns (velocity (k, 2), std (k,)).
+    """
+    s0 = float(prior_speed_sigma)
+    with np.errstate(divide="ignore"):
+        sm = np.where(baseline_s > 1e-6, np.sqrt(2.0) * measurement_sigma / baseline_s, np.inf)
+    gain = np.where(np.isfinite(sm), s0 * s0 / (s0 * s0 + sm * sm), 0.0)
+    std = np.where(np.isfinite(sm), s0 * sm / np.sqrt(s0 * s0 + sm * sm), s0)
+    return v * gain[:, None], std

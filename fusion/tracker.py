@@ -1,0 +1,554 @@
+"""The multi-camera particle-filter tracker: bank, association, initiation, deletion composed.
+
+Usage (pure, no I/O)::
+
+    tracker = Tracker(TrackerParams())
+    tracker.push("cam0", seq, t_capture, xy, marker)   # any order, any time; False = dropped
+    table = tracker.cycle(now)                          # once per fixed cycle
+
+Time. Batches (one camera frame each) carry their capture time ``t``. ``push`` buffers them and
+rejects (returning False and counting) duplicates (same camera and seq), batches older than
+``max_batch_age_s`` behind the newest capture time seen, batches more than ``max_future_s``
+ahead of the last ``now`` given to ``cycle``, and malformed ones (shapes, NaN, inf).
+``cycle(now)`` processes, in capture-time order, the buffered batches with t <= now −
+``reorder_window_s`` (newer ones wait for the next cycle, so batches that arrive a little late
+and out of order are still processed in order). For each batch every filter is predicted by its
+own dt to the batch time; a batch older than a filter (it arrived after the reorder window) is
+applied without predicting backwards: its measurements are compared with the particles moved
+back by velocity × lag (constant velocity) or with the particles as they are (random walk), and
+the batch is counted as out of order. Clock skew between hosts enters as such a small lag.
+
+Per batch: predict → associate (association.associate, one distance matrix) → update (eq. 20)
+→ systematic resample. Per cycle with at least one batch (a "frame" for the paper's τ):
+confirmation, deletion by the τ-majority rule and duplicate suppression (deletion.py), then
+initiation from the leftovers of all cameras (initiation.py), then one history sample per track.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from fusion.association import GateParams, associate
+from fusion.bank import CONSTANT_VELOCITY, MOTION_MODELS, RANDOM_WALK, ParticleBank, spread_of
+from fusion.deletion import DeletionParams, MissWindow, duplicate_of_older, majority_below
+from fusion.errors import FusionInputError
+from fusion.friendly import FriendlyEvidence
+from fusion.history import HistoryRing
+from fusion.initiation import Births, InitiationParams, Initiator, shrink_velocity
+
+TENTATIVE = 0
+CONFIRMED = 1
+
+COUNTERS = (
+    "batches_in",
+    "batches_accepted",
+    "batches_duplicate",
+    "batches_late",
+    "batches_future",
+    "batches_malformed",
+    "batches_overflow",
+    "batches_processed",
+    "batches_out_of_order",
+    "measurements_in",
+    "measurements_dropped",
+    "measurements_associated",
+    "tracks_started",
+    "tracks_deleted",
+    "tracks_merged",
+    "births_dropped",
+    "cycles",
+)
+
+
+@dataclass(frozen=True)
+class TrackerParams:
+    """Every number of the tracker. Frame counts refer to tracker cycles that saw data."""
+
+    n_particles: int = 500
+    motion_model: str = CONSTANT_VELOCITY
+    # constant velocity: acceleration spectral density q, m²/s³; random walk: m/√s
+    process_noise: float = 0.3
+    manoeuvre_fraction: float = 0.05  # of the particles, with manoeuvre_scale × noise std
+    manoeuvre_scale: float = 3.0
+    measurement_sigma: float = 0.15  # σ_m of eq. 20, metres
+    gate_sigmas: float = 1.5
+    gate_floor_m: float = 1.25
+    assignment: str = "optimal"  # or "greedy" (association.py)
+    init_radius_m: float = 0.5
+    init_max_speed_mps: float = 2.5
+    init_window: int = 3  # N frames
+    init_hits: int = 2  # K of them
+    init_min_span_s: float = 0.3  # and spanning at least this long
+    init_speed_sigma_mps: float = 1.0  # prior per-axis walking velocity spread
+    confirm_hits: int = 2
+    deletion_tau: int = 10
+    tentative_tau: int = 4
+    log_lik_threshold: float = -4.0
+    merge_distance_m: float = 0.25
+    merge_speed_mps: float = 0.5
+    merge_frames: int = 5
+    report_coast_s: float = 0.25  # a confirmed track unseen for longer is "coasting"
+    max_batch_age_s: float = 2.0
+    max_future_s: float = 10.0
+    reorder_window_s: float = 0.05
+    friendly_rate: float = 0.05
+    history_length: int = 256
+    resample_ess_fraction: float = 1.0
+    max_tracks: int = 2000
+    max_pending: int = 10000
+    seed: int | None = 0
+    dtype: str = "float32"
+
+    def __post_init__(self) -> None:
+        def need(ok: bool, name: str, rule: str) -> None:
+            if not ok:
+                raise FusionInputError(
+                    f"TrackerParams.{name} must be {rule}, got {getattr(self, name)!r}"
+                )
+
+        need(self.n_particles >= 1, "n_particles", ">= 1")
+        need(self.motion_model in MOTION_MODELS, "motion_model", f"one of {MOTION_MODELS}")
+        for name in ("process_noise", "measurement_sigma", "gate_sigmas"):
+            need(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, name, "> 0")
+        for name in ("gate_floor_m", "report_coast_s", "max_batch_age_s", "max_future_s",
+                     "reorder_window_s"):
+            need(getattr(self, name) >= 0, name, ">= 0")
+        need(0 <= self.friendly_rate <= 1, "friendly_rate", "in [0, 1]")
+        need(0 < self.resample_ess_fraction <= 1, "resample_ess_fraction", "in (0, 1]")
+        need(self.history_length >= 1, "history_length", ">= 1")
+        need(self.max_tracks >= 1, "max_tracks", ">= 1")
+        need(self.max_pending >= 1, "max_pending", ">= 1")
+        need(self.dtype in ("float32", "float64"), "dtype", "'float32' or 'float64'")
+        need(self.init_speed_sigma_mps > 0, "init_speed_sigma_mps", "> 0")
+        need(0 <= self.manoeuvre_fraction <= 1, "manoeuvre_fraction", "in [0, 1]")
+        need(self.manoeuvre_scale >= 1, "manoeuvre_scale", ">= 1")
+        self.gate()
+        self.initiation()
+        self.deletion()
+
+    def gate(self) -> GateParams:
+        return GateParams(
+            self.measurement_sigma, self.gate_sigmas, self.gate_floor_m, self.assignment
+        )
+
+    def initiation(self) -> InitiationParams:
+        return InitiationParams(
+            self.init_radius_m, self.init_max_speed_mps, self.init_window, self.init_hits,
+            self.init_min_span_s,
+        )
+
+    def deletion(self) -> DeletionParams:
+        return DeletionParams(
+            self.deletion_tau, self.tentative_tau, self.log_lik_threshold, self.confirm_hits,
+            self.merge_distance_m, self.merge_speed_mps, self.merge_frames,
+        )
+
+
+@dataclass(frozen=True)
+class Batch:
+    """One camera frame's measurements as the tracker buffers them."""
+
+    camera: str
+    seq: int
+    t: float
+    xy: np.ndarray  # (M, 2) ground metres
+    marker: np.ndarray  # (M,) friendly marker score in [0, 1]
+
+
+@dataclass
+class TrackTable:
+    """The track set after a cycle, one row per track, ordered by id."""
+
+    time: float  # capture time of the newest batch processed so far
+    ids: np.ndarray  # (K,) int64, stable, never reused
+    status: np.ndarray  # (K,) uint8: 0 tentative, 1 confirmed
+    mean: np.ndarray  # (K, 2) metres, at time t
+    cov: np.ndarray  # (K, 2, 2)
+    spread: np.ndarray  # (K,) particle std, sqrt(trace(cov)/2)
+    velocity: np.ndarray  # (K, 2) m/s
+    t: np.ndarray  # (K,) time each filter's state refers to
+    age: np.ndarray  # (K,) seconds since the track started
+    hits: np.ndarray  # (K,) frames with an associated measurement
+    last_update: np.ndarray  # (K,) capture time of the last associated measurement
+    friendly: np.ndarray  # (K,) marker evidence in [0, 1]
+    coasting: np.ndarray  # (K,) bool: unseen for more than report_coast_s
+
+    def __len__(self) -> int:
+        return int(self.ids.shape[0])
+
+    def reported(self) -> np.ndarray:
+        """(K,) bool: tracks to record and score: confirmed and not coasting."""
+        return (self.status == CONFIRMED) & ~self.coasting
+
+    def rows(self) -> np.ndarray:
+        """(n, 4) t, track_id, x, y of the reported tracks (the tracks-CSV columns)."""
+        r = self.reported()
+        return np.column_stack([self.t[r], self.ids[r].astype(np.float64), self.mean[r]])
+
+    @classmethod
+    def empty(cls, time: float = -math.inf) -> TrackTable:
+        z = np.zeros
+        return cls(time, z(0, dtype=np.int64), z(0, dtype=np.uint8), z((0, 2)), z((0, 2, 2)),
+                   z(0), z((0, 2)), z(0), z(0), z(0, dtype=np.int64), z(0), z(0),
+                   z(0, dtype=bool))
+
+
+class UnknownTrackError(KeyError):
+    """No active track has this id."""
+
+
+class Tracker:
+    """Online multi-target tracker; see the module docstring for the time model."""
+
+    def __init__(self, params: TrackerParams | None = None) -> None:
+        self.params = p = params or TrackerParams()
+        self.rng = np.random.default_rng(p.seed)
+        self.bank = ParticleBank(
+            p.n_particles, p.motion_model, 16, np.dtype(p.dtype).type,
+            p.manoeuvre_fraction, p.manoeuvre_scale,
+        )
+        cap = self.bank.capacity
+        self._gate = p.gate()
+        self._del = p.deletion()
+        self.initiator = Initiator(p.initiation())
+        self.misses = MissWindow(p.deletion_tau, cap)
+        self.hist = HistoryRing(p.history_length, cap)
+        self.friendly = FriendlyEvidence(p.friendly_rate, cap)
+        self.ids = np.full(cap, -1, dtype=np.int64)
+        self.status = np.zeros(cap, dtype=np.uint8)
+        self.hits = np.zeros(cap, dtype=np.int64)
+        self.created = np.zeros(cap)
+        self.last_update = np.zeros(cap)
+        self.dup_count = np.zeros(cap, dtype=np.int64)
+        self.mean = np.zeros((cap, 2))
+        self.cov = np.zeros((cap, 2, 2))
+        self.vel = np.zeros((cap, 2))
+        self._mean_t = np.zeros(cap)
+        self._slot_of: dict[int, int] = {}
+        self._next_id = 1
+        self._pending: list[Batch] = []
+        self._seen: dict[str, tuple[deque[int], set[int]]] = {}
+        self.newest_t = -math.inf
+        self.horizon = -math.inf
+        self._now = -math.inf
+        self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
+        self._table = TrackTable.empty()
+
+    # ---- input -----------------------------------------------------------------------------
+
+    def push(
+        self,
+        camera: str,
+        seq: int,
+        t: float,
+        xy: np.ndarray,
+        marker: np.ndarray | None = None,
+    ) -> bool:
+        """Buffer one camera frame: ``xy`` (M, 2) ground metres, ``marker`` (M,) scores in
+        [0, 1] (None: zeros). Returns False (and counts why) when the batch is dropped."""
+        c = self.counters
+        p = self.params
+        c["batches_in"] += 1
+        parsed = _parse_batch(camera, seq, t, xy, marker)
+        if isinstance(parsed, int):
+            c["batches_malformed"] += 1
+            c["measurements_dropped"] += parsed
+            return False
+        m = parsed.xy.shape[0]
+        c["measurements_in"] += m
+        reason = None
+        seen = self._seen.get(parsed.camera)
+        if seen is not None and parsed.seq in seen[1]:
+            reason = "batches_duplicate"
+        elif parsed.t < self.newest_t - p.max_batch_age_s:
+            reason = "batches_late"
+        elif math.isfinite(self._now) and parsed.t > self._now + p.max_future_s:
+            reason = "batches_future"
+        elif len(self._pending) >= p.max_pending:
+            reason = "batches_overflow"
+        if reason is not None:
+            c[reason] += 1
+            c["measurements_dropped"] += m
+            return False
+        if seen is None:
+            seen = self._seen[parsed.camera] = (deque(), set())
+        order, members = seen
+        order.append(parsed.seq)
+        members.add(parsed.seq)
+        if len(order) > 4096:
+            members.discard(order.popleft())
+        self.newest_t = max(self.newest_t, parsed.t)
+        self._pending.append(parsed)
+        c["batches_accepted"] += 1
+        return True
+
+    # ---- the cycle -------------------------------------------------------------------------
+
+    def cycle(self, now: float) -> TrackTable:
+        """Process the buffered batches up to now − reorder_window_s; return the track set."""
+        now = float(now)
+        if not math.isfinite(now):
+            raise FusionInputError(f"now must be finite, got {now}")
+        self._now = max(self._now, now)
+        self.counters["cycles"] += 1
+        cutoff = now - self.params.reorder_window_s
+        ready = [b for b in self._pending if b.t <= cutoff]
+        if not ready:
+            return self._table
+        self._pending = [b for b in self._pending if b.t > cutoff]
+        ready.sort(key=lambda b: (b.t, b.camera, b.seq))
+        frame_lml = np.full(self.bank.capacity, -np.inf)
+        left: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        for b in ready:
+            self._process(b, frame_lml, left)
+        self._end_frame(frame_lml, left)
+        self._table = self._make_table()
+        return self._table
+
+    def _process(
+        self,
+        b: Batch,
+        frame_lml: np.ndarray,
+        left: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    ) -> None:
+        p = self.params
+        c = self.counters
+        c["batches_processed"] += 1
+        if b.t < self.horizon:
+            c["batches_out_of_order"] += 1
+        self.horizon = max(self.horizon, b.t)
+        slots = self.bank.slots()
+        m = b.xy.shape[0]
+        if slots.shape[0] == 0:
+            if m:
+                left.append((b.xy, np.full(m, b.t), b.marker))
+            return
+        dt = b.t - self.bank.time[slots]
+        self.bank.predict(slots, np.maximum(dt, 0.0), p.process_noise, self.rng)
+        if m == 0:
+            return
+        lag = np.minimum(dt, 0.0)
+        mean, cov = self.bank.moments(slots)
+        if self.bank.dim == 4 and np.any(lag < 0):
+            mean = mean + self.bank.velocity(slots) * lag[:, None]
+        assign = associate(b.xy, mean, cov, self._gate)
+        hit = assign >= 0
+        if np.any(hit):
+            fs = slots[assign[hit]]
+            lml = self.bank.update(fs, b.xy[hit], p.measurement_sigma, lag[assign[hit]])
+            self.bank.resample(fs, self.rng, p.resample_ess_fraction)
+            frame_lml[fs] = np.maximum(frame_lml[fs], lml)
+            self.last_update[fs] = np.maximum(self.last_update[fs], b.t)
+            self.friendly.update(fs, b.marker[hit])
+            c["measurements_associated"] += int(np.count_nonzero(hit))
+        if not np.all(hit):
+            miss = ~hit
+            left.append((b.xy[miss], np.full(int(np.count_nonzero(miss)), b.t), b.marker[miss]))
+
+    def _refresh(self, slots: np.ndarray) -> None:
+        mean, cov = self.bank.moments(slots)
+        if self.bank.motion == RANDOM_WALK:
+            # No velocity state: a smoothed finite difference of the mean.
+            dt = self.bank.time[slots] - self._mean_t[slots]
+            ok = dt > 1e-6
+            v = self.vel[slots]
+            inst = np.zeros_like(v)
+            inst[ok] = (mean[ok] - self.mean[slots][ok]) / dt[ok, None]
+            v[ok] = 0.7 * v[ok] + 0.3 * inst[ok]
+            self.vel[slots] = v
+        else:
+            self.vel[slots] = self.bank.velocity(slots)
+        self.mean[slots] = mean
+        self.cov[slots] = cov
+        self._mean_t[slots] = self.bank.time[slots]
+
+    def _end_frame(
+        self, frame_lml: np.ndarray, left: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    ) -> None:
+        slots = self.bank.slots()
+        if slots.shape[0]:
+            lml = frame_lml[slots]
+            self.misses.push(slots, lml < self._del.log_lik_threshold)
+            seen = np.isfinite(lml)
+            self.hits[slots[seen]] += 1
+            promote = (self.status[slots] == TENTATIVE) & (self.hits[slots] >= self._del.confirm_hits)
+            self.status[slots[promote]] = CONFIRMED
+            self._refresh(slots)
+            dup = duplicate_of_older(self.mean[slots], self.vel[slots], self.ids[slots], self._del)
+            self.dup_count[slots] = np.where(dup, self.dup_count[slots] + 1, 0)
+            merged = self.dup_count[slots] >= self._del.merge_frames
+            stale = majority_below(
+                self.misses, slots, self.status[slots] == TENTATIVE, self._del
+            )
+            kill = merged | stale
+            if np.any(kill):
+                self._delete(slots[kill])
+                self.counters["tracks_merged"] += int(np.count_nonzero(merged))
+            alive = slots[~kill]
+            self.hist.push(alive, self.bank.time[alive], self.mean[alive],
+                           spread_of(self.cov[alive]))
+        if left:
+            xy = np.concatenate([a for a, _, _ in left])
+            t = np.concatenate([b for _, b, _ in left])
+            mk = np.concatenate([m for _, _, m in left])
+        else:
+            xy, t, mk = np.zeros((0, 2)), np.zeros(0), np.zeros(0)
+        births = self.initiator.step(xy, t, mk)
+        if len(births):
+            self._start(births)
+
+    def _delete(self, slots: np.ndarray) -> None:
+        self.bank.remove(slots)
+        for s in slots.tolist():
+            self._slot_of.pop(int(self.ids[s]), None)
+        self.ids[slots] = -1
+        self.counters["tracks_deleted"] += int(slots.shape[0])
+
+    def _sync_capacity(self) -> None:
+        cap = self.bank.capacity
+        old = self.ids.shape[0]
+        if cap == old:
+            return
+        extra = cap - old
+        self.ids = np.concatenate([self.ids, np.full(extra, -1, dtype=np.int64)])
+        for name in ("status", "hits", "created", "last_update", "dup_count", "mean", "cov",
+                     "vel", "_mean_t"):
+            a = getattr(self, name)
+            setattr(self, name, np.concatenate([a, np.zeros((extra, *a.shape[1:]), a.dtype)]))
+        self.misses.grow(cap)
+        self.hist.grow(cap)
+        self.friendly.grow(cap)
+
+    def _start(self, births: Births) -> None:
+        p = self.params
+        room = p.max_tracks - self.bank.n_active
+        k = len(births)
+        if k > room:
+            self.counters["births_dropped"] += k - max(room, 0)
+            k = max(room, 0)
+            if k == 0:
+                return
+        v, vstd = shrink_velocity(
+            births.velocity[:k], births.baseline_s[:k], p.measurement_sigma,
+            p.init_speed_sigma_mps,
+        )
+        slots = self.bank.add(
+            births.xy[:k], births.t[:k], self.rng, pos_sigma=p.measurement_sigma,
+            velocity=v, vel_sigma=vstd,
+        )
+        self._sync_capacity()
+        ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
+        self._next_id += k
+        self.ids[slots] = ids
+        self._slot_of.update(zip(ids.tolist(), slots.tolist(), strict=True))
+        self.hits[slots] = births.hits[:k]
+        self.status[slots] = np.where(births.hits[:k] >= p.confirm_hits, CONFIRMED, TENTATIVE)
+        self.created[slots] = births.t[:k]
+        self.last_update[slots] = births.t[:k]
+        self.dup_count[slots] = 0
+        self.misses.reset(slots)
+        self.hist.reset(slots)
+        self.friendly.reset(slots, births.marker_sum[:k], births.marker_count[:k])
+        self.vel[slots] = v if self.bank.dim == 4 else 0.0
+        self._mean_t[slots] = births.t[:k]
+        self.mean[slots] = births.xy[:k]
+        self._refresh(slots)
+        self.hist.push(slots, self.bank.time[slots], self.mean[slots], spread_of(self.cov[slots]))
+        self.counters["tracks_started"] += k
+
+    def _make_table(self) -> TrackTable:
+        slots = self.bank.slots()
+        slots = slots[np.argsort(self.ids[slots], kind="stable")]
+        cov = self.cov[slots].copy()
+        last = self.last_update[slots].copy()
+        return TrackTable(
+            time=self.horizon,
+            ids=self.ids[slots].copy(),
+            status=self.status[slots].copy(),
+            mean=self.mean[slots].copy(),
+            cov=cov,
+            spread=spread_of(cov),
+            velocity=self.vel[slots].copy(),
+            t=self.bank.time[slots].copy(),
+            age=self.horizon - self.created[slots],
+            hits=self.hits[slots].copy(),
+            last_update=last,
+            friendly=self.friendly.value(slots),
+            coasting=(self.horizon - last) > self.params.report_coast_s,
+        )
+
+    # ---- queries ---------------------------------------------------------------------------
+
+    def table(self) -> TrackTable:
+        """The track set of the last cycle."""
+        return self._table
+
+    def _slot(self, track_id: int) -> int:
+        try:
+            return self._slot_of[int(track_id)]
+        except KeyError:
+            raise UnknownTrackError(f"no active track with id {track_id}") from None
+
+    def particles(self, track_id: int) -> np.ndarray:
+        """(P, 2) particle positions of one track (float64 copy)."""
+        return self.bank.state[self._slot(track_id), :, :2].astype(np.float64)
+
+    def history(self, track_id: int, n: int | None = None) -> np.ndarray:
+        """The last ``n`` per-cycle samples of one track, oldest first: (n, 4) t, x, y, spread
+        (at most ``history_length``)."""
+        return self.hist.get(self._slot(track_id), n)
+
+    @property
+    def n_pending(self) -> int:
+        return len(self._pending)
+
+
+def _parse_batch(
+    camera: object, seq: object, t: object, xy: object, marker: object
+) -> Batch | int:
+    """A validated Batch, or the number of measurements (0 if unknown) of a malformed one."""
+    try:
+        arr = np.asarray(xy, dtype=np.float64)
+    except (TypeError, ValueError):
+        return 0
+    if arr.size == 0:
+        arr = arr.reshape(0, 2)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        return 0
+    m = int(arr.shape[0])
+    if not isinstance(camera, str) or not camera:
+        return m
+    if isinstance(seq, bool) or not isinstance(seq, int | np.integer):
+        return m
+    try:
+        tf = float(t)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return m
+    if not math.isfinite(tf) or not np.all(np.isfinite(arr)):
+        return m
+    if marker is None:
+        mk = np.zeros(m)
+    else:
+        try:
+            mk = np.asarray(marker, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            return m
+        if mk.shape[0] != m or not np.all(np.isfinite(mk)):
+            return m
+        mk = np.clip(mk, 0.0, 1.0)
+    return Batch(camera, int(seq), tf, arr.copy(), mk)
+
+
+__all__ = [
+    "CONFIRMED",
+    "TENTATIVE",
+    "Batch",
+    "TrackTable",
+    "Tracker",
+    "TrackerParams",
+    "UnknownTrackError",
+]

@@ -1,0 +1,146 @@
+"""The particle filter bank: resampling, prediction, eq. 20, moments, slots."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fusion.bank import (
+    CONSTANT_VELOCITY,
+    RANDOM_WALK,
+    ParticleBank,
+    gaussian_log_likelihood,
+    spread_of,
+    systematic_resample,
+)
+from fusion.errors import FusionInputError
+
+
+def _reference_systematic(w: np.ndarray, u: float) -> np.ndarray:
+    """Textbook systematic resampling for one row (search in the cumulative sum)."""
+    c = np.cumsum(w) / w.sum()
+    c[-1] = 1.0
+    return np.searchsorted(c, (np.arange(w.shape[0]) + u) / w.shape[0], side="right")
+
+
+def test_systematic_resampling_matches_the_textbook_per_row() -> None:
+    rng = np.random.default_rng(1)
+    w = rng.random((7, 50)) ** 3
+    w[2, 10:40] = 0.0
+    u = rng.random(7)
+    idx = systematic_resample(w, u)
+    for k in range(7):
+        np.testing.assert_array_equal(idx[k], _reference_systematic(w[k], u[k]))
+    assert not np.any(np.isin(idx[2], np.arange(10, 40)))  # zero weight never drawn
+
+
+def test_systematic_resampling_is_unbiased() -> None:
+    """E[count_i] = P·w_i; systematic resampling also keeps every count within 1 of it."""
+    rng = np.random.default_rng(2)
+    p, runs = 40, 4000
+    w = rng.dirichlet(np.full(p, 0.5))
+    rows = np.broadcast_to(w, (runs, p))
+    idx = systematic_resample(rows, rng.random(runs))
+    counts = np.stack([np.bincount(r, minlength=p) for r in idx])
+    assert np.all(np.abs(counts - p * w) < 1.0)
+    mean = counts.mean(axis=0)
+    # Each count is floor or ceil of P·w_i: Bernoulli spread, so the mean over runs has
+    # std <= 0.5 / sqrt(runs); 5 of those bounds every particle.
+    assert np.all(np.abs(mean - p * w) < 5 * 0.5 / math.sqrt(runs))
+
+
+def test_resampling_rejects_bad_weights() -> None:
+    with pytest.raises(FusionInputError, match="positive finite sum"):
+        systematic_resample(np.zeros((1, 5)), np.array([0.5]))
+    with pytest.raises(FusionInputError, match="one value per row"):
+        systematic_resample(np.ones((2, 5)), np.array([0.5]))
+
+
+def test_random_walk_variance_scales_with_each_filters_dt() -> None:
+    rng = np.random.default_rng(3)
+    bank = ParticleBank(20000, RANDOM_WALK, capacity=2, dtype=np.float64)
+    slots = bank.add(np.zeros((2, 2)), 0.0, rng, pos_sigma=0.0)
+    bank.predict(slots, np.array([0.25, 1.0]), 0.5, rng)  # q = 0.5 m/√s
+    var = bank.state[slots, :, :2].var(axis=1)
+    np.testing.assert_allclose(var[0], 0.25 * 0.25, rtol=0.05)
+    np.testing.assert_allclose(var[1], 0.25 * 1.0, rtol=0.05)
+    np.testing.assert_allclose(bank.time[slots], [0.25, 1.0])
+
+
+def test_constant_velocity_moves_by_velocity_and_grows_velocity_spread() -> None:
+    rng = np.random.default_rng(4)
+    bank = ParticleBank(20000, CONSTANT_VELOCITY, capacity=4, dtype=np.float64)
+    slots = bank.add(np.array([[1.0, 2.0]]), 5.0, rng, pos_sigma=0.0,
+                     velocity=np.array([[1.5, -0.5]]), vel_sigma=0.0)
+    bank.predict(slots, np.array([0.4]), 0.3, rng)
+    mean, _ = bank.moments(slots)
+    np.testing.assert_allclose(mean[0], [1.6, 1.8], atol=0.01)
+    v = bank.state[slots[0], :, 2:]
+    np.testing.assert_allclose(v.var(axis=0), 0.3 * 0.4, rtol=0.05)  # q·dt
+    np.testing.assert_allclose(bank.velocity(slots)[0], [1.5, -0.5], atol=0.01)
+    with pytest.raises(FusionInputError, match="dt >= 0"):
+        bank.predict(slots, np.array([-0.1]), 0.3, rng)
+
+
+def test_update_is_eq20_and_returns_the_log_marginal() -> None:
+    rng = np.random.default_rng(5)
+    bank = ParticleBank(1000, RANDOM_WALK, capacity=2, dtype=np.float64)
+    slots = bank.add(np.array([[0.0, 0.0], [3.0, 3.0]]), 0.0, rng, pos_sigma=0.3)
+    pos = bank.state[slots, :, :2].copy()
+    z = np.array([[0.1, -0.2], [3.5, 3.0]])
+    sigma = 0.15
+    lml = bank.update(slots, z, sigma)
+    d2 = ((pos - z[:, None, :]) ** 2).sum(-1)
+    lik = np.exp(-d2 / (2 * sigma**2)) / (2 * math.pi * sigma**2)
+    np.testing.assert_allclose(lml, np.log(lik.mean(axis=1)), rtol=1e-9)
+    w = np.exp(bank.log_weight[slots])
+    np.testing.assert_allclose(w, lik / lik.sum(axis=1, keepdims=True), rtol=1e-6)
+    np.testing.assert_allclose(
+        gaussian_log_likelihood(np.array([0.0]), sigma), [-math.log(2 * math.pi * sigma**2)]
+    )
+
+
+def test_moments_match_numpy_and_spread_is_rms_std() -> None:
+    rng = np.random.default_rng(6)
+    bank = ParticleBank(5000, CONSTANT_VELOCITY, capacity=2, dtype=np.float64)
+    slots = bank.add(np.array([[2.0, -1.0]]), 0.0, rng, pos_sigma=0.5)
+    bank.update(slots, np.array([[2.3, -1.0]]), 0.4)
+    w = np.exp(bank.log_weight[slots[0]])
+    xy = bank.state[slots[0], :, :2]
+    mean, cov = bank.moments(slots)
+    np.testing.assert_allclose(mean[0], np.average(xy, axis=0, weights=w), atol=1e-9)
+    np.testing.assert_allclose(cov[0], np.cov(xy.T, aweights=w, bias=True), atol=1e-9)
+    assert spread_of(cov)[0] == pytest.approx(math.sqrt(np.trace(cov[0]) / 2))
+    bank.resample(slots, rng)
+    assert bank.uniform[slots[0]]
+    m2, c2 = bank.moments(slots)
+    np.testing.assert_allclose(m2[0], bank.state[slots[0], :, :2].mean(axis=0))
+    np.testing.assert_allclose(c2[0], np.cov(bank.state[slots[0], :, :2].T, bias=True))
+
+
+def test_slots_are_reused_and_capacity_grows_keeping_particles() -> None:
+    rng = np.random.default_rng(7)
+    bank = ParticleBank(10, RANDOM_WALK, capacity=2)
+    a = bank.add(np.array([[0.0, 0.0], [1.0, 1.0]]), 0.0, rng)
+    before = bank.state[a].copy()
+    b = bank.add(np.array([[5.0, 5.0]]), 0.0, rng)  # grows
+    assert bank.capacity >= 3 and b[0] not in a
+    np.testing.assert_array_equal(bank.state[a], before)
+    bank.remove(a[:1])
+    c = bank.add(np.array([[9.0, 9.0]]), 1.0, rng)
+    assert c[0] == a[0]  # a freed slot is reused
+    assert bank.n_active == 3
+    np.testing.assert_allclose(bank.moments(c)[0][0], [9.0, 9.0], atol=0.2)
+
+
+def test_resampling_many_filters_at_once_keeps_each_filters_particles() -> None:
+    rng = np.random.default_rng(8)
+    bank = ParticleBank(200, RANDOM_WALK, capacity=8)
+    centres = np.arange(16, dtype=np.float64).reshape(8, 2) * 10
+    slots = bank.add(centres, 0.0, rng, pos_sigma=0.3)
+    bank.update(slots, centres + 0.2, 0.15)
+    bank.resample(slots, rng)
+    means = bank.state[slots, :, :2].mean(axis=1)
+    assert np.all(np.hypot(*(means - centres).T) < 0.3)  # no particle crossed filters

@@ -1,0 +1,216 @@
+"""The tracker end to end on synthetic walkers, and its handling of bad and unruly batches."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fusion.errors import FusionInputError
+from fusion.evaluation import evaluate
+from fusion.synthetic import crossing_walkers, measure
+from fusion.tracker import CONFIRMED, Tracker, TrackerParams, UnknownTrackError
+
+CAMERAS = {"camA": 0.0, "camB": 0.004}  # two hosts, capture clocks 4 ms apart
+
+
+def _run(seed: int, params: TrackerParams | None = None, friendly: tuple[int, ...] = ()):
+    rng = np.random.default_rng(seed)
+    truth = crossing_walkers(45.0, 15.0, rng, n_extra=3)
+    batches = measure(truth, rng, cameras=CAMERAS, sigma=0.15, p_miss=0.05,
+                      clutter_per_frame=1.0, friendly_ids=friendly)
+    tracker = Tracker(params or TrackerParams(seed=seed))
+    rows = []
+    for k in range(0, len(batches), len(CAMERAS)):
+        frame = batches[k:k + len(CAMERAS)]
+        for b in frame:
+            assert tracker.push(b.camera, b.seq, b.t, b.xy, b.marker)
+        t_frame = frame[0].t
+        table = tracker.cycle(t_frame + 0.004 + tracker.params.reorder_window_s)
+        r = table.rows()
+        r[:, 0] = t_frame
+        rows.append(r)
+    return truth, np.concatenate(rows), tracker
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_walkers_with_crossings_two_cameras_15hz(seed: int) -> None:
+    """σ 0.15 m, 5 % missed, ~1 clutter point per camera frame, walkers incl. a head-on
+    pass 0.3 m apart and a right-angle crossing: MOTA >= 0.95, IDF1 >= 0.9."""
+    truth, rows, tracker = _run(seed)
+    m = evaluate(truth, rows)
+    print(f"seed {seed}: MOTA {m['mota']:.3f} IDF1 {m['idf1']:.3f} HOTA {m['hota']:.3f} "
+          f"switches {m['num_switches']:.0f} FP {m['num_false_positives']:.0f} "
+          f"FN {m['num_misses']:.0f}")
+    assert m["mota"] >= 0.95
+    assert m["idf1"] >= 0.9
+    assert m["motp_m"] < 0.15
+    c = tracker.counters
+    assert c["measurements_in"] == c["measurements_associated"] + (
+        c["measurements_in"] - c["measurements_associated"]
+    )
+    assert c["batches_processed"] == c["batches_accepted"] == c["batches_in"]
+
+
+def test_same_seed_same_tracks() -> None:
+    _, a, _ = _run(5)
+    _, b, _ = _run(5)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_friendly_evidence_separates_the_marked_walker() -> None:
+    truth, rows, tracker = _run(2, friendly=(1,))
+    table = tracker.table()
+    assert np.all((table.friendly >= 0) & (table.friendly <= 1))
+    # Which track follows walker 1 (the head-on walker, friendly) at the end of his walk?
+    t1 = truth[truth[:, 1] == 1]
+    t_end = t1[-20, 0]
+    at = rows[np.isclose(rows[:, 0], t_end)]
+    d = np.hypot(*(at[:, 2:4] - t1[-20, 2:4]).T)
+    assert d.min() < 0.5
+    friend_id = int(at[np.argmin(d), 1])
+    others = truth[(truth[:, 1] != 1) & np.isclose(truth[:, 0], t_end)]
+    assert others.shape[0] > 0
+    # Re-run to that moment to read the evidence of every track then.
+    tr = Tracker(TrackerParams(seed=2))
+    rng = np.random.default_rng(2)
+    truth2 = crossing_walkers(45.0, 15.0, rng, n_extra=3)
+    batches = measure(truth2, rng, cameras=CAMERAS, clutter_per_frame=1.0, friendly_ids=(1,))
+    for b in batches:
+        if b.t > t_end + 0.01:
+            break
+        tr.push(b.camera, b.seq, b.t, b.xy, b.marker)
+        table = tr.cycle(b.t + tr.params.reorder_window_s)
+    ev = dict(zip(table.ids.tolist(), table.friendly.tolist(), strict=True))
+    assert ev[friend_id] > 0.8
+    confirmed = table.ids[table.status == CONFIRMED].tolist()
+    assert all(ev[i] < 0.25 for i in confirmed if i != friend_id)
+
+
+def _feed_walker(tracker: Tracker, t: float, seq: int, x: float, cam: str = "a") -> bool:
+    return tracker.push(cam, seq, t, np.array([[x, 0.0]]), np.array([0.0]))
+
+
+def test_late_duplicate_out_of_order_and_malformed_batches_are_counted() -> None:
+    p = TrackerParams(max_batch_age_s=1.0, reorder_window_s=0.05, seed=0)
+    tr = Tracker(p)
+    for k in range(40):
+        t = k / 10.0
+        assert _feed_walker(tr, t, k, t * 1.0)
+        tr.cycle(t + 0.05)
+    c = tr.counters
+    assert len(tr.table()) == 1
+    # duplicate: same camera and seq
+    assert not _feed_walker(tr, 3.95, 39, 3.95)
+    assert c["batches_duplicate"] == 1
+    # late: older than max_batch_age_s behind the newest capture time
+    assert not _feed_walker(tr, 2.0, 1000, 2.0)
+    assert c["batches_late"] == 1
+    # out of order but within the age bound: applied, counted
+    assert _feed_walker(tr, 3.85, 1001, 3.85, cam="b")
+    tr.cycle(4.0)
+    assert c["batches_out_of_order"] == 1
+    # a batch far in the future (a broken clock)
+    assert not _feed_walker(tr, 1e6, 1002, 0.0)
+    assert c["batches_future"] == 1
+    # malformed: shapes, NaN, inf, markers, camera, seq, time
+    bad = [
+        ("a", 2000, 4.1, np.zeros((3,)), None),
+        ("a", 2001, 4.1, np.zeros((2, 3)), None),
+        ("a", 2002, 4.1, np.array([[np.nan, 0.0]]), None),
+        ("a", 2003, 4.1, np.array([[np.inf, 0.0]]), None),
+        ("a", 2004, 4.1, np.zeros((2, 2)), np.zeros(3)),
+        ("a", 2005, 4.1, np.zeros((1, 2)), np.array([np.nan])),
+        ("", 2006, 4.1, np.zeros((1, 2)), None),
+        ("a", 1.5, 4.1, np.zeros((1, 2)), None),
+        ("a", 2007, float("nan"), np.zeros((1, 2)), None),
+        ("a", 2008, "soon", np.zeros((1, 2)), None),
+        ("a", 2009, 4.1, "not an array", None),
+    ]
+    for cam, seq, t, xy, mk in bad:
+        assert not tr.push(cam, seq, t, xy, mk)  # type: ignore[arg-type]
+    assert c["batches_malformed"] == len(bad)
+    assert c["measurements_dropped"] >= 1 + 1 + 1 + 1 + 2 + 1 + 1 + 1 + 1 + 1
+    # empty batches are fine and nothing crashed: the walker is still tracked
+    assert tr.push("a", 3000, 4.1, np.zeros((0, 2)), np.zeros(0))
+    for k in range(41, 50):
+        t = k / 10.0
+        _feed_walker(tr, t, k, t)
+        table = tr.cycle(t + 0.05)
+    assert len(table) == 1 and table.ids[0] == 1
+    assert abs(table.mean[0, 0] - 4.9) < 0.3
+    with pytest.raises(FusionInputError, match="now"):
+        tr.cycle(float("nan"))
+
+
+def test_batches_arriving_shuffled_within_the_reorder_window_are_processed_in_order() -> None:
+    rng = np.random.default_rng(4)
+    p = TrackerParams(reorder_window_s=0.3, seed=4)
+    tr = Tracker(p)
+    order = []
+    for k in range(60):
+        order.append(k)
+    chunks = [order[i:i + 3] for i in range(0, 60, 3)]
+    for chunk in chunks:
+        for k in rng.permutation(chunk):
+            t = k / 10.0
+            tr.push("a", int(k), t, np.array([[t, 1.0]]) + rng.normal(0, 0.05, (1, 2)))
+        table = tr.cycle(chunk[-1] / 10.0 + 0.05)
+    assert tr.counters["batches_out_of_order"] == 0
+    assert len(table) == 1
+    assert abs(table.velocity[0, 0] - 1.0) < 0.3
+
+
+def test_history_and_particles_queries_are_bounded() -> None:
+    p = TrackerParams(history_length=16, n_particles=64, seed=1)
+    tr = Tracker(p)
+    for k in range(100):
+        t = k / 10.0
+        _feed_walker(tr, t, k, 0.5 * t)
+        table = tr.cycle(t + 0.05)
+    tid = int(table.ids[0])
+    h = tr.history(tid, 10)
+    assert h.shape == (10, 4)
+    assert np.all(np.diff(h[:, 0]) > 0)
+    np.testing.assert_allclose(h[-1, 1], table.mean[0, 0])
+    assert tr.history(tid, 1000).shape == (16, 4)
+    assert tr.particles(tid).shape == (64, 2)
+    with pytest.raises(UnknownTrackError):
+        tr.particles(999)
+
+
+def test_memory_stays_flat_with_people_coming_and_going() -> None:
+    """Hundreds of short walkers one after another: slots, candidates and history reuse."""
+    p = TrackerParams(n_particles=50, seed=2)
+    tr = Tracker(p)
+    rng = np.random.default_rng(2)
+    caps = []
+    for k in range(3000):
+        t = k / 10.0
+        person = k // 30  # a new person every 3 s, each walks 3 s then leaves
+        x0, y0 = (person % 10) * 3.0, 2.0 + 6.0 * (person % 3)
+        xy = np.array([[x0 + (t - person * 3.0), y0]]) + rng.normal(0, 0.1, (1, 2))
+        tr.push("a", k, t, xy)
+        tr.cycle(t + 0.05)
+        caps.append(tr.bank.capacity)
+    assert tr.counters["tracks_started"] >= 90
+    assert max(caps) <= 16
+    assert len(tr.initiator) < 50
+    assert tr.n_pending == 0
+    ids = tr.table().ids
+    assert np.all(ids >= tr.counters["tracks_started"] - 3)  # ids keep rising, never reused
+
+
+def test_params_are_validated_with_the_field_named() -> None:
+    with pytest.raises(FusionInputError, match="gate_sigmas"):
+        TrackerParams(gate_sigmas=0.0)
+    with pytest.raises(FusionInputError, match="motion_model"):
+        TrackerParams(motion_model="ballistic")
+    with pytest.raises(FusionInputError, match="init hits"):
+        TrackerParams(init_hits=5, init_window=3)
+
+
+def test_random_walk_model_tracks_too() -> None:
+    truth, rows, _ = _run(1, TrackerParams(motion_model="random_walk", process_noise=1.0,
+                                           seed=1))
+    m = evaluate(truth, rows)
+    assert m["mota"] >= 0.9

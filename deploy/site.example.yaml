@@ -53,6 +53,10 @@ cameras:                          # one entry per camera; `darkpath edge --camer
       enabled: true
       beta: 0.8                   # shadow if beta <= I / I_b <= gamma (eq. 2)
       gamma: 1.0                  # > 1 also removes highlights
+    foot:                         # where on a blob the person stands
+      axis: centroid              # centroid (camera ray through the blob centroid) or box (paper)
+      half_depth_m: 0.18          # footprint centre behind the silhouette's near edge
+      shadow_reach_m: 0.5         # legs lost as shadow are looked for this far below the blob
     marker:                       # the guards' marker colour, OpenCV HSV (H 0-179), per camera
       hsv_lower: [5, 150, 120]
       hsv_upper: [22, 255, 255]

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from edge.background import BackgroundModel, BackgroundParams, ProgressFn, State
-from edge.blobs import BlobExtractor, BlobParams, foot_points
+from edge.blobs import BlobExtractor, BlobParams
 from edge.calibration import (
     CalibrationError,
     CameraIntrinsics,
@@ -26,6 +26,7 @@ from edge.calibration import (
     image_to_ground,
     undistort_points,
 )
+from edge.foot import FootLocator, FootParams
 from edge.marker import MarkerParams, marker_scores
 from edge.shadows import ShadowFilter, ShadowParams
 
@@ -71,6 +72,7 @@ class EdgeParams:
     shadow: ShadowParams = field(default_factory=ShadowParams)
     marker: MarkerParams = field(default_factory=MarkerParams)
     blobs: BlobParams = field(default_factory=BlobParams)
+    foot: FootParams = field(default_factory=FootParams)
     min_area_m2: float = 0.02
     intrinsics: CameraIntrinsics | None = None
     homography: np.ndarray | None = None
@@ -101,6 +103,7 @@ class EdgeParams:
             shadow = ShadowParams(**(camera.get("shadow") or {}))
             marker = MarkerParams(**(camera.get("marker") or {}))
             blobs = BlobParams(**blob_kw)
+            foot = FootParams(**(camera.get("foot") or {}))
         except TypeError as exc:
             raise EdgeConfigError(f"camera section: {exc}") from exc
         intr = camera.get("intrinsics")
@@ -115,7 +118,7 @@ class EdgeParams:
             except CalibrationError as exc:
                 raise EdgeConfigError(f"ground_points: {exc}") from exc
         fps = camera.get("fps") or 15.0
-        return cls(background=background, shadow=shadow, marker=marker, blobs=blobs,
+        return cls(background=background, shadow=shadow, marker=marker, blobs=blobs, foot=foot,
                    min_area_m2=min_area_m2, intrinsics=intrinsics,
                    homography=None if H is None else np.asarray(H, np.float64),
                    fps=float(fps))
@@ -133,6 +136,8 @@ class EdgePipeline:
                                      progress=progress)
         self.shadows = ShadowFilter(self.params.shadow)
         self.extractor = BlobExtractor(self.params.blobs)
+        self.locator = FootLocator(self.params.foot, self.params.homography,
+                                   self.params.intrinsics)
         self._shadow_version = -1
         self.timings: dict[str, float] = dict.fromkeys(self.STAGES, 0.0)
         self.frames = 0
@@ -183,10 +188,11 @@ class EdgePipeline:
         t3 = time.perf_counter()
         tm["shadow"] = t3 - t2
         blobs = self.extractor.extract(mask)
-        foot = foot_points(blobs.bbox)
         t4 = time.perf_counter()
         tm["blobs"] = t4 - t3
-        ground, area_m2 = self.to_ground(foot, blobs.area_px)
+        foot, ground = self.locator.locate(
+            blobs.bbox, blobs.masks, fg if self.params.shadow.enabled else None)
+        area_m2 = self.ground_area(foot, blobs.area_px)
         keep = None
         if self.params.homography is not None and self.params.min_area_m2 > 0:
             keep = area_m2 >= self.params.min_area_m2
@@ -207,9 +213,8 @@ class EdgePipeline:
         return BlobArrays(ground_xy=ground, bbox=bbox, foot_px=foot, area_px=area_px,
                           area_m2=area_m2, marker=marker)
 
-    def to_ground(self, foot_px: np.ndarray, area_px: np.ndarray) -> tuple[np.ndarray,
-                                                                            np.ndarray]:
-        """Raw foot pixels → ground metres, and blob area in m² at the foot point.
+    def ground_area(self, foot_px: np.ndarray, area_px: np.ndarray) -> np.ndarray:
+        """Blob area in m² at the foot point (NaN without H).
 
         The ground area of a pixel is |det J| of raw pixel → undistorted → ground at the foot,
         by finite differences over one pixel (undistortion included).
@@ -217,10 +222,8 @@ class EdgePipeline:
         B = foot_px.shape[0]
         H = self.params.homography
         if H is None or B == 0:
-            nan = np.full(B, np.nan)
-            return np.full((B, 2), np.nan), nan
+            return np.full(B, np.nan)
         pts = np.concatenate([foot_px, foot_px + _DU, foot_px + _DV])
         g = image_to_ground(H, undistort_points(pts, self.params.intrinsics))
-        g0, gu, gv = g[:B], g[B:2 * B] - g[:B], g[2 * B:] - g[:B]
-        scale = np.abs(gu[:, 0] * gv[:, 1] - gu[:, 1] * gv[:, 0])
-        return g0, area_px * scale
+        gu, gv = g[B:2 * B] - g[:B], g[2 * B:] - g[:B]
+        return area_px * np.abs(gu[:, 0] * gv[:, 1] - gu[:, 1] * gv[:, 0])

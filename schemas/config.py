@@ -122,6 +122,16 @@ class ShadowConfig(_Section):
         return self
 
 
+class FootConfig(_Section):
+    """Where on a blob a person stands (edge/foot.py)."""
+
+    axis: Literal["centroid", "box"] = Field(
+        "centroid", description="centroid: on the camera ray through the blob centroid; box: the "
+        "paper's bottom centre of the bounding box")
+    half_depth_m: float = Field(0.18, ge=0, le=1, description="footprint centre behind the near edge")
+    shadow_reach_m: float = Field(0.5, ge=0, description="legs lost as shadow are looked for this far")
+
+
 class MarkerConfig(_Section):
     hsv_lower: tuple[int, int, int] = (5, 150, 120)
     hsv_upper: tuple[int, int, int] = (22, 255, 255)
@@ -141,6 +151,7 @@ class CameraConfig(_Section):
     ground_points: list[GroundPoint] = Field(default_factory=list)
     background: BackgroundConfig = Field(default_factory=BackgroundConfig)
     shadow: ShadowConfig = Field(default_factory=ShadowConfig)
+    foot: FootConfig = Field(default_factory=FootConfig)
     marker: MarkerConfig = Field(default_factory=MarkerConfig)
 
     @field_validator("homography")

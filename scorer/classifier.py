@@ -1,8 +1,15 @@
 """Covert score in [0, 1] from a track's metrics, and its calibration on labelled runs.
 
 score = sigmoid(b + Σ w_i · z_i), z_i = (x_i - mean_i) / std_i over the chosen features
-(default the paper's two: mean sentry-visibility proximity and mean general visibility; both
-lower for covert movers). A missing feature has z = 0: it neither raises nor lowers the score.
+(default: the paper's two, mean sentry-visibility proximity and mean general visibility, both
+lower for covert movers, and the median speed, the cue the paper names as future work:
+people hiding move slowly and stop). Why the third: a person the guard happens never to look
+at has sentry proximity 0 whether hiding or not (5-8 % of simulated overt crossings; the
+paper's runs had none), and a hider who times a predictable guard can cross open floor, so
+the two visibility metrics tie on such runs; speed breaks the tie. On the simulated arena,
+calibrated on one seed and tested on another, the paper's two alone classify 14 of 16 runs,
+the three 16 of 16 (bench/RESULTS.md, scorer). A missing feature has z = 0: it neither
+raises nor lowers the score.
 Calibration fits w, b by L2-regularised logistic regression (Newton steps; few parameters, so
 16 runs do not overfit) and then the threshold on the score that maximises the balanced
 accuracy on the training runs (the midpoint between neighbouring scores).
@@ -20,13 +27,15 @@ import numpy as np
 
 __all__ = [
     "DEFAULT_FEATURES",
+    "PAPER_FEATURES",
     "Calibration",
     "CalibrationError",
     "calibrate",
     "feature_matrix",
 ]
 
-DEFAULT_FEATURES = ("mean_sentry_proximity", "mean_general_visibility")
+PAPER_FEATURES = ("mean_sentry_proximity", "mean_general_visibility")
+DEFAULT_FEATURES = (*PAPER_FEATURES, "median_speed")
 
 
 class CalibrationError(ValueError):
@@ -45,9 +54,11 @@ class Calibration:
 
     @staticmethod
     def default() -> Calibration:
-        """An uncalibrated prior (lower visibility -> more covert) for sites not yet
-        calibrated: sentry proximity about 0.1 ± 0.1, general visibility about 0.5 ± 0.2."""
-        return Calibration(DEFAULT_FEATURES, (0.1, 0.5), (0.1, 0.2), (-1.5, -1.5), 0.0, 0.5)
+        """An uncalibrated prior (lower visibility, slower -> more covert) for sites not yet
+        calibrated: sentry proximity about 0.1 ± 0.1, general visibility about 0.5 ± 0.2,
+        median speed about 0.8 ± 0.3 m/s (a walking pace)."""
+        return Calibration(DEFAULT_FEATURES, (0.1, 0.5, 0.8), (0.1, 0.2, 0.3), (-1.5, -1.5, -1.0),
+                           0.0, 0.5)
 
     def scores(self, x: np.ndarray) -> np.ndarray:
         """(N, F) features in ``self.features`` order (NaN = missing) -> (N,) scores."""

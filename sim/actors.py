@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from scorer.grid import OccupancyGrid
@@ -201,37 +202,60 @@ class Beat:
     speed: float
 
     def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Position (N, 2) and heading (N,) at arc length(s) s (wrapped)."""
+        """Position (N, 2) and heading (N,) at arc length(s) s (wrapped); the heading is the
+        direction of motion there (the tangent, as the guard's track heading)."""
         s = np.mod(np.atleast_1d(np.asarray(s, float)), self.length)
         pts = np.concatenate([self.points, self.points[:1]])
         arc = np.append(self.arc, self.length)
-        xy = np.stack([np.interp(s, arc, pts[:, 0]), np.interp(s, arc, pts[:, 1])], -1)
-        ahead = np.mod(s + 0.3, self.length)
-        xy2 = np.stack([np.interp(ahead, arc, pts[:, 0]), np.interp(ahead, arc, pts[:, 1])], -1)
-        d = xy2 - xy
-        return xy, np.arctan2(d[:, 1], d[:, 0])
+
+        def xy_at(q: np.ndarray) -> np.ndarray:
+            q = np.mod(q, self.length)
+            return np.stack([np.interp(q, arc, pts[:, 0]), np.interp(q, arc, pts[:, 1])], -1)
+
+        d = xy_at(s + 0.06) - xy_at(s - 0.06)
+        return xy_at(s), np.arctan2(d[:, 1], d[:, 0])
+
+
+def _doubles_back(loop: np.ndarray, step: float = 0.25, max_turn: float = 2.0) -> bool:
+    """Whether a closed loop turns back on itself somewhere (a turn sharper than ``max_turn``
+    radians between consecutive ``step``-metre chords): a beat into a dead end and out."""
+    pts, _ = resample(loop, step, closed=True)
+    d = np.diff(np.concatenate([pts, pts[:1]]), axis=0)
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    turn = np.angle(np.exp(1j * (np.roll(ang, -1) - ang)))
+    return bool((np.abs(turn) > max_turn).any())
 
 
 def make_beat(grid: OccupancyGrid, rng: np.random.Generator, speed: float,
               n_waypoints: int | None = None, extent: tuple | None = None) -> Beat:
-    """A closed beat through 4-6 waypoints spread around the site (by angle about its centre),
-    joined by natural routes."""
+    """A closed beat through 4-6 waypoints spread around the site centre (by angle, at 40-80 %
+    of the half-extents), joined by natural routes, walked either way round. The loop must
+    enclose the site centre and span at least half the site each way, so the beat crosses the
+    open floor rather than hugging one wall (up to 30 draws; the last one otherwise)."""
     x0, x1, y0, y1 = extent or grid.extent
-    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-    k = n_waypoints or int(rng.integers(4, 7))
+    centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
     g = inflate(grid, ROUTE_CLEARANCE + 0.15)
-    base = rng.uniform(0, 2 * np.pi)
-    wps = []
-    for i in range(k):
-        ang = base + 2 * np.pi * (i + rng.uniform(-0.25, 0.25)) / k
-        rad = rng.uniform(0.45, 0.85)
-        p = np.array([cx + rad * (x1 - x0) / 2 * np.cos(ang), cy + rad * (y1 - y0) / 2 * np.sin(ang)])
-        wps.append(nearest_free(g, p))
-    legs = [_route(grid, wps[i], wps[(i + 1) % k])[:-1] for i in range(k)]
-    loop = np.concatenate(legs)
-    loop = chaikin(loop, 2, closed=True)
-    if not path_is_clear(inflate(grid, BODY_RADIUS), np.concatenate([loop, loop[:1]])):
-        loop = np.concatenate(legs)
+    safe = inflate(grid, BODY_RADIUS)
+    for _ in range(30):
+        k = n_waypoints or int(rng.integers(4, 7))
+        base = rng.uniform(0, 2 * np.pi)
+        wps = []
+        for i in range(k):
+            ang = base + 2 * np.pi * (i + rng.uniform(-0.2, 0.2)) / k
+            rad = rng.uniform(0.4, 0.8)
+            off = np.array([(x1 - x0) / 2 * np.cos(ang), (y1 - y0) / 2 * np.sin(ang)])
+            wps.append(nearest_free(g, centre + rad * off))
+        if rng.random() < 0.5:
+            wps = wps[::-1]
+        legs = [_route(grid, wps[i], wps[(i + 1) % k])[:-1] for i in range(k)]
+        loop = chaikin(np.concatenate(legs), 2, closed=True)
+        if not path_is_clear(safe, np.concatenate([loop, loop[:1]])):
+            loop = np.concatenate(legs)
+        span = np.ptp(loop, axis=0) / np.array([x1 - x0, y1 - y0])
+        inside = cv2.pointPolygonTest(loop.astype(np.float32), tuple(map(float, centre)),
+                                      False) > 0
+        if inside and (span >= 0.5).all() and not _doubles_back(loop):
+            break
     pts, arc = resample(loop, 0.02, closed=True)
     length = float(arc[-1] + np.linalg.norm(pts[-1] - pts[0]))
     return Beat(pts, arc, length, speed)

@@ -1,20 +1,28 @@
-"""The covert intruder: a space-time search against the guard's predicted field of view.
+"""The covert intruder: a space-time search against the guard's predicted field of view and
+the generalized visibility of the floor.
 
-The guard's patrol is predictable (a beat walked at a nearly constant speed), so from an
-observed phase on the beat the intruder predicts where the guard will be and which free cells
-he will see (scorer.visibility.sentry_visibility: 180° about his direction of motion, blocked by
-obstacles). On a coarse grid (cell ``cell`` metres, one step every ``dt`` seconds, so moving
-costs crouched speed 0.45-0.64 m/s) a forward dynamic programme over time finds the cheapest
-START -> GOAL schedule, with per step
+A person told to get across "without being seen by the guard" does two things: keeps out of
+the guard's sight as it will be, and keeps out of open floor altogether, close to obstacles
+and walls where few places could see him (the Dark Path idea, PAPER.md §5: every free cell a
+potential observer). The guard's patrol is predictable (a beat walked at a nearly constant
+speed), so from an observed phase on the beat the intruder predicts where the guard will be
+and which free cells he will see (scorer.visibility.sentry_visibility: 180° about his
+direction of motion, blocked by obstacles). On a coarse grid (cell ``cell`` metres, one step
+every ``dt`` seconds, so moving costs crouched speed 0.45-0.64 m/s) a forward dynamic
+programme over time finds the cheapest START -> GOAL schedule, with per step
 
-    cost = 1 (time) + w_seen · seen(c, t) · (0.5 + proximity) + w_near · next-to-seen(c, t)
-           + w_cover · openness(c) + move cost,
+    cost = 1 (time) + w_vis · V̂(c) + w_seen · seen(c, t) · (0.5 + proximity)
+           + w_near · next-to-seen(c, t) + move cost,
 
-waiting in place being one of the nine moves, so hiding behind an obstacle until the guard has
-passed is found by the search. Seeing is costly but finite: brief exposure is accepted when
-there is no other way. While executing, the intruder compares the guard's actual position with
-the prediction; when they differ by more than ``replan_error`` metres (the guard stopped, or
-walked faster) the phase is re-estimated and the plan is re-made from where the intruder is.
+V̂ the normalised generalized visibility (sim.planning.general_visibility_hat). Waiting in
+place is one of the nine moves and costs the V̂ of where one waits, so the search hides behind
+an obstacle (a low-V̂ cell) until the guard has passed rather than standing in the open.
+Seeing is costly but finite: brief exposure is accepted when there is no other way. While
+executing, the intruder compares the guard's actual position with the prediction; when they
+differ by more than ``replan_error`` metres (the guard stopped, or walked faster) the phase is
+re-estimated and the plan is re-made from where the intruder is; a guard who has stopped is
+expected to stand where he is, looking the same way, for ``hold_s`` seconds before walking on
+(if he moves earlier, or stays longer, the prediction is wrong again and the plan re-made).
 """
 
 from __future__ import annotations
@@ -34,8 +42,7 @@ from sim.actors import (
     _fill_motion,
     person_appearance,
 )
-from sim.planning import PlanningError, inflate
-from sim.sites import clearance
+from sim.planning import PlanningError, general_visibility_hat, inflate
 
 __all__ = ["CovertParams", "covert_intruder", "plan_covert"]
 
@@ -46,12 +53,13 @@ _MOVES = np.array([[0, 0], [0, 1], [0, -1], [1, 0], [-1, 0], [1, 1], [1, -1], [-
 class CovertParams:
     cell: float = 0.2
     speed: float = 0.45  # crouched, straight moves; diagonals are sqrt(2) faster
-    w_seen: float = 30.0
-    w_near: float = 4.0
-    w_cover: float = 1.5
+    w_seen: float = 60.0
+    w_near: float = 8.0
+    w_vis: float = 8.0
     w_move: float = 0.3
     horizon_s: float = 90.0
-    enter_window_s: float = 12.0
+    enter_window_s: float = 8.0
+    hold_s: float = 4.0  # how long a guard seen standing still is expected to stay put
     replan_error: float = 0.8
 
     @property
@@ -60,7 +68,7 @@ class CovertParams:
 
 
 class _Coarse:
-    """The coarse planning grid over the site and its per-cell openness."""
+    """The coarse planning grid over the site and the generalized visibility V̂ of its cells."""
 
     def __init__(self, grid: OccupancyGrid, p: CovertParams) -> None:
         self.grid = grid
@@ -72,11 +80,13 @@ class _Coarse:
         safe = inflate(grid, BODY_RADIUS + 0.05)
         self.free = safe.is_free_world(self.centres)
         self.fine_rc = grid.world_to_cell(self.centres)
-        # openness: how exposed a spot is in general (fraction of the floor within 4 m that
-        # is not behind cover), from the clearance; hugging obstacles is cheap
-        clear = clearance(grid)
-        c = clear[self.fine_rc[..., 0], self.fine_rc[..., 1]]
-        self.openness = np.clip(c / 1.5, 0, 1)
+        vhat = general_visibility_hat(grid)
+        self.vhat = np.where(self.free, np.nan_to_num(vhat[self.fine_rc[..., 0],
+                                                          self.fine_rc[..., 1]], nan=1.0), 1.0)
+        # exposure: the cell's V̂ as a quantile among the site's free cells (0 the darkest,
+        # 1 the most open), so that "out of the open floor" means the same on every site
+        ranked = np.sort(vhat[np.isfinite(vhat)])
+        self.exposure = np.where(self.free, np.searchsorted(ranked, self.vhat) / len(ranked), 1.0)
 
     def cell_of(self, xy: np.ndarray) -> tuple[int, int]:
         d = np.sum((self.centres - np.asarray(xy)) ** 2, axis=-1)
@@ -121,12 +131,19 @@ def _shift(a: np.ndarray, dr: int, dc: int, fill: float) -> np.ndarray:
     return out
 
 
+def _predicted_phase(phase0: float, speed: float, elapsed: float, hold_s: float) -> float:
+    return phase0 + speed * max(elapsed - hold_s, 0.0)
+
+
 def plan_covert(coarse: _Coarse, expo: _Exposure, p: CovertParams, start: tuple[int, int],
-                goal: tuple[int, int], phase0: float, enter_window: int = 0
-                ) -> tuple[list[tuple[int, int]], int]:
+                goal: tuple[int, int], phase0: float, enter_window: int = 0,
+                hold_s: float = 0.0) -> tuple[list[tuple[int, int]], int]:
     """Cheapest schedule of coarse cells (one per dt) from start to goal, the guard at beat
-    phase ``phase0`` at step 0 and walking at beat.speed. ``enter_window``: steps during
-    which the intruder may still be outside (waiting at the door costs less than inside).
+    phase ``phase0`` at step 0, standing there for ``hold_s`` seconds (he has been seen to
+    stop) and then walking on at beat.speed. ``enter_window``: for that many
+    steps the intruder may still wait outside the door, looking in; waiting there is unseen
+    but costs as much as standing in the doorway (time and the doorway's V̂), so a long wait is
+    done hidden inside, behind an obstacle, and the door only serves to time the entry.
     Returns the schedule (one cell per step from step 0) and the step at which it enters."""
     rows, cols = coarse.shape
     steps = int(p.horizon_s / p.dt)
@@ -138,7 +155,7 @@ def plan_covert(coarse: _Coarse, expo: _Exposure, p: CovertParams, start: tuple[
     D[start] = 0.0
     back = np.zeros((steps + 1, rows, cols), np.int8)
     best_goal = (np.inf, -1)
-    static = (1.0 + p.w_cover * coarse.openness).astype(np.float32)
+    static = (1.0 + p.w_vis * coarse.exposure).astype(np.float32)
     static[~free] = np.inf
     free_f = np.where(free, 0.0, np.inf).astype(np.float32)
     diag_ok = {}
@@ -149,7 +166,7 @@ def plan_covert(coarse: _Coarse, expo: _Exposure, p: CovertParams, start: tuple[
             b = _shift(free_f, 0, dc, np.inf)
             diag_ok[m] = np.maximum(a, b)
     for k in range(1, steps + 1):
-        seen, near = expo.at_phase(phase0 + expo.beat.speed * k * p.dt)
+        seen, near = expo.at_phase(_predicted_phase(phase0, expo.beat.speed, k * p.dt, hold_s))
         cand = np.empty((9, rows, cols), np.float32)
         for m, (dr, dc) in enumerate(_MOVES):
             c = _shift(D, dr, dc, np.inf) + move_cost[m]
@@ -159,8 +176,8 @@ def plan_covert(coarse: _Coarse, expo: _Exposure, p: CovertParams, start: tuple[
         arg = np.argmin(cand, axis=0)
         D = np.take_along_axis(cand, arg[None], 0)[0] + static + p.w_seen * seen + p.w_near * near
         back[k] = arg
-        if k <= enter_window and D[start] > 0.3 * k:
-            D[start] = 0.3 * k  # still outside the door, unseen
+        if k <= enter_window and D[start] > k * static[start]:
+            D[start] = k * static[start]  # still outside the door, unseen
             back[k][start] = -1
         if D[goal] < best_goal[0]:
             best_goal = (float(D[goal]), k)
@@ -203,10 +220,18 @@ def covert_intruder(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int
         v = phase[k]
         return float(v) if np.isfinite(v) else float(np.nanmin(phase))
 
+    def guard_stopped(t: float) -> bool:
+        k1 = min(max(round(t * fps), 0), n_frames - 1)
+        k0 = max(k1 - round(0.5 * fps), 0)
+        return bool(np.hypot(guard.track.x[k1] - guard.track.x[k0],
+                             guard.track.y[k1] - guard.track.y[k0]) < 0.1)
+
     plan_t0 = t_enter
     phase0 = guard_phase(plan_t0)
+    hold = 0.0
     plan, k = plan_covert(coarse, expo, p, sc, gc, phase0,
                           enter_window=int(p.enter_window_s / p.dt))
+    k = min(k + 1, len(plan) - 1)  # outside at step k, through the door at the next step
     cells = [plan[k]]
     times = [plan_t0 + k * p.dt]
     replans = 0
@@ -215,22 +240,26 @@ def covert_intruder(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int
         k += 1
         t = plan_t0 + k * p.dt
         if t < t_end and replans < 100:
-            pred, _ = beat.at(phase0 + beat.speed * (t - plan_t0))
+            pred, _ = beat.at(_predicted_phase(phase0, beat.speed, t - plan_t0, hold))
             f = min(round(t * fps), n_frames - 1)
             actual = np.array([guard.track.x[f], guard.track.y[f]])
-            if np.linalg.norm(pred[0] - actual) > p.replan_error:
-                # the guard is not where he should be: re-plan from here, from his phase now
+            off_plan = np.linalg.norm(pred[0] - actual) > p.replan_error
+            if off_plan or (t - plan_t0 >= hold and guard_stopped(t)):
+                # the guard is not where he should be, or stands still where he should walk
+                # on: re-plan from here, from his phase now
                 replans += 1
                 plan_t0 = times[-1]
                 phase0 = guard_phase(plan_t0)
-                plan, k = plan_covert(coarse, expo, p, cells[-1], gc, phase0)
+                hold = p.hold_s if guard_stopped(t) else 0.0
+                plan, k = plan_covert(coarse, expo, p, cells[-1], gc, phase0, hold_s=hold)
                 continue
         cells.append(plan[k])
         times.append(t)
     # coarse schedule -> per-frame positions: cell centres at their times, smoothed a little
     xy = coarse.centres[tuple(np.array(cells).T)]
-    xy = np.concatenate([np.asarray(start, float)[None], xy, np.asarray(goal, float)[None]])
-    tt = np.concatenate([[times[0] - 0.8], times, [times[-1] + 0.8]])
+    xy[0] = start  # through the door
+    xy = np.concatenate([xy, np.asarray(goal, float)[None]])
+    tt = np.concatenate([times, [times[-1] + 0.8]])
     fr = np.arange(round(tt[0] * fps), round(tt[-1] * fps)) / fps
     pos = np.stack([np.interp(fr, tt, xy[:, 0]), np.interp(fr, tt, xy[:, 1])], -1)
     w = max(int(0.5 * fps), 1)

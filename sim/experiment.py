@@ -50,7 +50,10 @@ def _site_and_renderers(name: str, site_seed: int) -> tuple[Site, list[CameraRen
 
 
 def _start_goal(site: Site, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """START, GOAL on opposite sides (arena) or in distant rooms (office); and the guard's door."""
+    """START, GOAL and the guard's door, drawn the same way whatever the run's label. Arena:
+    START and GOAL are entry points on opposite walls (doors on the middle half of the wall,
+    not in a corner pocket), so any route between them crosses the floor; the guard's door is
+    on one of the other two walls. Office: two free cells far apart, and a random door."""
     safe = inflate(site.grid, 0.45)
     if site.sides:
         pairs = [("left", "right"), ("right", "left"), ("bottom", "top"), ("top", "bottom")]
@@ -58,7 +61,7 @@ def _start_goal(site: Site, rng: np.random.Generator) -> tuple[np.ndarray, np.nd
 
         def on(side: str) -> np.ndarray:
             p, q = (np.asarray(v, float) for v in site.sides[side])
-            return nearest_free(safe, p + rng.uniform(0.05, 0.95) * (q - p))
+            return nearest_free(safe, p + rng.uniform(0.25, 0.75) * (q - p))
 
         others = [s for s in site.sides if s not in (a, b)]
         return on(a), on(b), on(others[int(rng.integers(len(others)))])
@@ -164,7 +167,8 @@ def simulate(site: Site, *, label: str, seed: int, duration_s: float | None = No
     t_guard = float(rng.uniform(2.8, 3.6))
     guard = guard_actor(1, seed * 10 + 1, st.grid, n_max, fps, door, t_guard,
                         extent=st.extent)
-    t_int = min(guard.info["t_join"], t_guard + 4.0) + float(rng.uniform(2.0, 6.0))
+    # the paper's protocol: the guard is already patrolling his beat when the intruder enters
+    t_int = min(guard.info["t_join"], n_max / fps) + float(rng.uniform(2.0, 6.0))
     if label == "covert":
         params = CovertParams(horizon_s=max(n_max / fps - t_int, 60.0))
         intruder = covert_intruder(2, seed * 10 + 2, st.grid, n_max, fps, start, goal, t_int,

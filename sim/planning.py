@@ -1,5 +1,6 @@
-"""Paths on the occupancy grid: clearance inflation, shortest paths, string pulling, smoothing
-and arc-length resampling. Line of sight is scorer.visibility.line_of_sight (one rule)."""
+"""Paths on the occupancy grid: clearance inflation, shortest paths, string pulling, smoothing,
+arc-length resampling, and the normalised generalized visibility a person hiding avoids. Line of
+sight is scorer.visibility.line_of_sight and the generalized map scorer.visibility's (one rule)."""
 
 from __future__ import annotations
 
@@ -7,13 +8,15 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from scorer.dark_path import normalised_visibility
 from scorer.grid import OccupancyGrid
-from scorer.visibility import line_of_sight
+from scorer.visibility import general_visibility, line_of_sight
 from sim.sites import clearance
 
 __all__ = [
     "PlanningError",
     "chaikin",
+    "general_visibility_hat",
     "inflate",
     "nearest_free",
     "path_is_clear",
@@ -39,6 +42,19 @@ def nearest_free(grid: OccupancyGrid, xy: np.ndarray) -> np.ndarray:
         raise PlanningError("the map has no free cell")
     centres = grid.cell_to_world(free)
     return centres[np.argmin(np.sum((centres - np.asarray(xy)) ** 2, axis=1))]
+
+
+_vhat_cache: dict[str, np.ndarray] = {}
+
+
+def general_visibility_hat(grid: OccupancyGrid) -> np.ndarray:
+    """V̂: the generalized visibility map (PAPER.md §4, every free cell a potential observer)
+    divided by its maximum, NaN at obstacles (scorer.dark_path.normalised_visibility). Computed
+    once per map content (keyed by ``grid.digest()``) and kept for the process."""
+    key = grid.digest()
+    if key not in _vhat_cache:
+        _vhat_cache[key] = normalised_visibility(general_visibility(grid))
+    return _vhat_cache[key]
 
 
 _graph_cache: dict[str, tuple] = {}

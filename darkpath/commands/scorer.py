@@ -20,6 +20,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="calibration JSON (default: <runs>/scorer_calibration.json)")
     c.add_argument("--site", dest="calib_site", type=Path, default=None,
                    help="also set scorer.calibration in this site file")
+    c.add_argument("--features", default=None,
+                   help="comma-separated metrics (default: sentry proximity, general visibility, "
+                        "median speed; 'paper' for the paper's two)")
     c.set_defaults(func=run_calibrate)
 
 
@@ -34,9 +37,16 @@ def run(args: argparse.Namespace) -> int:
 def run_calibrate(args: argparse.Namespace) -> int:
     import yaml
 
+    from scorer.classifier import DEFAULT_FEATURES, PAPER_FEATURES
     from scorer.experiment import calibrate_runs
 
-    cal = calibrate_runs(args.runs)
+    if args.features is None:
+        features = DEFAULT_FEATURES
+    elif args.features == "paper":
+        features = PAPER_FEATURES
+    else:
+        features = tuple(f.strip() for f in args.features.split(",") if f.strip())
+    cal = calibrate_runs(args.runs, features)
     out = args.out or args.runs / "scorer_calibration.json"
     cal.save(out)
     print(cal.to_json())

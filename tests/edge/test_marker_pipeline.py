@@ -79,9 +79,15 @@ def test_pipeline_projects_foot_points_through_undistortion_and_homography() -> 
     blobs = p.process(frame)
     assert len(blobs) == 1
     foot = blobs.foot_px[0]
-    # ground truth: undistorting the raw foot pixel then H
-    expect = image_to_ground(H, undistort_points(foot[None], intr))[0]
-    np.testing.assert_allclose(blobs.ground_xy[0], expect, atol=1e-6)
+    # the foot pixel is the footprint's near edge: undistorted then H it lies half_depth_m
+    # nearer the camera's nadir than the reported ground point, on the same ray
+    edge = image_to_ground(H, undistort_points(foot[None], intr))[0]
+    nadir = p.locator.geometry.nadir
+    away = blobs.ground_xy[0] - nadir
+    assert np.linalg.norm(away) - np.linalg.norm(edge - nadir) == pytest.approx(
+        params.foot.half_depth_m, abs=1e-6)
+    e = edge - nadir
+    assert away[0] * e[1] - away[1] * e[0] == pytest.approx(0.0, abs=1e-6)
     assert blobs.marker[0] > 0.95
     assert blobs.area_m2[0] > 0.05
     assert set(p.timings) >= {"segment", "shadow", "blobs", "ground", "marker", "total"}

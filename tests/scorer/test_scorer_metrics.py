@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from scorer.classifier import Calibration, CalibrationError, calibrate, feature_matrix
+from scorer.classifier import PAPER_FEATURES, Calibration, CalibrationError, calibrate, feature_matrix
 from scorer.dark_path import dark_path
 from scorer.grid import MapError, OccupancyGrid
 from scorer.metrics import GuardTrack, headings_from_track, speeds, track_metrics
@@ -115,7 +115,7 @@ def test_calibration_fits_separates_and_round_trips(tmp_path):
     overt = np.column_stack([rng.normal(0.25, 0.05, 8), rng.normal(0.7, 0.05, 8)])
     x = np.vstack([covert, overt])
     y = np.r_[np.ones(8), np.zeros(8)]
-    cal = calibrate(x, y)
+    cal = calibrate(x, y, PAPER_FEATURES)
     s = cal.scores(x)
     assert ((s >= cal.threshold) == (y == 1)).all()
     assert all(w < 0 for w in cal.weights)  # lower visibility -> more covert
@@ -126,16 +126,16 @@ def test_calibration_fits_separates_and_round_trips(tmp_path):
     row = {"mean_sentry_proximity": None, "mean_general_visibility": 0.3}
     at_mean = {"mean_sentry_proximity": cal.mean[0], "mean_general_visibility": 0.3}
     assert cal.score(row) == pytest.approx(cal.score(at_mean))
-    assert np.isnan(feature_matrix([row])[0, 0])
+    assert np.isnan(feature_matrix([row], PAPER_FEATURES)[0, 0])
 
 
 def test_calibration_errors(tmp_path):
     with pytest.raises(CalibrationError, match="both covert and overt"):
-        calibrate(np.ones((4, 2)), np.ones(4))
+        calibrate(np.ones((4, 2)), np.ones(4), PAPER_FEATURES)
     with pytest.raises(CalibrationError, match="do not match"):
-        calibrate(np.ones((4, 3)), np.r_[1, 0, 1, 0])
+        calibrate(np.ones((4, 3)), np.r_[1, 0, 1, 0], PAPER_FEATURES)
     with pytest.raises(CalibrationError, match="missing on every run"):
-        calibrate(np.column_stack([np.full(4, np.nan), np.arange(4.0)]), np.r_[1, 0, 1, 0])
+        calibrate(np.column_stack([np.full(4, np.nan), np.arange(4.0)]), np.r_[1, 0, 1, 0], PAPER_FEATURES)
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"features": ["a"], "mean": [0], "std": [0], "weights": [1],
                                "bias": 0, "threshold": 0.5}))  # fmt: skip

@@ -27,7 +27,7 @@ from schemas.models import (
     VisibilityMapReply,
     VisibilityPointReply,
 )
-from scorer.classifier import DEFAULT_FEATURES, Calibration
+from scorer.classifier import PAPER_FEATURES, Calibration
 from tests.conftest import free_port, write_minimal_site
 from tests.services.procs import services, wait_for
 
@@ -69,7 +69,7 @@ class Collector:
 def test_scorer_roles_alerts_intercepts_and_bridge_goals(tmp_path: Path) -> None:
     # map (write_minimal_site): 5 m x 4 m, one obstacle block at x, y in [1, 2]
     # a calibration that weighs only the guard's view: the hider's spot is otherwise open
-    cal = Calibration(DEFAULT_FEATURES, (0.1, 0.5), (0.1, 0.2), (-3.0, 0.0), 0.0, 0.5)
+    cal = Calibration(PAPER_FEATURES, (0.1, 0.5), (0.1, 0.2), (-3.0, 0.0), 0.0, 0.5)
     cal_file = cal.save(tmp_path / "site" / "cal.json")
     site_file = site_with(tmp_path, scorer={"min_track_s": 1.0, "publish_hz": 5.0,
                                             "calibration": str(cal_file)},

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from sim.experiment import simulate
+from sim.planning import general_visibility_hat
 from sim.sites import arena
 
 
@@ -72,6 +73,36 @@ def test_overt_walks_covert_creeps(runs):
         assert tr.crouched[tr.present].all()
         waits += (v < 0.05).sum() > 15
     assert waits >= 1  # hides and waits somewhere (others time their entry at the door)
+
+
+def test_covert_waits_hidden_behind_cover(site, runs):
+    """Where the covert intruder stands still it is in low generalized visibility: below the
+    site's median V̂ and below where it moves (it hides behind obstacles, not in the open)."""
+    vhat = general_visibility_hat(site.grid)
+    still_v, moving_v = [], []
+    for sc in runs["covert"]:
+        v, xy = _speed(sc.intruder)
+        rc = site.grid.world_to_cell(xy[1:])
+        here = vhat[rc[:, 0], rc[:, 1]]
+        still_v.append(here[v < 0.05])
+        moving_v.append(here[v >= 0.05])
+    still, moving = np.concatenate(still_v), np.concatenate(moving_v)
+    assert len(still) > 30
+    assert still.mean() < np.nanmedian(vhat)
+    assert still.mean() < moving.mean()
+
+
+def test_guard_patrols_before_intruder_enters_and_beat_crosses_the_floor(site, runs):
+    """The paper's protocol: the guard is on his beat when the intruder enters; the beat is a
+    loop around the middle of the arena (it encloses the centre, spans half of each side)."""
+    x0, x1, y0, y1 = site.extent
+    for sc in runs["covert"] + runs["overt"]:
+        i0 = np.argmax(sc.intruder.track.present)
+        assert np.isfinite(sc.guard.info["phase"][i0])
+        pts = sc.guard.info["beat"].points
+        assert (np.ptp(pts, axis=0) >= 0.5 * np.array([x1 - x0, y1 - y0])).all()
+        ang = np.unwrap(np.arctan2(pts[:, 1] - (y0 + y1) / 2, pts[:, 0] - (x0 + x1) / 2))
+        assert abs(ang[-1] - ang[0]) > 1.8 * np.pi  # winds once round the centre
 
 
 def test_intruder_enters_second_and_reaches_goal(runs):

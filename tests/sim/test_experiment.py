@@ -12,23 +12,44 @@ import yaml
 
 from sim.experiment import LABELS, ExperimentError, make_run, simulate
 from sim.exposure import exposure, exposure_from_truth
+from sim.planning import general_visibility_hat
 from sim.sites import arena
 
 
 def test_covert_runs_less_exposed_than_overt_median():
     """Over the 16 runs of the default experiment (seeds 1..16, odd covert), every covert run
-    has a lower ground-truth exposure to the guard than the overt median (PAPER.md §4)."""
+    has a lower ground-truth exposure to the guard than the overt median (PAPER.md §4), and
+    covert runs keep to lower generalized visibility: the covert median below every overt
+    run. START and GOAL are drawn the same way for both labels: doors on opposite walls."""
     site = arena()
+    vhat = general_visibility_hat(site.grid)
     figs = {"covert": [], "overt": []}
     for i in range(16):
         label = LABELS[i % 2]
         sc = simulate(site, label=label, seed=i + 1)
-        figs[label].append(exposure(site.grid, sc.actors, sc.n_frames))
+        ex = exposure(site.grid, sc.actors, sc.n_frames)
+        tr = sc.intruder.track
+        k = tr.present[: sc.n_frames]
+        rc = site.grid.world_to_cell(np.stack([tr.x[: sc.n_frames][k], tr.y[: sc.n_frames][k]], 1))
+        ex["mean_vhat"] = float(np.mean(vhat[rc[:, 0], rc[:, 1]]))
+        figs[label].append(ex)
+        walls = {side for xy in (sc.start, sc.goal) for side, (p, q) in site.sides.items()
+                 if _on_segment(xy, p, q)}
+        assert walls in ({"left", "right"}, {"bottom", "top"}), (label, sc.start, sc.goal)
     for key in ("mean_proximity", "seen_fraction"):
         covert = np.array([f[key] for f in figs["covert"]])
         overt = np.array([f[key] for f in figs["overt"]])
         assert (covert < np.median(overt)).all(), (key, covert, overt)
         assert covert.mean() < 0.5 * overt.mean()
+    covert = np.array([f["mean_vhat"] for f in figs["covert"]])
+    overt = np.array([f["mean_vhat"] for f in figs["overt"]])
+    assert np.median(covert) < overt.min(), (covert, overt)
+
+
+def _on_segment(xy: np.ndarray, p: tuple, q: tuple, tol: float = 0.15) -> bool:
+    p, q = np.asarray(p, float), np.asarray(q, float)
+    u = np.clip(np.dot(xy - p, q - p) / np.dot(q - p, q - p), 0, 1)
+    return bool(np.linalg.norm(p + u * (q - p) - xy) < tol)
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,269 @@
+"""The ground point of a blob: the centre of a person's footprint, not the near edge of the box.
+
+The paper (section 2–3) takes the bottom centre of the tight box as the foot point and maps it
+through H (eq. 3). Seen by a camera above and in front, the bottom of a silhouette is the point
+of the footprint *nearest the camera*, and the box's mid-column moves with an arm swung out or
+a shadow fringe on one side. Both are measurable biases (on rendered arena video: 0.19–0.22 m
+toward the camera, lateral ±15 px), so the foot point is found from the camera geometry:
+
+- **azimuth** from the blob's centroid. A standing or walking person is vertical; the image of
+  the vertical through the person's ground point P passes through the silhouette's centroid c
+  and the vertical vanishing point, so H(c) lies on the ground ray from the camera's nadir N
+  through P. An arm, a leg in stride or a shadow fringe moves the centroid by its share of the
+  area, not the box edge by its full reach.
+- **range** from the silhouette's lower envelope (the lowest foreground pixel of each column):
+  on the ground the envelope point nearest to N is the near edge of the footprint (every body
+  point above the floor maps beyond its own foot).
+- **footprint half-depth**: the ground point is moved away from the camera by ``half_depth_m``.
+  The near edge is the leading foot: standing, ~0.15 m in front of the centre (half a foot
+  length, or the near foot's outer edge side-on); walking, the feet are up to ±0.35 m apart
+  along the heading, ~0.25 m on average seen from a random direction. Default 0.18 m; on
+  rendered arena video the hit rate (within 0.25 m) is flat from 0.15 to 0.24 m.
+- **legs lost as shadow**: eq. 2 cannot tell grey trousers on a lighter floor (ratio 0.8–1.0)
+  from a shadow, so a blob can end at the hips. A floor shadow from overhead light lies under
+  the feet and reaches at most ~0.3 m beyond them; if the foreground *before* shadow removal
+  continues below the blob and its near edge is more than ``shadow_reach_m`` (0.5 m) nearer
+  the camera than the blob's, the removed part held the legs and its near edge is used.
+  (Long low-sun shadows would defeat this; 0 disables it.)
+
+P = N + (r_near + half_depth) · (H(c) − N)/|H(c) − N|.
+
+N and the vanishing point come from H and K (H⁻¹ = λ K [r₁ r₂ t], r₃ = r₁ × r₂, camera centre
+C = −Rᵀt, N = (C_x, C_y)), so they need the intrinsics. Without them the image column through
+the centroid stands for the vertical, the foot pixel is that column at the box bottom, and
+"away from the camera" is the ground direction of image-up at the foot pixel.
+``axis="box"`` keeps the paper's bottom centre (with the same half-depth shift).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import cv2
+import numpy as np
+
+from edge.calibration import CameraIntrinsics, distort_points, image_to_ground, undistort_points
+
+FootAxis = Literal["centroid", "box"]
+_K3 = np.ones((3, 3), np.uint8)
+
+
+class FootError(ValueError):
+    """Bad foot-point parameters."""
+
+
+@dataclass
+class FootParams:
+    """How a blob's ground point is found; the ``foot`` section of a camera (if present)."""
+
+    axis: FootAxis = "centroid"
+    half_depth_m: float = 0.18
+    shadow_reach_m: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.axis not in ("centroid", "box"):
+            raise FootError(f"foot axis must be 'centroid' or 'box', got {self.axis!r}")
+        if not 0.0 <= self.half_depth_m <= 1.0:
+            raise FootError(f"half_depth_m must be in [0, 1] m, got {self.half_depth_m}")
+        if self.shadow_reach_m < 0:
+            raise FootError(f"shadow_reach_m must be >= 0 (0 disables), got {self.shadow_reach_m}")
+
+
+@dataclass(frozen=True)
+class CameraGeometry:
+    """The camera's nadir on the ground (metres) and vertical vanishing point (undistorted px,
+    homogeneous), from H and K."""
+
+    nadir: np.ndarray  # (2,)
+    vertical_vp: np.ndarray  # (3,)
+    height: float  # camera centre above the ground plane, metres (sign-free)
+
+    @classmethod
+    def from_homography(cls, H: np.ndarray, K: np.ndarray) -> CameraGeometry:
+        M = np.linalg.inv(K) @ np.linalg.inv(H)
+        lam = 2.0 / (np.linalg.norm(M[:, 0]) + np.linalg.norm(M[:, 1]))
+        # a ground point seen at the principal point must lie in front of the camera
+        g = H @ np.array([K[0, 2], K[1, 2], 1.0])
+        if (M @ (g / g[2]))[2] * lam < 0:
+            lam = -lam
+        r1, r2, t = lam * M[:, 0], lam * M[:, 1], lam * M[:, 2]
+        u, _, vt = np.linalg.svd(np.stack([r1, r2, np.cross(r1, r2)], axis=1))
+        R = u @ vt  # nearest rotation (H from marked points is only nearly metric)
+        C = -R.T @ t
+        return cls(nadir=C[:2].copy(), vertical_vp=K @ R[:, 2], height=float(abs(C[2])))
+
+
+def blob_centroids(bbox: np.ndarray, masks: list[np.ndarray]) -> np.ndarray:
+    """(B, 2) centroid of each blob's pixels, continuous raw pixel coordinates."""
+    return blob_shapes(bbox, masks)[0]
+
+
+def lower_envelopes(bbox: np.ndarray, masks: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The lower edge of the lowest pixel of every occupied column of every blob.
+
+    Returns points (P, 2) in raw pixels and the start index of each blob's points (B,).
+    """
+    _, env, starts = blob_shapes(bbox, masks)
+    return env, starts
+
+
+def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray,
+                                                                      np.ndarray]:
+    """Centroids (B, 2), lower-envelope points (P, 2) and each blob's first point index (B,),
+    in one pass over the masks (raw pixel coordinates)."""
+    B = len(masks)
+    cen = np.empty((B, 2))
+    starts = np.empty(B, np.int64)
+    pts, n = [], 0
+    for i, m in enumerate(masks):
+        h, w = m.shape
+        on = m > 0
+        cols = on.sum(axis=0)
+        rows = on.sum(axis=1)
+        tot = float(rows.sum())
+        x0, y0 = float(bbox[i, 0]), float(bbox[i, 1])
+        cen[i, 0] = x0 + float(cols @ np.arange(w)) / tot
+        cen[i, 1] = y0 + float(rows @ np.arange(h)) / tot
+        occ = np.flatnonzero(cols)
+        low = (h - 0.5 + y0) - on[::-1, occ].argmax(axis=0)
+        starts[i] = n
+        n += occ.size
+        pts.append(np.stack([occ + x0, low], axis=1))
+    env = np.concatenate(pts).astype(np.float64) if pts else np.zeros((0, 2))
+    return cen, env, starts
+
+
+def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndarray,
+                      reach: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Lower envelopes of each blob's raw-foreground region (before shadow removal).
+
+    Per blob, in a window of the box widened by a quarter of its width each side and extended
+    below it by ``reach`` box heights (legs are about as long as the body above them), the raw
+    foreground is closed (3×3) and the connected parts touching the blob's own pixels are
+    kept; returns the lower edge of their lowest pixel per column (P, 2) and each blob's first
+    point index (B,).
+    """
+    Hh, Ww = raw_fg.shape
+    pts, starts, n = [], np.empty(len(bbox), np.int64), 0
+    for i, (x0, y0, x1, y1) in enumerate(np.asarray(bbox, np.int64)):
+        starts[i] = n
+        # nothing continues below the blob: no raw foreground just under its bottom row
+        if y1 + 2 >= Hh or cv2.countNonZero(raw_fg[y1:y1 + 2, x0:x1]) < 2:
+            continue
+        pad = max(2, int(x1 - x0) // 4)
+        wx0, wx1 = max(int(x0) - pad, 0), min(int(x1) + pad, Ww)
+        wy0 = max(int(y1) - 2, int(y0))
+        wy1 = min(int(y1) + int(reach * (y1 - y0)) + 1, Hh)
+        win = cv2.morphologyEx(raw_fg[wy0:wy1, wx0:wx1], cv2.MORPH_CLOSE, _K3)
+        k, lab = cv2.connectedComponents(win, connectivity=8, ltype=cv2.CV_16U)
+        # the parts touching the blob's bottom rows (where it was cut from its legs)
+        m = masks[i][wy0 - y0:, :] > 0
+        own = lab[:m.shape[0], x0 - wx0:x1 - wx0][m]
+        keep = np.zeros(max(k, 256), np.uint8)
+        keep[own] = 255
+        keep[0] = 0
+        if not keep.any():
+            continue
+        on = (cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256 else keep[lab])[::-1] > 0
+        occ = np.flatnonzero(on.any(axis=0))
+        low = (lab.shape[0] - 0.5 + float(wy0)) - on[:, occ].argmax(axis=0)
+        n += occ.size
+        pts.append(np.stack([occ + float(wx0), low], axis=1))
+    return (np.concatenate(pts).astype(np.float64) if pts else np.zeros((0, 2))), starts
+
+
+def box_bottom_centres(bbox: np.ndarray) -> np.ndarray:
+    """Bottom centre of each box (B, 2) float64, in continuous pixel coordinates."""
+    b = np.asarray(bbox, dtype=np.float64).reshape(-1, 4)
+    return np.stack([(b[:, 0] + b[:, 2] - 1.0) * 0.5, b[:, 3] - 0.5], axis=1)
+
+
+class FootLocator:
+    """Blobs (boxes and masks) → foot pixels (raw) and ground points (footprint centres)."""
+
+    def __init__(self, params: FootParams | None, H: np.ndarray | None,
+                 intrinsics: CameraIntrinsics | None) -> None:
+        self.params = params or FootParams()
+        self.H = H
+        self.intrinsics = intrinsics
+        self.geometry: CameraGeometry | None = None
+        self._Hinv: np.ndarray | None = None
+        if H is not None:
+            self._Hinv = np.linalg.inv(H)
+            if intrinsics is not None:
+                self.geometry = CameraGeometry.from_homography(H, intrinsics.camera_matrix)
+
+    def _ground(self, raw: np.ndarray) -> np.ndarray:
+        return image_to_ground(self.H, undistort_points(raw, self.intrinsics))
+
+    def locate(self, bbox: np.ndarray, masks: list[np.ndarray],
+               raw_fg: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(foot_px (B, 2) raw pixels, ground_xy (B, 2) metres; NaN without H).
+
+        ``raw_fg``: the foreground before shadow removal (uint8), for legs lost as shadow.
+        """
+        B = len(masks)
+        p = self.params
+        if p.axis == "box" or B == 0:
+            foot = box_bottom_centres(bbox)
+            if self.H is None or B == 0:
+                return foot, np.full((B, 2), np.nan)
+            return foot, self._shift_image_up(foot)
+        cen, env, starts = blob_shapes(bbox, masks)
+        if self.H is None or self.geometry is None:
+            foot = np.stack([cen[:, 0], np.asarray(bbox, np.float64)[:, 3] - 0.5], axis=1)
+            if self.H is None:
+                return foot, np.full((B, 2), np.nan)
+            return foot, self._shift_image_up(foot)
+        return self._radial(cen, env, starts, bbox, masks, raw_fg)
+
+    def _shift_image_up(self, foot: np.ndarray) -> np.ndarray:
+        """Ground of the foot pixel, moved by the half-depth along image-up's ground direction."""
+        B = foot.shape[0]
+        g = self._ground(np.concatenate([foot, foot - [0.0, 1.0]]))
+        g0, up = g[:B], g[B:] - g[:B]
+        if self.params.half_depth_m == 0:
+            return g0
+        n = np.linalg.norm(up, axis=1, keepdims=True)
+        return g0 + self.params.half_depth_m * up / np.where(n > 0, n, 1.0)
+
+    def _radial(self, cen: np.ndarray, env: np.ndarray, starts: np.ndarray, bbox: np.ndarray,
+                masks: list[np.ndarray], raw_fg: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        geo = self.geometry
+        assert geo is not None
+        B = cen.shape[0]
+        p = self.params
+        below, bstarts = (shadow_extensions(bbox, masks, raw_fg)
+                          if raw_fg is not None and p.shadow_reach_m > 0 else
+                          (np.zeros((0, 2)), np.zeros(B, np.int64)))
+        g = self._ground(np.concatenate([cen, env, below]))
+        gc, ge = g[:B] - geo.nadir, g[B:B + len(env)] - geo.nadir
+        r_env = np.hypot(ge[:, 0], ge[:, 1])
+        near = np.minimum.reduceat(r_env, starts)
+        if len(below):
+            gb = g[B + len(env):] - geo.nadir
+            r_below = np.hypot(gb[:, 0], gb[:, 1])
+            has = np.diff(np.append(bstarts, len(r_below))) > 0
+            nb = np.full(B, np.inf)
+            nb[has] = np.minimum.reduceat(r_below, bstarts[has])
+            # legs removed as shadow: the removed part reaches further than a floor shadow can
+            legs = near - nb > p.shadow_reach_m
+            near = np.where(legs, nb, near)
+        # index of each blob's nearest envelope point (the last one on ties)
+        owner = np.repeat(np.arange(B), np.diff(np.append(starts, len(r_env))))
+        i_near = np.maximum.reduceat(np.where(r_env == near[owner], np.arange(len(r_env)), -1),
+                                     starts)
+        az = np.linalg.norm(gc, axis=1, keepdims=True)
+        # a centroid mapped behind the camera (taller than the camera) gives no azimuth: use
+        # the nearest envelope point's
+        bad = ~np.isfinite(az[:, 0]) | (az[:, 0] < 1e-9) | (np.einsum(
+            "ij,ij->i", gc, ge[i_near]) <= 0)
+        unit = np.where(bad[:, None], ge[i_near] / np.maximum(near[:, None], 1e-12),
+                        gc / np.where(az > 0, az, 1.0))
+        edge = geo.nadir + near[:, None] * unit
+        ground = geo.nadir + (near + self.params.half_depth_m)[:, None] * unit
+        foot = image_to_ground(self._Hinv, edge)
+        if self.intrinsics is not None:
+            foot = distort_points(foot, self.intrinsics)
+        return foot, ground

@@ -1,0 +1,67 @@
+"""The paper's experiment (section 6) on the simulated arena, scored on the true trajectories:
+16 runs (8 covert, 8 overt, patrolling guard), classified with a calibration fitted on 16
+other runs (another seed: other start/goal pairs, guard beats and appearances)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scorer.classifier import PAPER_FEATURES, feature_matrix
+from scorer.experiment import calibrate_runs, run_experiment, score_runs
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    from sim.experiment import make_experiment
+
+    root = tmp_path_factory.mktemp("experiment")
+    test = root / "seed0"
+    held = root / "seed7"
+    make_experiment(test, runs=16, seed=0, render=False)
+    make_experiment(held, runs=16, seed=7, render=False)
+    return test, held
+
+
+def test_classified_with_a_threshold_from_other_runs(experiment: tuple[Path, Path], tmp_path: Path) -> None:
+    test, held = experiment
+    cal = calibrate_runs(held)
+    res = run_experiment(test, tmp_path / "figures", cal, log=lambda s: None)
+    right = int(((np.array([r.label == "covert" for r in res.results])) == res.predicted_covert).sum())
+    print(f"{right}/16 right, AUC {res.auc:.3f}")
+    assert len(res.results) == 16
+    assert right >= 15
+    assert res.auc >= 0.9
+    names = {p.name for p in res.files}
+    assert {"fig4_sentry_visibility.png", "fig5_general_visibility.png", "runs.csv"} <= names
+    assert all(p.stat().st_size > 10_000 for p in res.files if p.suffix == ".png")
+
+
+def test_covert_runs_stay_out_of_the_guards_view(experiment: tuple[Path, Path]) -> None:
+    """Every covert run has lower mean sentry visibility than every overt run the guard saw.
+    An overt walker the guard never happened to face scores 0 like a hider (5-8 % of simulated
+    crossings): those are counted and must stay a minority."""
+    test, _ = experiment
+    results = score_runs(test)
+    sentry = {r.name: r.metrics["mean_sentry_proximity"] for r in results}
+    seen = {r.name: r.metrics["time_in_view_fraction"] for r in results}
+    covert = [sentry[r.name] for r in results if r.label == "covert"]
+    overt_seen = [sentry[r.name] for r in results if r.label == "overt" and seen[r.name] > 0]
+    unseen_overt = sum(1 for r in results if r.label == "overt" and not seen[r.name] > 0)
+    print(f"covert max {max(covert):.3f}, overt (seen) min {min(overt_seen):.3f}, "
+          f"unseen overt {unseen_overt}")
+    assert max(covert) < min(overt_seen)
+    assert unseen_overt <= 2
+    assert np.median(covert) < np.median([sentry[r.name] for r in results if r.label == "overt"])
+
+
+def test_paper_metrics_alone_separate_most_runs(experiment: tuple[Path, Path]) -> None:
+    test, held = experiment
+    cal = calibrate_runs(held, PAPER_FEATURES)
+    results = score_runs(test)
+    pred = cal.scores(feature_matrix([r.metrics for r in results], PAPER_FEATURES)) >= cal.threshold
+    right = int((np.array([r.label == "covert" for r in results]) == pred).sum())
+    print(f"paper's two metrics: {right}/16")
+    assert right >= 13

@@ -38,7 +38,6 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,6 +55,7 @@ from schemas import keys  # noqa: E402
 from schemas.codec import array_to_wire, decode, encode  # noqa: E402
 from schemas.models import SCHEMA_VERSION, BlobBatch, ServiceStatus, TrackSet  # noqa: E402
 from tests.conftest import free_port, write_minimal_site  # noqa: E402
+from tests.services.procs import wait_for  # noqa: E402
 
 SITE = "bench"
 FPS = 15.0
@@ -255,15 +255,6 @@ class Observer:
         for s in self._subs:
             with contextlib.suppress(Exception):
                 s.undeclare()
-
-
-def wait_for(pred: Callable[[], bool], timeout: float, step: float = 0.05) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return pred()
 
 
 # ---- the run ----------------------------------------------------------------------------------

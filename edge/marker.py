@@ -50,6 +50,18 @@ def hsv_in_range(hsv: np.ndarray, lower: Sequence[int], upper: Sequence[int]) ->
     return cv2.bitwise_or(a, b)
 
 
+def marker_evidence(fraction: np.ndarray, min_score: float) -> np.ndarray:
+    """The per-blob friendly-marker score on the wire: a blob carries the marker when at least
+    ``min_score`` of its pixels are in range (a vest is about a third of a silhouette, stray
+    pixels of other clothing a few per cent). The score ramps from 0 at min_score / 2 to 1 at
+    min_score, so the tracker's evidence (fusion/friendly.py) counts observations of the
+    marker rather than averaging raw fractions, which would leave a guard near 0.3."""
+    f = np.asarray(fraction, dtype=np.float32)
+    if min_score <= 0:
+        return (f > 0).astype(np.float32)
+    return np.clip(2.0 * f / np.float32(min_score) - 1.0, 0.0, 1.0).astype(np.float32)
+
+
 def marker_scores(frame_bgr: np.ndarray, bbox: np.ndarray, masks: Sequence[np.ndarray],
                   params: MarkerParams) -> np.ndarray:
     """(B,) float32: for each blob, marker pixels / blob pixels (0 for an empty mask)."""

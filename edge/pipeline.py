@@ -27,7 +27,7 @@ from edge.calibration import (
     undistort_points,
 )
 from edge.foot import FootLocator, FootParams
-from edge.marker import MarkerParams, marker_scores
+from edge.marker import MarkerParams, marker_evidence, marker_scores
 from edge.shadows import ShadowFilter, ShadowParams
 
 _DU = np.array([1.0, 0.0])
@@ -204,7 +204,8 @@ class EdgePipeline:
             ground, area_m2 = ground[keep], area_m2[keep]
             masks = [m for m, k in zip(masks, keep, strict=True) if k]
         if colour_in and len(masks):
-            marker = marker_scores(frame, bbox, masks, self.params.marker)
+            fraction = marker_scores(frame, bbox, masks, self.params.marker)
+            marker = marker_evidence(fraction, self.params.marker.min_score)
         else:
             marker = np.zeros(len(masks), np.float32)
         t6 = time.perf_counter()

@@ -183,6 +183,23 @@ def _wmean(x: np.ndarray, w: np.ndarray) -> float:
     return float((x * w).sum() / total) if total > 0 else float(np.mean(x))
 
 
+NEAR_MAP_M = 1.0
+
+
+def clamp_near_map(grid: OccupancyGrid, xy: np.ndarray, margin_m: float = NEAR_MAP_M) -> np.ndarray:
+    """Points within ``margin_m`` outside the map moved onto its edge (tracking noise at a wall
+    or a doorway on the map's boundary); points farther out are left for the caller to reject."""
+    x0, x1, y0, y1 = grid.extent
+    eps = grid.resolution * 1e-3
+    out = np.array(xy, dtype=float, copy=True)
+    near_x = (out[:, 0] > x0 - margin_m) & (out[:, 0] < x1 + margin_m)
+    near_y = (out[:, 1] > y0 - margin_m) & (out[:, 1] < y1 + margin_m)
+    near = near_x & near_y
+    out[near, 0] = np.clip(out[near, 0], x0 + eps, x1 - eps)
+    out[near, 1] = np.clip(out[near, 1], y0 + eps, y1 - eps)
+    return out
+
+
 def track_metrics(
     grid: OccupancyGrid,
     t: np.ndarray,
@@ -197,6 +214,7 @@ def track_metrics(
     t, xy = _check_track(t, xy, "track")
     if not grid.free.any():
         raise MapError("the map has no free cells")
+    xy = clamp_near_map(grid, xy)
     cells = grid.world_to_cell(xy)
     inside = grid.in_bounds(cells)
     if not inside.all():
@@ -221,7 +239,7 @@ def track_metrics(
             gpos, ghead, present = _guard_at(g, t, p)
             if not present.any():
                 continue
-            gpos = gpos[present]
+            gpos = clamp_near_map(grid, gpos[present])
             gcells = grid.world_to_cell(gpos)
             if not grid.in_bounds(gcells).all():
                 raise MapError("a guard track leaves the map")

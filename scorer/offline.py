@@ -73,10 +73,10 @@ def _group(path: Path, ids, t, xy, roles) -> dict[int, Track]:
         dup = np.flatnonzero(np.diff(tt) == 0)
         if len(dup):
             raise TracksError(f"{path}: track {tid} has two rows at t={tt[dup[0]]}")
-        track_roles = {roles[i] for i in order} - {""}
-        if len(track_roles) > 1:
-            raise TracksError(f"{path}: track {tid} has several roles {sorted(track_roles)}")
-        role = track_roles.pop() if track_roles else "unknown"
+        # an online tracker learns roles as evidence accumulates (unknown, then guard): the
+        # track's role is the last one other than unknown
+        known = [roles[i] for i in order if roles[i] not in ("", "unknown")]
+        role = known[-1] if known else "unknown"
         tracks[int(tid)] = Track(int(tid), tt, xy[order], role)
     return tracks
 

@@ -8,7 +8,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -23,25 +23,14 @@ from schemas.codec import decode, encode
 from schemas.config import load_site
 from schemas.models import BlobBatch, TrackSet
 from tests.conftest import ROOT
+from tests.services.procs import live_names, wait_for
 
 PY = [sys.executable, "-m"]
 
 
-def wait_for(pred: Callable[[], bool], timeout: float, step: float = 0.05) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return pred()
-
-
 def names(site_file: Path) -> set[str]:
-    """Live service names, or nothing while the router is not reachable yet."""
-    try:
-        return {str(r["service"]) for r in live_services(load_site(site_file), 0.1)}
-    except zenoh.ZError:
-        return set()
+    """Live service names (without ids), or nothing while the router is not reachable yet."""
+    return {n.split("/")[0] for n in live_names(site_file)}
 
 
 def spawn(args: list[str]) -> subprocess.Popen[str]:

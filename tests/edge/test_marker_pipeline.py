@@ -104,3 +104,13 @@ def test_camera_section_errors_name_the_field() -> None:
     with pytest.raises(ValueError, match="colour mode needs BGR"):
         EdgePipeline(EdgeParams(background=BackgroundParams(color=True))).process(
             np.zeros((10, 10), np.uint8))
+
+
+def test_marker_evidence_counts_a_vest_not_stray_pixels() -> None:
+    from edge.marker import marker_evidence
+
+    ev = marker_evidence(np.array([0.0, 0.03, 0.05, 0.075, 0.1, 0.3, 1.0]), 0.1)
+    assert ev[0] == 0 and ev[1] == 0 and ev[2] == 0
+    assert 0.4 < ev[3] < 0.6
+    assert ev[4] == 1 and ev[5] == 1 and ev[6] == 1
+    assert np.all(np.diff(ev) >= 0)

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from fusion import kernels
 from fusion.errors import FusionInputError
 
 ASSIGNMENTS = ("optimal", "greedy")
@@ -135,7 +136,17 @@ def associate(
 ) -> np.ndarray:
     """Assign one camera frame's measurements ``z`` (M, 2) to filters (``mean`` (K, 2),
     ``cov`` (K, 2, 2)). Returns (M,) filter index per measurement, -1 for unassociated."""
-    euclid, mahal = distance_matrices(z, mean, cov, params.measurement_sigma)
-    gated = (mahal <= params.gate_sigmas) | (euclid <= params.floor_m)
-    cost = np.where(gated, euclid, np.inf)
+    z = np.ascontiguousarray(z, dtype=np.float64)
+    mean = np.ascontiguousarray(mean, dtype=np.float64)
+    cov = np.ascontiguousarray(cov, dtype=np.float64)
+    if z.ndim != 2 or z.shape[1] != 2:
+        raise FusionInputError(f"z must be (M, 2), got shape {z.shape}")
+    if mean.ndim != 2 or mean.shape[1] != 2:
+        raise FusionInputError(f"mean must be (K, 2), got shape {mean.shape}")
+    if cov.shape != (mean.shape[0], 2, 2):
+        raise FusionInputError(f"cov must be ({mean.shape[0]}, 2, 2), got {cov.shape}")
+    # distance_matrices and the gate in one compiled pass (same rule, no (M, K, 2) temporaries)
+    cost = np.empty((z.shape[0], mean.shape[0]))
+    kernels.gated_cost(z, mean, cov, float(params.measurement_sigma) ** 2, params.gate_sigmas,
+                       params.floor_m, cost)
     return optimal_assign(cost) if params.assignment == "optimal" else greedy_assign(cost)

@@ -33,6 +33,7 @@ import math
 
 import numpy as np
 
+from fusion import kernels
 from fusion.errors import FusionInputError
 
 RANDOM_WALK = "random_walk"
@@ -231,35 +232,26 @@ class ParticleBank:
         self, slots: np.ndarray, dt: np.ndarray, process_noise: float, rng: np.random.Generator
     ) -> None:
         """Move filters ``slots`` forward by their own ``dt`` (k,) >= 0 seconds (eq. 19)."""
-        slots = np.asarray(slots, dtype=np.int64)
-        dt = np.broadcast_to(np.asarray(dt, dtype=np.float64), slots.shape)
-        if np.any(dt < 0) or not np.all(np.isfinite(dt)):
+        slots = np.ascontiguousarray(slots, dtype=np.int64)
+        dt = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=np.float64), slots.shape))
+        if not (dt.min(initial=0.0) >= 0 and np.isfinite(dt.max(initial=0.0))):
             raise FusionInputError("predict needs finite dt >= 0 (use positions() to look back)")
-        go = dt > 0
-        if not np.any(go):
-            return
-        if not np.all(go):
-            slots, dt = slots[go], dt[go]
-        q = float(process_noise)
-        ix = self._index(slots)
-        s = self._s[:, ix]
-        n = rng.standard_normal((2, *s.shape[1:]), dtype=self.dtype)
-        if self._scaled:
-            n *= self._noise_scale
-        if self.dim == 2:
-            s += (q * np.sqrt(dt)).astype(self.dtype)[None, :, None] * n
-        else:
-            col = (slice(None), None)
-            dv = np.sqrt(q * dt).astype(self.dtype)[col]  # velocity kick a·dt, a ~ N(0, q/dt)
-            dtc = dt.astype(self.dtype)[col]
-            half = (0.5 * dt).astype(self.dtype)[col]
-            for a in (0, 1):
-                kick = dv * n[a]
-                s[a] += (s[a + 2] + half * kick) * dtc
-                s[a + 2] += kick
-        if not isinstance(ix, slice):
-            self._s[:, ix] = s
+        self._predict(slots, dt, float(process_noise), rng)
+
+    def _predict(
+        self, slots: np.ndarray, dt: np.ndarray, q: float, rng: np.random.Generator
+    ) -> None:
+        """predict without the checks: int64 slots and finite float64 dt >= 0, contiguous."""
+        kernel = kernels.predict_rw if self.dim == 2 else kernels.predict_cv
+        kernel(self._s, slots, dt, q, self._noise_scale, rng)
         self.time[slots] += dt
+
+    def predict_moments(
+        self, slots: np.ndarray, dt: np.ndarray, process_noise: float, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``predict`` then the moments of the same filters: (mean, cov, velocity)."""
+        self.predict(slots, dt, process_noise, rng)
+        return self.moments_velocity(slots)
 
     def positions(self, slots: np.ndarray, lag: np.ndarray | None = None) -> np.ndarray:
         """Particle positions (2, k, P); with ``lag`` (k,) seconds (<= 0 to look back), each
@@ -274,32 +266,49 @@ class ParticleBank:
         return pos
 
     def update(
-        self, slots: np.ndarray, z: np.ndarray, sigma: float, lag: np.ndarray | None = None
+        self,
+        slots: np.ndarray,
+        z: np.ndarray,
+        sigma: float,
+        lag: np.ndarray | None = None,
+        resample_rng: np.random.Generator | None = None,
+        ess_fraction: float = 1.0,
     ) -> np.ndarray:
-        """Weight filters ``slots`` by one measurement each, ``z`` (k, 2), with eq. 20.
+        """Weight filters ``slots`` by one measurement each, ``z`` (k, 2), with eq. 20; a slot
+        listed more than once takes its measurements one after the other (sequential Bayes).
+        With ``resample_rng``, each filter is then resampled as ``resample`` would, from the
+        weights of the same pass over its particles.
 
-        Returns the log marginal likelihood log Σ_i w_i N(z; x_i, σ²I) per filter (the log of
-        the paper's cumulative unnormalised weight), also kept in ``log_marginal``.
+        Returns the log marginal likelihood log Σ_i w_i N(z; x_i, σ²I) per measurement (the
+        log of the paper's cumulative unnormalised weight), also kept in ``log_marginal``
+        (the last one, for a slot listed twice).
         """
-        slots = np.asarray(slots, dtype=np.int64)
-        z = np.asarray(z, dtype=np.float64)
-        if z.shape != (slots.shape[0], 2):
-            raise FusionInputError(f"z must be ({slots.shape[0]}, 2), got {z.shape}")
-        if slots.shape[0] == 0:
+        slots = np.ascontiguousarray(slots, dtype=np.int64)
+        z = np.ascontiguousarray(z, dtype=np.float64)
+        k = slots.shape[0]
+        if z.shape != (k, 2):
+            raise FusionInputError(f"z must be ({k}, 2), got {z.shape}")
+        if k == 0:
             return np.zeros(0)
-        pos = self.positions(slots, lag)
-        dx = pos[0] - z[:, 0:1].astype(self.dtype)
-        dy = pos[1] - z[:, 1:2].astype(self.dtype)
-        d2 = dx * dx + dy * dy
-        lw = self.log_weight[slots] + gaussian_log_likelihood(d2, sigma)
-        m = lw.max(axis=1, keepdims=True)
-        lml = m[:, 0].astype(np.float64) + np.log(
-            np.exp(lw - m).sum(axis=1, dtype=np.float64)
-        )
-        self.log_weight[slots] = lw - lml[:, None].astype(self.dtype)
-        self.uniform[slots] = False
-        self.log_marginal[slots] = lml
-        return lml
+        lag = np.zeros(k) if lag is None else np.ascontiguousarray(
+            np.broadcast_to(np.asarray(lag, dtype=np.float64), (k,)))
+        if resample_rng is None:
+            last = np.zeros(k, dtype=np.bool_)
+            u = last.astype(np.float64)
+        else:
+            last = np.ones(k, dtype=np.bool_)
+            if k > 1:  # only a filter's last measurement resamples
+                _, first_rev = np.unique(slots[::-1], return_index=True)
+                last[:] = False
+                last[k - 1 - first_rev] = True
+            u = resample_rng.random(k)
+        var = float(sigma) ** 2
+        out = np.empty(k)
+        done = np.zeros(k, dtype=np.bool_)
+        kernels.update(self._s, self.log_weight, self.uniform, slots, z, lag, 0.5 / var,
+                       _LOG_2PI + math.log(var), out, last, u, float(ess_fraction), done)
+        self.log_marginal[slots] = out
+        return out
 
     def _weights(self, slots: np.ndarray) -> np.ndarray:
         lw = self.log_weight[slots]
@@ -316,69 +325,38 @@ class ParticleBank:
         self, slots: np.ndarray, rng: np.random.Generator, ess_fraction: float = 1.0
     ) -> np.ndarray:
         """Systematic resampling of the filters whose ESS is below ess_fraction × P (1.0:
-        every filter given, as the paper resamples each frame). Returns the resampled slots.
-        """
-        slots = np.asarray(slots, dtype=np.int64)
-        if slots.shape[0] == 0:
-            return slots
-        w = self._weights(slots).astype(np.float64)
-        if ess_fraction < 1.0:
-            ess = 1.0 / np.sum(w * w, axis=1)
-            need = ess < ess_fraction * self.n_particles
-            if not np.any(need):
-                return slots[:0]
-            slots, w = slots[need], w[need]
+        every filter given, as the paper resamples each frame; filters whose weights are
+        already uniform are left as they are, which is what resampling would give). Returns
+        the resampled slots."""
+        slots = np.ascontiguousarray(slots, dtype=np.int64)
         k = slots.shape[0]
-        flat = _systematic_flat(w, rng.random(k))
-        ix = self._index(slots)
-        s = self._s[:, ix].reshape(self.dim, -1)
-        self._s[:, ix] = np.take(s, flat, axis=1).reshape(self.dim, k, self.n_particles)
-        self.log_weight[slots] = self._uniform_lw
-        self.uniform[slots] = True
-        return slots
+        if k == 0:
+            return slots
+        done = np.zeros(k, dtype=np.bool_)
+        kernels.resample(self._s, self.log_weight, self.uniform, slots, rng.random(k),
+                         float(ess_fraction), done)
+        return slots[done]
+
+    def moments_velocity(
+        self, slots: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Weighted mean (k, 2), covariance (k, 2, 2) and mean velocity (k, 2; zeros for the
+        random walk) of each filter, in one pass over the particles."""
+        slots = np.ascontiguousarray(slots, dtype=np.int64)
+        k = slots.shape[0]
+        mean, cov, vel = np.empty((k, 2)), np.empty((k, 2, 2)), np.empty((k, 2))
+        if k:
+            kernels.moments(self._s, self.log_weight, self.uniform, slots, mean, cov, vel)
+        return mean, cov, vel
 
     def moments(self, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Weighted mean (k, 2) and covariance (k, 2, 2) of each filter's positions."""
-        slots = np.asarray(slots, dtype=np.int64)
-        k = slots.shape[0]
-        if k == 0:
-            return np.zeros((0, 2)), np.zeros((0, 2, 2))
-        ix = self._index(slots)
-        x, y = self._s[0, ix], self._s[1, ix]
-        cov = np.empty((k, 2, 2))
-        if np.all(self.uniform[slots]):
-            mx = x.mean(axis=1, dtype=np.float64)
-            my = y.mean(axis=1, dtype=np.float64)
-            dx = x - mx[:, None].astype(self.dtype)
-            dy = y - my[:, None].astype(self.dtype)
-            p = float(self.n_particles)
-            cov[:, 0, 0] = np.einsum("kp,kp->k", dx, dx, dtype=np.float64) / p
-            cov[:, 0, 1] = cov[:, 1, 0] = np.einsum("kp,kp->k", dx, dy, dtype=np.float64) / p
-            cov[:, 1, 1] = np.einsum("kp,kp->k", dy, dy, dtype=np.float64) / p
-            return np.stack([mx, my], axis=1), cov
-        w = self._weights(slots)
-        mx = np.einsum("kp,kp->k", w, x, dtype=np.float64)
-        my = np.einsum("kp,kp->k", w, y, dtype=np.float64)
-        dx = x - mx[:, None].astype(self.dtype)
-        dy = y - my[:, None].astype(self.dtype)
-        wdx = w * dx
-        cov[:, 0, 0] = np.einsum("kp,kp->k", wdx, dx, dtype=np.float64)
-        cov[:, 0, 1] = cov[:, 1, 0] = np.einsum("kp,kp->k", wdx, dy, dtype=np.float64)
-        cov[:, 1, 1] = np.einsum("kp,kp->k", w * dy, dy, dtype=np.float64)
-        return np.stack([mx, my], axis=1), cov
+        mean, cov, _ = self.moments_velocity(slots)
+        return mean, cov
 
     def velocity(self, slots: np.ndarray) -> np.ndarray:
         """Weighted mean velocity (k, 2); zeros for the random walk (no velocity state)."""
-        slots = np.asarray(slots, dtype=np.int64)
-        if self.dim == 2:
-            return np.zeros((slots.shape[0], 2))
-        ix = self._index(slots)
-        if np.all(self.uniform[slots]):
-            return self._s[2:, ix].mean(axis=2, dtype=np.float64).T
-        w = self._weights(slots)
-        vx = np.einsum("kp,kp->k", w, self._s[2, ix], dtype=np.float64)
-        vy = np.einsum("kp,kp->k", w, self._s[3, ix], dtype=np.float64)
-        return np.stack([vx, vy], axis=1)
+        return self.moments_velocity(slots)[2]
 
 
 def spread_of(cov: np.ndarray) -> np.ndarray:

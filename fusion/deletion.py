@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fusion import kernels
 from fusion.errors import FusionInputError
 
 
@@ -95,11 +96,10 @@ def duplicate_of_older(
 ) -> np.ndarray:
     """(k,) True where a filter is close (position and velocity) to a filter with a smaller
     id this frame."""
-    k = mean.shape[0]
-    if k < 2:
-        return np.zeros(k, dtype=bool)
-    d = np.hypot(*(mean[:, None, :] - mean[None, :, :]).transpose(2, 0, 1))
-    dv = np.hypot(*(velocity[:, None, :] - velocity[None, :, :]).transpose(2, 0, 1))
-    older = ids[:, None] < ids[None, :]  # [i, j]: i is older than j
-    close = (d < params.merge_distance_m) & (dv < params.merge_speed_mps) & older
-    return close.any(axis=0)
+    out = np.zeros(mean.shape[0], dtype=np.bool_)
+    if out.shape[0] >= 2:
+        kernels.duplicates(np.ascontiguousarray(mean, dtype=np.float64),
+                           np.ascontiguousarray(velocity, dtype=np.float64),
+                           np.ascontiguousarray(ids, dtype=np.int64), params.merge_distance_m,
+                           params.merge_speed_mps, out)
+    return out

@@ -18,8 +18,14 @@ applied without predicting backwards: its measurements are compared with the par
 back by velocity × lag (constant velocity) or with the particles as they are (random walk), and
 the batch is counted as out of order. Clock skew between hosts enters as such a small lag.
 
-Per batch: predict → associate (association.associate, one distance matrix) → update (eq. 20)
-→ systematic resample. Per cycle with at least one batch (a "frame" for the paper's τ):
+Time slots. The ready batches of a cycle are grouped into slots of at most ``time_slot_s`` of
+capture time (0: one slot per distinct capture time, i.e. per batch). Per slot: predict every
+filter once to the slot's newest batch time and take the moments once; per batch associate
+(association.associate, one distance matrix) against those moments moved by velocity × lag
+(lag <= 0, the batch's time minus the filter's); then weight (eq. 20) each filter by all the
+slot's measurements in time order, and resample each updated filter once (fused with its last
+weighting, bank.update). At 32 cameras × 15 fps this predicts and resamples once per cycle
+instead of once per camera frame. Per cycle with at least one batch (a "frame" for the paper's τ):
 confirmation, deletion by the τ-majority rule and duplicate suppression (deletion.py), then
 initiation from the leftovers of all cameras (initiation.py), then one history sample per track.
 """
@@ -32,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fusion import kernels
 from fusion.association import GateParams, associate
 from fusion.bank import CONSTANT_VELOCITY, MOTION_MODELS, RANDOM_WALK, ParticleBank, spread_of
 from fusion.deletion import DeletionParams, MissWindow, duplicate_of_older, majority_below
@@ -94,7 +101,8 @@ class TrackerParams:
     report_coast_s: float = 0.25  # a confirmed track unseen for longer is "coasting"
     max_batch_age_s: float = 2.0
     max_future_s: float = 10.0
-    reorder_window_s: float = 0.05
+    reorder_window_s: float = 0.02
+    time_slot_s: float = 0.034  # batches this close in capture time share one predict
     friendly_rate: float = 0.05
     history_length: int = 256
     resample_ess_fraction: float = 1.0
@@ -115,7 +123,7 @@ class TrackerParams:
         for name in ("process_noise", "measurement_sigma", "gate_sigmas"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, name, "> 0")
         for name in ("gate_floor_m", "report_coast_s", "max_batch_age_s", "max_future_s",
-                     "reorder_window_s"):
+                     "reorder_window_s", "time_slot_s"):
             need(getattr(self, name) >= 0, name, ">= 0")
         need(0 <= self.friendly_rate <= 1, "friendly_rate", "in [0, 1]")
         need(0 < self.resample_ess_fraction <= 1, "resample_ess_fraction", "in (0, 1]")
@@ -206,6 +214,7 @@ class Tracker:
 
     def __init__(self, params: TrackerParams | None = None) -> None:
         self.params = p = params or TrackerParams()
+        kernels.warm_up()
         self.rng = np.random.default_rng(p.seed)
         self.bank = ParticleBank(
             p.n_particles, p.motion_model, 16, np.dtype(p.dtype).type,
@@ -303,54 +312,74 @@ class Tracker:
         ready.sort(key=lambda b: (b.t, b.camera, b.seq))
         frame_lml = np.full(self.bank.capacity, -np.inf)
         left: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        for b in ready:
-            self._process(b, frame_lml, left)
+        first = 0
+        for k in range(1, len(ready) + 1):
+            if k == len(ready) or ready[k].t - ready[first].t > self.params.time_slot_s:
+                self._process_slot(ready[first:k], frame_lml, left)
+                first = k
         self._end_frame(frame_lml, left)
         self._table = self._make_table()
         return self._table
 
-    def _process(
+    def _process_slot(
         self,
-        b: Batch,
+        group: list[Batch],
         frame_lml: np.ndarray,
         left: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
     ) -> None:
+        """One time slot of batches (sorted, within time_slot_s of capture time): predict
+        every filter once to the newest batch time, take the moments once, associate each
+        batch against them (older batches through velocity × lag), weight the filters by all
+        the slot's measurements in time order, resample the updated filters once."""
         p = self.params
         c = self.counters
-        c["batches_processed"] += 1
-        if b.t < self.horizon:
-            c["batches_out_of_order"] += 1
-        self.horizon = max(self.horizon, b.t)
-        slots = self.bank.slots()
-        m = b.xy.shape[0]
+        bank = self.bank
+        for b in group:
+            if b.t < self.horizon:
+                c["batches_out_of_order"] += 1
+            self.horizon = max(self.horizon, b.t)
+        c["batches_processed"] += len(group)
+        slots = bank.slots()
         if slots.shape[0] == 0:
-            if m:
-                left.append((b.xy, np.full(m, b.t), b.marker))
+            for b in group:
+                if b.xy.shape[0]:
+                    left.append((b.xy, np.full(b.xy.shape[0], b.t), b.marker))
             return
-        dt = b.t - self.bank.time[slots]
-        self.bank.predict(slots, np.maximum(dt, 0.0), p.process_noise, self.rng)
-        if m == 0:
-            return
-        lag = np.minimum(dt, 0.0)
-        mean, cov = self.bank.moments(slots)
-        if self.bank.dim == 4 and np.any(lag < 0):
-            mean = mean + self.bank.velocity(slots) * lag[:, None]
-        assign = associate(b.xy, mean, cov, self._gate)
-        hit = assign >= 0
-        if np.any(hit):
-            fs = slots[assign[hit]]
-            lml = self.bank.update(fs, b.xy[hit], p.measurement_sigma, lag[assign[hit]])
-            self.bank.resample(fs, self.rng, p.resample_ess_fraction)
-            frame_lml[fs] = np.maximum(frame_lml[fs], lml)
-            self.last_update[fs] = np.maximum(self.last_update[fs], b.t)
-            self.friendly.update(fs, b.marker[hit])
-            c["measurements_associated"] += int(np.count_nonzero(hit))
-        if not np.all(hit):
-            miss = ~hit
-            left.append((b.xy[miss], np.full(int(np.count_nonzero(miss)), b.t), b.marker[miss]))
+        dt = group[-1].t - bank.time[slots]
+        mean, cov, vel = bank.predict_moments(slots, np.maximum(dt, 0.0), p.process_noise,
+                                              self.rng)
+        filters: list[np.ndarray] = []
+        zs: list[np.ndarray] = []
+        lags: list[np.ndarray] = []
+        for b in group:
+            m = b.xy.shape[0]
+            if m == 0:
+                continue
+            lag = np.minimum(b.t - bank.time[slots], 0.0)
+            shifted = mean + vel * lag[:, None] if bank.dim == 4 and lag.min() < 0 else mean
+            assign = associate(b.xy, shifted, cov, self._gate)
+            hit = assign >= 0
+            n_hit = int(np.count_nonzero(hit))
+            if n_hit:
+                a = assign[hit]
+                fs = slots[a]
+                filters.append(fs)
+                zs.append(b.xy[hit])
+                lags.append(lag[a])
+                self.last_update[fs] = np.maximum(self.last_update[fs], b.t)
+                self.friendly.update(fs, b.marker[hit])
+                c["measurements_associated"] += n_hit
+            if n_hit < m:
+                miss = ~hit
+                left.append((b.xy[miss], np.full(m - n_hit, b.t), b.marker[miss]))
+        if filters:
+            fs = np.concatenate(filters)
+            lml = bank.update(fs, np.concatenate(zs), p.measurement_sigma, np.concatenate(lags),
+                              self.rng, p.resample_ess_fraction)
+            np.maximum.at(frame_lml, fs, lml)
 
     def _refresh(self, slots: np.ndarray) -> None:
-        mean, cov = self.bank.moments(slots)
+        mean, cov, vel = self.bank.moments_velocity(slots)
         if self.bank.motion == RANDOM_WALK:
             # No velocity state: a smoothed finite difference of the mean.
             dt = self.bank.time[slots] - self._mean_t[slots]
@@ -361,7 +390,7 @@ class Tracker:
             v[ok] = 0.7 * v[ok] + 0.3 * inst[ok]
             self.vel[slots] = v
         else:
-            self.vel[slots] = self.bank.velocity(slots)
+            self.vel[slots] = vel
         self.mean[slots] = mean
         self.cov[slots] = cov
         self._mean_t[slots] = self.bank.time[slots]

@@ -144,3 +144,43 @@ def test_resampling_many_filters_at_once_keeps_each_filters_particles() -> None:
     bank.resample(slots, rng)
     means = bank.state[slots, :, :2].mean(axis=1)
     assert np.all(np.hypot(*(means - centres).T) < 0.3)  # no particle crossed filters
+
+
+def test_fused_update_resample_equals_update_then_resample() -> None:
+    """The bank's one-pass weight-and-resample gives the particles that update followed by
+    resample give with the same uniforms; a filter listed twice takes both measurements."""
+    banks = []
+    for _ in range(2):
+        rng = np.random.default_rng(11)
+        bank = ParticleBank(400, CONSTANT_VELOCITY, capacity=4, dtype=np.float64)
+        slots = bank.add(np.array([[0.0, 0.0], [2.0, 1.0], [5.0, 5.0]]), 0.0, rng,
+                         pos_sigma=0.4)
+        banks.append((bank, slots))
+    z = np.array([[0.1, 0.0], [2.2, 1.1], [0.0, 0.1]])
+    (a, sa), (b, sb) = banks
+    fs = sa[[0, 1, 0]]
+    lml_a = a.update(fs, z, 0.2, resample_rng=np.random.default_rng(5))
+    before = b.state[sb[:2]].copy()
+    lml_b = b.update(fs, z, 0.2)
+    u = np.random.default_rng(5).random(3)  # one per measurement; the last one resamples
+    idx = systematic_resample(np.exp(b.log_weight[sb[:2]]), u[[2, 1]])
+    np.testing.assert_allclose(lml_a, lml_b)
+    for k in range(2):
+        np.testing.assert_array_equal(a.state[sa[k]], before[k][idx[k]])
+    assert a.uniform[sa[:2]].all()  # resampled: uniform weights; the third is untouched
+    np.testing.assert_array_equal(a.state[sa[2]], b.state[sb[2]])
+
+
+def test_bank_resampling_matches_systematic_resample() -> None:
+    """The compiled resampling picks the ancestors systematic_resample gives."""
+    rng = np.random.default_rng(2)
+    bank = ParticleBank(300, RANDOM_WALK, capacity=3, dtype=np.float64)
+    slots = bank.add(rng.normal(size=(3, 2)), 0.0, rng, pos_sigma=1.0)
+    before = bank.state[slots].copy()
+    bank.update(slots, np.zeros((3, 2)), 0.5)
+    w = np.exp(bank.log_weight[slots])
+    idx = systematic_resample(w, np.random.default_rng(9).random(3))
+    bank.resample(slots, np.random.default_rng(9))
+    for k in range(3):
+        np.testing.assert_array_equal(bank.state[slots[k]], before[k][idx[k]])
+    np.testing.assert_allclose(bank.log_weight[slots], -math.log(300))

@@ -51,6 +51,15 @@ def test_walkers_with_crossings_two_cameras_15hz(seed: int) -> None:
     assert c["batches_processed"] == c["batches_accepted"] == c["batches_in"]
 
 
+def test_one_slot_per_batch_tracks_as_well() -> None:
+    """time_slot_s 0 (predict and resample per camera frame) meets the same bar as the
+    default slots, which share one predict between the two cameras' frames."""
+    truth, rows, _ = _run(0, TrackerParams(seed=0, time_slot_s=0.0))
+    m = evaluate(truth, rows)
+    assert m["mota"] >= 0.95
+    assert m["idf1"] >= 0.9
+
+
 def test_same_seed_same_tracks() -> None:
     _, a, _ = _run(5)
     _, b, _ = _run(5)

@@ -102,6 +102,7 @@ class TrackerParams:
     max_batch_age_s: float = 2.0
     max_future_s: float = 10.0
     reorder_window_s: float = 0.02
+    frame_s: float = 1.0 / 15.0  # a "frame" of the paper: the cameras' frame period
     time_slot_s: float = 0.034  # batches this close in capture time share one predict
     friendly_rate: float = 0.05
     history_length: int = 256
@@ -123,7 +124,7 @@ class TrackerParams:
         for name in ("process_noise", "measurement_sigma", "gate_sigmas"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, name, "> 0")
         for name in ("gate_floor_m", "report_coast_s", "max_batch_age_s", "max_future_s",
-                     "reorder_window_s", "time_slot_s"):
+                     "reorder_window_s", "time_slot_s", "frame_s"):
             need(getattr(self, name) >= 0, name, ">= 0")
         need(0 <= self.friendly_rate <= 1, "friendly_rate", "in [0, 1]")
         need(0 < self.resample_ess_fraction <= 1, "resample_ess_fraction", "in (0, 1]")
@@ -240,6 +241,12 @@ class Tracker:
         self._slot_of: dict[int, int] = {}
         self._next_id = 1
         self._pending: list[Batch] = []
+        # the paper's frame (for tau, K-of-N, confirmation): frame_s of capture time, however
+        # often the tracker cycles; per-filter best log-likelihood and leftovers accumulate
+        self._frame_lml: np.ndarray | None = None
+        self._frame_start = -math.inf
+        self._last_cutoff = -math.inf
+        self._left: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._seen: dict[str, tuple[deque[int], set[int]]] = {}
         self.newest_t = -math.inf
         self.horizon = -math.inf
@@ -307,19 +314,44 @@ class Tracker:
         cutoff = now - self.params.reorder_window_s
         ready = [b for b in self._pending if b.t <= cutoff]
         if not ready:
+            if self._close_frame(cutoff):
+                self._table = self._make_table()
             return self._table
         self._pending = [b for b in self._pending if b.t > cutoff]
         ready.sort(key=lambda b: (b.t, b.camera, b.seq))
-        frame_lml = np.full(self.bank.capacity, -np.inf)
-        left: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        frame_s = self.params.frame_s
         first = 0
-        for k in range(1, len(ready) + 1):
-            if k == len(ready) or ready[k].t - ready[first].t > self.params.time_slot_s:
-                self._process_slot(ready[first:k], frame_lml, left)
+        for k in range(len(ready) + 1):
+            if k < len(ready) and self._frame_lml is None:
+                self._frame_lml = np.full(self.bank.capacity, -np.inf)
+                self._frame_start = ready[k].t
+            new_frame = k < len(ready) and ready[k].t >= self._frame_start + frame_s - 1e-9
+            end_slot = k == len(ready) or new_frame or ready[k].t - ready[first].t > self.params.time_slot_s
+            if k > first and end_slot:
+                assert self._frame_lml is not None
+                self._process_slot(ready[first:k], self._frame_lml, self._left)
                 first = k
-        self._end_frame(frame_lml, left)
+            if new_frame:
+                assert self._frame_lml is not None
+                self._end_frame(self._frame_lml, self._left)
+                self._frame_lml = np.full(self.bank.capacity, -np.inf)
+                self._left = []
+                self._frame_start = ready[k].t
+        self._close_frame(cutoff)
         self._table = self._make_table()
         return self._table
+
+    def _close_frame(self, cutoff: float) -> bool:
+        """End the open frame once no batch of it can still come (batches wait at most
+        reorder_window_s), or at every cycle when cycles are a frame or more apart."""
+        frame_s = self.params.frame_s
+        slow = cutoff - self._last_cutoff >= frame_s - 1e-9
+        self._last_cutoff = max(self._last_cutoff, cutoff)
+        if self._frame_lml is None or not (slow or cutoff >= self._frame_start + frame_s - 1e-9):
+            return False
+        self._end_frame(self._frame_lml, self._left)
+        self._frame_lml, self._left = None, []
+        return True
 
     def _process_slot(
         self,

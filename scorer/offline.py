@@ -196,6 +196,52 @@ def _pick_intruder(tracks: dict[int, Track], truth: dict[int, Track] | None, run
     return max(cands, key=lambda i: len(tracks[i].t))
 
 
+SAME_PERSON_M = 1.0
+
+
+def _intruder_fragments(tracks: dict[int, Track], truth: dict[int, Track] | None, run: dict) -> list[int]:
+    """Every track that follows the run's true intruder (mean distance under SAME_PERSON_M
+    over their common times): a tracker loses a person who hides behind an obstacle and
+    starts a new track when he comes out, and the run's metric is about the person."""
+    iid = run.get("intruder_id")
+    if truth is None or iid is None or int(iid) not in truth:
+        return [_pick_intruder(tracks, truth, run)]
+    ref = truth[int(iid)]
+    picked = []
+    for i, tr in tracks.items():
+        if tr.role in ("guard", "robot"):
+            continue
+        sel = (tr.t >= ref.t[0]) & (tr.t <= ref.t[-1])
+        if sel.sum() < 3:
+            continue
+        rx = np.interp(tr.t[sel], ref.t, ref.xy[:, 0])
+        ry = np.interp(tr.t[sel], ref.t, ref.xy[:, 1])
+        if float(np.hypot(tr.xy[sel, 0] - rx, tr.xy[sel, 1] - ry).mean()) < SAME_PERSON_M:
+            picked.append(i)
+    return picked or [_pick_intruder(tracks, truth, run)]
+
+
+def _merge(tracks: dict[int, Track], ids: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """One trajectory from fragments; where two overlap in time the longer one's samples win."""
+    order = sorted(ids, key=lambda i: -len(tracks[i].t))
+    t_all: list[np.ndarray] = []
+    xy_all: list[np.ndarray] = []
+    for i in order:
+        tr = tracks[i]
+        keep = np.ones(len(tr.t), dtype=bool)
+        for t_prev in t_all:
+            if len(t_prev):
+                keep &= (tr.t < t_prev[0]) | (tr.t > t_prev[-1])
+        t_all.append(tr.t[keep])
+        xy_all.append(tr.xy[keep])
+    t = np.concatenate(t_all)
+    xy = np.concatenate(xy_all)
+    k = np.argsort(t, kind="stable")
+    t, xy = t[k], xy[k]
+    uniq = np.concatenate([[True], np.diff(t) > 0])
+    return t[uniq], xy[uniq]
+
+
 def score_run(
     run_dir: str | Path,
     grid: OccupancyGrid,
@@ -218,7 +264,9 @@ def score_run(
         guards = [GuardTrack(tr.t, tr.xy) for tr in tracks.values() if tr.role == "guard"]
         if not guards and truth is not None:
             guards = [GuardTrack(truth[g].t, truth[g].xy) for g in guard_ids if g in truth]
-        intruder = _pick_intruder(tracks, truth, run)
+        fragments = _intruder_fragments(tracks, truth, run)
+        intruder = fragments[0]
+        t_i, xy_i = _merge(tracks, fragments)
     elif truth is not None:
         tracks = truth
         source = "truth.csv"
@@ -228,8 +276,8 @@ def score_run(
         if intruder not in tracks:
             raise TracksError(f"{run_dir}: intruder {intruder} not in truth.csv")
         guards = [GuardTrack(tracks[g].t, tracks[g].xy) for g in sorted(guard_ids) if g in tracks]
+        t_i, xy_i = tracks[intruder].t, tracks[intruder].xy
     else:
         raise TracksError(f"{run_dir}: neither tracks.csv nor truth.csv")
-    tr = tracks[intruder]
-    m = track_metrics(grid, tr.t, tr.xy, guards, vhat, params).to_dict()
+    m = track_metrics(grid, t_i, xy_i, guards, vhat, params).to_dict()
     return RunResult(run_dir.name, str(run.get("label", "unknown")), intruder, source, m)

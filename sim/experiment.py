@@ -92,6 +92,9 @@ def site_yaml(site: Site, fps: float, markers: dict[str, list[tuple[np.ndarray, 
             "marker": {"hsv_lower": list(GUARD_HSV_LOWER), "hsv_upper": list(GUARD_HSV_UPPER),
                        "min_score": 0.1},
             "shadow": {"enabled": True, "beta": 0.8, "gamma": 1.0},
+            # colour cameras: segmenting in colour splits fewer bodies whose clothes match the
+            # floor's grey level (measured: 2-4x fewer split blobs than gray; bench/RESULTS.md, edge)
+            "background": {"color": True},
         }
     return {
         "site": site.name,

@@ -27,6 +27,7 @@ from fusion.tracker import CONFIRMED, TrackTable
 from schemas.config import SiteConfig
 from scorer.configure import online_scorer, site_grid_and_visibility
 from scorer.online import AlertEvent, OnlineScorer
+from scorer.service import FRESH_TRACK_S
 
 Progress = Callable[[float, str], None]
 
@@ -108,7 +109,7 @@ class SiteReplay:
                     write_rows(now, table)
                     return
                 next_score = now + score_period
-                conf = table.status == CONFIRMED
+                conf = (table.status == CONFIRMED) & (now - table.last_update <= FRESH_TRACK_S)
                 events = self.scorer.update(now, table.ids[conf], table.mean[conf], table.velocity[conf],
                                             None, table.friendly[conf])
                 for row in self.scorer.state():
@@ -120,9 +121,10 @@ class SiteReplay:
                 if now >= next_intercept:
                     next_intercept = now + intercept_period
                     for tid, st in self.scorer.tracks.items():
-                        xy = self.scorer.intercept_target(tid) if st.alerted else None
+                        fresh = st.alerted and st.last_t >= now - FRESH_TRACK_S
+                        xy = self.scorer.intercept_target(tid) if fresh else None
                         if xy is not None:
-                            intercepts.append(self._intercept(now, tid, xy, st.score))
+                            intercepts.append(self._intercept(st.last_t, tid, xy, st.score))
                 write_rows(now, table)
                 if on_cycle is not None:
                     on_cycle(now, table)

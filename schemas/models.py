@@ -130,6 +130,11 @@ class TrackSet(Message):
     def __len__(self) -> int:
         return int(self.ids.shape[0])
 
+    def observed(self, max_age_s: float) -> np.ndarray:
+        """(K,) bool: confirmed tracks with a measurement within ``max_age_s`` of ``t`` (the
+        others are coasting on prediction alone)."""
+        return (self.status == TRACK_CONFIRMED) & (self.t - self.last_update <= max_age_s)
+
     def select(self, index: np.ndarray) -> TrackSet:
         """The tracks at ``index`` (indices or a boolean mask)."""
         arrays = {k: getattr(self, k)[index] for k in _TRACK_COLUMNS}

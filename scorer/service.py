@@ -1,11 +1,11 @@
 """The scorer service: tracks -> roles, covert scores, alerts and intercept targets.
 
-Subscribes ``darkpath/<site>/tracks`` (confirmed tracks are scored), ``.../roles`` (operator
-overrides) and ``.../robot/pose`` (the robot is a friendly: the confirmed track nearest its
-pose, within ROBOT_MATCH_M, kept while that track lives); publishes ``.../scores`` at
-``scorer.publish_hz``, ``.../alerts`` on every raise or clear, and ``.../intercept`` for every
-alerted intruder (on the raise and then at ``publish_hz``). Serves the generalized visibility
-map on ``.../map/visibility``.
+Subscribes ``darkpath/<site>/tracks`` (confirmed tracks seen within FRESH_TRACK_S are
+scored), ``.../roles`` (operator overrides) and ``.../robot/pose`` (the robot is a friendly:
+the confirmed track nearest its pose, within ROBOT_MATCH_M, kept while that track lives);
+publishes ``.../scores`` at ``scorer.publish_hz``, ``.../alerts`` on every raise or clear,
+and ``.../intercept`` for every alerted intruder (on the raise and then at ``publish_hz``
+while its track is fresh). Serves the generalized visibility map on ``.../map/visibility``.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ from bus.service import Service
 from schemas import keys
 from schemas.codec import encode
 from schemas.models import (
-    TRACK_CONFIRMED,
     Alert,
     InterceptTarget,
     RobotPose,
@@ -36,6 +35,7 @@ from scorer.online import AlertEvent, OnlineScorer
 
 ROBOT_MATCH_M = 1.0
 ROBOT_POSE_FRESH_S = 2.0
+FRESH_TRACK_S = 0.5  # tracks unseen for longer are coasting: not scored, no intercept targets
 
 
 def match_robot(ids: np.ndarray, mean: np.ndarray, robot_xy: np.ndarray | None,
@@ -107,7 +107,7 @@ class ScorerService(Service):
             if ts.t < self.t + 1.0 / self.site.scorer.update_hz - 1e-9 and ts.t >= self.t:
                 self.count("track_sets_skipped")
                 continue
-            self.update(ts.select(ts.status == TRACK_CONFIRMED))
+            self.update(ts.select(ts.observed(FRESH_TRACK_S)))
 
     def update(self, ts: TrackSet) -> None:
         self.t = ts.t
@@ -175,10 +175,11 @@ class ScorerService(Service):
             t = self.t if np.isfinite(self.t) else 0.0
             self.put("", score_set(self.site.site, self.seq, t, self.scorer), self.scores_pub)
             for tid, st in list(self.scorer.tracks.items()):
-                if st.alerted:
+                # a track unseen for a while has no fresh prediction: the robot keeps its goal
+                if st.alerted and st.last_t >= self.t - FRESH_TRACK_S:
                     xy = self.scorer.intercept_target(tid)
                     if xy is not None:
-                        self.publish_intercept(tid, t, xy, float(st.score))
+                        self.publish_intercept(tid, st.last_t, xy, float(st.score))
 
     def answer_visibility(self, query: zenoh.Query) -> None:
         params = dict(query.parameters)

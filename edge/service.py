@@ -152,6 +152,10 @@ class EdgeService(Service):
 
     def status_message(self):  # type: ignore[no-untyped-def]
         msg = super().status_message()
-        if self.state != "ended" and str(self.pipeline.state) in ("training", "calibrating"):
+        if self.state == "ended":
+            return msg
+        if self.source is not None and self.source.stats.state in ("opening", "stalled"):
+            msg.state = f"no frames ({self.source.stats.stalled_s:.0f} s)"
+        elif str(self.pipeline.state) in ("training", "calibrating"):
             msg.state = str(self.pipeline.state)
         return msg

@@ -14,6 +14,7 @@ import json
 import os
 import shutil
 import sys
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -56,6 +57,24 @@ def prepare_site(run_dir: Path, calibration: Path | None, speed: float, port: in
     return out
 
 
+SERVICES_READY_S = 120.0
+
+
+def _wait_live(site, want: set[str], timeout: float) -> bool:  # type: ignore[no-untyped-def]
+    from darkpath.commands.status import live_services
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            live = {f"{r['service']}/{r['id']}" for r in live_services(site, 0.1)}
+        except Exception:  # the router is not up yet
+            live = set()
+        if want <= live:
+            return True
+        time.sleep(0.5)
+    return False
+
+
 def live_run(run_dir: Path, site_path: Path, out_dir: Path, budget_s: float,
              echo: bool = True) -> tuple[dict, SiteMonitor]:
     """One run through the services over Zenoh (router, edges, fusion, scorer, bridge as
@@ -66,11 +85,21 @@ def live_run(run_dir: Path, site_path: Path, out_dir: Path, budget_s: float,
     specs, missing = site_children(site, site_path, edges_exit_at_end=True)
     if missing:
         raise RuntimeError(f"services not built: {missing}")
-    launcher = Launcher(specs, out=open(out_dir / f"{run_dir.name}.services.log", "w"))  # noqa: SIM115
-    import threading
-
-    th = threading.Thread(target=launcher.run, daemon=True)
+    log = open(out_dir / f"{run_dir.name}.services.log", "w")  # noqa: SIM115
+    # the central services first; cameras start once everything that listens to them is live
+    # (a cold start compiles the numba kernels, and a video would play to nobody meanwhile)
+    core = Launcher([s for s in specs if not s.name.startswith("edge:")], out=log)
+    cams = Launcher([s for s in specs if s.name.startswith("edge:")], out=log)
+    th_core = threading.Thread(target=core.run, daemon=True)
+    th_core.start()
+    want = {f"{c.spec.name}/main" for c in core.children}
+    if not _wait_live(site, want, SERVICES_READY_S):
+        core.stop()
+        th_core.join(15)
+        raise RuntimeError(f"services did not come up within {SERVICES_READY_S:.0f} s; see {log.name}")
+    th = threading.Thread(target=cams.run, daemon=True)
     th.start()
+    launcher = cams
     mon = SiteMonitor(site, tracks_csv=out_dir / f"{run_dir.name}.tracks_live.csv")
     snap = out_dir / f"{run_dir.name}_fig3.png"
     run_info = json.loads((run_dir / "run.json").read_text())
@@ -103,8 +132,11 @@ def live_run(run_dir: Path, site_path: Path, out_dir: Path, budget_s: float,
                     break
             mon.stop()
     finally:
-        launcher.stop()
+        cams.stop()
         th.join(15)
+        core.stop()
+        th_core.join(15)
+        log.close()
     raised = sorted({a.track_id for a in mon.alerts if a.state == "raised"})
     summary = {"run": run_dir.name, "label": run_info.get("label"), "alerted_tracks": raised,
                "goals_sent": len(mon.goals), "track_sets": mon.track_sets,

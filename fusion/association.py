@@ -58,19 +58,26 @@ class GateParams:
             raise FusionInputError(f"floor_m must be >= 0, got {self.floor_m}")
 
 
-def distance_matrices(
-    z: np.ndarray, mean: np.ndarray, cov: np.ndarray, measurement_sigma: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Euclidean (M, K) and Mahalanobis (M, K) distances of measurements to filter means."""
-    z = np.asarray(z, dtype=np.float64)
-    mean = np.asarray(mean, dtype=np.float64)
-    cov = np.asarray(cov, dtype=np.float64)
+def _checked(z: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Contiguous float64 measurements (M, 2), means (K, 2), covariances (K, 2, 2), or a
+    FusionInputError naming the one that is off."""
+    z = np.ascontiguousarray(z, dtype=np.float64)
+    mean = np.ascontiguousarray(mean, dtype=np.float64)
+    cov = np.ascontiguousarray(cov, dtype=np.float64)
     if z.ndim != 2 or z.shape[1] != 2:
         raise FusionInputError(f"z must be (M, 2), got shape {z.shape}")
     if mean.ndim != 2 or mean.shape[1] != 2:
         raise FusionInputError(f"mean must be (K, 2), got shape {mean.shape}")
     if cov.shape != (mean.shape[0], 2, 2):
         raise FusionInputError(f"cov must be ({mean.shape[0]}, 2, 2), got {cov.shape}")
+    return z, mean, cov
+
+
+def distance_matrices(
+    z: np.ndarray, mean: np.ndarray, cov: np.ndarray, measurement_sigma: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Euclidean (M, K) and Mahalanobis (M, K) distances of measurements to filter means."""
+    z, mean, cov = _checked(z, mean, cov)
     d = z[:, None, :] - mean[None, :, :]
     var = float(measurement_sigma) ** 2
     a = cov[:, 0, 0] + var
@@ -136,15 +143,7 @@ def associate(
 ) -> np.ndarray:
     """Assign one camera frame's measurements ``z`` (M, 2) to filters (``mean`` (K, 2),
     ``cov`` (K, 2, 2)). Returns (M,) filter index per measurement, -1 for unassociated."""
-    z = np.ascontiguousarray(z, dtype=np.float64)
-    mean = np.ascontiguousarray(mean, dtype=np.float64)
-    cov = np.ascontiguousarray(cov, dtype=np.float64)
-    if z.ndim != 2 or z.shape[1] != 2:
-        raise FusionInputError(f"z must be (M, 2), got shape {z.shape}")
-    if mean.ndim != 2 or mean.shape[1] != 2:
-        raise FusionInputError(f"mean must be (K, 2), got shape {mean.shape}")
-    if cov.shape != (mean.shape[0], 2, 2):
-        raise FusionInputError(f"cov must be ({mean.shape[0]}, 2, 2), got {cov.shape}")
+    z, mean, cov = _checked(z, mean, cov)
     # distance_matrices and the gate in one compiled pass (same rule, no (M, K, 2) temporaries)
     cost = np.empty((z.shape[0], mean.shape[0]))
     kernels.gated_cost(z, mean, cov, float(params.measurement_sigma) ** 2, params.gate_sigmas,

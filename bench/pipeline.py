@@ -51,6 +51,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from fusion.tracker import TrackerParams  # noqa: E402
 from schemas import keys  # noqa: E402
 from schemas.codec import array_to_wire, decode, encode  # noqa: E402
 from schemas.models import SCHEMA_VERSION, BlobBatch, ServiceStatus, TrackSet  # noqa: E402
@@ -584,7 +585,8 @@ def latency_row(w: Window, anchor_p50: float, anchor_p99: float) -> dict[str, st
     p50, p99 = pct(lat, 50), pct(lat, 99)
     return {
         "cycle_hz": f"{w.extra['cycle_hz']:g}",
-        "reorder window": "0.05 s (default)" if w.reorder_s is None else f"{w.reorder_s:g} s",
+        "reorder window": (f"{TrackerParams().reorder_window_s:g} s (default)" if w.reorder_s is None
+                           else f"{w.reorder_s:g} s"),
         "frames": str(lat.size),
         "p50 ms": ms(p50), "p99 ms": ms(p99), "max ms": ms(pct(lat, 100)),
         "p50 / anchor": f"{p50 / anchor_p50:.0f}x" if lat.size else "-",

@@ -22,6 +22,28 @@ class MeasuredBatch:
     marker: np.ndarray
 
 
+def _integrate(
+    pos: np.ndarray, vel: np.ndarray, steps: int, dt: float, q: float,
+    rng: np.random.Generator, reflect_at: float | None = None,
+) -> np.ndarray:
+    """Truth rows (steps·n, 4) t, id, x, y of white-noise-acceleration motion (density q),
+    reflected at the walls of a ``reflect_at`` square when given."""
+    n = pos.shape[0]
+    rows = np.empty((steps, n, 4))
+    ids = np.arange(1, n + 1, dtype=np.float64)
+    for k in range(steps):
+        rows[k, :, 0] = k * dt
+        rows[k, :, 1] = ids
+        rows[k, :, 2:] = pos
+        vel = vel + rng.normal(0.0, np.sqrt(q * dt), vel.shape)
+        pos = pos + vel * dt
+        if reflect_at is not None:
+            low, high = pos < 0, pos > reflect_at
+            pos = np.where(low, -pos, np.where(high, 2 * reflect_at - pos, pos))
+            vel = np.where(low | high, -vel, vel)
+    return rows.reshape(-1, 4)
+
+
 def cv_targets(
     n: int, steps: int, dt: float, size_m: float, rng: np.random.Generator,
     speed: tuple[float, float] = (0.5, 1.5), q: float = 0.01,
@@ -32,18 +54,7 @@ def cv_targets(
     ang = rng.uniform(0, 2 * np.pi, n)
     spd = rng.uniform(*speed, n)
     vel = np.stack([np.cos(ang), np.sin(ang)], axis=1) * spd[:, None]
-    rows = np.empty((steps, n, 4))
-    ids = np.arange(1, n + 1, dtype=np.float64)
-    for k in range(steps):
-        rows[k, :, 0] = k * dt
-        rows[k, :, 1] = ids
-        rows[k, :, 2:] = pos
-        vel = vel + rng.normal(0.0, np.sqrt(q * dt), vel.shape)
-        pos = pos + vel * dt
-        low, high = pos < 0, pos > size_m
-        pos = np.where(low, -pos, np.where(high, 2 * size_m - pos, pos))
-        vel = np.where(low | high, -vel, vel)
-    return rows.reshape(-1, 4)
+    return _integrate(pos, vel, steps, dt, q, rng, reflect_at=size_m)
 
 
 def straight_targets(
@@ -57,15 +68,7 @@ def straight_targets(
     end = rng.uniform(0.5, size_m - 0.5, (n, 2))
     pos = start.copy()
     vel = (end - start) / duration
-    rows = np.empty((steps, n, 4))
-    ids = np.arange(1, n + 1, dtype=np.float64)
-    for k in range(steps):
-        rows[k, :, 0] = k * dt
-        rows[k, :, 1] = ids
-        rows[k, :, 2:] = pos
-        vel = vel + rng.normal(0.0, np.sqrt(q * dt), vel.shape)
-        pos = pos + vel * dt
-    return rows.reshape(-1, 4)
+    return _integrate(pos, vel, steps, dt, q, rng)
 
 
 def crossing_walkers(

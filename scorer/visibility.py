@@ -232,6 +232,18 @@ def _cmp(n1: int, d1: int, n2: int, d2: int) -> int:
     return 0
 
 
+@njit(cache=True, inline="always")
+def _push_gap(gaps, n, ln, ld, lc, hn, hd, hc):  # type: ignore[no-untyped-def]
+    """Append the visible gap (low slope ln/ld, closed lc; high hn/hd, closed hc); n + 1."""
+    gaps[n, 0] = ln
+    gaps[n, 1] = ld
+    gaps[n, 2] = lc
+    gaps[n, 3] = hn
+    gaps[n, 4] = hd
+    gaps[n, 5] = hc
+    return n + 1
+
+
 @njit(cache=True)
 def _sweep_octant(
     locc, pre, obs_f, obs_b, free_f, free_b,
@@ -349,26 +361,14 @@ def _sweep_octant(
                     break
                 if v2 == _BIG:
                     if _cmp(cln, cld, an, ad) < 0:
-                        nxt[nb, 0] = cln
-                        nxt[nb, 1] = cld
-                        nxt[nb, 2] = clc
-                        nxt[nb, 3] = an
-                        nxt[nb, 4] = ad
-                        nxt[nb, 5] = 0
-                        nb += 1
+                        nb = _push_gap(nxt, nb, cln, cld, clc, an, ad, 0)
                     alive = False
                     break
                 bn = 2 * v2 + 1
                 bd = 2 * u - 1
                 if _cmp(bn, bd, cln, cld) >= 0:
                     if _cmp(cln, cld, an, ad) < 0:
-                        nxt[nb, 0] = cln
-                        nxt[nb, 1] = cld
-                        nxt[nb, 2] = clc
-                        nxt[nb, 3] = an
-                        nxt[nb, 4] = ad
-                        nxt[nb, 5] = 0
-                        nb += 1
+                        nb = _push_gap(nxt, nb, cln, cld, clc, an, ad, 0)
                     if _cmp(bn, bd, hn, hd) >= 0:
                         alive = False
                         break
@@ -377,13 +377,7 @@ def _sweep_octant(
                     clc = 0
                 v = v2 + 2
             if alive:
-                nxt[nb, 0] = cln
-                nxt[nb, 1] = cld
-                nxt[nb, 2] = clc
-                nxt[nb, 3] = hn
-                nxt[nb, 4] = hd
-                nxt[nb, 5] = hc
-                nb += 1
+                nb = _push_gap(nxt, nb, cln, cld, clc, hn, hd, hc)
         tmp = cur
         cur = nxt
         nxt = tmp

@@ -19,6 +19,8 @@ from schemas.codec import DecodeError, decode
 from schemas.config import SiteConfig
 from schemas.models import TRACK_CONFIRMED, Alert, InterceptTarget, ScoreSet, TrackSet
 
+COAST_S = 0.5  # a confirmed track unseen for longer is coasting, not written to the CSV
+
 
 @dataclass
 class SiteMonitor:
@@ -33,6 +35,7 @@ class SiteMonitor:
     goals: list[tuple[float, bytes]] = field(default_factory=list)
     invalid: int = 0
     track_sets: int = 0
+    rows: int = 0
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _subs: list[zenoh.Subscriber] = field(default_factory=list)
     _fh: IO[str] | None = None
@@ -84,10 +87,11 @@ class SiteMonitor:
             return
         roles = self.roles()
         for i in range(len(ts)):
-            if ts.status[i] == TRACK_CONFIRMED and ts.t - ts.last_update[i] <= 0.5:
+            if ts.status[i] == TRACK_CONFIRMED and ts.t - ts.last_update[i] <= COAST_S:
                 tid = int(ts.ids[i])
                 self._writer.writerow([f"{ts.t:.3f}", tid, f"{ts.mean[i, 0]:.3f}", f"{ts.mean[i, 1]:.3f}",
                                        roles.get(tid, "unknown")])
+                self.rows += 1
 
     def _scores(self, sc: ScoreSet) -> None:
         self.scores = sc

@@ -15,7 +15,7 @@ from schemas import keys
 from schemas.codec import decode, encode
 from schemas.config import load_site
 from schemas.models import BlobBatch, TrackQueryReply, TrackSet
-from tests.services.procs import services
+from tests.services.procs import services, wait_for
 
 
 def batch(site: str, cam: str, seq: int, t: float, xy: np.ndarray, marker: np.ndarray) -> BlobBatch:
@@ -104,3 +104,30 @@ def test_query_one_track_and_bad_parameters(site_file: Path) -> None:
         assert missing and missing[0].err is not None
         bad = query(keys.tracks_query(site.site) + "?history=-3")
         assert bad and bad[0].err is not None
+
+
+def test_record_writes_confirmed_tracks(site_file: Path, tmp_path: Path) -> None:
+    import csv as csv_mod
+
+    from tests.services.procs import Proc
+
+    site = load_site(site_file)
+    out = tmp_path / "tracks.csv"
+    with services(site_file, ("fusion/main", ["fusion", "--site", str(site_file), "--id", "main"])), \
+            open_session(site.zenoh) as session:
+        rec = Proc(["darkpath", "record", "--site", str(site_file), "--out", str(out), "--duration", "6"])
+        assert wait_for(lambda: "recording" in rec.output, 15)
+        t0 = time.time()
+        for k in range(45):
+            xy = np.array([[1.0 + 0.03 * k, 2.0]])
+            session.put(keys.blobs(site.site, "cam0"),
+                        encode(batch(site.site, "cam0", k, t0 + k / 15, xy, np.zeros(1))))
+            time.sleep(1 / 15)
+        assert rec.p.wait(15) == 0
+        rec.t.join(2)
+    with out.open() as fh:
+        rows = list(csv_mod.DictReader(fh))
+    assert rows and set(rows[0]) == {"t", "track_id", "x", "y", "role"}
+    assert len({r["track_id"] for r in rows}) == 1 and all(r["role"] == "unknown" for r in rows)
+    assert abs(float(rows[-1]["x"]) - (1.0 + 0.03 * 44)) < 0.5
+    assert "rows from" in rec.output

@@ -22,7 +22,7 @@ from pathlib import Path
 import yaml
 
 from bus.session import open_session
-from darkpath.launcher import Launcher, site_children
+from darkpath.launcher import Launcher, free_port, site_children
 from darkpath.monitor import SiteMonitor
 from schemas.config import load_site
 
@@ -32,14 +32,6 @@ DEMO_CALIBRATION = ROOT / "deploy" / "calibration" / "arena.json"
 
 def say(msg: str) -> None:
     print(f"[demo] {msg}", flush=True)
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def prepare_site(run_dir: Path, calibration: Path | None, speed: float, port: int | None) -> Path:
@@ -173,7 +165,7 @@ def run_demo(out: Path, runs: int = 8, live: int = 2, speed: float = 2.0, seed: 
     live_dirs = _pick_live(paths, live)
     summaries = []
     for i, run_dir in enumerate(live_dirs, 1):
-        site_path = prepare_site(run_dir, calibration, speed, _free_port())
+        site_path = prepare_site(run_dir, calibration, speed, free_port())
         say(f"2/4 live over Zenoh ({i}/{len(live_dirs)}): {run_dir.name} at {speed:g}x real time")
         summaries.append(live_run(run_dir, site_path, figures, budget_s=150.0)[0])
         say(f"  {run_dir.name}: alerted tracks {summaries[-1]['alerted_tracks'] or 'none'}, "

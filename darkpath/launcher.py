@@ -32,6 +32,15 @@ SERVICE_MODULES = {
 }
 
 
+def free_port() -> int:
+    """A free TCP port on 127.0.0.1 (for development sites, demos and tests)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 def built(service: str) -> bool:
     return importlib.util.find_spec(SERVICE_MODULES[service]) is not None
 

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from darkpath.launcher import free_port
+
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = ROOT.parent / "shared" / "data"
 
@@ -16,15 +18,6 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"shared data folder {SHARED_DATA} is absent on this machine")
     return SHARED_DATA
-
-
-def free_port() -> int:
-    """A free TCP port on 127.0.0.1."""
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def write_minimal_site(folder: Path, port: int, site: str = "t", cameras: dict | None = None) -> Path:

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from darkpath.demo import DEMO_CALIBRATION, _free_port, live_run, prepare_site
+from darkpath.demo import DEMO_CALIBRATION, live_run, prepare_site
+from darkpath.launcher import free_port
 from darkpath.replay import replay_site
 from schemas.config import load_site
 
@@ -43,7 +44,7 @@ def calibration() -> Path:
 def test_covert_run_alerts_and_sends_the_robot(e2e_runs: dict[str, Path], tmp_path: Path) -> None:
     run = e2e_runs["covert"]
     info = json.loads((run / "run.json").read_text())
-    site_path = prepare_site(run, calibration(), SPEED, _free_port())
+    site_path = prepare_site(run, calibration(), SPEED, free_port())
     summary, mon = live_run(run, site_path, tmp_path, budget_s=info["duration_s"] / SPEED + 60, echo=False)
     raised = [a for a in mon.alerts if a.state == "raised"]
     assert raised, f"no alert on a covert run: {summary}"
@@ -72,7 +73,7 @@ def test_covert_run_alerts_and_sends_the_robot(e2e_runs: dict[str, Path], tmp_pa
 def test_overt_run_raises_no_alert(e2e_runs: dict[str, Path], tmp_path: Path) -> None:
     run = e2e_runs["overt"]
     info = json.loads((run / "run.json").read_text())
-    site_path = prepare_site(run, calibration(), SPEED, _free_port())
+    site_path = prepare_site(run, calibration(), SPEED, free_port())
     summary, mon = live_run(run, site_path, tmp_path, budget_s=info["duration_s"] / SPEED + 60, echo=False)
     assert mon.track_sets > 0
     assert not [a for a in mon.alerts if a.state == "raised"], summary

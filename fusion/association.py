@@ -16,7 +16,7 @@ by distance to the filter mean. Within one camera frame a filter takes at most o
 person. Conflicts (two gated measurements nearest to one filter) are resolved on the one
 (M, K) distance matrix of the frame, either
 - ``"optimal"`` (default): global nearest neighbour, the most gated pairs with the least total
-  distance (Hungarian algorithm, scipy's linear_sum_assignment); or
+  distance (Hungarian algorithm, compiled: kernels.optimal_assign); or
 - ``"greedy"``: the literal reading, closest pair first, in rounds of mutual nearest pairs.
 On the ETH/UCY walkers (tests/fusion/test_eth_ucy.py) "optimal" made about a third fewer
 identity switches than "greedy" among people walking in groups. Measurements of one person
@@ -28,7 +28,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from fusion import kernels
 from fusion.errors import FusionInputError
@@ -120,21 +119,15 @@ def greedy_assign(cost: np.ndarray) -> np.ndarray:
 
 def optimal_assign(cost: np.ndarray) -> np.ndarray:
     """One-to-one assignment on ``cost`` (M, K), inf meaning forbidden, with the most allowed
-    pairs and, among those, the least total cost. Returns (M,) column per row, -1 where none."""
-    cost = np.asarray(cost, dtype=np.float64)
-    out = np.full(cost.shape[0], -1, dtype=np.int64)
-    allowed = np.isfinite(cost)
-    if not np.any(allowed):
-        return out
-    # Only rows and columns with an allowed pair take part (smaller problem, same answer).
-    rows = np.flatnonzero(allowed.any(axis=1))
-    cols = np.flatnonzero(allowed.any(axis=0))
-    sub = cost[np.ix_(rows, cols)]
-    ok = np.isfinite(sub)
-    big = (float(sub[ok].max()) + 1.0) * (min(sub.shape) + 1)
-    r, c = linear_sum_assignment(np.where(ok, sub, big))
-    keep = ok[r, c]
-    out[rows[r[keep]]] = cols[c[keep]]
+    pairs and, among those, the least total cost (Hungarian algorithm, kernels.optimal_assign).
+    Returns (M,) column per row, -1 where none."""
+    cost = np.ascontiguousarray(cost, dtype=np.float64)
+    if cost.ndim != 2:
+        raise FusionInputError(f"cost must be (M, K), got shape {cost.shape}")
+    if np.isnan(cost).any():
+        raise FusionInputError("cost must not contain NaN (inf marks a forbidden pair)")
+    out = np.empty(cost.shape[0], dtype=np.int64)
+    kernels.optimal_assign(cost, out)
     return out
 
 
@@ -148,4 +141,8 @@ def associate(
     cost = np.empty((z.shape[0], mean.shape[0]))
     kernels.gated_cost(z, mean, cov, float(params.measurement_sigma) ** 2, params.gate_sigmas,
                        params.floor_m, cost)
-    return optimal_assign(cost) if params.assignment == "optimal" else greedy_assign(cost)
+    if params.assignment == "greedy":
+        return greedy_assign(cost)
+    out = np.empty(z.shape[0], dtype=np.int64)
+    kernels.optimal_assign(cost, out)
+    return out

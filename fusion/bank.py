@@ -33,7 +33,7 @@ import math
 
 import numpy as np
 
-from fusion import kernels
+from fusion import kernels, stream
 from fusion.errors import FusionInputError
 
 RANDOM_WALK = "random_walk"
@@ -41,6 +41,7 @@ CONSTANT_VELOCITY = "constant_velocity"
 MOTION_MODELS = (RANDOM_WALK, CONSTANT_VELOCITY)
 
 _LOG_2PI = math.log(2.0 * math.pi)
+_NO_UNIFORMS = np.zeros(0)
 
 
 def gaussian_log_likelihood(d2: np.ndarray, sigma: float) -> np.ndarray:
@@ -110,6 +111,7 @@ class ParticleBank:
         dtype: type = np.float32,
         manoeuvre_fraction: float = 0.0,
         manoeuvre_scale: float = 1.0,
+        seed: int | np.random.SeedSequence | None = 0,
     ) -> None:
         if not (0.0 <= manoeuvre_fraction <= 1.0 and manoeuvre_scale >= 1.0):
             raise FusionInputError("manoeuvre_fraction must be in [0, 1], manoeuvre_scale >= 1")
@@ -135,6 +137,18 @@ class ParticleBank:
         self.time = np.zeros(cap, dtype=np.float64)
         self.active = np.zeros(cap, dtype=bool)
         self.log_marginal = np.full(cap, -np.inf, dtype=np.float64)
+        # Each filter's weighted moments, kept current by add / predict / update / resample
+        # (the kernels write them in the same pass over the particles).
+        self.mean = np.zeros((cap, 2))
+        self.cov = np.zeros((cap, 2, 2))
+        self.vel = np.zeros((cap, 2))
+        self._active_slots = np.zeros(0, dtype=np.int64)
+        # Randomness is the bank's own: numpy for the (rare) births, a compiled stream for
+        # the per-step noise and resampling uniforms, both from one seed.
+        ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+        births, steps = ss.spawn(2)
+        self.rng = np.random.default_rng(births)
+        self.stream = stream.new_stream(steps)
 
     @property
     def state(self) -> np.ndarray:
@@ -154,8 +168,9 @@ class ParticleBank:
         return int(np.count_nonzero(self.active))
 
     def slots(self) -> np.ndarray:
-        """Indices of the active filters, ascending."""
-        return np.flatnonzero(self.active)
+        """Indices of the active filters, ascending (do not modify: shared until the next
+        add or remove)."""
+        return self._active_slots
 
     @staticmethod
     def _index(slots: np.ndarray) -> slice | np.ndarray:
@@ -177,12 +192,14 @@ class ParticleBank:
         self.time = np.concatenate([self.time, np.zeros(extra)])
         self.active = np.concatenate([self.active, np.zeros(extra, dtype=bool)])
         self.log_marginal = np.concatenate([self.log_marginal, np.full(extra, -np.inf)])
+        self.mean = np.concatenate([self.mean, np.zeros((extra, 2))])
+        self.cov = np.concatenate([self.cov, np.zeros((extra, 2, 2))])
+        self.vel = np.concatenate([self.vel, np.zeros((extra, 2))])
 
     def add(
         self,
         xy: np.ndarray,
         t: np.ndarray | float,
-        rng: np.random.Generator,
         pos_sigma: float | np.ndarray = 0.15,
         velocity: np.ndarray | None = None,
         vel_sigma: float | np.ndarray = 0.5,
@@ -211,7 +228,7 @@ class ParticleBank:
             self._grow(max(2 * self.capacity, self.n_active + k))
             free = np.flatnonzero(~self.active)
         slots = free[:k]
-        noise = rng.standard_normal((self.dim, k, self.n_particles), dtype=self.dtype)
+        noise = self.rng.standard_normal((self.dim, k, self.n_particles), dtype=self.dtype)
         new = np.empty_like(noise)
         new[:2] = xy.T[:, :, None] + ps[None, :, None] * noise[:2]
         if v is not None:
@@ -222,36 +239,29 @@ class ParticleBank:
         self.time[slots] = t
         self.active[slots] = True
         self.log_marginal[slots] = -np.inf
+        self._active_slots = np.flatnonzero(self.active)
+        kernels.moments(self._s, self.log_weight, self.uniform, slots, self.mean, self.cov,
+                        self.vel, True)
         return slots
 
     def remove(self, slots: np.ndarray) -> None:
         """Free the given slots (their particles are simply no longer read)."""
         self.active[np.asarray(slots, dtype=np.int64)] = False
+        self._active_slots = np.flatnonzero(self.active)
 
-    def predict(
-        self, slots: np.ndarray, dt: np.ndarray, process_noise: float, rng: np.random.Generator
-    ) -> None:
+    def predict(self, slots: np.ndarray, dt: np.ndarray, process_noise: float) -> None:
         """Move filters ``slots`` forward by their own ``dt`` (k,) >= 0 seconds (eq. 19)."""
         slots = np.ascontiguousarray(slots, dtype=np.int64)
         dt = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=np.float64), slots.shape))
         if not (dt.min(initial=0.0) >= 0 and np.isfinite(dt.max(initial=0.0))):
             raise FusionInputError("predict needs finite dt >= 0 (use positions() to look back)")
-        self._predict(slots, dt, float(process_noise), rng)
+        self._predict(slots, dt, float(process_noise))
 
-    def _predict(
-        self, slots: np.ndarray, dt: np.ndarray, q: float, rng: np.random.Generator
-    ) -> None:
+    def _predict(self, slots: np.ndarray, dt: np.ndarray, q: float) -> None:
         """predict without the checks: int64 slots and finite float64 dt >= 0, contiguous."""
-        kernel = kernels.predict_rw if self.dim == 2 else kernels.predict_cv
-        kernel(self._s, slots, dt, q, self._noise_scale, rng)
+        kernels.predict(self._s, self.log_weight, self.uniform, slots, dt, q,
+                        self._noise_scale, self.stream, self.mean, self.cov, self.vel)
         self.time[slots] += dt
-
-    def predict_moments(
-        self, slots: np.ndarray, dt: np.ndarray, process_noise: float, rng: np.random.Generator
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``predict`` then the moments of the same filters: (mean, cov, velocity)."""
-        self.predict(slots, dt, process_noise, rng)
-        return self.moments_velocity(slots)
 
     def positions(self, slots: np.ndarray, lag: np.ndarray | None = None) -> np.ndarray:
         """Particle positions (2, k, P); with ``lag`` (k,) seconds (<= 0 to look back), each
@@ -271,13 +281,15 @@ class ParticleBank:
         z: np.ndarray,
         sigma: float,
         lag: np.ndarray | None = None,
-        resample_rng: np.random.Generator | None = None,
+        resample: bool = False,
         ess_fraction: float = 1.0,
+        u: np.ndarray | None = None,
     ) -> np.ndarray:
         """Weight filters ``slots`` by one measurement each, ``z`` (k, 2), with eq. 20; a slot
         listed more than once takes its measurements one after the other (sequential Bayes).
-        With ``resample_rng``, each filter is then resampled as ``resample`` would, from the
-        weights of the same pass over its particles.
+        With ``resample``, each filter is then resampled as ``resample`` would, from the
+        weights of the same pass over its particles (uniforms ``u``, one per row, or from the
+        bank's stream).
 
         Returns the log marginal likelihood log Σ_i w_i N(z; x_i, σ²I) per measurement (the
         log of the paper's cumulative unnormalised weight), also kept in ``log_marginal``
@@ -288,25 +300,25 @@ class ParticleBank:
         k = slots.shape[0]
         if z.shape != (k, 2):
             raise FusionInputError(f"z must be ({k}, 2), got {z.shape}")
-        if k == 0:
-            return np.zeros(0)
         lag = np.zeros(k) if lag is None else np.ascontiguousarray(
             np.broadcast_to(np.asarray(lag, dtype=np.float64), (k,)))
-        if resample_rng is None:
-            last = np.zeros(k, dtype=np.bool_)
-            u = last.astype(np.float64)
-        else:
-            last = np.ones(k, dtype=np.bool_)
-            if k > 1:  # only a filter's last measurement resamples
-                _, first_rev = np.unique(slots[::-1], return_index=True)
-                last[:] = False
-                last[k - 1 - first_rev] = True
-            u = resample_rng.random(k)
-        var = float(sigma) ** 2
+        u = _NO_UNIFORMS if u is None else np.ascontiguousarray(u, dtype=np.float64)
+        if u.shape[0] not in (0, k):
+            raise FusionInputError(f"u must have one value per row ({k}), got {u.shape[0]}")
+        return self._update(slots, z, float(sigma), lag, resample, float(ess_fraction), u)
+
+    def _update(
+        self, slots: np.ndarray, z: np.ndarray, sigma: float, lag: np.ndarray, resample: bool,
+        ess_fraction: float, u: np.ndarray = _NO_UNIFORMS,
+    ) -> np.ndarray:
+        """update without the checks: contiguous int64 slots, float64 z (k, 2) and lag (k,)."""
+        var = sigma * sigma
+        k = slots.shape[0]
         out = np.empty(k)
-        done = np.zeros(k, dtype=np.bool_)
+        flags = np.empty((2, k), dtype=np.bool_)
         kernels.update(self._s, self.log_weight, self.uniform, slots, z, lag, 0.5 / var,
-                       _LOG_2PI + math.log(var), out, last, u, float(ess_fraction), done)
+                       _LOG_2PI + math.log(var), out, resample, u, self.stream, ess_fraction,
+                       flags[0], flags[1], self.mean, self.cov, self.vel)
         self.log_marginal[slots] = out
         return out
 
@@ -322,31 +334,36 @@ class ParticleBank:
         return 1.0 / np.sum(w * w, axis=1)
 
     def resample(
-        self, slots: np.ndarray, rng: np.random.Generator, ess_fraction: float = 1.0
+        self, slots: np.ndarray, ess_fraction: float = 1.0, u: np.ndarray | None = None
     ) -> np.ndarray:
         """Systematic resampling of the filters whose ESS is below ess_fraction × P (1.0:
         every filter given, as the paper resamples each frame; filters whose weights are
-        already uniform are left as they are, which is what resampling would give). Returns
-        the resampled slots."""
+        already uniform are left as they are, which is what resampling would give), with
+        uniforms ``u`` (one per slot) or from the bank's stream. Returns the resampled slots."""
         slots = np.ascontiguousarray(slots, dtype=np.int64)
         k = slots.shape[0]
         if k == 0:
             return slots
         done = np.zeros(k, dtype=np.bool_)
-        kernels.resample(self._s, self.log_weight, self.uniform, slots, rng.random(k),
+        u = _NO_UNIFORMS if u is None else np.ascontiguousarray(u, dtype=np.float64)
+        if u.shape[0] not in (0, k):
+            raise FusionInputError(f"u must have one value per slot ({k}), got {u.shape[0]}")
+        kernels.resample(self._s, self.log_weight, self.uniform, slots, u, self.stream,
                          float(ess_fraction), done)
+        kernels.moments(self._s, self.log_weight, self.uniform, slots[done], self.mean, self.cov,
+                        self.vel, True)
         return slots[done]
 
     def moments_velocity(
         self, slots: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Weighted mean (k, 2), covariance (k, 2, 2) and mean velocity (k, 2; zeros for the
-        random walk) of each filter, in one pass over the particles."""
+        random walk) of each filter, computed afresh from its particles."""
         slots = np.ascontiguousarray(slots, dtype=np.int64)
         k = slots.shape[0]
         mean, cov, vel = np.empty((k, 2)), np.empty((k, 2, 2)), np.empty((k, 2))
         if k:
-            kernels.moments(self._s, self.log_weight, self.uniform, slots, mean, cov, vel)
+            kernels.moments(self._s, self.log_weight, self.uniform, slots, mean, cov, vel, False)
         return mean, cov, vel
 
     def moments(self, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -50,31 +50,48 @@ class DeletionParams:
 
 
 class MissWindow:
-    """Per filter, which of its last τ frames were below the threshold (a (capacity, τ) ring
-    with one shared head, since every active filter sees every frame)."""
+    """Per filter, which of its last τ frames were below the threshold: a (capacity, τ) ring
+    with one shared head (every active filter sees every frame), and running counts over the
+    last τ and the last ``short`` (tentative_tau) frames, so the majority test is O(k)."""
 
-    def __init__(self, tau: int, capacity: int) -> None:
+    def __init__(self, tau: int, capacity: int, short: int | None = None) -> None:
         self.tau = int(tau)
+        self.short = self.tau if short is None else int(short)
+        if not 1 <= self.short <= self.tau:
+            raise FusionInputError(f"short window must be in 1..tau ({self.tau}), got {short}")
         self.below = np.zeros((capacity, self.tau), dtype=bool)
+        self.n_long = np.zeros(capacity, dtype=np.int64)
+        self.n_short = np.zeros(capacity, dtype=np.int64)
         self.head = 0
 
     def grow(self, capacity: int) -> None:
         extra = capacity - self.below.shape[0]
         if extra > 0:
             self.below = np.concatenate([self.below, np.zeros((extra, self.tau), dtype=bool)])
+            self.n_long = np.concatenate([self.n_long, np.zeros(extra, dtype=np.int64)])
+            self.n_short = np.concatenate([self.n_short, np.zeros(extra, dtype=np.int64)])
 
     def reset(self, slots: np.ndarray) -> None:
         self.below[slots] = False
+        self.n_long[slots] = 0
+        self.n_short[slots] = 0
 
     def push(self, slots: np.ndarray, below: np.ndarray) -> None:
-        """Record one frame: ``below`` (k,) for the active ``slots``; others get False."""
+        """Record one frame: ``below`` (k,) for the active ``slots`` (other slots are stale
+        until ``reset``)."""
         self.head = (self.head + 1) % self.tau
-        self.below[:, self.head] = False
+        new = below.astype(np.int64)
+        self.n_long[slots] += new - self.below[slots, self.head]
+        self.n_short[slots] += new - self.below[slots, (self.head - self.short) % self.tau]
         self.below[slots, self.head] = below
 
     def count(self, slots: np.ndarray, last: int) -> np.ndarray:
         """How many of the last ``last`` frames were below, per slot."""
-        cols = (self.head - np.arange(min(last, self.tau))) % self.tau
+        if last >= self.tau:
+            return self.n_long[slots]
+        if last == self.short:
+            return self.n_short[slots]
+        cols = (self.head - np.arange(last)) % self.tau
         return self.below[np.asarray(slots)[:, None], cols[None, :]].sum(axis=1)
 
 
@@ -83,12 +100,11 @@ def majority_below(
 ) -> np.ndarray:
     """(k,) True where the filter was below threshold in a majority of its last τ frames
     (``tentative_tau`` frames for tentative filters)."""
-    n_full = window.count(slots, params.tau)
-    out = n_full > params.tau // 2
-    if np.any(tentative):
-        n_tent = window.count(slots[tentative], params.tentative_tau)
-        out[tentative] = n_tent > params.tentative_tau // 2
-    return out
+    return np.where(
+        tentative,
+        window.count(slots, params.tentative_tau) > params.tentative_tau // 2,
+        window.count(slots, params.tau) > params.tau // 2,
+    )
 
 
 def duplicate_of_older(

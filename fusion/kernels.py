@@ -4,8 +4,8 @@ Each kernel takes the bank's component-major storage ``s`` (D, capacity, P), its
 ``lw`` (capacity, P) and the filter slots to work on, and runs the step of every listed
 filter in one call, so the per-cycle cost no longer grows with the number of numpy calls
 and the particles are read once per step instead of once per numpy temporary. Random numbers
-come from the tracker's numpy Generator (numba draws from it inside the loop), so runs stay
-reproducible.
+come from the bank's stream (fusion/stream.py, state threaded through the loop in registers),
+so a seed gives the same run everywhere.
 Compiled on first use and cached on disk (``cache=True``); ``warm_up`` compiles them all.
 """
 
@@ -16,60 +16,134 @@ import math
 import numpy as np
 from numba import njit
 
+from fusion import stream
+from fusion.stream import FN, KN, WN
+
 _OPTS = {"cache": True, "nogil": True, "boundscheck": False}
+# reassociation lets the sums and maxima vectorise; no "nnan"/"ninf": -inf and inf are used
+_FAST = {**_OPTS, "fastmath": {"reassoc", "contract", "nsz", "arcp"}}
 
 
-@njit(**_OPTS)
-def predict_cv(
+@njit(inline="always")
+def _moments_of(
+    s: np.ndarray, lw: np.ndarray, uniform: np.ndarray, f: int, w: np.ndarray
+) -> tuple[float, float, float, float, float, float, float]:
+    """Weighted mean, covariance (xx, xy, yy) and mean velocity (0 for D = 2) of filter f's
+    particles (float64 sums); ``w`` is scratch of length P."""
+    p = s.shape[2]
+    if uniform[f]:
+        return _uniform_moments(s, f)
+    m = -np.inf
+    for i in range(p):
+        if lw[f, i] > m:
+            m = lw[f, i]
+    tot = 0.0
+    for i in range(p):
+        e = math.exp(lw[f, i] - m)
+        w[i] = e
+        tot += e
+    return _weighted_moments(s, f, w, tot)
+
+
+@njit(inline="always")
+def _uniform_moments(s: np.ndarray, f: int) -> tuple[float, float, float, float, float, float, float]:
+    """Moments of filter f's particles with equal weights (after resampling)."""
+    p = s.shape[2]
+    x = s[0, f]
+    y = s[1, f]
+    mx = 0.0
+    my = 0.0
+    for i in range(p):
+        mx += x[i]
+        my += y[i]
+    mx /= p
+    my /= p
+    vx = 0.0
+    vy = 0.0
+    if s.shape[0] == 4:
+        for i in range(p):
+            vx += s[2, f, i]
+            vy += s[3, f, i]
+        vx /= p
+        vy /= p
+    sxx = 0.0
+    sxy = 0.0
+    syy = 0.0
+    for i in range(p):
+        dx = x[i] - mx
+        dy = y[i] - my
+        sxx += dx * dx
+        sxy += dx * dy
+        syy += dy * dy
+    return mx, my, sxx / p, sxy / p, syy / p, vx, vy
+
+
+@njit(inline="always")
+def _put_moments(
+    j: int, mo: tuple[float, float, float, float, float, float, float],
+    mean: np.ndarray, cov: np.ndarray, vel: np.ndarray,
+) -> None:
+    mx, my, sxx, sxy, syy, vx, vy = mo
+    mean[j, 0] = mx
+    mean[j, 1] = my
+    cov[j, 0, 0] = sxx
+    cov[j, 0, 1] = sxy
+    cov[j, 1, 0] = sxy
+    cov[j, 1, 1] = syy
+    vel[j, 0] = vx
+    vel[j, 1] = vy
+
+
+@njit(**_FAST)
+def predict(
     s: np.ndarray,
+    lw: np.ndarray,
+    uniform: np.ndarray,
     slots: np.ndarray,
     dt: np.ndarray,
     q: float,
     scale: np.ndarray,
-    rng: np.random.Generator,
+    st: np.ndarray,
+    mean: np.ndarray,
+    cov: np.ndarray,
+    vel: np.ndarray,
 ) -> None:
-    """Constant velocity (bank docstring): per axis kick = sqrt(q dt)·scale_i·n,
-    x += (v + kick/2)·dt, v += kick, n ~ N(0, 1) drawn from the numpy Generator ``rng``."""
+    """Move every listed filter by its own dt[j] >= 0 (bank docstring), then write its
+    moments to its slot's row of mean (capacity, 2), cov (capacity, 2, 2), vel (capacity, 2).
+
+    D = 2, random walk (eq. 19, A = I): x += q·sqrt(dt)·scale_i·n.
+    D = 4, constant velocity: per axis kick = sqrt(q dt)·scale_i·n, x += (v + kick/2)·dt,
+    v += kick. n ~ N(0, 1) from stream ``st``."""
     p = s.shape[2]
+    four = s.shape[0] == 4
+    w = np.empty(p)
+    s0, s1, s2, s3 = stream.load(st)
     for j in range(slots.shape[0]):
-        d = dt[j]
-        if d <= 0.0:
-            continue
         f = slots[j]
-        dv = math.sqrt(q * d)
-        for a in range(2):
-            x = s[a, f]
-            v = s[a + 2, f]
-            for i in range(p):
-                kick = dv * scale[i] * rng.standard_normal()
-                x[i] += (v[i] + 0.5 * kick) * d
-                v[i] += kick
-
-
-@njit(**_OPTS)
-def predict_rw(
-    s: np.ndarray,
-    slots: np.ndarray,
-    dt: np.ndarray,
-    q: float,
-    scale: np.ndarray,
-    rng: np.random.Generator,
-) -> None:
-    """Random walk (eq. 19, A = I): x += q·sqrt(dt)·scale_i·n, n ~ N(0, 1) from ``rng``."""
-    p = s.shape[2]
-    for j in range(slots.shape[0]):
         d = dt[j]
-        if d <= 0.0:
-            continue
-        f = slots[j]
-        sd = q * math.sqrt(d)
-        for a in range(2):
-            x = s[a, f]
-            for i in range(p):
-                x[i] += sd * scale[i] * rng.standard_normal()
+        if d > 0.0:
+            if four:
+                dv = math.sqrt(q * d)
+                for a in range(2):
+                    x = s[a, f]
+                    v = s[a + 2, f]
+                    for i in range(p):
+                        n, s0, s1, s2, s3 = stream.normal(s0, s1, s2, s3, KN, WN, FN)
+                        kick = dv * scale[i] * n
+                        x[i] += (v[i] + 0.5 * kick) * d
+                        v[i] += kick
+            else:
+                sd = q * math.sqrt(d)
+                for a in range(2):
+                    x = s[a, f]
+                    for i in range(p):
+                        n, s0, s1, s2, s3 = stream.normal(s0, s1, s2, s3, KN, WN, FN)
+                        x[i] += sd * scale[i] * n
+        _put_moments(f, _moments_of(s, lw, uniform, f, w), mean, cov, vel)
+    stream.store(st, s0, s1, s2, s3)
 
 
-@njit(**_OPTS)
+@njit(**_FAST)
 def moments(
     s: np.ndarray,
     lw: np.ndarray,
@@ -78,62 +152,51 @@ def moments(
     mean: np.ndarray,
     cov: np.ndarray,
     vel: np.ndarray,
+    by_slot: bool,
 ) -> None:
-    """Weighted mean (k, 2), covariance (k, 2, 2) and, for D = 4, mean velocity (k, 2) of
-    every listed filter (two passes, float64 sums)."""
-    p = s.shape[2]
-    four = s.shape[0] == 4
-    w = np.empty(p)
+    """Weighted mean, covariance and, for D = 4, mean velocity (else 0) of every listed
+    filter, into row j of mean (k, 2), cov (k, 2, 2), vel (k, 2) for slots[j], or with
+    ``by_slot`` into the slot's own row of capacity-row arrays."""
+    w = np.empty(s.shape[2])
     for j in range(slots.shape[0]):
         f = slots[j]
-        x = s[0, f]
-        y = s[1, f]
-        if uniform[f]:
-            for i in range(p):
-                w[i] = 1.0 / p
-        else:
-            m = -np.inf
-            for i in range(p):
-                if lw[f, i] > m:
-                    m = lw[f, i]
-            tot = 0.0
-            for i in range(p):
-                e = math.exp(lw[f, i] - m)
-                w[i] = e
-                tot += e
-            for i in range(p):
-                w[i] /= tot
-        mx = 0.0
-        my = 0.0
+        _put_moments(f if by_slot else j, _moments_of(s, lw, uniform, f, w), mean, cov, vel)
+
+
+@njit(inline="always")
+def _weighted_moments(
+    s: np.ndarray, f: int, w: np.ndarray, tot: float
+) -> tuple[float, float, float, float, float, float, float]:
+    """Moments of filter f's particles under weights w / tot (unnormalised w, length P)."""
+    p = s.shape[2]
+    four = s.shape[0] == 4
+    x = s[0, f]
+    y = s[1, f]
+    mx = 0.0
+    my = 0.0
+    vx = 0.0
+    vy = 0.0
+    for i in range(p):
+        mx += w[i] * x[i]
+        my += w[i] * y[i]
+    if four:
         for i in range(p):
-            mx += w[i] * x[i]
-            my += w[i] * y[i]
-        sxx = 0.0
-        sxy = 0.0
-        syy = 0.0
-        for i in range(p):
-            dx = x[i] - mx
-            dy = y[i] - my
-            sxx += w[i] * dx * dx
-            sxy += w[i] * dx * dy
-            syy += w[i] * dy * dy
-        mean[j, 0] = mx
-        mean[j, 1] = my
-        cov[j, 0, 0] = sxx
-        cov[j, 0, 1] = sxy
-        cov[j, 1, 0] = sxy
-        cov[j, 1, 1] = syy
-        if four:
-            vx = 0.0
-            vy = 0.0
-            for i in range(p):
-                vx += w[i] * s[2, f, i]
-                vy += w[i] * s[3, f, i]
-            vel[j, 0] = vx
-            vel[j, 1] = vy
-        else:
-            vel[j, 0] = 0.0
-            vel[j, 1] = 0.0
+            vx += w[i] * s[2, f, i]
+            vy += w[i] * s[3, f, i]
+    mx /= tot
+    my /= tot
+    vx /= tot
+    vy /= tot
+    sxx = 0.0
+    sxy = 0.0
+    syy = 0.0
+    for i in range(p):
+        dx = x[i] - mx
+        dy = y[i] - my
+        sxx += w[i] * dx * dx
+        sxy += w[i] * dx * dy
+        syy += w[i] * dy * dy
+    return mx, my, sxx / tot, sxy / tot, syy / tot, vx, vy
 
 
 @njit(**_OPTS)
@@ -156,7 +219,17 @@ def _systematic(s: np.ndarray, f: int, c: np.ndarray, tot: float, u: float,
         x[:] = buf
 
 
-@njit(**_OPTS)
+@njit(inline="always")
+def _uniform_for(
+    h: int, u: np.ndarray, s0: int, s1: int, s2: int, s3: int
+) -> tuple[float, int, int, int, int]:
+    """u[h] when the caller gave uniforms (one per row), else a draw from the stream."""
+    if u.shape[0] > h:
+        return u[h], s0, s1, s2, s3
+    return stream.uniform(s0, s1, s2, s3)
+
+
+@njit(**_FAST)
 def update(
     s: np.ndarray,
     lw: np.ndarray,
@@ -167,29 +240,47 @@ def update(
     inv2var: float,
     log_norm: float,
     out: np.ndarray,
-    last: np.ndarray,
+    resample: bool,
     u: np.ndarray,
+    st: np.ndarray,
     ess_fraction: float,
+    last: np.ndarray,
     done: np.ndarray,
+    mean: np.ndarray,
+    cov: np.ndarray,
+    vel: np.ndarray,
 ) -> None:
     """Eq. 20 for measurement h on filter slots[h], in order (a filter listed twice takes
     both, one after the other): lw += −Δm²/2σ² − log(2πσ²), Δm from the particles moved by
     velocity × lag[h] (D = 4); renormalise. ``out[h]`` = log marginal likelihood
-    log Σ_i w_i N(z_h; x_i, σ² I). Where ``last[h]`` (the filter's last measurement), the
-    filter is then resampled (``resample``, with u[h]) from the weights of this pass;
-    ``done[h]`` says whether it was."""
+    log Σ_i w_i N(z_h; x_i, σ² I). ``last[h]`` is set where h is its filter's last
+    measurement; there, with ``resample``, the filter is resampled (as ``resample`` would,
+    from the weights of this pass, with u[h] if given, else a uniform from ``st``;
+    ``done[h]`` says whether it was), and its moments go to the filter's slot row of mean,
+    cov, vel (capacity rows each)."""
     p = s.shape[2]
+    k = slots.shape[0]
     four = s.shape[0] == 4
     c = np.empty(p)
+    w = np.empty(p)
     idx = np.empty(p, dtype=np.int64)
     buf = np.empty(p, dtype=s.dtype)
     flat = -math.log(p)
-    for h in range(slots.shape[0]):
+    for h in range(k):
+        last[h] = True
+        for g in range(h + 1, k):
+            if slots[g] == slots[h]:
+                last[h] = False
+                break
+    s0, s1, s2, s3 = stream.load(st)
+    for h in range(k):
         f = slots[h]
         zx = z[h, 0]
         zy = z[h, 1]
         lg = lag[h]
         row = lw[f]
+        flat_row = uniform[f]
+        sure = resample and last[h] and ess_fraction >= 1.0  # will resample: lw is reset
         m = -np.inf
         for i in range(p):
             px = s[0, f, i]
@@ -199,29 +290,37 @@ def update(
                 py += s[3, f, i] * lg
             dx = px - zx
             dy = py - zy
-            v = row[i] - inv2var * (dx * dx + dy * dy) - log_norm
-            row[i] = v
+            v = (flat if flat_row else row[i]) - inv2var * (dx * dx + dy * dy) - log_norm
+            if not sure:
+                row[i] = v
+            w[i] = v
             if v > m:
                 m = v
         tot = 0.0
         sq = 0.0
         for i in range(p):
-            e = math.exp(row[i] - m)
+            e = math.exp(w[i] - m)
+            w[i] = e
             tot += e
             sq += e * e
             c[i] = tot
         lml = m + math.log(tot)
         out[h] = lml
         done[h] = False
-        if last[h] and (ess_fraction >= 1.0 or tot * tot / sq < ess_fraction * p):
-            _systematic(s, f, c, tot, u[h], idx, buf)
+        if resample and last[h] and (ess_fraction >= 1.0 or tot * tot / sq < ess_fraction * p):
+            uh, s0, s1, s2, s3 = _uniform_for(h, u, s0, s1, s2, s3)
+            _systematic(s, f, c, tot, uh, idx, buf)
             row[:] = flat
             uniform[f] = True
             done[h] = True
+            _put_moments(f, _uniform_moments(s, f), mean, cov, vel)
         else:
             for i in range(p):
                 row[i] -= lml
             uniform[f] = False
+            if last[h]:
+                _put_moments(f, _weighted_moments(s, f, w, tot), mean, cov, vel)
+    stream.store(st, s0, s1, s2, s3)
 
 
 @njit(**_OPTS)
@@ -231,17 +330,20 @@ def resample(
     uniform: np.ndarray,
     slots: np.ndarray,
     u: np.ndarray,
+    st: np.ndarray,
     ess_fraction: float,
     done: np.ndarray,
 ) -> None:
     """Systematic resampling of each listed filter whose effective sample size is below
-    ess_fraction × P (≥ 1: every filter). Weights become uniform; ``done[k]`` says whether
-    filter k was resampled (filters with uniform weights are left as they are)."""
+    ess_fraction × P (≥ 1: every filter), with u[k] if given, else a uniform from ``st``.
+    Weights become uniform; ``done[k]`` says whether filter k was resampled (filters with
+    uniform weights are left as they are)."""
     p = s.shape[2]
     c = np.empty(p)
     idx = np.empty(p, dtype=np.int64)
     buf = np.empty(p, dtype=s.dtype)
     flat = -math.log(p)
+    s0, s1, s2, s3 = stream.load(st)
     for k in range(slots.shape[0]):
         f = slots[k]
         done[k] = False
@@ -261,10 +363,12 @@ def resample(
             c[i] = tot
         if ess_fraction < 1.0 and tot * tot / sq >= ess_fraction * p:
             continue
-        _systematic(s, f, c, tot, u[k], idx, buf)
+        uk, s0, s1, s2, s3 = _uniform_for(k, u, s0, s1, s2, s3)
+        _systematic(s, f, c, tot, uk, idx, buf)
         row[:] = flat
         uniform[f] = True
         done[k] = True
+    stream.store(st, s0, s1, s2, s3)
 
 
 @njit(**_OPTS)
@@ -294,6 +398,136 @@ def gated_cost(
                 cost[m, k] = math.sqrt(d2)
             else:
                 cost[m, k] = np.inf
+
+
+@njit(**_OPTS)
+def _hungarian(a: np.ndarray) -> np.ndarray:
+    """Minimum-cost assignment of every row of the finite (n, m) matrix ``a``, n <= m, by
+    shortest augmenting paths with potentials (Kuhn–Munkres, O(n² m)). Returns the column
+    of each row."""
+    n, m = a.shape
+    u = np.zeros(n + 1)
+    v = np.zeros(m + 1)
+    p = np.zeros(m + 1, dtype=np.int64)  # p[j]: row (1-based) holding column j, 0 = free
+    way = np.zeros(m + 1, dtype=np.int64)
+    minv = np.empty(m + 1)
+    used = np.empty(m + 1, dtype=np.bool_)
+    for i in range(1, n + 1):
+        p[0] = i
+        j0 = 0
+        minv[:] = np.inf
+        used[:] = False
+        while True:
+            used[j0] = True
+            i0 = p[j0]
+            delta = np.inf
+            j1 = 0
+            for j in range(1, m + 1):
+                if not used[j]:
+                    cur = a[i0 - 1, j - 1] - u[i0] - v[j]
+                    if cur < minv[j]:
+                        minv[j] = cur
+                        way[j] = j0
+                    if minv[j] < delta:
+                        delta = minv[j]
+                        j1 = j
+            for j in range(m + 1):
+                if used[j]:
+                    u[p[j]] += delta
+                    v[j] -= delta
+                else:
+                    minv[j] -= delta
+            j0 = j1
+            if p[j0] == 0:
+                break
+        while j0 != 0:
+            j1 = way[j0]
+            p[j0] = p[j1]
+            j0 = j1
+    col = np.empty(n, dtype=np.int64)
+    for j in range(1, m + 1):
+        if p[j] != 0:
+            col[p[j] - 1] = j - 1
+    return col
+
+
+@njit(**_OPTS)
+def _solve_block(cost: np.ndarray, rows: np.ndarray, cols: np.ndarray, out: np.ndarray) -> None:
+    """optimal_assign on the sub-matrix cost[rows][:, cols] (one connected block)."""
+    n, m = rows.shape[0], cols.shape[0]
+    if n == 1 and m == 1:
+        out[rows[0]] = cols[0]
+        return
+    top = 0.0
+    for i in range(n):
+        for j in range(m):
+            x = cost[rows[i], cols[j]]
+            if x < np.inf and x > top:
+                top = x
+    big = (top + 1.0) * (min(n, m) + 1)
+    flip = n > m
+    a = np.empty((m, n) if flip else (n, m))
+    for i in range(n):
+        for j in range(m):
+            x = cost[rows[i], cols[j]]
+            x = x if x < np.inf else big
+            if flip:
+                a[j, i] = x
+            else:
+                a[i, j] = x
+    col = _hungarian(a)
+    for i in range(col.shape[0]):
+        r, c = (col[i], i) if flip else (i, col[i])
+        if cost[rows[r], cols[c]] < np.inf:
+            out[rows[r]] = cols[c]
+
+
+@njit(**_OPTS)
+def optimal_assign(cost: np.ndarray, out: np.ndarray) -> None:
+    """out[r] = column of row r in the one-to-one assignment of ``cost`` (M, K) (inf =
+    forbidden) with the most allowed pairs and, among those, the least total cost; -1 where
+    none. The allowed pairs split into connected blocks (rows and columns linked through
+    allowed pairs), solved one by one: with gating the blocks are small, so the cost grows
+    with the size of the largest crowd, not with M·K. Within a block forbidden pairs cost
+    more than any set of allowed ones, so the count of allowed pairs is maximised first."""
+    mr, kc = cost.shape
+    out[:] = -1
+    label = np.full(mr + kc, -1, dtype=np.int64)  # rows 0..M-1, then columns M..M+K-1
+    stack = np.empty(mr + kc, dtype=np.int64)
+    rows = np.empty(mr, dtype=np.int64)
+    cols = np.empty(kc, dtype=np.int64)
+    n_blocks = 0
+    for r0 in range(mr):
+        if label[r0] >= 0:
+            continue
+        label[r0] = n_blocks
+        top = 0
+        stack[0] = r0
+        nr = 0
+        nc = 0
+        while top >= 0:
+            node = stack[top]
+            top -= 1
+            if node < mr:
+                rows[nr] = node
+                nr += 1
+                for c in range(kc):
+                    if cost[node, c] < np.inf and label[mr + c] < 0:
+                        label[mr + c] = n_blocks
+                        top += 1
+                        stack[top] = mr + c
+            else:
+                c = node - mr
+                cols[nc] = c
+                nc += 1
+                for r in range(mr):
+                    if cost[r, c] < np.inf and label[r] < 0:
+                        label[r] = n_blocks
+                        top += 1
+                        stack[top] = r
+        n_blocks += 1
+        if nc:
+            _solve_block(cost, rows[:nr], cols[:nc], out)
 
 
 @njit(**_OPTS)
@@ -336,20 +570,21 @@ def warm_up() -> None:
     _warm = True
     two = np.zeros((2, 2))
     gated_cost(two, two, np.zeros((2, 2, 2)), 1.0, 1.0, 1.0, np.zeros((2, 2)))
+    optimal_assign(two, np.zeros(2, dtype=np.int64))
     duplicates(two, two, np.arange(2, dtype=np.int64), 1.0, 1.0, np.zeros(2, dtype=np.bool_))
+    st = stream.new_stream(0)
+    stream.fill_normal(st, np.zeros(2))
+    stream.fill_uniform(st, np.zeros(2))
     for dtype in (np.float32, np.float64):
         s = np.zeros((4, 2, 3), dtype=dtype)
         lw = np.full((2, 3), -math.log(3), dtype=dtype)
         uni = np.zeros(2, dtype=np.bool_)
         sl = np.arange(2, dtype=np.int64)
-        dt = np.ones(2)
-        sc = np.ones(3, dtype=dtype)
-        nz = np.random.default_rng(0)
-        predict_cv(s, sl, dt, 0.1, sc, nz)
-        predict_rw(s[:2], sl, dt, 0.1, sc, nz)
-        out = np.zeros((2, 2))
-        for st in (s, s[:2]):
-            moments(st, lw, uni, sl, out, np.zeros((2, 2, 2)), np.zeros((2, 2)))
-            update(st, lw, uni, sl, np.zeros((2, 2)), np.zeros(2), 1.0, 0.0, np.zeros(2),
-                   np.ones(2, dtype=np.bool_), np.full(2, 0.5), 1.0, np.zeros(2, dtype=np.bool_))
-            resample(st, lw, uni, sl, np.full(2, 0.5), 1.0, np.zeros(2, dtype=np.bool_))
+        flags = np.zeros(2, dtype=np.bool_)
+        m, c, v = np.zeros((2, 2)), np.zeros((2, 2, 2)), np.zeros((2, 2))
+        for sd in (s, s[:2]):
+            predict(sd, lw, uni, sl, np.ones(2), 0.1, np.ones(3, dtype=dtype), st, m, c, v)
+            moments(sd, lw, uni, sl, m, c, v, True)
+            update(sd, lw, uni, sl, np.zeros((2, 2)), np.zeros(2), 1.0, 0.0, np.zeros(2), True,
+                   np.zeros(0), st, 1.0, flags, flags.copy(), m, c, v)
+            resample(sd, lw, uni, sl, np.zeros(0), st, 1.0, flags)

@@ -40,7 +40,7 @@ import numpy as np
 
 from fusion import kernels
 from fusion.association import GateParams, associate
-from fusion.bank import CONSTANT_VELOCITY, MOTION_MODELS, RANDOM_WALK, ParticleBank, spread_of
+from fusion.bank import CONSTANT_VELOCITY, MOTION_MODELS, ParticleBank, spread_of
 from fusion.deletion import DeletionParams, MissWindow, duplicate_of_older, majority_below
 from fusion.errors import FusionInputError
 from fusion.friendly import FriendlyEvidence
@@ -216,16 +216,15 @@ class Tracker:
     def __init__(self, params: TrackerParams | None = None) -> None:
         self.params = p = params or TrackerParams()
         kernels.warm_up()
-        self.rng = np.random.default_rng(p.seed)
         self.bank = ParticleBank(
             p.n_particles, p.motion_model, 16, np.dtype(p.dtype).type,
-            p.manoeuvre_fraction, p.manoeuvre_scale,
+            p.manoeuvre_fraction, p.manoeuvre_scale, seed=p.seed,
         )
         cap = self.bank.capacity
         self._gate = p.gate()
         self._del = p.deletion()
         self.initiator = Initiator(p.initiation())
-        self.misses = MissWindow(p.deletion_tau, cap)
+        self.misses = MissWindow(p.deletion_tau, cap, p.tentative_tau)
         self.hist = HistoryRing(p.history_length, cap)
         self.friendly = FriendlyEvidence(p.friendly_rate, cap)
         self.ids = np.full(cap, -1, dtype=np.int64)
@@ -234,9 +233,10 @@ class Tracker:
         self.created = np.zeros(cap)
         self.last_update = np.zeros(cap)
         self.dup_count = np.zeros(cap, dtype=np.int64)
-        self.mean = np.zeros((cap, 2))
-        self.cov = np.zeros((cap, 2, 2))
-        self.vel = np.zeros((cap, 2))
+        # reported velocity: the bank's for constant velocity; for the random walk (no
+        # velocity state) a smoothed finite difference of the mean, one step per frame
+        self.vel = self.bank.vel if self.bank.dim == 4 else np.zeros((cap, 2))
+        self._prev_mean = np.zeros((cap, 2))
         self._mean_t = np.zeros(cap)
         self._slot_of: dict[int, int] = {}
         self._next_id = 1
@@ -377,9 +377,8 @@ class Tracker:
                 if b.xy.shape[0]:
                     left.append((b.xy, np.full(b.xy.shape[0], b.t), b.marker))
             return
-        dt = group[-1].t - bank.time[slots]
-        mean, cov, vel = bank.predict_moments(slots, np.maximum(dt, 0.0), p.process_noise,
-                                              self.rng)
+        bank._predict(slots, np.maximum(group[-1].t - bank.time[slots], 0.0), p.process_noise)
+        mean, cov, vel = bank.mean[slots], bank.cov[slots], bank.vel[slots]
         filters: list[np.ndarray] = []
         zs: list[np.ndarray] = []
         lags: list[np.ndarray] = []
@@ -405,26 +404,28 @@ class Tracker:
                 miss = ~hit
                 left.append((b.xy[miss], np.full(m - n_hit, b.t), b.marker[miss]))
         if filters:
-            fs = np.concatenate(filters)
-            lml = bank.update(fs, np.concatenate(zs), p.measurement_sigma, np.concatenate(lags),
-                              self.rng, p.resample_ess_fraction)
-            np.maximum.at(frame_lml, fs, lml)
+            fs = np.concatenate(filters) if len(filters) > 1 else filters[0]
+            one = len(filters) == 1
+            lml = bank._update(
+                fs, zs[0] if one else np.concatenate(zs), p.measurement_sigma,
+                lags[0] if one else np.concatenate(lags), True, p.resample_ess_fraction,
+            )
+            if not one:
+                np.maximum.at(frame_lml, fs, lml)
+            else:  # one camera frame: each filter at most once
+                frame_lml[fs] = np.maximum(frame_lml[fs], lml)
 
-    def _refresh(self, slots: np.ndarray) -> None:
-        mean, cov, vel = self.bank.moments_velocity(slots)
-        if self.bank.motion == RANDOM_WALK:
-            # No velocity state: a smoothed finite difference of the mean.
-            dt = self.bank.time[slots] - self._mean_t[slots]
-            ok = dt > 1e-6
-            v = self.vel[slots]
-            inst = np.zeros_like(v)
-            inst[ok] = (mean[ok] - self.mean[slots][ok]) / dt[ok, None]
-            v[ok] = 0.7 * v[ok] + 0.3 * inst[ok]
-            self.vel[slots] = v
-        else:
-            self.vel[slots] = vel
-        self.mean[slots] = mean
-        self.cov[slots] = cov
+    def _smooth_velocity(self, slots: np.ndarray) -> None:
+        """Random walk only: one smoothing step of the reported velocity from the change of
+        the mean since the last frame."""
+        mean = self.bank.mean[slots]
+        dt = self.bank.time[slots] - self._mean_t[slots]
+        ok = dt > 1e-6
+        v = self.vel[slots]
+        inst = (mean[ok] - self._prev_mean[slots][ok]) / dt[ok, None]
+        v[ok] = 0.7 * v[ok] + 0.3 * inst
+        self.vel[slots] = v
+        self._prev_mean[slots] = mean
         self._mean_t[slots] = self.bank.time[slots]
 
     def _end_frame(
@@ -438,8 +439,10 @@ class Tracker:
             self.hits[slots[seen]] += 1
             promote = (self.status[slots] == TENTATIVE) & (self.hits[slots] >= self._del.confirm_hits)
             self.status[slots[promote]] = CONFIRMED
-            self._refresh(slots)
-            dup = duplicate_of_older(self.mean[slots], self.vel[slots], self.ids[slots], self._del)
+            if self.bank.dim == 2:
+                self._smooth_velocity(slots)
+            dup = duplicate_of_older(self.bank.mean[slots], self.vel[slots], self.ids[slots],
+                                     self._del)
             self.dup_count[slots] = np.where(dup, self.dup_count[slots] + 1, 0)
             merged = self.dup_count[slots] >= self._del.merge_frames
             stale = majority_below(
@@ -450,8 +453,8 @@ class Tracker:
                 self._delete(slots[kill])
                 self.counters["tracks_merged"] += int(np.count_nonzero(merged))
             alive = slots[~kill]
-            self.hist.push(alive, self.bank.time[alive], self.mean[alive],
-                           spread_of(self.cov[alive]))
+            self.hist.push(alive, self.bank.time[alive], self.bank.mean[alive],
+                           spread_of(self.bank.cov[alive]))
         if left:
             xy = np.concatenate([a for a, _, _ in left])
             t = np.concatenate([b for _, b, _ in left])
@@ -476,8 +479,12 @@ class Tracker:
             return
         extra = cap - old
         self.ids = np.concatenate([self.ids, np.full(extra, -1, dtype=np.int64)])
-        for name in ("status", "hits", "created", "last_update", "dup_count", "mean", "cov",
-                     "vel", "_mean_t"):
+        names = ["status", "hits", "created", "last_update", "dup_count", "_prev_mean", "_mean_t"]
+        if self.bank.dim == 4:
+            self.vel = self.bank.vel  # the bank grew its own
+        else:
+            names.append("vel")
+        for name in names:
             a = getattr(self, name)
             setattr(self, name, np.concatenate([a, np.zeros((extra, *a.shape[1:]), a.dtype)]))
         self.misses.grow(cap)
@@ -498,8 +505,8 @@ class Tracker:
             p.init_speed_sigma_mps,
         )
         slots = self.bank.add(
-            births.xy[:k], births.t[:k], self.rng, pos_sigma=p.measurement_sigma,
-            velocity=v, vel_sigma=vstd,
+            births.xy[:k], births.t[:k], pos_sigma=p.measurement_sigma, velocity=v,
+            vel_sigma=vstd,
         )
         self._sync_capacity()
         ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
@@ -514,29 +521,30 @@ class Tracker:
         self.misses.reset(slots)
         self.hist.reset(slots)
         self.friendly.reset(slots, births.marker_sum[:k], births.marker_count[:k])
-        self.vel[slots] = v if self.bank.dim == 4 else 0.0
-        self._mean_t[slots] = births.t[:k]
-        self.mean[slots] = births.xy[:k]
-        self._refresh(slots)
-        self.hist.push(slots, self.bank.time[slots], self.mean[slots], spread_of(self.cov[slots]))
+        if self.bank.dim == 2:
+            self.vel[slots] = 0.0
+            self._prev_mean[slots] = self.bank.mean[slots]
+            self._mean_t[slots] = births.t[:k]
+        self.hist.push(slots, self.bank.time[slots], self.bank.mean[slots],
+                       spread_of(self.bank.cov[slots]))
         self.counters["tracks_started"] += k
 
     def _make_table(self) -> TrackTable:
         slots = self.bank.slots()
         slots = slots[np.argsort(self.ids[slots], kind="stable")]
-        cov = self.cov[slots].copy()
-        last = self.last_update[slots].copy()
+        cov = self.bank.cov[slots]  # fancy indexing: every column below is a copy
+        last = self.last_update[slots]
         return TrackTable(
             time=self.horizon,
-            ids=self.ids[slots].copy(),
-            status=self.status[slots].copy(),
-            mean=self.mean[slots].copy(),
+            ids=self.ids[slots],
+            status=self.status[slots],
+            mean=self.bank.mean[slots],
             cov=cov,
             spread=spread_of(cov),
-            velocity=self.vel[slots].copy(),
-            t=self.bank.time[slots].copy(),
+            velocity=self.vel[slots],
+            t=self.bank.time[slots],
             age=self.horizon - self.created[slots],
-            hits=self.hits[slots].copy(),
+            hits=self.hits[slots],
             last_update=last,
             friendly=self.friendly.value(slots),
             coasting=(self.horizon - last) > self.params.report_coast_s,
@@ -573,7 +581,7 @@ def _parse_batch(
 ) -> Batch | int:
     """A validated Batch, or the number of measurements (0 if unknown) of a malformed one."""
     try:
-        arr = np.asarray(xy, dtype=np.float64)
+        arr = np.array(xy, dtype=np.float64)  # a copy: the caller may reuse its buffer
     except (TypeError, ValueError):
         return 0
     if arr.size == 0:
@@ -589,19 +597,24 @@ def _parse_batch(
         tf = float(t)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         return m
-    if not math.isfinite(tf) or not np.all(np.isfinite(arr)):
+    if not math.isfinite(tf) or not np.isfinite(arr).all():
         return m
     if marker is None:
         mk = np.zeros(m)
     else:
         try:
-            mk = np.asarray(marker, dtype=np.float64).reshape(-1)
+            mk = np.array(marker, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):
             return m
-        if mk.shape[0] != m or not np.all(np.isfinite(mk)):
+        if mk.shape[0] != m:
             return m
-        mk = np.clip(mk, 0.0, 1.0)
-    return Batch(camera, int(seq), tf, arr.copy(), mk)
+        if m:
+            lo, hi = float(mk.min()), float(mk.max())  # NaN or inf anywhere shows here
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                return m
+            if lo < 0.0 or hi > 1.0:
+                np.clip(mk, 0.0, 1.0, out=mk)
+    return Batch(camera, int(seq), tf, arr, mk)
 
 
 __all__ = [

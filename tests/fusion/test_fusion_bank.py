@@ -59,10 +59,10 @@ def test_resampling_rejects_bad_weights() -> None:
 
 
 def test_random_walk_variance_scales_with_each_filters_dt() -> None:
-    rng = np.random.default_rng(3)
+    np.random.default_rng(3)
     bank = ParticleBank(20000, RANDOM_WALK, capacity=2, dtype=np.float64)
-    slots = bank.add(np.zeros((2, 2)), 0.0, rng, pos_sigma=0.0)
-    bank.predict(slots, np.array([0.25, 1.0]), 0.5, rng)  # q = 0.5 m/√s
+    slots = bank.add(np.zeros((2, 2)), 0.0, pos_sigma=0.0)
+    bank.predict(slots, np.array([0.25, 1.0]), 0.5)  # q = 0.5 m/√s
     var = bank.state[slots, :, :2].var(axis=1)
     np.testing.assert_allclose(var[0], 0.25 * 0.25, rtol=0.05)
     np.testing.assert_allclose(var[1], 0.25 * 1.0, rtol=0.05)
@@ -70,24 +70,24 @@ def test_random_walk_variance_scales_with_each_filters_dt() -> None:
 
 
 def test_constant_velocity_moves_by_velocity_and_grows_velocity_spread() -> None:
-    rng = np.random.default_rng(4)
+    np.random.default_rng(4)
     bank = ParticleBank(20000, CONSTANT_VELOCITY, capacity=4, dtype=np.float64)
-    slots = bank.add(np.array([[1.0, 2.0]]), 5.0, rng, pos_sigma=0.0,
+    slots = bank.add(np.array([[1.0, 2.0]]), 5.0, pos_sigma=0.0,
                      velocity=np.array([[1.5, -0.5]]), vel_sigma=0.0)
-    bank.predict(slots, np.array([0.4]), 0.3, rng)
+    bank.predict(slots, np.array([0.4]), 0.3)
     mean, _ = bank.moments(slots)
     np.testing.assert_allclose(mean[0], [1.6, 1.8], atol=0.01)
     v = bank.state[slots[0], :, 2:]
     np.testing.assert_allclose(v.var(axis=0), 0.3 * 0.4, rtol=0.05)  # q·dt
     np.testing.assert_allclose(bank.velocity(slots)[0], [1.5, -0.5], atol=0.01)
     with pytest.raises(FusionInputError, match="dt >= 0"):
-        bank.predict(slots, np.array([-0.1]), 0.3, rng)
+        bank.predict(slots, np.array([-0.1]), 0.3)
 
 
 def test_update_is_eq20_and_returns_the_log_marginal() -> None:
-    rng = np.random.default_rng(5)
+    np.random.default_rng(5)
     bank = ParticleBank(1000, RANDOM_WALK, capacity=2, dtype=np.float64)
-    slots = bank.add(np.array([[0.0, 0.0], [3.0, 3.0]]), 0.0, rng, pos_sigma=0.3)
+    slots = bank.add(np.array([[0.0, 0.0], [3.0, 3.0]]), 0.0, pos_sigma=0.3)
     pos = bank.state[slots, :, :2].copy()
     z = np.array([[0.1, -0.2], [3.5, 3.0]])
     sigma = 0.15
@@ -103,9 +103,9 @@ def test_update_is_eq20_and_returns_the_log_marginal() -> None:
 
 
 def test_moments_match_numpy_and_spread_is_rms_std() -> None:
-    rng = np.random.default_rng(6)
+    np.random.default_rng(6)
     bank = ParticleBank(5000, CONSTANT_VELOCITY, capacity=2, dtype=np.float64)
-    slots = bank.add(np.array([[2.0, -1.0]]), 0.0, rng, pos_sigma=0.5)
+    slots = bank.add(np.array([[2.0, -1.0]]), 0.0, pos_sigma=0.5)
     bank.update(slots, np.array([[2.3, -1.0]]), 0.4)
     w = np.exp(bank.log_weight[slots[0]])
     xy = bank.state[slots[0], :, :2]
@@ -113,7 +113,7 @@ def test_moments_match_numpy_and_spread_is_rms_std() -> None:
     np.testing.assert_allclose(mean[0], np.average(xy, axis=0, weights=w), atol=1e-9)
     np.testing.assert_allclose(cov[0], np.cov(xy.T, aweights=w, bias=True), atol=1e-9)
     assert spread_of(cov)[0] == pytest.approx(math.sqrt(np.trace(cov[0]) / 2))
-    bank.resample(slots, rng)
+    bank.resample(slots)
     assert bank.uniform[slots[0]]
     m2, c2 = bank.moments(slots)
     np.testing.assert_allclose(m2[0], bank.state[slots[0], :, :2].mean(axis=0))
@@ -121,27 +121,27 @@ def test_moments_match_numpy_and_spread_is_rms_std() -> None:
 
 
 def test_slots_are_reused_and_capacity_grows_keeping_particles() -> None:
-    rng = np.random.default_rng(7)
+    np.random.default_rng(7)
     bank = ParticleBank(10, RANDOM_WALK, capacity=2)
-    a = bank.add(np.array([[0.0, 0.0], [1.0, 1.0]]), 0.0, rng)
+    a = bank.add(np.array([[0.0, 0.0], [1.0, 1.0]]), 0.0)
     before = bank.state[a].copy()
-    b = bank.add(np.array([[5.0, 5.0]]), 0.0, rng)  # grows
+    b = bank.add(np.array([[5.0, 5.0]]), 0.0)  # grows
     assert bank.capacity >= 3 and b[0] not in a
     np.testing.assert_array_equal(bank.state[a], before)
     bank.remove(a[:1])
-    c = bank.add(np.array([[9.0, 9.0]]), 1.0, rng)
+    c = bank.add(np.array([[9.0, 9.0]]), 1.0)
     assert c[0] == a[0]  # a freed slot is reused
     assert bank.n_active == 3
     np.testing.assert_allclose(bank.moments(c)[0][0], [9.0, 9.0], atol=0.2)
 
 
 def test_resampling_many_filters_at_once_keeps_each_filters_particles() -> None:
-    rng = np.random.default_rng(8)
+    np.random.default_rng(8)
     bank = ParticleBank(200, RANDOM_WALK, capacity=8)
     centres = np.arange(16, dtype=np.float64).reshape(8, 2) * 10
-    slots = bank.add(centres, 0.0, rng, pos_sigma=0.3)
+    slots = bank.add(centres, 0.0, pos_sigma=0.3)
     bank.update(slots, centres + 0.2, 0.15)
-    bank.resample(slots, rng)
+    bank.resample(slots)
     means = bank.state[slots, :, :2].mean(axis=1)
     assert np.all(np.hypot(*(means - centres).T) < 0.3)  # no particle crossed filters
 
@@ -151,15 +151,15 @@ def test_fused_update_resample_equals_update_then_resample() -> None:
     resample give with the same uniforms; a filter listed twice takes both measurements."""
     banks = []
     for _ in range(2):
-        rng = np.random.default_rng(11)
+        np.random.default_rng(11)
         bank = ParticleBank(400, CONSTANT_VELOCITY, capacity=4, dtype=np.float64)
-        slots = bank.add(np.array([[0.0, 0.0], [2.0, 1.0], [5.0, 5.0]]), 0.0, rng,
+        slots = bank.add(np.array([[0.0, 0.0], [2.0, 1.0], [5.0, 5.0]]), 0.0,
                          pos_sigma=0.4)
         banks.append((bank, slots))
     z = np.array([[0.1, 0.0], [2.2, 1.1], [0.0, 0.1]])
     (a, sa), (b, sb) = banks
     fs = sa[[0, 1, 0]]
-    lml_a = a.update(fs, z, 0.2, resample_rng=np.random.default_rng(5))
+    lml_a = a.update(fs, z, 0.2, resample=True, u=np.random.default_rng(5).random(3))
     before = b.state[sb[:2]].copy()
     lml_b = b.update(fs, z, 0.2)
     u = np.random.default_rng(5).random(3)  # one per measurement; the last one resamples
@@ -175,12 +175,12 @@ def test_bank_resampling_matches_systematic_resample() -> None:
     """The compiled resampling picks the ancestors systematic_resample gives."""
     rng = np.random.default_rng(2)
     bank = ParticleBank(300, RANDOM_WALK, capacity=3, dtype=np.float64)
-    slots = bank.add(rng.normal(size=(3, 2)), 0.0, rng, pos_sigma=1.0)
+    slots = bank.add(rng.normal(size=(3, 2)), 0.0, pos_sigma=1.0)
     before = bank.state[slots].copy()
     bank.update(slots, np.zeros((3, 2)), 0.5)
     w = np.exp(bank.log_weight[slots])
     idx = systematic_resample(w, np.random.default_rng(9).random(3))
-    bank.resample(slots, np.random.default_rng(9))
+    bank.resample(slots, u=np.random.default_rng(9).random(3))
     for k in range(3):
         np.testing.assert_array_equal(bank.state[slots[k]], before[k][idx[k]])
     np.testing.assert_allclose(bank.log_weight[slots], -math.log(300))

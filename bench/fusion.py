@@ -11,7 +11,9 @@
    tight clouds rejected their own targets' measurements and spawned duplicates, MOTA 0.65),
    GNNWith2DAssignment, SimpleMeasurementInitiator inside GaussianParticleInitiator,
    CovarianceBasedDeleter. darkpath: TrackerParams defaults (500 particles).
-   Prints per-step times, the ratio, and MOTA / IDF1 of both.
+   Prints per-step times, the ratio, and MOTA / IDF1 of both; darkpath's on what a recorder
+   writes (the per-step rows plus each track's past: the cluster points from before it was
+   reported) and on the per-step rows alone.
 2. Scaling: per-cycle time for 1–200 targets at 500 and 1000 particles (target density fixed at
    10 per 400 m²).
 3. Memory: resident set size during one hour of simulated time at 10 Hz with people coming and
@@ -51,10 +53,13 @@ def scenario(n: int, steps: int, seed: int, p_miss: float = 0.0,
     return truth, batches
 
 
-def run_darkpath(batches: list, params: TrackerParams) -> tuple[np.ndarray, np.ndarray]:
+def run_darkpath(batches: list, params: TrackerParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-step times, the per-step rows (reported tracks at each step) and what a recorder
+    writes (those rows plus each track's past, handed on once when it is first reported)."""
     tracker = Tracker(params)
     times = np.empty(len(batches))
     rows = []
+    past = []
     for k, b in enumerate(batches):
         t0 = time.perf_counter()
         tracker.push(b.camera, b.seq, b.t, b.xy, b.marker)
@@ -63,7 +68,9 @@ def run_darkpath(batches: list, params: TrackerParams) -> tuple[np.ndarray, np.n
         r = table.rows()
         r[:, 0] = b.t
         rows.append(r)
-    return times, np.concatenate(rows)
+        past.append(table.past)
+    step_rows = np.concatenate(rows)
+    return times, step_rows, np.concatenate([*past, step_rows])
 
 
 def run_stonesoup(batches: list, n_particles: int) -> tuple[np.ndarray, np.ndarray]:
@@ -126,20 +133,25 @@ def head_to_head(steps: int, p_miss: float = 0.0, clutter: float = 0.0) -> dict[
     truth, batches = scenario(10, steps, seed=1, p_miss=p_miss, clutter=clutter)
     params = TrackerParams(n_particles=500)
     run_darkpath(batches[:20], params)  # warm-up (imports, first allocations)
-    d_times, d_rows = run_darkpath(batches, params)
+    d_times, d_rows, d_recorded = run_darkpath(batches, params)
     s_times, s_rows = run_stonesoup(batches, 500)
-    dm, sm = evaluate(truth, d_rows), evaluate(truth, s_rows)
+    dm, sm = evaluate(truth, d_recorded), evaluate(truth, s_rows)
+    dm_step = evaluate(truth, d_rows)
     d_ms, s_ms = np.median(d_times) * 1e3, np.median(s_times) * 1e3
     print("\n== head to head: 10 CV targets, 20 m square, σ 0.15 m, 10 Hz, "
           f"{steps} steps, 500 particles/track, {p_miss:.0%} missed, "
           f"{clutter:g} clutter/frame")
     print(f"{'tracker':<12}{'median ms/step':>16}{'mean ms/step':>14}{'MOTA':>8}{'IDF1':>8}"
           f"{'HOTA':>8}{'switches':>10}")
-    for name, tms, m in (("stonesoup", s_times, sm), ("darkpath", d_times, dm)):
+    rows = (("stonesoup", s_times, sm), ("darkpath", d_times, dm), ("  per-step", d_times, dm_step))
+    for name, tms, m in rows:
         print(f"{name:<12}{np.median(tms) * 1e3:>16.2f}{np.mean(tms) * 1e3:>14.2f}"
               f"{m['mota']:>8.3f}{m['idf1']:>8.3f}{m['hota']:>8.3f}{m['num_switches']:>10.0f}")
+    print("darkpath: recorded rows (per-step rows + each track's past, as `darkpath record` writes);"
+          " per-step: the reported rows of each step alone")
     print(f"ratio stonesoup/darkpath (median per step): {s_ms / d_ms:.1f}x")
-    return {"ratio": s_ms / d_ms, "d_mota": dm["mota"], "s_mota": sm["mota"]}
+    return {"ratio": s_ms / d_ms, "d_mota": dm["mota"], "s_mota": sm["mota"],
+            "d_mota_step": dm_step["mota"]}
 
 
 def scaling(steps: int) -> None:
@@ -150,7 +162,7 @@ def scaling(steps: int) -> None:
         cells = []
         for p in (500, 1000):
             _, batches = scenario(n, steps, seed=2)
-            times, _ = run_darkpath(batches, TrackerParams(n_particles=p))
+            times, _, _ = run_darkpath(batches, TrackerParams(n_particles=p))
             warm = times[steps // 3:]
             cells.append(f"{np.median(warm) * 1e3:>12.2f} ({np.percentile(warm, 90) * 1e3:.2f})")
         print(f"{n:>8}" + "".join(f"{c:>22}" for c in cells), flush=True)

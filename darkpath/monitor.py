@@ -86,6 +86,11 @@ class SiteMonitor:
         if self._writer is None:
             return
         roles = self.roles()
+        # the past of tracks reported for the first time: earlier than their rows below
+        for t, tid_f, x, y in ts.past.tolist():
+            tid = int(tid_f)
+            self._writer.writerow([f"{t:.3f}", tid, f"{x:.3f}", f"{y:.3f}", roles.get(tid, "unknown")])
+            self.rows += 1
         for i in range(len(ts)):
             if ts.status[i] == TRACK_CONFIRMED and ts.t - ts.last_update[i] <= COAST_S:
                 tid = int(ts.ids[i])

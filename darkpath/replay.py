@@ -105,6 +105,7 @@ class SiteReplay:
                 nonlocal cycles, next_intercept, next_score
                 table = self.tracker.cycle(now)
                 cycles += 1
+                self.scorer.add_past(table.past)
                 if now < next_score - 1e-9:  # the scorer service scores at update_hz too
                     write_rows(now, table)
                     return
@@ -130,6 +131,10 @@ class SiteReplay:
                     on_cycle(now, table)
 
             def write_rows(now: float, table: TrackTable) -> None:
+                for t, tid_f, x, y in table.past.tolist():  # before the track's first row
+                    st = self.scorer.tracks.get(int(tid_f))
+                    writer.writerow([f"{t:.3f}", int(tid_f), f"{x:.3f}", f"{y:.3f}",
+                                     st.role if st is not None else "unknown"])
                 for i in np.flatnonzero(table.reported()):
                     tid = int(table.ids[i])
                     st = self.scorer.tracks.get(tid)

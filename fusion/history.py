@@ -41,3 +41,24 @@ class HistoryRing:
         n = have if n is None else max(0, min(int(n), have))
         idx = (self.head[slot] - n + np.arange(n)) % self.length
         return self.data[slot, idx].copy()
+
+    def extend(self, slots: np.ndarray, t: np.ndarray, xy: np.ndarray, spread: float,
+               n: np.ndarray) -> None:
+        """Append the first ``n[i]`` of the samples ``t[i], xy[i]`` ((k, L), (k, L, 2), oldest
+        first) to slot ``slots[i]``, all with one spread; only the newest ``length`` fit."""
+        slots = np.asarray(slots, dtype=np.int64)
+        n = np.minimum(np.asarray(n, dtype=np.int64), t.shape[1] if t.ndim == 2 else 0)
+        j = np.arange(t.shape[1] if t.ndim == 2 else 0)
+        take = (j[None, :] < n[:, None]) & (j[None, :] >= n[:, None] - self.length)
+        row, col = np.nonzero(take)
+        if row.shape[0] == 0:
+            return
+        s = slots[row]
+        first = np.maximum(n - self.length, 0)
+        pos = (self.head[s] + col - first[row]) % self.length
+        self.data[s, pos, 0] = t[row, col]
+        self.data[s, pos, 1:3] = xy[row, col]
+        self.data[s, pos, 3] = spread
+        added = np.minimum(n, self.length)
+        self.head[slots] = (self.head[slots] + added) % self.length
+        self.count[slots] = np.minimum(self.count[slots] + added, self.length)

@@ -8,7 +8,9 @@ candidates from earlier frames, predicted with the velocity their points show; a
 with a single point may have moved up to ``max_speed_mps`` since. A candidate matched in at
 least ``hits`` of the last ``window`` frames (K of N) whose first and last points are at least
 ``min_span_s`` apart becomes a birth; one with no match in the last ``window`` frames is
-forgotten. The time span makes persistence mean the same at 2.5 Hz and at 15 Hz (K of N alone
+forgotten. Each candidate keeps its last ``past_length`` cluster points (t, x, y; one per
+matched frame, the cluster's mean), and a birth hands them on: they are the person's track
+before the filter starts. The time span makes persistence mean the same at 2.5 Hz and at 15 Hz (K of N alone
 counts frames, so a fast camera would start filters on a fraction of a second of clutter).
 Candidates are a bounded array store.
 """
@@ -35,6 +37,7 @@ class InitiationParams:
     hits: int = 2
     min_span_s: float = 0.3
     max_candidates: int = 4096
+    past_length: int = 16
 
     def __post_init__(self) -> None:
         if not self.radius_m > 0:
@@ -51,6 +54,8 @@ class InitiationParams:
             raise FusionInputError(f"init min_span_s must be >= 0, got {self.min_span_s}")
         if self.max_candidates < 1:
             raise FusionInputError(f"max_candidates must be >= 1, got {self.max_candidates}")
+        if self.past_length < 1:
+            raise FusionInputError(f"init past_length must be >= 1, got {self.past_length}")
 
 
 @dataclass
@@ -64,13 +69,26 @@ class Births:
     hits: np.ndarray  # (k,) frames the candidate was matched in
     marker_sum: np.ndarray  # (k,) sum of marker scores of its measurements
     marker_count: np.ndarray  # (k,) number of its measurements
+    # the cluster points, oldest first: (k, L) times, (k, L, 2) positions, (k,) how many of
+    # the L are set (NaN after them); None: no points kept (a birth made by hand)
+    past_t: np.ndarray | None = None
+    past_xy: np.ndarray | None = None
+    past_n: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.xy.shape[0])
 
+    def past(self, i: int) -> np.ndarray:
+        """The cluster points of birth ``i``, oldest first: (n, 3) t, x, y."""
+        if self.past_n is None or self.past_t is None or self.past_xy is None:
+            return np.zeros((0, 3))
+        n = int(self.past_n[i])
+        return np.column_stack([self.past_t[i, :n], self.past_xy[i, :n]])
+
 
 _NO_BIRTHS = Births(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)), np.zeros(0),
-                    np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64))
+                    np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64),
+                    np.zeros((0, 1)), np.zeros((0, 1, 2)), np.zeros(0, dtype=np.int64))
 
 
 def cluster_frame(xy: np.ndarray, radius_m: float) -> tuple[np.ndarray, int]:
@@ -99,6 +117,10 @@ class Initiator:
         self.hits = np.zeros(0, dtype=np.int64)
         self.marker_sum = np.zeros(0)
         self.marker_count = np.zeros(0, dtype=np.int64)
+        # cluster points: a ring of past_length (t, x, y) per candidate; point k of a
+        # candidate (counting from 0) is at k % past_length, past_count counts all it had
+        self.past = np.zeros((0, params.past_length, 3))
+        self.past_count = np.zeros(0, dtype=np.int64)
         self.dropped = 0
 
     def __len__(self) -> int:
@@ -113,8 +135,27 @@ class Initiator:
 
     def _keep(self, keep: np.ndarray) -> None:
         for name in ("first_xy", "first_t", "last_xy", "last_t", "mask", "hits", "marker_sum",
-                     "marker_count"):
+                     "marker_count", "past", "past_count"):
             setattr(self, name, getattr(self, name)[keep])
+
+    def _remember(self, cand: np.ndarray, t: np.ndarray, xy: np.ndarray) -> None:
+        """Append one cluster point to each of the candidates ``cand`` (distinct indices)."""
+        pos = self.past_count[cand] % self.params.past_length
+        self.past[cand, pos, 0] = t
+        self.past[cand, pos, 1:] = xy
+        self.past_count[cand] += 1
+
+    def _points(self, cand: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The kept cluster points of candidates ``cand``, oldest first, NaN-padded:
+        (k, L) t, (k, L, 2) xy, (k,) count."""
+        length = self.params.past_length
+        total = self.past_count[cand]
+        n = np.minimum(total, length)
+        j = np.arange(length)
+        idx = (total[:, None] - n[:, None] + j[None, :]) % length
+        pts = np.take_along_axis(self.past[cand], idx[..., None], axis=1)
+        pts[j[None, :] >= n[:, None]] = np.nan
+        return pts[..., 0].copy(), pts[..., 1:].copy(), n
 
     def step(self, xy: np.ndarray, t: np.ndarray, marker: np.ndarray) -> Births:
         """Feed one frame's leftovers (M, 2) with their times (M,) and marker scores (M,)."""
@@ -158,6 +199,7 @@ class Initiator:
         self.last_t[cand] = c_t[hit]
         self.marker_sum[cand] += c_marker[hit]
         self.marker_count[cand] += count[hit].astype(np.int64)
+        self._remember(cand, c_t[hit], c_xy[hit])
 
         new = ~hit
         k = int(np.count_nonzero(new))
@@ -170,9 +212,13 @@ class Initiator:
             self.hits = np.concatenate([self.hits, np.ones(k, dtype=np.int64)])
             self.marker_sum = np.concatenate([self.marker_sum, c_marker[new]])
             self.marker_count = np.concatenate([self.marker_count, count[new].astype(np.int64)])
+            self.past = np.concatenate([self.past, np.zeros((k, p.past_length, 3))])
+            self.past_count = np.concatenate([self.past_count, np.zeros(k, dtype=np.int64)])
+            self._remember(np.arange(q, q + k), c_t[new], c_xy[new])
 
         v, base = self._velocity()
         persisted = (np.bitwise_count(self.mask) >= p.hits) & (base >= p.min_span_s - 1e-9)
+        past_t, past_xy, past_n = self._points(np.flatnonzero(persisted))
         births = Births(
             xy=self.last_xy[persisted].copy(),
             t=self.last_t[persisted].copy(),
@@ -181,6 +227,9 @@ class Initiator:
             hits=self.hits[persisted].copy(),
             marker_sum=self.marker_sum[persisted].copy(),
             marker_count=self.marker_count[persisted].copy(),
+            past_t=past_t,
+            past_xy=past_xy,
+            past_n=past_n,
         )
         keep = ~persisted & (self.mask != 0)
         if np.count_nonzero(keep) > p.max_candidates:

@@ -37,7 +37,7 @@ def track_set(site: str, seq: int, table: TrackTable) -> TrackSet:
         spread=table.spread.astype(np.float64), velocity=table.velocity.astype(np.float64),
         age=table.age.astype(np.float64), hits=table.hits.astype(np.int64),
         last_update=table.last_update.astype(np.float64),
-        friendly=table.friendly.astype(np.float64),
+        friendly=table.friendly.astype(np.float64), past=table.past.astype(np.float64),
     )
 
 

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -46,6 +46,7 @@ from fusion.errors import FusionInputError
 from fusion.friendly import FriendlyEvidence
 from fusion.history import HistoryRing
 from fusion.initiation import Births, InitiationParams, Initiator, shrink_velocity
+from fusion.past import PastLedger
 
 TENTATIVE = 0
 CONFIRMED = 1
@@ -185,6 +186,9 @@ class TrackTable:
     last_update: np.ndarray  # (K,) capture time of the last associated measurement
     friendly: np.ndarray  # (K,) marker evidence in [0, 1]
     coasting: np.ndarray  # (K,) bool: unseen for more than report_coast_s
+    # (n, 4) t, track_id, x, y: samples from before confirmation of the tracks reported for
+    # the first time in this table (their cluster points, tentative samples); once per track
+    past: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
 
     def __len__(self) -> int:
         return int(self.ids.shape[0])
@@ -198,12 +202,21 @@ class TrackTable:
         r = self.reported()
         return np.column_stack([self.t[r], self.ids[r].astype(np.float64), self.mean[r]])
 
+    def rows_with_past(self) -> np.ndarray:
+        """(n, 4) what a recorder writes: the past rows, then rows(). Over a run, each
+        track's past comes before its first reported row and is never repeated."""
+        return np.concatenate([self.past, self.rows()])
+
+    def without_past(self) -> TrackTable:
+        """The same table with no past rows (handed on already)."""
+        return replace(self, past=np.zeros((0, 4))) if self.past.shape[0] else self
+
     @classmethod
     def empty(cls, time: float = -math.inf) -> TrackTable:
         z = np.zeros
         return cls(time, z(0, dtype=np.int64), z(0, dtype=np.uint8), z((0, 2)), z((0, 2, 2)),
                    z(0), z((0, 2)), z(0), z(0), z(0, dtype=np.int64), z(0), z(0),
-                   z(0, dtype=bool))
+                   z(0, dtype=bool), z((0, 4)))
 
 
 class UnknownTrackError(KeyError):
@@ -227,6 +240,7 @@ class Tracker:
         self.initiator = Initiator(p.initiation())
         self.misses = MissWindow(p.deletion_tau, cap)
         self.hist = HistoryRing(p.history_length, cap)
+        self.past = PastLedger(cap)
         self.friendly = FriendlyEvidence(p.friendly_rate, cap)
         self.ids = np.full(cap, -1, dtype=np.int64)
         self.status = np.zeros(cap, dtype=np.uint8)
@@ -316,6 +330,8 @@ class Tracker:
         if not ready:
             if self._close_frame(cutoff):
                 self._table = self._make_table()
+            else:
+                self._table = self._table.without_past()
             return self._table
         self._pending = [b for b in self._pending if b.t > cutoff]
         ready.sort(key=lambda b: (b.t, b.camera, b.seq))
@@ -482,6 +498,7 @@ class Tracker:
             setattr(self, name, np.concatenate([a, np.zeros((extra, *a.shape[1:]), a.dtype)]))
         self.misses.grow(cap)
         self.hist.grow(cap)
+        self.past.grow(cap)
         self.friendly.grow(cap)
 
     def _start(self, births: Births) -> None:
@@ -518,18 +535,33 @@ class Tracker:
         self._mean_t[slots] = births.t[:k]
         self.mean[slots] = births.xy[:k]
         self._refresh(slots)
-        self.hist.push(slots, self.bank.time[slots], self.mean[slots], spread_of(self.cov[slots]))
+        self._start_history(slots, births, k)
         self.counters["tracks_started"] += k
+
+    def _start_history(self, slots: np.ndarray, births: Births, k: int) -> None:
+        """A new track's history: its cluster points earlier than its birth (spread σ_m),
+        then its first filter sample."""
+        self.past.reset(slots)
+        if births.past_t is not None and births.past_xy is not None and births.past_n is not None:
+            pt = births.past_t[:k]
+            j = np.arange(pt.shape[1])
+            with np.errstate(invalid="ignore"):
+                earlier = (j[None, :] < births.past_n[:k, None]) & (pt < births.t[:k, None] - 1e-9)
+            n = np.cumprod(earlier, axis=1).sum(axis=1)
+            self.hist.extend(slots, pt, births.past_xy[:k], self.params.measurement_sigma, n)
+        self.hist.push(slots, self.bank.time[slots], self.mean[slots], spread_of(self.cov[slots]))
 
     def _make_table(self) -> TrackTable:
         slots = self.bank.slots()
         slots = slots[np.argsort(self.ids[slots], kind="stable")]
         cov = self.cov[slots].copy()
         last = self.last_update[slots].copy()
+        status = self.status[slots].copy()
+        coasting = (self.horizon - last) > self.params.report_coast_s
         return TrackTable(
             time=self.horizon,
             ids=self.ids[slots].copy(),
-            status=self.status[slots].copy(),
+            status=status,
             mean=self.mean[slots].copy(),
             cov=cov,
             spread=spread_of(cov),
@@ -539,7 +571,9 @@ class Tracker:
             hits=self.hits[slots].copy(),
             last_update=last,
             friendly=self.friendly.value(slots),
-            coasting=(self.horizon - last) > self.params.report_coast_s,
+            coasting=coasting,
+            past=self.past.collect(self.hist, slots, self.ids[slots], self.bank.time[slots],
+                                   status == CONFIRMED, (status == CONFIRMED) & ~coasting),
         )
 
     # ---- queries ---------------------------------------------------------------------------

@@ -116,6 +116,11 @@ class TrackSet(Message):
     hits: NDArray = Field(default_factory=lambda: _empty(0, dtype=np.int64))
     last_update: NDArray = Field(default_factory=lambda: _empty(0))
     friendly: NDArray = Field(default_factory=lambda: _empty(0), description="evidence in [0,1]")
+    past: NDArray = Field(
+        default_factory=lambda: _empty(0, 4),
+        description="(n,4) t, track_id, x, y: samples from before confirmation of the tracks "
+        "confirmed (and seen) for the first time in this set, each sent once",
+    )
 
     @model_validator(mode="after")
     def _shapes(self) -> TrackSet:
@@ -125,6 +130,13 @@ class TrackSet(Message):
             {"ids": (), "status": (), "mean": (2,), "cov": (2, 2), "spread": (), "velocity": (2,),
              "age": (), "hits": (), "last_update": (), "friendly": ()},
         )
+        if self.past.size == 0:
+            self.past = _empty(0, 4)
+        if self.past.ndim != 2 or self.past.shape[1] != 4:
+            raise ValueError(f"past must have shape (n, 4), got {self.past.shape}")
+        if not np.all(np.isfinite(self.past)):
+            raise ValueError("past holds NaN or infinite values")
+        self.past = self.past.astype(np.float64, copy=False)
         return self
 
     def __len__(self) -> int:
@@ -136,9 +148,10 @@ class TrackSet(Message):
         return (self.status == TRACK_CONFIRMED) & (self.t - self.last_update <= max_age_s)
 
     def select(self, index: np.ndarray) -> TrackSet:
-        """The tracks at ``index`` (indices or a boolean mask)."""
+        """The tracks at ``index`` (indices or a boolean mask), with their past rows."""
         arrays = {k: getattr(self, k)[index] for k in _TRACK_COLUMNS}
-        return TrackSet(site=self.site, seq=self.seq, t=self.t, **arrays)
+        past = self.past[np.isin(self.past[:, 1], arrays["ids"])]
+        return TrackSet(site=self.site, seq=self.seq, t=self.t, past=past, **arrays)
 
     def rows(self) -> list[dict[str, Any]]:
         """Per-track dicts of plain Python values (for JSON and CSV)."""

@@ -12,6 +12,10 @@ in view and general visibility (weights: the time since the track's previous upd
 ``max_dt_s``), speed sums and a bounded window for the median, and a decimated path (for the
 dark-path conformity, computed on demand). Sentry metrics count only the time some guard was
 on site, and stay missing (NaN / None) when none was.
+
+A track's past (the samples from before the tracker reported it, :meth:`OnlineScorer.add_past`)
+is prepended to its decimated path and moves its start time back; the time-weighted metrics
+stay those of its updates (guard positions at those earlier times are not known).
 """
 
 from __future__ import annotations
@@ -125,6 +129,7 @@ class OnlineScorer:
         self.dropped_outside = 0
         self._labels = free_components(grid)
         self._snap_cache: dict[int, np.ndarray] = {}
+        self._pending_past: dict[int, np.ndarray] = {}
         m = self.params.metric
         self._d_max = m.d_max or float(np.hypot(*grid.shape) * grid.resolution)
 
@@ -184,6 +189,9 @@ class OnlineScorer:
                 st = TrackState(tid, t, t, xy[k].copy(), vel[k].copy())
                 st.speeds = deque(maxlen=self.params.speed_window)
                 self.tracks[tid] = st
+                pending = self._pending_past.pop(tid, None)
+                if pending is not None:
+                    self._prepend(st, pending)
                 if tid not in self.entry_order:
                     self.entry_order.append(tid)
             st.role = self._role(tid, roles[k], float(friendly[k]))
@@ -214,11 +222,47 @@ class OnlineScorer:
             if st.role in ("guard", "robot") and st.alerted:
                 st.alerted = False
                 events.append(self._event("cleared", st, t, "now a friendly"))
+        for tid in [i for i, p in self._pending_past.items()
+                    if t - p[-1, 0] > self.params.track_timeout_s]:
+            del self._pending_past[tid]
         for tid in [i for i, s in self.tracks.items() if t - s.last_t > self.params.track_timeout_s]:
             st = self.tracks.pop(tid)
             if st.alerted:
                 events.append(self._event("cleared", st, t, "track lost"))
         return events
+
+    def add_past(self, past: np.ndarray) -> None:
+        """Rows (n, 4) t, track_id, x, y from before tracks were reported (a TrackSet's
+        ``past``): prepended to the path of a known track, kept for one not seen yet."""
+        past = np.asarray(past, dtype=float).reshape(-1, 4)
+        past = past[np.all(np.isfinite(past), axis=1)]
+        for tid_f in np.unique(past[:, 1]).tolist():
+            tid = int(tid_f)
+            rows = past[past[:, 1] == tid_f]
+            rows = rows[np.argsort(rows[:, 0], kind="stable")]
+            st = self.tracks.get(tid)
+            if st is not None:
+                self._prepend(st, rows)
+            else:
+                old = self._pending_past.get(tid)
+                self._pending_past[tid] = rows if old is None else np.concatenate([old, rows])
+
+    def _prepend(self, st: TrackState, rows: np.ndarray) -> None:
+        g = self.grid
+        inside = g.in_bounds(g.world_to_cell(rows[:, 2:4]))
+        rows = rows[inside & (rows[:, 0] < st.first_t)]
+        if rows.shape[0] == 0:
+            return
+        st.first_t = float(rows[0, 0])
+        head: list[np.ndarray] = []
+        for p in rows[:, 2:4]:
+            pf = self._free_xy(p)
+            if not head or np.hypot(*(pf - head[-1])) >= self.params.path_spacing_m:
+                head.append(pf.copy())
+        path = head + st.path
+        while len(path) > self.params.path_max_points:
+            path = path[::2] + ([path[-1]] if len(path) % 2 == 0 else [])
+        st.path = path
 
     def _free_xy(self, p: np.ndarray) -> np.ndarray:
         rc = self.grid.world_to_cell(p)

@@ -104,6 +104,8 @@ class ScorerService(Service):
             ts = self.decode_sample(s, TrackSet)
             if ts is None:
                 continue
+            if len(ts.past):  # once per track, even in a set skipped below
+                self.scorer.add_past(ts.past)
             if ts.t < self.t + 1.0 / self.site.scorer.update_hz - 1e-9 and ts.t >= self.t:
                 self.count("track_sets_skipped")
                 continue

@@ -36,6 +36,7 @@ class SiteMonitor:
     invalid: int = 0
     track_sets: int = 0
     rows: int = 0
+    _written_t: float = float("-inf")
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _subs: list[zenoh.Subscriber] = field(default_factory=list)
     _fh: IO[str] | None = None
@@ -91,6 +92,9 @@ class SiteMonitor:
             tid = int(tid_f)
             self._writer.writerow([f"{t:.3f}", tid, f"{x:.3f}", f"{y:.3f}", roles.get(tid, "unknown")])
             self.rows += 1
+        if ts.t <= self._written_t:  # a cycle with no newer batch repeats the last set
+            return
+        self._written_t = ts.t
         for i in range(len(ts)):
             if ts.status[i] == TRACK_CONFIRMED and ts.t - ts.last_update[i] <= COAST_S:
                 tid = int(ts.ids[i])

@@ -5,9 +5,11 @@
 Prints JSON: MOTA, MOTP (metres), IDF1, HOTA (DetA, AssA, LocA) and the counts behind them,
 for all actors, or per role with --role. truth.csv has columns t, frame, actor_id, role, x, y
 (others ignored); the tracks CSV t, track_id, x, y and optionally role. With --role, truth is
-restricted to that role; tracks are restricted by their role column when there is one,
-otherwise a track row nearer (within the threshold) to an actor of another role than to any
-actor of this role is left out, so other people's tracks are neither hits nor false alarms.
+restricted to that role; tracks are restricted by their role column when there is one (a
+track's role is its latest other than unknown, as ``darkpath score`` reads it: an online
+scorer learns roles late, so a track's first rows and its past carry ``unknown``), otherwise
+a track row nearer (within the threshold) to an actor of another role than to any actor of
+this role is left out, so other people's tracks are neither hits nor false alarms.
 """
 
 from __future__ import annotations
@@ -68,6 +70,19 @@ def load_tracks_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
     return rows, cols.get("role")
 
 
+def track_roles(tracks: np.ndarray, roles: np.ndarray) -> np.ndarray:
+    """(n,) each row's track's role: the role of its latest row (in time, rows need not be in
+    order) other than unknown or empty; unknown if none."""
+    out = np.full(tracks.shape[0], "unknown", dtype=object)
+    known = np.array([str(r).strip().lower() not in ("", "unknown") for r in roles], dtype=bool)
+    for tid in np.unique(tracks[:, 1]):
+        mine = tracks[:, 1] == tid
+        sel = np.flatnonzero(mine & known)
+        if sel.size:
+            out[mine] = str(roles[sel[np.argmax(tracks[sel, 0])]]).strip().lower()
+    return out
+
+
 def _others_tracks(tracks: np.ndarray, mine: np.ndarray, others: np.ndarray,
                    threshold_m: float) -> np.ndarray:
     """(n,) True for track rows nearer to another role's actor (same time) than to ours."""
@@ -104,7 +119,7 @@ def evaluate_files(
             known = ", ".join(sorted({str(r) for r in t_roles})) or "none"
             raise EvaluateInputError(f"no truth rows with role {role!r} (roles: {known})")
         if k_roles is not None:
-            tr = tracks[k_roles == role]
+            tr = tracks[track_roles(tracks, k_roles) == role]
         else:
             tr = tracks[~_others_tracks(tracks, truth[mine], truth[~mine], threshold_m)]
         out[role] = evaluate(truth[mine], tr, threshold_m)

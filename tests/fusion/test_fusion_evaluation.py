@@ -110,6 +110,37 @@ def test_evaluate_command_per_role(tmp_path, capsys, with_role_column: bool) -> 
     assert json.loads(capsys.readouterr().out)["all"]["num_objects"] == 40
 
 
+def test_rows_out_of_time_order_score_the_same(tmp_path, capsys) -> None:
+    """A recorder writes each track's past (earlier rows, role unknown) after some of its
+    rows: the evaluation and `darkpath evaluate` (per role too) read rows in any order."""
+    truth = _truth()
+    tracks = truth.copy()
+    tracks[:, 1] += 10
+    rng = np.random.default_rng(0)
+    shuffled = tracks[rng.permutation(tracks.shape[0])]
+    a, b = evaluate(truth, tracks), evaluate(truth, shuffled)
+    assert a == b and a["mota"] == 1.0
+    # the file: track 11's first three rows come last, as its past, with role unknown
+    late = tracks[:, 0] < 0.25
+    order = np.concatenate([np.flatnonzero(~late), np.flatnonzero(late)])
+    roles = {11: "intruder", 12: "guard"}
+    tp, kp = _write(tmp_path, truth, {1: "intruder", 2: "guard"}, tracks[order], None)
+    with kp.open("w") as f:
+        f.write("t,track_id,x,y,role\n")
+        for k in order.tolist():
+            t, i, x, y = tracks[k]
+            role = "unknown" if late[k] or t < 0.45 else roles[int(i)]
+            f.write(f"{t:.3f},{int(i)},{x:.3f},{y:.3f},{role}\n")
+    parser = argparse.ArgumentParser()
+    cmd.add_parser(parser.add_subparsers())
+    args = parser.parse_args(["evaluate", "--truth", str(tp), "--tracks", str(kp),
+                              "--role", "intruder,guard"])
+    assert args.func(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    for role in ("intruder", "guard"):
+        assert out[role]["mota"] == 1.0 and out[role]["num_misses"] == 0
+
+
 def test_evaluate_command_reports_bad_files(tmp_path, capsys) -> None:
     bad = tmp_path / "t.csv"
     bad.write_text("t,x,y\n0,1,2\n")

@@ -55,6 +55,8 @@ EXAMPLES = [
     blob_batch(0),
     track_set(),
     track_set(0),
+    track_set(3).model_copy(update={"past": np.array([[0.1, 0, 1.0, 2.0], [0.2, 0, 1.1, 2.0],
+                                                        [0.2, 2, 5.0, 5.0]])}),
     TrackQueryReply(tracks=track_set(2), history={0: np.zeros((5, 3))}, particles={1: np.ones((50, 2))}),
     TrackScore(track_id=2, role="intruder", covert_score=0.8, verdict="covert",
                metrics={"sentry": 0.1, "general": None}),
@@ -177,3 +179,27 @@ def test_keys() -> None:
     assert keys.ros2dds_topic("", "/goal_pose") == "goal_pose"
     with pytest.raises(ValueError, match="site"):
         keys.tracks("bad/site")
+
+
+def test_track_set_past_is_optional_and_validated() -> None:
+    """Old messages (no ``past``) still decode; a past of the wrong shape is named."""
+    ts = track_set(3)
+    body = msgpack.unpackb(encode(ts))
+    del body["data"]["past"]
+    old = decode(msgpack.packb(body), TrackSet)
+    assert old.past.shape == (0, 4) and old.past.dtype == np.float64
+    np.testing.assert_array_equal(old.mean, ts.mean)
+    body["data"]["past"] = array_to_wire(np.zeros((2, 3)))
+    with pytest.raises(DecodeError, match="past"):
+        decode(msgpack.packb(body))
+    body["data"]["past"] = array_to_wire(np.array([[0.0, 1.0, np.inf, 0.0]]))
+    with pytest.raises(DecodeError, match="past"):
+        decode(msgpack.packb(body))
+
+
+def test_select_keeps_the_past_of_the_selected_tracks() -> None:
+    past = np.array([[0.1, 0, 1.0, 2.0], [0.1, 1, 3.0, 2.0], [0.2, 1, 3.1, 2.0]])
+    ts = TrackSet(**{**track_set(3).model_dump(), "past": past})
+    one = ts.select(ts.ids == 1)
+    np.testing.assert_array_equal(one.past, past[1:])
+    assert len(ts.select(ts.ids == 2).past) == 0

@@ -65,6 +65,19 @@ def test_tracks_csv_errors(tmp_path):
     assert tr[4].role == "guard" and tr[4].t.tolist() == [0.0, 1.0]
 
 
+def test_recorded_past_rows_out_of_time_order_are_sorted_per_track(tmp_path):
+    """A recorder writes a track's past (earlier, role unknown) when the tracker first reports
+    it, possibly after rows of it and of other tracks: each track reads back in time order
+    with its latest known role."""
+    rows = [[0.6, 7, 0.6, 0.0, "unknown"], [0.6, 8, 5.0, 5.0, "guard"],
+            [0.2, 7, 0.2, 0.0, "unknown"], [0.4, 7, 0.4, 0.0, "unknown"],
+            [0.8, 7, 0.8, 0.0, "intruder"], [0.7, 8, 5.0, 5.1, "guard"]]
+    tr = read_tracks_csv(write_tracks(tmp_path / "p.csv", rows))
+    assert tr[7].t.tolist() == [0.2, 0.4, 0.6, 0.8]
+    assert tr[7].xy[:, 0].tolist() == [0.2, 0.4, 0.6, 0.8] and tr[7].role == "intruder"
+    assert tr[8].t.tolist() == [0.6, 0.7] and tr[8].role == "guard"
+
+
 def test_score_command_prints_metrics_json(site, tmp_path, capsys):
     folder, grid = site
     vhat = hall_vhat(grid)

@@ -116,3 +116,27 @@ def test_bad_updates_do_not_crash(hall):
     sc.update(2.0, [5], np.array([[2.0, 2.0]]), np.zeros((1, 2)))
     sc.update(20.0, [6], np.array([[2.0, 2.0]]), np.zeros((1, 2)))
     assert 5 not in sc.tracks and 6 in sc.tracks
+
+
+def test_past_is_prepended_to_the_route(hall):
+    """A track's past (rows from before the tracker reported it) moves its start back and
+    opens its path, whether it comes before the track's first update or after."""
+    grid, vhat = hall
+    sc = OnlineScorer(grid, vhat, CAL, OnlineParams(path_spacing_m=0.3))
+    past7 = np.array([[0.0, 7, 1.0, 3.0], [0.2, 7, 1.2, 3.0], [0.4, 7, 1.4, 3.0]])
+    sc.add_past(past7)  # before the first update: kept for the track
+    assert 7 not in sc.tracks
+    for k in range(5):
+        t = 0.6 + 0.5 * k
+        sc.update(t, [7, 8], np.array([[1.6 + 0.3 * k, 3.0], [6.0, 3.0 + 0.3 * k]]),
+                  np.array([[0.6, 0.0], [0.0, 0.6]]))
+    st = sc.tracks[7]
+    assert st.first_t == 0.0 and st.duration_s == pytest.approx(2.6)
+    path = np.array(st.path)
+    np.testing.assert_allclose(path[:3], [[1.0, 3.0], [1.4, 3.0], [1.9, 3.0]], atol=0.06)
+    assert np.all(np.diff(path[:, 0]) > 0)
+    sc.add_past(np.array([[0.3, 8, 6.0, 2.4], [0.5, 8, 6.0, 2.7], [9.0, 8, 0.0, 0.0]]))
+    st8 = sc.tracks[8]
+    assert st8.first_t == 0.3  # the row not earlier than its start is not past
+    np.testing.assert_allclose(np.array(st8.path)[:2], [[6.0, 2.4], [6.0, 2.7]], atol=0.06)
+    assert sc.tracks[7].first_t == 0.0

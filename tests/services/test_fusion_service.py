@@ -11,10 +11,12 @@ import zenoh
 
 from bus.session import open_session
 from darkpath.commands.status import live_services
+from fusion.configure import tracker_from_site
 from schemas import keys
 from schemas.codec import decode, encode
 from schemas.config import load_site
 from schemas.models import BlobBatch, TrackQueryReply, TrackSet
+from scorer.offline import read_tracks_csv
 from tests.services.procs import services, wait_for
 
 
@@ -131,3 +133,11 @@ def test_record_writes_confirmed_tracks(site_file: Path, tmp_path: Path) -> None
     assert len({r["track_id"] for r in rows}) == 1 and all(r["role"] == "unknown" for r in rows)
     assert abs(float(rows[-1]["x"]) - (1.0 + 0.03 * 44)) < 0.5
     assert "rows from" in rec.output
+    # the track's past (its initiation cluster) is recorded too: the walker from his first
+    # blob on (a track is first reported init_min_span_s later), each time once
+    t = np.array([float(r["t"]) for r in rows])
+    assert tracker_from_site(site).params.init_min_span_s > 1.5 / 15
+    assert t.min() < t0 + 0.5 / 15
+    assert len(np.unique(np.round(t, 3))) == len(t)
+    tracks = read_tracks_csv(out)
+    assert len(tracks[int(rows[0]["track_id"])].t) == len(rows)

@@ -90,15 +90,23 @@ def test_past_rows_are_the_cluster_points_once_per_track() -> None:
     open the track's history (spread σ_m), then its first filter sample."""
     _, batches = scenario(4, 30, seed=5)
     params = TrackerParams()
-    tracker, tables = _run(batches, params)
+    tracker = Tracker(params)
+    tables = []
+    checked = 0
+    for b in batches:
+        tracker.push(b.camera, b.seq, b.t, b.xy, b.marker)
+        tables.append(tab := tracker.cycle(b.t + params.reorder_window_s))
+        for tid in np.unique(tab.past[:, 1]).astype(int).tolist():
+            p = tab.past[tab.past[:, 1] == tid]
+            h = tracker.history(tid)
+            np.testing.assert_allclose(h[: len(p), :3], p[:, [0, 2, 3]])
+            np.testing.assert_allclose(h[: len(p), 3], params.measurement_sigma)
+            assert h[len(p), 0] > p[-1, 0]
+            checked += 1
     past = _check_once_before_first_row(tables, batches)
+    assert checked == len(past)
     span = [p[-1, 0] - p[0, 0] for p in past.values()]
-    assert min(span) >= params.init_min_span_s - 0.1 - 1e-9  # the birth frame is not past
-    for tid, p in past.items():
-        h = tracker.history(tid)
-        np.testing.assert_allclose(h[: len(p), :3], p[:, [0, 2, 3]])
-        np.testing.assert_allclose(h[: len(p), 3], params.measurement_sigma)
-        assert h[len(p), 0] > p[-1, 0]
+    assert min(span) >= params.init_min_span_s - 1.0 / RATE - 1e-9  # the birth frame is not past
 
 
 def test_tentative_tracks_hand_on_their_samples_up_to_promotion() -> None:

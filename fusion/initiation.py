@@ -4,14 +4,18 @@
 filter." Read here as: each frame (one tracker cycle, gathering the leftovers of every camera),
 leftovers closer than ``radius_m`` are joined into clusters (connected components, so one
 person seen by two cameras is one cluster). Clusters are matched one-to-one, nearest first, to
-candidates from earlier frames, predicted with the velocity their points show; a candidate
-with a single point may have moved up to ``max_speed_mps`` since. A candidate matched in at
-least ``hits`` of the last ``window`` frames (K of N) whose first and last points are at least
-``min_span_s`` apart becomes a birth; one with no match in the last ``window`` frames is
-forgotten. Each candidate keeps its last ``past_length`` cluster points (t, x, y; one per
-matched frame, the cluster's mean), and a birth hands them on: they are the person's track
-before the filter starts. The time span makes persistence mean the same at 2.5 Hz and at 15 Hz (K of N alone
-counts frames, so a fast camera would start filters on a fraction of a second of clutter).
+candidates from earlier frames, predicted with the velocity their first and last points show,
+shrunk toward a walking prior (shrink_velocity: over 0.1 s at σ 0.15 m a two-point velocity
+is mostly noise, ~2 m/s), within ``radius_m`` plus three posterior std of that velocity times
+the time since (a candidate with a single point: up to ``max_speed_mps``). Without that a
+candidate loses its person in the next frame and the person's first points are lost with it.
+A candidate matched in at least ``hits`` of the last ``window`` frames (K of N) whose first
+and last points are at least ``min_span_s`` apart becomes a birth; one with no match in the
+last ``window`` frames is forgotten. Each candidate keeps its last ``past_length`` cluster
+points (t, x, y; one per matched frame, the cluster's mean), and a birth hands them on: they
+are the person's track before the filter starts. The time span makes persistence mean the
+same at 2.5 Hz and at 15 Hz (K of N alone counts frames, so a fast camera would start filters
+on a fraction of a second of clutter).
 Candidates are a bounded array store.
 """
 
@@ -38,6 +42,8 @@ class InitiationParams:
     min_span_s: float = 0.3
     max_candidates: int = 4096
     past_length: int = 16
+    measurement_sigma: float = 0.15  # per-axis noise of a cluster point, m
+    speed_sigma_mps: float = 1.0  # prior per-axis walking velocity spread
 
     def __post_init__(self) -> None:
         if not self.radius_m > 0:
@@ -52,6 +58,9 @@ class InitiationParams:
             )
         if not self.min_span_s >= 0:
             raise FusionInputError(f"init min_span_s must be >= 0, got {self.min_span_s}")
+        if not (self.measurement_sigma > 0 and self.speed_sigma_mps > 0):
+            raise FusionInputError("init measurement_sigma and speed_sigma_mps must be > 0, got "
+                                   f"{self.measurement_sigma}, {self.speed_sigma_mps}")
         if self.max_candidates < 1:
             raise FusionInputError(f"max_candidates must be >= 1, got {self.max_candidates}")
         if self.past_length < 1:
@@ -179,12 +188,16 @@ class Initiator:
         q = len(self)
         match = np.full(n_clusters, -1, dtype=np.int64)
         if q and n_clusters:
-            v, _ = self._velocity()
+            v, base = self._velocity()
             dt = c_t[None, :] - self.last_t[:, None]
+            v, v_std = shrink_velocity(v, base, p.measurement_sigma, p.speed_sigma_mps)
             pred = self.last_xy[:, None, :] + v[:, None, :] * dt[..., None]
             d = np.hypot(*(c_xy[None, :, :] - pred).transpose(2, 0, 1))
-            single = (self.hits == 1)[:, None]
-            gate = p.radius_m + np.where(single, p.max_speed_mps * np.abs(dt), 0.0)
+            # How far the candidate may have gone beyond its prediction: a single point, any
+            # walking speed; else three posterior std of its velocity (at most that speed).
+            slack = np.where(self.hits == 1, p.max_speed_mps,
+                             np.minimum(3.0 * v_std, p.max_speed_mps))
+            gate = p.radius_m + slack[:, None] * np.abs(dt)
             col = greedy_assign(np.where(d <= gate, d, np.inf))  # candidate -> cluster
             has = col >= 0
             match[col[has]] = np.flatnonzero(has)
@@ -255,8 +268,8 @@ def shrink_velocity(
     Returns (velocity (k, 2), std (k,)).
     """
     s0 = float(prior_speed_sigma)
-    with np.errstate(divide="ignore"):
-        sm = np.where(baseline_s > 1e-6, np.sqrt(2.0) * measurement_sigma / baseline_s, np.inf)
-    gain = np.where(np.isfinite(sm), s0 * s0 / (s0 * s0 + sm * sm), 0.0)
-    std = np.where(np.isfinite(sm), s0 * sm / np.sqrt(s0 * s0 + sm * sm), s0)
+    ok = baseline_s > 1e-6
+    sm = np.sqrt(2.0) * measurement_sigma / np.where(ok, baseline_s, 1.0)
+    gain = np.where(ok, s0 * s0 / (s0 * s0 + sm * sm), 0.0)
+    std = np.where(ok, s0 * sm / np.sqrt(s0 * s0 + sm * sm), s0)
     return v * gain[:, None], std

@@ -148,7 +148,8 @@ class TrackerParams:
     def initiation(self) -> InitiationParams:
         return InitiationParams(
             self.init_radius_m, self.init_max_speed_mps, self.init_window, self.init_hits,
-            self.init_min_span_s,
+            self.init_min_span_s, measurement_sigma=self.measurement_sigma,
+            speed_sigma_mps=self.init_speed_sigma_mps,
         )
 
     def deletion(self) -> DeletionParams:

@@ -12,8 +12,10 @@ metres, plus the guards' tracks.
 
 A metric that cannot be computed (no guard on site during the track, no visibility map, dark
 and shortest paths coinciding) is NaN, reported as missing (None in JSON), never as zero.
-Points in an obstacle cell (tracking noise) are read at the nearest free cell; points outside
-the map raise MapError.
+Points in an obstacle cell (tracking noise) are read at the nearest free cell; points within
+NEAR_MAP_M outside the map are moved onto its edge. A track's points farther out are left out
+and counted (``off_map_samples``) while they are fewer than half its points, else MapError
+(the wrong map, most likely); a guard farther out is absent at those times.
 """
 
 from __future__ import annotations
@@ -81,6 +83,7 @@ class TrackMetrics:
     median_speed: float = math.nan
     slow_fraction: float = math.nan
     stopped_fraction: float = math.nan
+    off_map_samples: int = 0  # samples farther than NEAR_MAP_M outside the map, left out
     missing: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
@@ -217,18 +220,21 @@ def track_metrics(
     xy = clamp_near_map(grid, xy)
     cells = grid.world_to_cell(xy)
     inside = grid.in_bounds(cells)
-    if not inside.all():
+    off_map = int((~inside).sum())
+    if 2 * off_map >= len(t):
         bad = xy[~inside][0]
         raise MapError(
-            f"{int((~inside).sum())} track point(s) outside the map, first "
+            f"{off_map} of {len(t)} track point(s) outside the map, first "
             f"({bad[0]:.3f}, {bad[1]:.3f}) m; map extent "
-            f"{tuple(round(e, 3) for e in grid.extent)}"
+            f"{tuple(round(e, 3) for e in grid.extent)} (is this the site's map?)"
         )
+    if off_map:  # a few samples off the map (a projection error at the image edge): left out
+        t, xy, cells = t[inside], xy[inside], cells[inside]
     in_free = grid.free[cells[:, 0], cells[:, 1]]
     cells = snap_to_free(grid, cells)
     free_xy = np.where(in_free[:, None], xy, grid.cell_to_world(cells))
     w = sample_weights(t)
-    m = TrackMetrics(n_samples=len(t), duration_s=float(t[-1] - t[0]))
+    m = TrackMetrics(n_samples=len(t), duration_s=float(t[-1] - t[0]), off_map_samples=off_map)
 
     if guards:
         d_max = p.d_max or float(np.hypot(grid.shape[0], grid.shape[1]) * grid.resolution)
@@ -237,12 +243,14 @@ def track_metrics(
         prox = np.zeros(len(t))
         for g in guards:
             gpos, ghead, present = _guard_at(g, t, p)
+            gpos = clamp_near_map(grid, gpos)
+            # a guard farther off the map than NEAR_MAP_M is absent there (no line of sight
+            # can be cast from outside the map)
+            present &= grid.in_bounds(grid.world_to_cell(gpos))
             if not present.any():
                 continue
-            gpos = clamp_near_map(grid, gpos[present])
+            gpos = gpos[present]
             gcells = grid.world_to_cell(gpos)
-            if not grid.in_bounds(gcells).all():
-                raise MapError("a guard track leaves the map")
             gfree = grid.free[gcells[:, 0], gcells[:, 1]]
             gpos = np.where(gfree[:, None], gpos, grid.cell_to_world(snap_to_free(grid, gcells)))
             vis, pr = sentry_proximity_pairs(

@@ -144,3 +144,23 @@ def test_calibration_errors(tmp_path):
     bad.write_text("{not json")
     with pytest.raises(CalibrationError, match="not valid JSON"):
         Calibration.load(bad)
+
+
+def test_a_few_points_off_the_map_are_left_out_and_counted(hall):
+    """Tracker output at the map's edge (a foot point projected past a wall): the track is
+    scored on its points on the map; a guard off the map is absent there, not an error."""
+    grid, vhat = hall
+    t = np.arange(0, 10.0, 0.5)
+    xy = np.stack([np.full_like(t, 3.0), np.full_like(t, 2.5)], 1)
+    on_map = track_metrics(grid, t, xy, vhat=vhat)
+    xy_off = xy.copy()
+    xy_off[:3] = [-5.0, 2.5]  # 3 of 20 points 5 m off the map
+    m = track_metrics(grid, t, xy_off, vhat=vhat)
+    assert m.off_map_samples == 3 and m.n_samples == 17
+    assert m.mean_general_visibility == pytest.approx(on_map.mean_general_visibility)
+    gxy = np.stack([4.0 + 0.5 * t, np.full_like(t, 2.0)], 1)
+    gxy[-4:] = [-6.0, 2.0]  # the guard's last 2 s projected off the map
+    ahead = np.stack([np.full_like(t, 12.0), np.full_like(t, 2.5)], 1)
+    seen = track_metrics(grid, t, ahead, [GuardTrack(t, gxy)], vhat)
+    assert 0.0 < seen.time_in_view_fraction <= 1.0
+    assert seen.off_map_samples == 0

@@ -28,6 +28,7 @@ import datetime as dt
 import os
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -53,27 +54,30 @@ def scenario(n: int, steps: int, seed: int, p_miss: float = 0.0,
     return truth, batches
 
 
-def run_darkpath(batches: list, params: TrackerParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-step times, the per-step rows (reported tracks at each step) and what a recorder
-    writes (those rows plus each track's past, handed on once when it is first reported)."""
+def darkpath_steps(batches: list, params: TrackerParams) -> Iterator[tuple[float, np.ndarray, np.ndarray]]:
+    """Per step: its time, the reported rows at that step, and the past handed on then."""
     tracker = Tracker(params)
-    times = np.empty(len(batches))
-    rows = []
-    past = []
-    for k, b in enumerate(batches):
+    for b in batches:
         t0 = time.perf_counter()
         tracker.push(b.camera, b.seq, b.t, b.xy, b.marker)
         table = tracker.cycle(b.t + params.reorder_window_s)
-        times[k] = time.perf_counter() - t0
+        took = time.perf_counter() - t0
         r = table.rows()
         r[:, 0] = b.t
-        rows.append(r)
-        past.append(table.past)
-    step_rows = np.concatenate(rows)
-    return times, step_rows, np.concatenate([*past, step_rows])
+        yield took, r, table.past
 
 
-def run_stonesoup(batches: list, n_particles: int) -> tuple[np.ndarray, np.ndarray]:
+def run_darkpath(batches: list, params: TrackerParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-step times, the per-step rows (reported tracks at each step) and what a recorder
+    writes (those rows plus each track's past, handed on once when it is first reported)."""
+    steps = list(darkpath_steps(batches, params))
+    step_rows = np.concatenate([r for _, r, _ in steps])
+    past = [pa for _, _, pa in steps]
+    return np.array([t for t, _, _ in steps]), step_rows, np.concatenate([*past, step_rows])
+
+
+def stonesoup_steps(batches: list, n_particles: int) -> Iterator[tuple[float, np.ndarray]]:
+    """Stone Soup's particle-filter tracker (module docstring) per step: time, track rows."""
     from stonesoup.dataassociator.neighbour import GNNWith2DAssignment
     from stonesoup.deleter.error import CovarianceBasedDeleter
     from stonesoup.hypothesiser.distance import DistanceHypothesiser
@@ -115,32 +119,45 @@ def run_stonesoup(batches: list, n_particles: int) -> tuple[np.ndarray, np.ndarr
     tracker = MultiTargetTracker(initiator=initiator, deleter=deleter, detector=frames,
                                  data_associator=associator, updater=updater)
     ids: dict[int, int] = {}
-    times = np.empty(len(batches))
-    rows = []
     it = iter(tracker)
-    for k, b in enumerate(batches):
+    for b in batches:
         t0 = time.perf_counter()
         _, tracks = next(it)
-        times[k] = time.perf_counter() - t0
+        took = time.perf_counter() - t0
+        rows = []
         for tr in tracks:
             sv = np.asarray(tr.state.mean, dtype=np.float64).ravel()
             tid = ids.setdefault(id(tr), len(ids) + 1)
             rows.append((b.t, tid, sv[0], sv[2]))
-    return times, np.array(rows, dtype=np.float64).reshape(-1, 4)
+        yield took, np.array(rows, dtype=np.float64).reshape(-1, 4)
 
 
 def head_to_head(steps: int, p_miss: float = 0.0, clutter: float = 0.0) -> dict[str, float]:
+    """Both trackers on the same batches, one step of each in turn (the order alternating),
+    so that load from other processes on a shared machine falls on both alike."""
     truth, batches = scenario(10, steps, seed=1, p_miss=p_miss, clutter=clutter)
     params = TrackerParams(n_particles=500)
     run_darkpath(batches[:20], params)  # warm-up (imports, first allocations)
-    d_times, d_rows, d_recorded = run_darkpath(batches, params)
-    s_times, s_rows = run_stonesoup(batches, 500)
-    dm, sm = evaluate(truth, d_recorded), evaluate(truth, s_rows)
-    dm_step = evaluate(truth, d_rows)
+    d_it, s_it = darkpath_steps(batches, params), stonesoup_steps(batches, 500)
+    d_times, s_times = np.empty(len(batches)), np.empty(len(batches))
+    d_rows, d_past, s_rows = [], [], []
+    for k in range(len(batches)):
+        for which in ((0, 1) if k % 2 == 0 else (1, 0)):
+            if which == 0:
+                d_times[k], r, pa = next(d_it)
+                d_rows.append(r)
+                d_past.append(pa)
+            else:
+                s_times[k], r = next(s_it)
+                s_rows.append(r)
+    step_rows = np.concatenate(d_rows)
+    dm = evaluate(truth, np.concatenate([*d_past, step_rows]))
+    dm_step = evaluate(truth, step_rows)
+    sm = evaluate(truth, np.concatenate(s_rows))
     d_ms, s_ms = np.median(d_times) * 1e3, np.median(s_times) * 1e3
     print("\n== head to head: 10 CV targets, 20 m square, σ 0.15 m, 10 Hz, "
           f"{steps} steps, 500 particles/track, {p_miss:.0%} missed, "
-          f"{clutter:g} clutter/frame")
+          f"{clutter:g} clutter/frame (steps interleaved)")
     print(f"{'tracker':<12}{'median ms/step':>16}{'mean ms/step':>14}{'MOTA':>8}{'IDF1':>8}"
           f"{'HOTA':>8}{'switches':>10}")
     rows = (("stonesoup", s_times, sm), ("darkpath", d_times, dm), ("  per-step", d_times, dm_step))
@@ -149,7 +166,8 @@ def head_to_head(steps: int, p_miss: float = 0.0, clutter: float = 0.0) -> dict[
               f"{m['mota']:>8.3f}{m['idf1']:>8.3f}{m['hota']:>8.3f}{m['num_switches']:>10.0f}")
     print("darkpath: recorded rows (per-step rows + each track's past, as `darkpath record` writes);"
           " per-step: the reported rows of each step alone")
-    print(f"ratio stonesoup/darkpath (median per step): {s_ms / d_ms:.1f}x")
+    print(f"ratio stonesoup/darkpath (median per step): {s_ms / d_ms:.1f}x; "
+          f"per-step ratio, median of the {len(batches)} steps: {np.median(s_times / d_times):.1f}x")
     return {"ratio": s_ms / d_ms, "d_mota": dm["mota"], "s_mota": sm["mota"],
             "d_mota_step": dm_step["mota"]}
 

@@ -24,9 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
+from fusion import kernels
 from fusion.association import greedy_assign
 from fusion.errors import FusionInputError
 
@@ -103,14 +102,10 @@ _NO_BIRTHS = Births(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)), np.zeros(0)
 def cluster_frame(xy: np.ndarray, radius_m: float) -> tuple[np.ndarray, int]:
     """Connected components of the graph joining measurements closer than ``radius_m``.
     Returns (label per measurement, number of clusters)."""
-    m = xy.shape[0]
-    if m == 0:
-        return np.zeros(0, dtype=np.int64), 0
-    d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
-    i, j = np.nonzero(np.triu(d < radius_m, 1))
-    graph = coo_matrix((np.ones(i.shape[0], dtype=np.int8), (i, j)), shape=(m, m))
-    n, labels = connected_components(graph, directed=False)
-    return labels.astype(np.int64), int(n)
+    xy = np.ascontiguousarray(xy, dtype=np.float64)
+    labels = np.empty(xy.shape[0], dtype=np.int64)
+    n = kernels.radius_components(xy, float(radius_m), labels) if xy.shape[0] else 0
+    return labels, int(n)
 
 
 class Initiator:

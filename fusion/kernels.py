@@ -531,6 +531,37 @@ def optimal_assign(cost: np.ndarray, out: np.ndarray) -> None:
 
 
 @njit(**_OPTS)
+def radius_components(xy: np.ndarray, radius: float, labels: np.ndarray) -> int:
+    """Connected components of the graph joining points (M, 2) closer than ``radius``:
+    labels[i] = component of point i, numbered in order of each component's first point.
+    Returns the number of components (O(M²); a frame's leftovers are few)."""
+    m = xy.shape[0]
+    r2 = radius * radius
+    labels[:] = -1
+    stack = np.empty(m, dtype=np.int64)
+    n = 0
+    for i0 in range(m):
+        if labels[i0] >= 0:
+            continue
+        labels[i0] = n
+        top = 0
+        stack[0] = i0
+        while top >= 0:
+            i = stack[top]
+            top -= 1
+            for j in range(m):
+                if labels[j] < 0:
+                    dx = xy[i, 0] - xy[j, 0]
+                    dy = xy[i, 1] - xy[j, 1]
+                    if dx * dx + dy * dy < r2:
+                        labels[j] = n
+                        top += 1
+                        stack[top] = j
+        n += 1
+    return n
+
+
+@njit(**_OPTS)
 def duplicates(
     mean: np.ndarray, vel: np.ndarray, ids: np.ndarray, dist: float, speed: float,
     out: np.ndarray,
@@ -571,6 +602,7 @@ def warm_up() -> None:
     two = np.zeros((2, 2))
     gated_cost(two, two, np.zeros((2, 2, 2)), 1.0, 1.0, 1.0, np.zeros((2, 2)))
     optimal_assign(two, np.zeros(2, dtype=np.int64))
+    radius_components(two, 1.0, np.zeros(2, dtype=np.int64))
     duplicates(two, two, np.arange(2, dtype=np.int64), 1.0, 1.0, np.zeros(2, dtype=np.bool_))
     st = stream.new_stream(0)
     stream.fill_normal(st, np.zeros(2))

@@ -109,3 +109,22 @@ def test_running_miss_counts_equal_counting_the_window(tau: int, short: int) -> 
             assert w.count(np.array([s]), tau)[0] == sum(h[-tau:])
             assert w.count(np.array([s]), short)[0] == sum(h[-short:])
             assert w.count(np.array([s]), 2)[0] == sum(h[-2:])
+
+
+def test_leftover_clusters_are_the_radius_graphs_components() -> None:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from fusion.initiation import cluster_frame
+
+    rng = np.random.default_rng(3)
+    for m in (0, 1, 2, 7, 60):
+        xy = rng.uniform(0, 4, (m, 2))
+        labels, n = cluster_frame(xy, 0.5)
+        d = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))
+        i, j = np.nonzero(d < 0.5)
+        n_ref, ref = connected_components(coo_matrix((np.ones(i.size), (i, j)), shape=(m, m)))
+        assert n == n_ref
+        # same partition: labels map one-to-one onto the reference labels
+        pairs = set(zip(labels.tolist(), ref.tolist(), strict=True))
+        assert len(pairs) == n == len({a for a, _ in pairs}) == len({b for _, b in pairs})

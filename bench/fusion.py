@@ -42,6 +42,7 @@ from fusion.tracker import Tracker, TrackerParams
 SIGMA = 0.15
 RATE = 10.0
 Q = 0.3
+BLOCK = 25  # steps of one tracker before the other's turn (head_to_head)
 
 
 def scenario(n: int, steps: int, seed: int, p_miss: float = 0.0,
@@ -133,23 +134,27 @@ def stonesoup_steps(batches: list, n_particles: int) -> Iterator[tuple[float, np
 
 
 def head_to_head(steps: int, p_miss: float = 0.0, clutter: float = 0.0) -> dict[str, float]:
-    """Both trackers on the same batches, one step of each in turn (the order alternating),
-    so that load from other processes on a shared machine falls on both alike."""
+    """Both trackers on the same batches, in turn by blocks of BLOCK steps (the order
+    alternating), so that load from other processes on a shared machine falls on both alike.
+    Blocks rather than single steps: stepping Stone Soup between two darkpath steps evicts
+    darkpath's particles from the caches (measured: darkpath 0.58 -> 0.85 ms per step)."""
     truth, batches = scenario(10, steps, seed=1, p_miss=p_miss, clutter=clutter)
     params = TrackerParams(n_particles=500)
     run_darkpath(batches[:20], params)  # warm-up (imports, first allocations)
     d_it, s_it = darkpath_steps(batches, params), stonesoup_steps(batches, 500)
     d_times, s_times = np.empty(len(batches)), np.empty(len(batches))
     d_rows, d_past, s_rows = [], [], []
-    for k in range(len(batches)):
-        for which in ((0, 1) if k % 2 == 0 else (1, 0)):
-            if which == 0:
-                d_times[k], r, pa = next(d_it)
-                d_rows.append(r)
-                d_past.append(pa)
-            else:
-                s_times[k], r = next(s_it)
-                s_rows.append(r)
+    for first in range(0, len(batches), BLOCK):
+        block = range(first, min(first + BLOCK, len(batches)))
+        for which in ((0, 1) if (first // BLOCK) % 2 == 0 else (1, 0)):
+            for k in block:
+                if which == 0:
+                    d_times[k], r, pa = next(d_it)
+                    d_rows.append(r)
+                    d_past.append(pa)
+                else:
+                    s_times[k], r = next(s_it)
+                    s_rows.append(r)
     step_rows = np.concatenate(d_rows)
     dm = evaluate(truth, np.concatenate([*d_past, step_rows]))
     dm_step = evaluate(truth, step_rows)
@@ -157,7 +162,7 @@ def head_to_head(steps: int, p_miss: float = 0.0, clutter: float = 0.0) -> dict[
     d_ms, s_ms = np.median(d_times) * 1e3, np.median(s_times) * 1e3
     print("\n== head to head: 10 CV targets, 20 m square, σ 0.15 m, 10 Hz, "
           f"{steps} steps, 500 particles/track, {p_miss:.0%} missed, "
-          f"{clutter:g} clutter/frame (steps interleaved)")
+          f"{clutter:g} clutter/frame (in turn, blocks of {BLOCK} steps)")
     print(f"{'tracker':<12}{'median ms/step':>16}{'mean ms/step':>14}{'MOTA':>8}{'IDF1':>8}"
           f"{'HOTA':>8}{'switches':>10}")
     rows = (("stonesoup", s_times, sm), ("darkpath", d_times, dm), ("  per-step", d_times, dm_step))
@@ -166,8 +171,8 @@ def head_to_head(steps: int, p_miss: float = 0.0, clutter: float = 0.0) -> dict[
               f"{m['mota']:>8.3f}{m['idf1']:>8.3f}{m['hota']:>8.3f}{m['num_switches']:>10.0f}")
     print("darkpath: recorded rows (per-step rows + each track's past, as `darkpath record` writes);"
           " per-step: the reported rows of each step alone")
-    print(f"ratio stonesoup/darkpath (median per step): {s_ms / d_ms:.1f}x; "
-          f"per-step ratio, median of the {len(batches)} steps: {np.median(s_times / d_times):.1f}x")
+    print(f"ratio stonesoup/darkpath (median per step): {s_ms / d_ms:.1f}x "
+          f"(load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores at the end)")
     return {"ratio": s_ms / d_ms, "d_mota": dm["mota"], "s_mota": sm["mota"],
             "d_mota_step": dm_step["mota"]}
 

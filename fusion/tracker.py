@@ -41,6 +41,7 @@ import numpy as np
 from fusion import kernels
 from fusion.association import GateParams, associate
 from fusion.bank import CONSTANT_VELOCITY, MOTION_MODELS, RANDOM_WALK, ParticleBank, spread_of
+from fusion.coverage import CoverageMap
 from fusion.deletion import DeletionParams, MissWindow, duplicate_of_older, majority_below
 from fusion.errors import FusionInputError
 from fusion.friendly import FriendlyEvidence
@@ -63,6 +64,7 @@ COUNTERS = (
     "measurements_in",
     "measurements_dropped",
     "measurements_associated",
+    "measurements_explained",
     "tracks_started",
     "tracks_deleted",
     "tracks_merged",
@@ -99,6 +101,8 @@ class TrackerParams:
     merge_speed_mps: float = 0.5
     merge_frames: int = 5
     report_coast_s: float = 0.25  # a confirmed track unseen for longer is "coasting"
+    max_coast_s: float = 5.0  # a track unseen for longer is deleted, wherever it is
+    foot_hidden_rule: bool = False  # with a coverage map: see Tracker._consume_hidden
     max_batch_age_s: float = 2.0
     max_future_s: float = 10.0
     reorder_window_s: float = 0.02
@@ -123,7 +127,7 @@ class TrackerParams:
         need(self.motion_model in MOTION_MODELS, "motion_model", f"one of {MOTION_MODELS}")
         for name in ("process_noise", "measurement_sigma", "gate_sigmas"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, name, "> 0")
-        for name in ("gate_floor_m", "report_coast_s", "max_batch_age_s", "max_future_s",
+        for name in ("gate_floor_m", "report_coast_s", "max_coast_s", "max_batch_age_s", "max_future_s",
                      "reorder_window_s", "time_slot_s", "frame_s"):
             need(getattr(self, name) >= 0, name, ">= 0")
         need(0 <= self.friendly_rate <= 1, "friendly_rate", "in [0, 1]")
@@ -213,8 +217,11 @@ class UnknownTrackError(KeyError):
 class Tracker:
     """Online multi-target tracker; see the module docstring for the time model."""
 
-    def __init__(self, params: TrackerParams | None = None) -> None:
+    def __init__(
+        self, params: TrackerParams | None = None, coverage: CoverageMap | None = None
+    ) -> None:
         self.params = p = params or TrackerParams()
+        self.coverage = coverage
         kernels.warm_up()
         self.rng = np.random.default_rng(p.seed)
         self.bank = ParticleBank(
@@ -390,7 +397,9 @@ class Tracker:
             lag = np.minimum(b.t - bank.time[slots], 0.0)
             shifted = mean + vel * lag[:, None] if bank.dim == 4 and lag.min() < 0 else mean
             assign = associate(b.xy, shifted, cov, self._gate)
-            hit = assign >= 0
+            hit = gated = assign >= 0
+            if self.coverage is not None and p.foot_hidden_rule and np.any(hit):
+                hit = self._consume_hidden(b, assign, hit, shifted)
             n_hit = int(np.count_nonzero(hit))
             if n_hit:
                 a = assign[hit]
@@ -401,9 +410,9 @@ class Tracker:
                 self.last_update[fs] = np.maximum(self.last_update[fs], b.t)
                 self.friendly.update(fs, b.marker[hit])
                 c["measurements_associated"] += n_hit
-            if n_hit < m:
-                miss = ~hit
-                left.append((b.xy[miss], np.full(m - n_hit, b.t), b.marker[miss]))
+            miss = ~gated
+            if np.any(miss):
+                left.append((b.xy[miss], np.full(int(np.count_nonzero(miss)), b.t), b.marker[miss]))
         if filters:
             fs = np.concatenate(filters)
             lml = bank.update(fs, np.concatenate(zs), p.measurement_sigma, np.concatenate(lags),
@@ -433,8 +442,9 @@ class Tracker:
         slots = self.bank.slots()
         if slots.shape[0]:
             lml = frame_lml[slots]
-            self.misses.push(slots, lml < self._del.log_lik_threshold)
             seen = np.isfinite(lml)
+            expected = self._expected(slots, seen)
+            self.misses.push(slots, (lml < self._del.log_lik_threshold) & expected)
             self.hits[slots[seen]] += 1
             promote = (self.status[slots] == TENTATIVE) & (self.hits[slots] >= self._del.confirm_hits)
             self.status[slots[promote]] = CONFIRMED
@@ -444,7 +454,7 @@ class Tracker:
             merged = self.dup_count[slots] >= self._del.merge_frames
             stale = majority_below(
                 self.misses, slots, self.status[slots] == TENTATIVE, self._del
-            )
+            ) | (self.horizon - self.last_update[slots] > self.params.max_coast_s)
             kill = merged | stale
             if np.any(kill):
                 self._delete(slots[kill])
@@ -461,6 +471,39 @@ class Tracker:
         births = self.initiator.step(xy, t, mk)
         if len(births):
             self._start(births)
+
+    def _consume_hidden(self, b: Batch, assign: np.ndarray, hit: np.ndarray,
+                        mean: np.ndarray) -> np.ndarray:
+        """A camera that cannot see the floor at a filter's position sees at most the upper
+        body over the obstacle, and its foot point lands beyond the obstacle: a measurement of
+        that camera gated to that filter is taken as explained by it (not left for initiation)
+        but does not weight it. Returns the hits that do."""
+        assert self.coverage is not None
+        ok = self.coverage.seen_by(b.camera, mean[assign[hit]])
+        out = hit.copy()
+        out[np.flatnonzero(hit)[~ok]] = False
+        self.counters["measurements_explained"] += int(np.count_nonzero(~ok))
+        return out
+
+    def _expected(self, slots: np.ndarray, seen: np.ndarray) -> np.ndarray:
+        """(k,) bool: was a detection expected for these filters this frame? Without a
+        coverage map, always. With one, a confirmed filter that got no measurement was
+        expected to be seen where the weighted p_D over its particles is >= 1/2; its particles
+        then take the missed detection as evidence (weight × (1 − p_D), resampled), so the
+        cloud of a person behind a box stays in the hidden region instead of drifting out."""
+        out = np.ones(slots.shape[0], dtype=bool)
+        if self.coverage is None:
+            return out
+        idx = np.flatnonzero(~seen & (self.status[slots] == CONFIRMED))
+        if idx.shape[0] == 0:
+            return out
+        s = slots[idx]
+        pos = self.bank.positions(s)  # (2, k, P)
+        p_d = self.coverage.p_detect(np.moveaxis(pos, 0, -1)).astype(np.float64)
+        out[idx] = negative_information(self.bank.log_weight, s, p_d) >= 0.5
+        self.bank.uniform[s] = False
+        self.bank.resample(s, self.rng)
+        return out
 
     def _delete(self, slots: np.ndarray) -> None:
         self.bank.remove(slots)
@@ -566,6 +609,18 @@ class Tracker:
     @property
     def n_pending(self) -> int:
         return len(self._pending)
+
+
+def negative_information(log_weight: np.ndarray, slots: np.ndarray, p_d: np.ndarray) -> np.ndarray:
+    """A missed detection as a measurement: the weights of filters ``slots`` (rows of
+    ``log_weight``, in place) times 1 − p_D of each particle (``p_d`` (k, P)). Returns the
+    prior probability of a detection, Σ w_i p_D(x_i), per filter (k,)."""
+    lw = log_weight[slots].astype(np.float64)
+    w = np.exp(lw - lw.max(axis=1, keepdims=True))
+    w /= w.sum(axis=1, keepdims=True)
+    expected = np.sum(w * p_d, axis=1)
+    log_weight[slots] = (lw + np.log1p(-np.minimum(p_d, 1.0 - 1e-6))).astype(log_weight.dtype)
+    return expected
 
 
 def _parse_batch(

@@ -192,6 +192,14 @@ class FusionConfig(_Section):
     delete_tau: int | None = Field(None, ge=1)
     delete_log_likelihood: float | None = None
     history_length: int | None = Field(None, ge=1)
+    max_coast_s: float | None = Field(
+        None, gt=0, description="a track no camera could see is kept this long without a detection")
+    coverage: bool = Field(
+        True, description="p_D map from the cameras' calibration and the map: a track where no "
+        "camera sees the floor coasts instead of being deleted")
+    occluder_height_m: float = Field(
+        1.0, ge=0, description="height assumed for the map's obstacles when testing line of sight")
+    detect_prob: float = Field(0.9, gt=0, le=1, description="p_D where a camera sees the floor")
     seed: int = 0
 
     def tracker_overrides(self) -> dict[str, Any]:
@@ -202,7 +210,7 @@ class FusionConfig(_Section):
             "gate_sigmas": "gate_sigmas", "max_batch_age_s": "max_batch_age_s",
             "reorder_window_s": "reorder_window_s", "confirm_hits": "confirm_hits",
             "delete_tau": "deletion_tau", "delete_log_likelihood": "log_lik_threshold",
-            "history_length": "history_length", "seed": "seed",
+            "history_length": "history_length", "max_coast_s": "max_coast_s", "seed": "seed",
         }
         return {dst: getattr(self, src) for src, dst in names.items() if getattr(self, src) is not None}
 

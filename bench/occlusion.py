@@ -1,0 +1,183 @@
+"""Occlusion study (brief_occl): cache a run's blob batches (edge once), re-track with or without
+the coverage map, score (MOTA, IDF1) and list where each person's track id breaks.
+
+    python bench/occlusion.py RUN_DIR... [--brief] [--no-coverage] [--occ-h 1.0] [--set name=json]
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fusion.evaluation import evaluate
+from fusion.tracker import Tracker, TrackerParams
+
+NO_COVERAGE = False
+OCC_H = 1.0
+
+
+def cache_batches(run: Path) -> Path:
+    out = run / "batches.npz"
+    if out.exists():
+        return out
+    from darkpath.replay import SiteReplay
+    from schemas.config import load_site
+
+    site = load_site(run / "site.yaml")
+    rep = SiteReplay(site)
+    rows = []
+    push = rep.tracker.push
+
+    def spy(camera, seq, t, xy, marker=None):
+        rows.append((camera, seq, t, np.asarray(xy, float).copy(), np.asarray(marker, float).copy()))
+        return push(camera, seq, t, xy, marker)
+
+    rep.tracker.push = spy  # type: ignore[method-assign]
+    t0 = time.perf_counter()
+    rep.run(run / "replay_base")
+    print(f"replay {run.name}: {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    cams = sorted({r[0] for r in rows})
+    n = np.array([r[3].shape[0] for r in rows])
+    np.savez(out, cams=np.array(cams), cam=np.array([cams.index(r[0]) for r in rows]),
+             seq=np.array([r[1] for r in rows]), t=np.array([r[2] for r in rows]), n=n,
+             xy=np.concatenate([r[3].reshape(-1, 2) for r in rows]),
+             mk=np.concatenate([r[4].reshape(-1) for r in rows]),
+             cycle_hz=np.array(site.fusion.cycle_hz),
+             overrides=np.array(json.dumps(site.fusion.tracker_overrides())))
+    return out
+
+
+def track(run: Path, tracker: Tracker | None = None, **over) -> np.ndarray:
+    z = np.load(cache_batches(run))
+    if tracker is None:
+        base = json.loads(str(z["overrides"]))
+        base.update(over)
+        cov = None
+        if not NO_COVERAGE:
+            from fusion.configure import coverage_from_site
+            from schemas.config import load_site
+            site = load_site(run / "site.yaml")
+            site.fusion.occluder_height_m = OCC_H
+            cov = coverage_from_site(site)
+        tracker = Tracker(TrackerParams(**base), cov)
+    period = 1.0 / float(z["cycle_hz"])
+    cams = [str(c) for c in z["cams"]]
+    off = np.concatenate([[0], np.cumsum(z["n"])])
+    rows = []
+    nxt = None
+    t_last = 0.0
+
+    def cyc(now):
+        tab = tracker.cycle(now)
+        r = tab.reported()
+        for i in np.flatnonzero(r):
+            rows.append((now, tab.ids[i], tab.mean[i, 0], tab.mean[i, 1]))
+
+    for k in range(z["t"].shape[0]):
+        t = float(z["t"][k])
+        if nxt is None:
+            nxt = t + period
+        while t >= nxt:
+            cyc(nxt)
+            nxt += period
+        tracker.push(cams[z["cam"][k]], int(z["seq"][k]), t, z["xy"][off[k]:off[k + 1]],
+                     z["mk"][off[k]:off[k + 1]])
+        t_last = t
+    end = t_last + 2 * period + tracker.params.reorder_window_s
+    while nxt <= end:
+        cyc(nxt)
+        nxt += period
+    return np.array(rows, float).reshape(-1, 4)
+
+
+def load_truth(run: Path):
+    rows, vis = [], {}
+    with open(run / "truth.csv") as f:
+        for r in csv.DictReader(f):
+            rows.append((float(r["t"]), int(r["actor_id"]), float(r["x"]), float(r["y"])))
+    with open(run / "truth_camera.csv") as f:
+        for r in csv.DictReader(f):
+            key = (int(r["frame"]), int(r["actor_id"]))
+            vis[key] = vis.get(key, 0) | int(r["visible"])
+    return np.array(rows), vis
+
+
+def analyse(run: Path, tracks: np.ndarray, label: str = "") -> dict:
+    truth, vis = load_truth(run)
+    m = evaluate(truth, tracks)
+    fps = json.loads((run / "run.json").read_text())["fps"]
+    # per truth frame, nearest reported track within 1 m (tracks sampled at the nearest time)
+    tr_t = np.unique(tracks[:, 0]) if tracks.size else np.zeros(0)
+    out = {"run": run.name, "label": label, "mota": round(m["mota"], 3), "idf1": round(m["idf1"], 3),
+           "switches": int(m["num_switches"]), "fp": int(m["num_false_positives"]),
+           "miss": int(m["num_misses"]), "ids_total": int(np.unique(tracks[:, 1]).size)}
+    persons = {}
+    for pid in np.unique(truth[:, 1]).astype(int):
+        sel = truth[truth[:, 1] == pid]
+        ids = []
+        for t, _, x, y in sel:
+            j = np.searchsorted(tr_t, t)
+            best = -1
+            if tr_t.size:
+                cand = [c for c in (j - 1, j) if 0 <= c < tr_t.size]
+                c = min(cand, key=lambda c: abs(tr_t[c] - t))
+                if abs(tr_t[c] - t) < 0.5 / fps:
+                    rr = tracks[tracks[:, 0] == tr_t[c]]
+                    d = np.hypot(rr[:, 2] - x, rr[:, 3] - y)
+                    if d.size and d.min() < 1.0:
+                        best = int(rr[np.argmin(d), 1])
+            ids.append(best)
+        ids = np.array(ids)
+        frames = np.round(sel[:, 0] * fps).astype(int)
+        visible = np.array([vis.get((int(f), pid), 0) for f in frames], bool)
+        # gaps: runs of -1 between matched frames, and id changes
+        breaks = []
+        last_id, last_k = None, None
+        for k in range(len(ids)):
+            if ids[k] < 0:
+                continue
+            if last_id is not None and ids[k] != last_id:
+                gap = slice(last_k + 1, k)
+                breaks.append({"t": round(float(sel[last_k, 0]), 2),
+                               "gap_s": round((k - last_k - 1) / fps, 2),
+                               "hidden_frac": round(float(1 - visible[gap].mean())
+                                                    if k - last_k > 1 else 0.0, 2),
+                               "from": int(last_id), "to": int(ids[k])})
+            last_id, last_k = ids[k], k
+        uniq = [int(i) for i in dict.fromkeys(ids[ids >= 0])]
+        persons[int(pid)] = {"ids": len(uniq), "covered": round(float((ids >= 0).mean()), 3),
+                             "visible": round(float(visible.mean()), 3),
+                             "matched_when_hidden": round(float((ids[~visible] >= 0).mean())
+                                                          if (~visible).any() else 1.0, 3),
+                             "breaks": breaks}
+    out["persons"] = persons
+    return out
+
+
+if __name__ == "__main__":
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("runs", nargs="+", type=Path)
+    ap.add_argument("--set", action="append", default=[], help="name=value TrackerParams override")
+    ap.add_argument("--brief", action="store_true")
+    ap.add_argument("--no-coverage", action="store_true")
+    ap.add_argument("--occ-h", type=float, default=1.0)
+    a = ap.parse_args()
+    NO_COVERAGE = a.no_coverage
+    OCC_H = a.occ_h
+    over = {}
+    for s in a.set:
+        k, v = s.split("=")
+        over[k] = json.loads(v)
+    for run in a.runs:
+        res = analyse(run, track(run, **over), json.loads((run / "run.json").read_text())["label"])
+        if a.brief:
+            for p in res["persons"].values():
+                p["breaks"] = len(p["breaks"])
+        print(json.dumps(res))

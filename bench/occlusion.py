@@ -14,8 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from fusion.evaluation import evaluate
-from fusion.tracker import Tracker, TrackerParams
+# bench/fusion.py would shadow the fusion package
+sys.path[0] = str(Path(__file__).resolve().parents[1])
+
+from fusion.evaluation import evaluate  # noqa: E402
+from fusion.tracker import Tracker, TrackerParams  # noqa: E402
 
 NO_COVERAGE = False
 OCC_H = 1.0

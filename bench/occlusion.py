@@ -1,7 +1,12 @@
-"""Occlusion study (brief_occl): cache a run's blob batches (edge once), re-track with or without
-the coverage map, score (MOTA, IDF1) and list where each person's track id breaks.
+"""Occlusion study: cache a run's blob batches (edge once per edge variant), re-track, score
+(MOTA, IDF1) and list where each person's track id breaks.
 
-    python bench/occlusion.py RUN_DIR... [--brief] [--no-coverage] [--occ-h 1.0] [--set name=json]
+    python bench/occlusion.py RUN_DIR... [--brief] [--set name=json] [--edge occl|base]
+        [--foot name=json] [--ignore-hidden] [--edge-errors]
+
+--edge base: the edge without the hidden-foot test (foot.occluder_height_m = 0); occl: with it
+(the site's foot section, overridden by --foot).
+--ignore-hidden: the tracker is not told which feet were hidden.
 """
 
 from __future__ import annotations
@@ -20,25 +25,35 @@ sys.path[0] = str(Path(__file__).resolve().parents[1])
 from fusion.evaluation import evaluate  # noqa: E402
 from fusion.tracker import Tracker, TrackerParams  # noqa: E402
 
-NO_COVERAGE = False
-OCC_H = 1.0
+EDGE = "occl"
+IGNORE_HIDDEN = False
+FOOT: dict = {}
 
 
 def cache_batches(run: Path) -> Path:
-    out = run / "batches.npz"
+    tag = "".join(f"_{k}{v}" for k, v in sorted(FOOT.items()))
+    out = run / f"batches_{EDGE}{tag}.npz"
     if out.exists():
         return out
     from darkpath.replay import SiteReplay
     from schemas.config import load_site
 
     site = load_site(run / "site.yaml")
+    for cam in site.cameras.values():
+        for k, v in FOOT.items():
+            setattr(cam.foot, k, v)
+        if EDGE == "base":
+            cam.foot.occluder_height_m = 0.0
     rep = SiteReplay(site)
     rows = []
     push = rep.tracker.push
 
-    def spy(camera, seq, t, xy, marker=None):
-        rows.append((camera, seq, t, np.asarray(xy, float).copy(), np.asarray(marker, float).copy()))
-        return push(camera, seq, t, xy, marker)
+    def spy(camera, seq, t, xy, marker=None, hidden=None):
+        n = np.asarray(xy).shape[0]
+        hid = np.zeros(n, bool) if hidden is None else np.asarray(hidden, bool)
+        rows.append((camera, seq, t, np.asarray(xy, float).copy(), np.asarray(marker, float).copy(),
+                     hid.copy()))
+        return push(camera, seq, t, xy, marker, hidden)
 
     rep.tracker.push = spy  # type: ignore[method-assign]
     t0 = time.perf_counter()
@@ -50,6 +65,7 @@ def cache_batches(run: Path) -> Path:
              seq=np.array([r[1] for r in rows]), t=np.array([r[2] for r in rows]), n=n,
              xy=np.concatenate([r[3].reshape(-1, 2) for r in rows]),
              mk=np.concatenate([r[4].reshape(-1) for r in rows]),
+             hid=np.concatenate([r[5].reshape(-1) for r in rows]),
              cycle_hz=np.array(site.fusion.cycle_hz),
              overrides=np.array(json.dumps(site.fusion.tracker_overrides())))
     return out
@@ -60,14 +76,7 @@ def track(run: Path, tracker: Tracker | None = None, **over) -> np.ndarray:
     if tracker is None:
         base = json.loads(str(z["overrides"]))
         base.update(over)
-        cov = None
-        if not NO_COVERAGE:
-            from fusion.configure import coverage_from_site
-            from schemas.config import load_site
-            site = load_site(run / "site.yaml")
-            site.fusion.occluder_height_m = OCC_H
-            cov = coverage_from_site(site)
-        tracker = Tracker(TrackerParams(**base), cov)
+        tracker = Tracker(TrackerParams(**base))
     period = 1.0 / float(z["cycle_hz"])
     cams = [str(c) for c in z["cams"]]
     off = np.concatenate([[0], np.cumsum(z["n"])])
@@ -89,7 +98,7 @@ def track(run: Path, tracker: Tracker | None = None, **over) -> np.ndarray:
             cyc(nxt)
             nxt += period
         tracker.push(cams[z["cam"][k]], int(z["seq"][k]), t, z["xy"][off[k]:off[k + 1]],
-                     z["mk"][off[k]:off[k + 1]])
+                     z["mk"][off[k]:off[k + 1]], None if IGNORE_HIDDEN else z["hid"][off[k]:off[k + 1]])
         t_last = t
     end = t_last + 2 * period + tracker.params.reorder_window_s
     while nxt <= end:
@@ -108,6 +117,28 @@ def load_truth(run: Path):
             key = (int(r["frame"]), int(r["actor_id"]))
             vis[key] = vis.get(key, 0) | int(r["visible"])
     return np.array(rows), vis
+
+
+def edge_errors(run: Path) -> dict:
+    """Per camera and hidden flag: count and median / 90th percentile distance of each
+    measurement to the nearest true person at its time (measurements within 2 m)."""
+    z = np.load(cache_batches(run))
+    truth, _ = load_truth(run)
+    off = np.concatenate([[0], np.cumsum(z["n"])])
+    times = np.unique(truth[:, 0])
+    out: dict = {}
+    for k in range(z["t"].shape[0]):
+        xy = z["xy"][off[k]:off[k + 1]]
+        if not len(xy):
+            continue
+        tt = times[np.argmin(np.abs(times - z["t"][k]))]
+        tr = truth[truth[:, 0] == tt][:, 2:4]
+        d = np.hypot(*(xy[:, None, :] - tr[None, :, :]).transpose(2, 0, 1)).min(axis=1)
+        for dd, h in zip(d, z["hid"][off[k]:off[k + 1]], strict=True):
+            if dd < 2.0:
+                out.setdefault(f"{z['cams'][z['cam'][k]]}/{'hidden' if h else 'seen'}", []).append(dd)
+    return {k: {"n": len(v), "med": round(float(np.median(v)), 3),
+                "p90": round(float(np.percentile(v, 90)), 3)} for k, v in sorted(out.items())}
 
 
 def analyse(run: Path, tracks: np.ndarray, label: str = "") -> dict:
@@ -169,16 +200,22 @@ if __name__ == "__main__":
     ap.add_argument("runs", nargs="+", type=Path)
     ap.add_argument("--set", action="append", default=[], help="name=value TrackerParams override")
     ap.add_argument("--brief", action="store_true")
-    ap.add_argument("--no-coverage", action="store_true")
-    ap.add_argument("--occ-h", type=float, default=1.0)
+    ap.add_argument("--edge", choices=("occl", "base"), default="occl")
+    ap.add_argument("--ignore-hidden", action="store_true")
+    ap.add_argument("--foot", action="append", default=[], help="name=value foot-section override")
+    ap.add_argument("--edge-errors", action="store_true", help="print measurement errors only")
     a = ap.parse_args()
-    NO_COVERAGE = a.no_coverage
-    OCC_H = a.occ_h
+    EDGE = a.edge
+    IGNORE_HIDDEN = a.ignore_hidden
+    FOOT = {k: json.loads(v) for k, v in (f.split("=") for f in a.foot)}
     over = {}
     for s in a.set:
         k, v = s.split("=")
         over[k] = json.loads(v)
     for run in a.runs:
+        if a.edge_errors:
+            print(json.dumps({"run": run.name, "edge": EDGE, "errors": edge_errors(run)}))
+            continue
         res = analyse(run, track(run, **over), json.loads((run / "run.json").read_text())["label"])
         if a.brief:
             for p in res["persons"].values():

@@ -70,7 +70,7 @@ class SiteReplay:
     def __init__(self, site: SiteConfig, progress: Progress | None = None) -> None:
         self.site = site
         self.progress = progress
-        self.pipelines = {n: EdgePipeline(edge_params(c)) for n, c in site.cameras.items()}
+        self.pipelines = {n: EdgePipeline(edge_params(c, site)) for n, c in site.cameras.items()}
         self.tracker = tracker_from_site(site)
         vis_progress = (lambda f: progress(f, "visibility map")) if progress else None
         grid, vis = site_grid_and_visibility(site, vis_progress)
@@ -147,7 +147,7 @@ class SiteReplay:
                 if (img.shape[1], img.shape[0]) != tuple(cam.image_size):
                     img = cv2.resize(img, tuple(cam.image_size), interpolation=cv2.INTER_AREA)
                 blobs = self.pipelines[name].process(img)
-                self.tracker.push(name, seqs[name], t, blobs.ground_xy, blobs.marker)
+                self.tracker.push(name, seqs[name], t, blobs.ground_xy, blobs.marker, blobs.foot_hidden)
                 self.last_frames[name] = (img, blobs.bbox)
                 seqs[name] += 1
                 frames += 1

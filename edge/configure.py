@@ -2,9 +2,26 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import numpy as np
+
 from edge.pipeline import EdgeParams
-from schemas.config import CameraConfig
+from schemas.config import CameraConfig, SiteConfig
 
 
-def edge_params(cam: CameraConfig) -> EdgeParams:
-    return EdgeParams.from_mapping(cam.model_dump(mode="python"))
+def site_occupancy(site: SiteConfig) -> tuple[np.ndarray, float, tuple[float, float]] | None:
+    """The site map as (occupied, resolution, origin) for the hidden-foot test; None when the
+    map file is absent (a camera can run before the site is mapped)."""
+    from scorer.grid import load_map
+
+    if not Path(site.map.path).exists():
+        return None
+    grid = load_map(site.map.path)
+    return np.asarray(grid.occupied, bool), float(grid.resolution), tuple(grid.origin)[:2]
+
+
+def edge_params(cam: CameraConfig, site: SiteConfig | None = None) -> EdgeParams:
+    """``site`` adds its map's obstacles (edge/occluders.py)."""
+    occupancy = site_occupancy(site) if site is not None else None
+    return EdgeParams.from_mapping(cam.model_dump(mode="python"), occupancy)

@@ -44,6 +44,7 @@ import cv2
 import numpy as np
 
 from edge.calibration import CameraIntrinsics, distort_points, image_to_ground, undistort_points
+from edge.occluders import Occluders
 
 FootAxis = Literal["centroid", "box"]
 _K3 = np.ones((3, 3), np.uint8)
@@ -60,6 +61,10 @@ class FootParams:
     axis: FootAxis = "centroid"
     half_depth_m: float = 0.18
     shadow_reach_m: float = 0.5
+    occluder_height_m: float = 1.5  # the map's obstacles, for the hidden-foot test; 0 disables
+    # a hidden foot is put this far along the hidden floor on its ray, from the obstacle's far
+    # side (0) to where the ray through the blob's lower edge meets the floor (1)
+    hidden_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         if self.axis not in ("centroid", "box"):
@@ -68,6 +73,10 @@ class FootParams:
             raise FootError(f"half_depth_m must be in [0, 1] m, got {self.half_depth_m}")
         if self.shadow_reach_m < 0:
             raise FootError(f"shadow_reach_m must be >= 0 (0 disables), got {self.shadow_reach_m}")
+        if not 0.0 <= self.hidden_fraction <= 1.0:
+            raise FootError(f"hidden_fraction must be in [0, 1], got {self.hidden_fraction}")
+        if not self.occluder_height_m >= 0:
+            raise FootError(f"occluder_height_m must be >= 0 (0 disables), got {self.occluder_height_m}")
 
 
 @dataclass(frozen=True)
@@ -179,14 +188,34 @@ def box_bottom_centres(bbox: np.ndarray) -> np.ndarray:
     return np.stack([(b[:, 0] + b[:, 2] - 1.0) * 0.5, b[:, 3] - 0.5], axis=1)
 
 
+@dataclass(frozen=True)
+class FootResult:
+    """Per blob: the foot pixel, the ground point and whether the foot is hidden."""
+
+    foot_px: np.ndarray  # (B, 2) raw pixels
+    ground: np.ndarray  # (B, 2) metres, NaN without H
+    hidden: np.ndarray  # (B,) bool: behind an obstacle or cut by the image's bottom border
+
+
+# how far nearer than a blob's near edge the floor is tested for being seen (metres)
+HIDDEN_PROBE_M = (0.05, 0.15)
+
+
 class FootLocator:
-    """Blobs (boxes and masks) → foot pixels (raw) and ground points (footprint centres)."""
+    """Blobs (boxes and masks) → foot pixels (raw) and ground points (footprint centres).
+
+    With ``occluders`` (the site's obstacles, edge/occluders.py) and a known camera pose, a
+    blob whose near edge rests on an obstacle — the floor just nearer than it is hidden from
+    this camera — is flagged ``hidden`` and its ground point is moved to the middle of the
+    hidden floor on its ray (see edge/occluders.py).
+    """
 
     def __init__(self, params: FootParams | None, H: np.ndarray | None,
-                 intrinsics: CameraIntrinsics | None) -> None:
+                 intrinsics: CameraIntrinsics | None, occluders: Occluders | None = None) -> None:
         self.params = params or FootParams()
         self.H = H
         self.intrinsics = intrinsics
+        self.occluders = occluders
         self.geometry: CameraGeometry | None = None
         self._Hinv: np.ndarray | None = None
         if H is not None:
@@ -203,20 +232,31 @@ class FootLocator:
 
         ``raw_fg``: the foreground before shadow removal (uint8), for legs lost as shadow.
         """
+        r = self.locate_all(bbox, masks, raw_fg)
+        return r.foot_px, r.ground
+
+    def locate_all(self, bbox: np.ndarray, masks: list[np.ndarray],
+                   raw_fg: np.ndarray | None = None,
+                   image_height: int | None = None) -> FootResult:
+        """``locate`` plus the hidden-foot flag; ``image_height`` (pixels) flags blobs cut by
+        the image's bottom border (their feet are below the frame)."""
         B = len(masks)
         p = self.params
+        bb = np.asarray(bbox, np.float64).reshape(-1, 4)
+        cut = (bb[:, 3] >= image_height) if image_height is not None else np.zeros(B, bool)
         if p.axis == "box" or B == 0:
             foot = box_bottom_centres(bbox)
             if self.H is None or B == 0:
-                return foot, np.full((B, 2), np.nan)
-            return foot, self._shift_image_up(foot)
+                return FootResult(foot, np.full((B, 2), np.nan), cut)
+            return FootResult(foot, self._shift_image_up(foot), cut)
         cen, env, starts = blob_shapes(bbox, masks)
         if self.H is None or self.geometry is None:
-            foot = np.stack([cen[:, 0], np.asarray(bbox, np.float64)[:, 3] - 0.5], axis=1)
+            foot = np.stack([cen[:, 0], bb[:, 3] - 0.5], axis=1)
             if self.H is None:
-                return foot, np.full((B, 2), np.nan)
-            return foot, self._shift_image_up(foot)
-        return self._radial(cen, env, starts, bbox, masks, raw_fg)
+                return FootResult(foot, np.full((B, 2), np.nan), cut)
+            return FootResult(foot, self._shift_image_up(foot), cut)
+        foot, ground, hidden = self._radial(cen, env, starts, bbox, masks, raw_fg)
+        return FootResult(foot, ground, hidden | cut)
 
     def _shift_image_up(self, foot: np.ndarray) -> np.ndarray:
         """Ground of the foot pixel, moved by the half-depth along image-up's ground direction."""
@@ -229,7 +269,8 @@ class FootLocator:
         return g0 + self.params.half_depth_m * up / np.where(n > 0, n, 1.0)
 
     def _radial(self, cen: np.ndarray, env: np.ndarray, starts: np.ndarray, bbox: np.ndarray,
-                masks: list[np.ndarray], raw_fg: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+                masks: list[np.ndarray], raw_fg: np.ndarray | None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         geo = self.geometry
         assert geo is not None
         B = cen.shape[0]
@@ -262,8 +303,20 @@ class FootLocator:
         unit = np.where(bad[:, None], ge[i_near] / np.maximum(near[:, None], 1e-12),
                         gc / np.where(az > 0, az, 1.0))
         edge = geo.nadir + near[:, None] * unit
-        ground = geo.nadir + (near + self.params.half_depth_m)[:, None] * unit
+        hidden = np.zeros(B, dtype=bool)
+        r_centre = near + self.params.half_depth_m
+        occ = self.occluders
+        if occ is not None:
+            probes = np.concatenate([geo.nadir + np.maximum(near - d, 0.0)[:, None] * unit
+                                     for d in HIDDEN_PROBE_M])
+            unseen = occ.occupied_at(probes) | occ.sight_blocked(probes, geo.nadir, geo.height)
+            hidden = unseen.reshape(len(HIDDEN_PROBE_M), B).any(axis=0)
+            if hidden.any():
+                start = occ.hidden_span(geo.nadir, unit[hidden], near[hidden], geo.height)
+                f = self.params.hidden_fraction
+                r_centre[hidden] = (1 - f) * start + f * near[hidden] + self.params.half_depth_m
+        ground = geo.nadir + r_centre[:, None] * unit
         foot = image_to_ground(self._Hinv, edge)
         if self.intrinsics is not None:
             foot = distort_points(foot, self.intrinsics)
-        return foot, ground
+        return foot, ground, hidden

@@ -28,6 +28,7 @@ from edge.calibration import (
 )
 from edge.foot import FootLocator, FootParams
 from edge.marker import MarkerParams, marker_evidence, marker_scores
+from edge.occluders import Occluders
 from edge.shadows import ShadowFilter, ShadowParams
 
 _DU = np.array([1.0, 0.0])
@@ -48,6 +49,11 @@ class BlobArrays:
     area_px: np.ndarray  # (B,) int32
     area_m2: np.ndarray  # (B,) float64
     marker: np.ndarray  # (B,) float32 in [0, 1]
+    foot_hidden: np.ndarray | None = None  # (B,) bool, edge/occluders.py; None: all False
+
+    def __post_init__(self) -> None:
+        if self.foot_hidden is None:
+            self.foot_hidden = np.zeros(self.ground_xy.shape[0], dtype=bool)
 
     def __len__(self) -> int:
         return int(self.ground_xy.shape[0])
@@ -55,7 +61,7 @@ class BlobArrays:
     @classmethod
     def empty(cls) -> BlobArrays:
         return cls(np.zeros((0, 2)), np.zeros((0, 4), np.int32), np.zeros((0, 2)),
-                   np.zeros(0, np.int32), np.zeros(0), np.zeros(0, np.float32))
+                   np.zeros(0, np.int32), np.zeros(0), np.zeros(0, np.float32), np.zeros(0, bool))
 
     def as_dict(self) -> dict[str, np.ndarray]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -77,6 +83,7 @@ class EdgeParams:
     intrinsics: CameraIntrinsics | None = None
     homography: np.ndarray | None = None
     fps: float = 15.0
+    occluders: Occluders | None = None  # the site's obstacles (hidden-foot test)
 
     def __post_init__(self) -> None:
         if self.homography is not None:
@@ -88,12 +95,16 @@ class EdgeParams:
             self.homography = H
 
     @classmethod
-    def from_mapping(cls, camera: Mapping[str, Any]) -> EdgeParams:
+    def from_mapping(cls, camera: Mapping[str, Any],
+                     occupancy: tuple[np.ndarray, float, tuple[float, float]] | None = None
+                     ) -> EdgeParams:
         """From a camera section (a plain dict, e.g. ``CameraConfig.model_dump()``).
 
         Keys the pipeline does not use at the top level (source, loop, ...) are ignored;
         unknown keys inside background/shadow/marker are an error. Without a homography,
         one is fitted from ``ground_points`` (pixels undistorted with the intrinsics first).
+        ``occupancy`` (occupied (rows, cols) bool, resolution, origin): the site map, for the
+        hidden-foot test at the foot section's ``occluder_height_m``.
         """
         bg = dict(camera.get("background") or {})
         blob_kw = {k: bg.pop(k) for k in ("min_area_px", "morph_kernel") if k in bg}
@@ -118,10 +129,15 @@ class EdgeParams:
             except CalibrationError as exc:
                 raise EdgeConfigError(f"ground_points: {exc}") from exc
         fps = camera.get("fps") or 15.0
+        occluders = None
+        if occupancy is not None and foot.occluder_height_m > 0:
+            occ, res, origin = occupancy
+            occluders = Occluders(np.asarray(occ, bool), float(res),
+                                  (float(origin[0]), float(origin[1])), foot.occluder_height_m)
         return cls(background=background, shadow=shadow, marker=marker, blobs=blobs, foot=foot,
                    min_area_m2=min_area_m2, intrinsics=intrinsics,
                    homography=None if H is None else np.asarray(H, np.float64),
-                   fps=float(fps))
+                   fps=float(fps), occluders=occluders)
 
 
 class EdgePipeline:
@@ -137,7 +153,7 @@ class EdgePipeline:
         self.shadows = ShadowFilter(self.params.shadow)
         self.extractor = BlobExtractor(self.params.blobs)
         self.locator = FootLocator(self.params.foot, self.params.homography,
-                                   self.params.intrinsics)
+                                   self.params.intrinsics, self.params.occluders)
         self._shadow_version = -1
         self.timings: dict[str, float] = dict.fromkeys(self.STAGES, 0.0)
         self.frames = 0
@@ -190,8 +206,9 @@ class EdgePipeline:
         blobs = self.extractor.extract(mask)
         t4 = time.perf_counter()
         tm["blobs"] = t4 - t3
-        foot, ground = self.locator.locate(
-            blobs.bbox, blobs.masks, fg if self.params.shadow.enabled else None)
+        located = self.locator.locate_all(
+            blobs.bbox, blobs.masks, fg if self.params.shadow.enabled else None, mask.shape[0])
+        foot, ground, hidden = located.foot_px, located.ground, located.hidden
         area_m2 = self.ground_area(foot, blobs.area_px)
         keep = None
         if self.params.homography is not None and self.params.min_area_m2 > 0:
@@ -201,7 +218,7 @@ class EdgePipeline:
         bbox, area_px, masks = blobs.bbox, blobs.area_px, blobs.masks
         if keep is not None and not keep.all():
             bbox, area_px, foot = bbox[keep], area_px[keep], foot[keep]
-            ground, area_m2 = ground[keep], area_m2[keep]
+            ground, area_m2, hidden = ground[keep], area_m2[keep], hidden[keep]
             masks = [m for m, k in zip(masks, keep, strict=True) if k]
         if colour_in and len(masks):
             fraction = marker_scores(frame, bbox, masks, self.params.marker)
@@ -212,7 +229,7 @@ class EdgePipeline:
         tm["marker"] = t6 - t5
         tm["total"] = t6 - t0
         return BlobArrays(ground_xy=ground, bbox=bbox, foot_px=foot, area_px=area_px,
-                          area_m2=area_m2, marker=marker)
+                          area_m2=area_m2, marker=marker, foot_hidden=hidden)
 
     def ground_area(self, foot_px: np.ndarray, area_px: np.ndarray) -> np.ndarray:
         """Blob area in m² at the foot point (NaN without H).

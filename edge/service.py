@@ -32,6 +32,7 @@ def blob_batch(site: str, camera: str, seq: int, t: float, size: tuple[int, int]
         site=site, camera=camera, seq=seq, t=t, image_size=size,
         ground_xy=blobs.ground_xy, bbox=blobs.bbox, foot_px=blobs.foot_px,
         area_px=blobs.area_px, area_m2=blobs.area_m2, marker=blobs.marker,
+        foot_hidden=blobs.foot_hidden,
         state=state if state in ("training", "running", "calibrating") else "running",
     )
 
@@ -45,7 +46,7 @@ class EdgeService(Service):
         self.camera = camera
         self.cam = site.camera(camera)
         self.exit_at_end = exit_at_end
-        self.pipeline = EdgePipeline(edge_params(self.cam), progress=self._progress)
+        self.pipeline = EdgePipeline(edge_params(self.cam, site), progress=self._progress)
         self.source: FrameSource | None = None
         self._latest: tuple[int, float, np.ndarray, np.ndarray | None, object] | None = None
         self._lock = threading.Lock()

@@ -63,7 +63,8 @@ class FusionService(Service):
             if batch.site != self.site.site:
                 self.count("wrong_site")
                 continue
-            ok = self.tracker.push(batch.camera, batch.seq, batch.t, batch.ground_xy, batch.marker)
+            ok = self.tracker.push(batch.camera, batch.seq, batch.t, batch.ground_xy, batch.marker,
+                                   batch.foot_hidden)
             if ok and batch.t > self._newest_t:
                 self._newest_t = batch.t
                 self._newest_arrival = time.monotonic()

@@ -41,7 +41,6 @@ import numpy as np
 from fusion import kernels
 from fusion.association import GateParams, associate
 from fusion.bank import CONSTANT_VELOCITY, MOTION_MODELS, RANDOM_WALK, ParticleBank, spread_of
-from fusion.coverage import CoverageMap
 from fusion.deletion import DeletionParams, MissWindow, duplicate_of_older, majority_below
 from fusion.errors import FusionInputError
 from fusion.friendly import FriendlyEvidence
@@ -101,8 +100,9 @@ class TrackerParams:
     merge_speed_mps: float = 0.5
     merge_frames: int = 5
     report_coast_s: float = 0.25  # a confirmed track unseen for longer is "coasting"
-    max_coast_s: float = 5.0  # a track unseen for longer is deleted, wherever it is
-    foot_hidden_rule: bool = False  # with a coverage map: see Tracker._consume_hidden
+    # a measurement flagged foot-hidden (edge/occluders.py) weights its filter with this σ;
+    # 0: it only counts as presence (Tracker._consume_hidden)
+    hidden_sigma_m: float = 0.0
     max_batch_age_s: float = 2.0
     max_future_s: float = 10.0
     reorder_window_s: float = 0.02
@@ -127,7 +127,7 @@ class TrackerParams:
         need(self.motion_model in MOTION_MODELS, "motion_model", f"one of {MOTION_MODELS}")
         for name in ("process_noise", "measurement_sigma", "gate_sigmas"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, name, "> 0")
-        for name in ("gate_floor_m", "report_coast_s", "max_coast_s", "max_batch_age_s", "max_future_s",
+        for name in ("gate_floor_m", "report_coast_s", "hidden_sigma_m", "max_batch_age_s", "max_future_s",
                      "reorder_window_s", "time_slot_s", "frame_s"):
             need(getattr(self, name) >= 0, name, ">= 0")
         need(0 <= self.friendly_rate <= 1, "friendly_rate", "in [0, 1]")
@@ -170,6 +170,7 @@ class Batch:
     t: float
     xy: np.ndarray  # (M, 2) ground metres
     marker: np.ndarray  # (M,) friendly marker score in [0, 1]
+    hidden: np.ndarray | None = None  # (M,) bool: foot hidden (edge/occluders.py); None: none
 
 
 @dataclass
@@ -217,11 +218,8 @@ class UnknownTrackError(KeyError):
 class Tracker:
     """Online multi-target tracker; see the module docstring for the time model."""
 
-    def __init__(
-        self, params: TrackerParams | None = None, coverage: CoverageMap | None = None
-    ) -> None:
+    def __init__(self, params: TrackerParams | None = None) -> None:
         self.params = p = params or TrackerParams()
-        self.coverage = coverage
         kernels.warm_up()
         self.rng = np.random.default_rng(p.seed)
         self.bank = ParticleBank(
@@ -270,13 +268,15 @@ class Tracker:
         t: float,
         xy: np.ndarray,
         marker: np.ndarray | None = None,
+        foot_hidden: np.ndarray | None = None,
     ) -> bool:
         """Buffer one camera frame: ``xy`` (M, 2) ground metres, ``marker`` (M,) scores in
-        [0, 1] (None: zeros). Returns False (and counts why) when the batch is dropped."""
+        [0, 1] (None: zeros), ``foot_hidden`` (M,) bool (None: none hidden). Returns False (and
+        counts why) when the batch is dropped."""
         c = self.counters
         p = self.params
         c["batches_in"] += 1
-        parsed = _parse_batch(camera, seq, t, xy, marker)
+        parsed = _parse_batch(camera, seq, t, xy, marker, foot_hidden)
         if isinstance(parsed, int):
             c["batches_malformed"] += 1
             c["measurements_dropped"] += parsed
@@ -398,8 +398,8 @@ class Tracker:
             shifted = mean + vel * lag[:, None] if bank.dim == 4 and lag.min() < 0 else mean
             assign = associate(b.xy, shifted, cov, self._gate)
             hit = gated = assign >= 0
-            if self.coverage is not None and p.foot_hidden_rule and np.any(hit):
-                hit = self._consume_hidden(b, assign, hit, shifted)
+            if b.hidden is not None and np.any(hit & b.hidden):
+                hit = self._consume_hidden(b, assign, hit, slots, lag, frame_lml)
             n_hit = int(np.count_nonzero(hit))
             if n_hit:
                 a = assign[hit]
@@ -442,9 +442,8 @@ class Tracker:
         slots = self.bank.slots()
         if slots.shape[0]:
             lml = frame_lml[slots]
+            self.misses.push(slots, lml < self._del.log_lik_threshold)
             seen = np.isfinite(lml)
-            expected = self._expected(slots, seen)
-            self.misses.push(slots, (lml < self._del.log_lik_threshold) & expected)
             self.hits[slots[seen]] += 1
             promote = (self.status[slots] == TENTATIVE) & (self.hits[slots] >= self._del.confirm_hits)
             self.status[slots[promote]] = CONFIRMED
@@ -454,7 +453,7 @@ class Tracker:
             merged = self.dup_count[slots] >= self._del.merge_frames
             stale = majority_below(
                 self.misses, slots, self.status[slots] == TENTATIVE, self._del
-            ) | (self.horizon - self.last_update[slots] > self.params.max_coast_s)
+            )
             kill = merged | stale
             if np.any(kill):
                 self._delete(slots[kill])
@@ -472,38 +471,29 @@ class Tracker:
         if len(births):
             self._start(births)
 
-    def _consume_hidden(self, b: Batch, assign: np.ndarray, hit: np.ndarray,
-                        mean: np.ndarray) -> np.ndarray:
-        """A camera that cannot see the floor at a filter's position sees at most the upper
-        body over the obstacle, and its foot point lands beyond the obstacle: a measurement of
-        that camera gated to that filter is taken as explained by it (not left for initiation)
-        but does not weight it. Returns the hits that do."""
-        assert self.coverage is not None
-        ok = self.coverage.seen_by(b.camera, mean[assign[hit]])
-        out = hit.copy()
-        out[np.flatnonzero(hit)[~ok]] = False
-        self.counters["measurements_explained"] += int(np.count_nonzero(~ok))
-        return out
-
-    def _expected(self, slots: np.ndarray, seen: np.ndarray) -> np.ndarray:
-        """(k,) bool: was a detection expected for these filters this frame? Without a
-        coverage map, always. With one, a confirmed filter that got no measurement was
-        expected to be seen where the weighted p_D over its particles is >= 1/2; its particles
-        then take the missed detection as evidence (weight × (1 − p_D), resampled), so the
-        cloud of a person behind a box stays in the hidden region instead of drifting out."""
-        out = np.ones(slots.shape[0], dtype=bool)
-        if self.coverage is None:
-            return out
-        idx = np.flatnonzero(~seen & (self.status[slots] == CONFIRMED))
-        if idx.shape[0] == 0:
-            return out
-        s = slots[idx]
-        pos = self.bank.positions(s)  # (2, k, P)
-        p_d = self.coverage.p_detect(np.moveaxis(pos, 0, -1)).astype(np.float64)
-        out[idx] = negative_information(self.bank.log_weight, s, p_d) >= 0.5
-        self.bank.uniform[s] = False
-        self.bank.resample(s, self.rng)
-        return out
+    def _consume_hidden(self, b: Batch, assign: np.ndarray, hit: np.ndarray, slots: np.ndarray,
+                        lag: np.ndarray, frame_lml: np.ndarray) -> np.ndarray:
+        """Measurements whose feet the camera could not see (over a box, below the frame) are
+        a person's presence but only a guess of his position: gated to a filter, one is
+        explained by it (not left for initiation) and counts as a detection for the τ rule
+        and for coasting, and weights it only with ``hidden_sigma_m`` (0: not at all), so it
+        cannot drag a filter that another camera sees away from that camera's measurement.
+        Returns the hits that weight their filter with the usual σ."""
+        assert b.hidden is not None
+        p = self.params
+        hid = hit & b.hidden
+        a = assign[hid]
+        fs = slots[a]
+        self.last_update[fs] = np.maximum(self.last_update[fs], b.t)
+        self.friendly.update(fs, b.marker[hid])
+        if p.hidden_sigma_m > 0:
+            lml = self.bank.update(fs, b.xy[hid], p.hidden_sigma_m, lag[a], self.rng,
+                                   p.resample_ess_fraction)
+            np.maximum.at(frame_lml, fs, np.maximum(lml, self._del.log_lik_threshold))
+        else:
+            np.maximum.at(frame_lml, fs, self._del.log_lik_threshold)
+        self.counters["measurements_explained"] += int(fs.shape[0])
+        return hit & ~b.hidden
 
     def _delete(self, slots: np.ndarray) -> None:
         self.bank.remove(slots)
@@ -611,20 +601,8 @@ class Tracker:
         return len(self._pending)
 
 
-def negative_information(log_weight: np.ndarray, slots: np.ndarray, p_d: np.ndarray) -> np.ndarray:
-    """A missed detection as a measurement: the weights of filters ``slots`` (rows of
-    ``log_weight``, in place) times 1 − p_D of each particle (``p_d`` (k, P)). Returns the
-    prior probability of a detection, Σ w_i p_D(x_i), per filter (k,)."""
-    lw = log_weight[slots].astype(np.float64)
-    w = np.exp(lw - lw.max(axis=1, keepdims=True))
-    w /= w.sum(axis=1, keepdims=True)
-    expected = np.sum(w * p_d, axis=1)
-    log_weight[slots] = (lw + np.log1p(-np.minimum(p_d, 1.0 - 1e-6))).astype(log_weight.dtype)
-    return expected
-
-
 def _parse_batch(
-    camera: object, seq: object, t: object, xy: object, marker: object
+    camera: object, seq: object, t: object, xy: object, marker: object, hidden: object = None
 ) -> Batch | int:
     """A validated Batch, or the number of measurements (0 if unknown) of a malformed one."""
     try:
@@ -656,7 +634,18 @@ def _parse_batch(
         if mk.shape[0] != m or not np.all(np.isfinite(mk)):
             return m
         mk = np.clip(mk, 0.0, 1.0)
-    return Batch(camera, int(seq), tf, arr.copy(), mk)
+    hid = None
+    if hidden is not None:
+        try:
+            hid = np.asarray(hidden).reshape(-1)
+        except (TypeError, ValueError):
+            return m
+        if hid.shape[0] != m or hid.dtype.kind not in "bui":
+            return m
+        hid = hid.astype(bool)
+        if not hid.any():
+            hid = None
+    return Batch(camera, int(seq), tf, arr.copy(), mk, hid)
 
 
 __all__ = [

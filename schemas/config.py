@@ -130,6 +130,12 @@ class FootConfig(_Section):
         "paper's bottom centre of the bounding box")
     half_depth_m: float = Field(0.18, ge=0, le=1, description="footprint centre behind the near edge")
     shadow_reach_m: float = Field(0.5, ge=0, description="legs lost as shadow are looked for this far")
+    occluder_height_m: float = Field(
+        1.5, ge=0, description="height of the map's obstacles for the hidden-foot test (edge/occluders.py): "
+        "at least the site's tallest furniture a person can stand behind; 0 disables it")
+    hidden_fraction: float = Field(
+        0.5, ge=0, le=1, description="a hidden foot is placed this far along the floor hidden behind "
+        "the obstacle (0: right behind it, 1: where the blob's lower edge meets the floor)")
 
 
 class MarkerConfig(_Section):
@@ -192,14 +198,8 @@ class FusionConfig(_Section):
     delete_tau: int | None = Field(None, ge=1)
     delete_log_likelihood: float | None = None
     history_length: int | None = Field(None, ge=1)
-    max_coast_s: float | None = Field(
-        None, gt=0, description="a track no camera could see is kept this long without a detection")
-    coverage: bool = Field(
-        True, description="p_D map from the cameras' calibration and the map: a track where no "
-        "camera sees the floor coasts instead of being deleted")
-    occluder_height_m: float = Field(
-        1.0, ge=0, description="height assumed for the map's obstacles when testing line of sight")
-    detect_prob: float = Field(0.9, gt=0, le=1, description="p_D where a camera sees the floor")
+    hidden_sigma_m: float | None = Field(
+        None, ge=0, description="σ with which a foot-hidden blob weights its track (0: presence only)")
     seed: int = 0
 
     def tracker_overrides(self) -> dict[str, Any]:
@@ -210,7 +210,8 @@ class FusionConfig(_Section):
             "gate_sigmas": "gate_sigmas", "max_batch_age_s": "max_batch_age_s",
             "reorder_window_s": "reorder_window_s", "confirm_hits": "confirm_hits",
             "delete_tau": "deletion_tau", "delete_log_likelihood": "log_lik_threshold",
-            "history_length": "history_length", "max_coast_s": "max_coast_s", "seed": "seed",
+            "history_length": "history_length", "hidden_sigma_m": "hidden_sigma_m",
+            "seed": "seed",
         }
         return {dst: getattr(self, src) for src, dst in names.items() if getattr(self, src) is not None}
 

@@ -75,6 +75,9 @@ class BlobBatch(Message):
     area_px: NDArray = Field(default_factory=lambda: _empty(0), description="(B,) pixels")
     area_m2: NDArray = Field(default_factory=lambda: _empty(0), description="(B,) m² on ground")
     marker: NDArray = Field(default_factory=lambda: _empty(0), description="(B,) friendly score")
+    foot_hidden: NDArray | None = Field(
+        None, description="(B,) bool: the blob's feet are hidden (behind an obstacle or below the "
+        "frame); its ground point is a guess (edge/occluders.py). Absent: none hidden")
     state: Literal["training", "running", "calibrating"] = "running"
 
     @model_validator(mode="after")
@@ -85,6 +88,11 @@ class BlobBatch(Message):
             {"ground_xy": (2,), "bbox": (4,), "foot_px": (2,), "area_px": (), "area_m2": (),
              "marker": ()},
         )
+        if self.foot_hidden is not None:
+            self._rows(n, {"foot_hidden": ()})
+            if self.foot_hidden.dtype.kind not in "bui":
+                raise ValueError(f"foot_hidden must be bool, got dtype {self.foot_hidden.dtype}")
+            self.foot_hidden = self.foot_hidden.astype(bool)
         if not np.isfinite(self.t):
             raise ValueError("t must be finite")
         return self

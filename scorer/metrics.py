@@ -81,6 +81,7 @@ class TrackMetrics:
     median_speed: float = math.nan
     slow_fraction: float = math.nan
     stopped_fraction: float = math.nan
+    guard_samples_off_map: int = 0  # guard samples beyond the near-map margin, taken as absent
     missing: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
@@ -237,12 +238,15 @@ def track_metrics(
         prox = np.zeros(len(t))
         for g in guards:
             gpos, ghead, present = _guard_at(g, t, p)
+            # a guard's tracker output can stray beyond the map (a foot point behind a wall,
+            # a coasting track): such samples say nothing about where the guard looks
+            near = grid.in_bounds(grid.world_to_cell(clamp_near_map(grid, gpos)))
+            m.guard_samples_off_map += int(np.count_nonzero(present & ~near))
+            present &= near
             if not present.any():
                 continue
             gpos = clamp_near_map(grid, gpos[present])
             gcells = grid.world_to_cell(gpos)
-            if not grid.in_bounds(gcells).all():
-                raise MapError("a guard track leaves the map")
             gfree = grid.free[gcells[:, 0], gcells[:, 1]]
             gpos = np.where(gfree[:, None], gpos, grid.cell_to_world(snap_to_free(grid, gcells)))
             vis, pr = sentry_proximity_pairs(

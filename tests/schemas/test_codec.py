@@ -177,3 +177,16 @@ def test_keys() -> None:
     assert keys.ros2dds_topic("", "/goal_pose") == "goal_pose"
     with pytest.raises(ValueError, match="site"):
         keys.tracks("bad/site")
+
+
+def test_blob_batch_foot_hidden_is_optional_and_round_trips() -> None:
+    base = dict(site="s", camera="c", seq=0, t=1.0, image_size=(640, 480),
+                ground_xy=np.zeros((2, 2)), bbox=np.zeros((2, 4)), foot_px=np.zeros((2, 2)),
+                area_px=np.ones(2), area_m2=np.ones(2), marker=np.zeros(2))
+    assert decode(encode(BlobBatch(**base)), BlobBatch).foot_hidden is None
+    b = decode(encode(BlobBatch(**base, foot_hidden=np.array([True, False]))), BlobBatch)
+    assert b.foot_hidden.dtype == bool and b.foot_hidden.tolist() == [True, False]
+    with pytest.raises(ValueError, match="foot_hidden"):
+        BlobBatch(**base, foot_hidden=np.array([True]))
+    with pytest.raises(ValueError, match="foot_hidden"):
+        BlobBatch(**base, foot_hidden=np.array([0.5, 1.0]))

@@ -144,3 +144,22 @@ def test_calibration_errors(tmp_path):
     bad.write_text("{not json")
     with pytest.raises(CalibrationError, match="not valid JSON"):
         Calibration.load(bad)
+
+
+def test_guard_samples_beyond_the_map_are_absent_not_an_error(hall):
+    """Tracker output for a guard can stray beyond the map (a foot point behind a wall): those
+    samples count as the guard being absent, and are counted, instead of failing the scoring."""
+    grid, vhat = hall
+    gt, gxy = guard_patrol(60.0, 0.2)
+    t, xy = walk(dark_path(grid, START, GOAL, vhat, 0.0).xy, 1.2, 0.2)
+    ref = track_metrics(grid, t, xy, [GuardTrack(gt, gxy)], vhat)
+    x1 = grid.extent[1]
+    stray = gxy.copy()
+    off = (gt > t[0] + 0.3 * (t[-1] - t[0])) & (gt < t[0] + 0.6 * (t[-1] - t[0]))
+    stray[off, 0] = x1 + 3.0  # far beyond the near-map margin
+    m = track_metrics(grid, t, xy, [GuardTrack(gt, stray)], vhat)
+    assert m.guard_samples_off_map > 0
+    assert np.isfinite(m.mean_sentry_proximity) and 0 <= m.time_in_view_fraction <= 1
+    # absent for a while, the guard sees the track no more than when he was there throughout
+    assert m.time_in_view_fraction <= ref.time_in_view_fraction + 1e-9
+    assert ref.guard_samples_off_map == 0

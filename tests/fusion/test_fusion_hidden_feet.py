@@ -1,0 +1,70 @@
+"""Foot-hidden measurements (edge/occluders.py) in the tracker: presence, not a pull."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fusion.tracker import CONFIRMED, Tracker, TrackerParams
+
+FPS = 15.0
+
+
+def _run(flag: bool | None, seconds: float = 6.0, only_hidden_after: float | None = None):
+    """A person walking at 0.8 m/s along x, seen by cam0 correctly and by cam1 over a box: its
+    foot point lies beyond him along +y, 0.2 m growing to 1.6 m. Returns the ids matched to him
+    per frame and the distance of the matched track."""
+    rng = np.random.default_rng(3)
+    tr = Tracker(TrackerParams(seed=1))
+    ids, err = [], []
+    n = int(seconds * FPS)
+    for k in range(n):
+        t = k / FPS
+        truth = np.array([1.0 + 0.8 * t, 2.0])
+        shift = 0.2 + 1.4 * k / (n - 1)
+        if only_hidden_after is None or t < only_hidden_after:
+            tr.push("cam0", k, t, truth[None] + rng.normal(0, 0.05, (1, 2)))
+        hidden = None if flag is None else np.array([flag])
+        tr.push("cam1", k, t + 0.003, truth[None] + [0.0, shift] + rng.normal(0, 0.05, (1, 2)),
+                None, hidden)
+        tab = tr.cycle(t + 0.03)
+        ok = (tab.status == CONFIRMED) & ~tab.coasting
+        if ok.any():
+            d = np.hypot(*(tab.mean[ok] - truth).T)
+            j = int(np.argmin(d))
+            ids.append(int(tab.ids[ok][j]) if d[j] < 1.0 else -1)
+            err.append(float(d[j]))
+        else:
+            ids.append(-1)
+            err.append(np.inf)
+    return np.array(ids), np.array(err)
+
+
+def test_unflagged_displaced_measurements_break_a_seen_track() -> None:
+    ids, err = _run(None)
+    seen = ids[ids >= 0]
+    # the filter sits between the two cameras and is lost or replaced: the case being fixed
+    assert len(set(seen.tolist())) > 1 or np.mean(ids < 0) > 0.2 or np.max(err[20:]) > 0.5
+
+
+def test_flagged_displaced_measurements_do_not_pull_or_delete_a_seen_track() -> None:
+    ids, err = _run(True)
+    late = ids[10:]
+    assert np.all(late >= 0) and len(set(late.tolist())) == 1
+    assert np.max(err[10:]) < 0.3
+
+
+def test_a_track_seen_only_with_hidden_feet_stays_alive() -> None:
+    ids, _ = _run(True, seconds=4.0, only_hidden_after=2.0)
+    # cam0 stops seeing him at 2 s; cam1's hidden-foot blobs keep the same track alive
+    late = ids[int(2.5 * FPS):]
+    assert np.all(late == ids[int(1.5 * FPS)]) and late[0] >= 0
+
+
+def test_hidden_flag_must_match_the_measurements() -> None:
+    tr = Tracker(TrackerParams())
+    assert not tr.push("cam0", 0, 0.0, np.zeros((2, 2)), None, np.array([True]))
+    assert tr.counters["batches_malformed"] == 1
+    assert tr.push("cam0", 1, 0.0, np.zeros((2, 2)), None, np.array([True, False]))
+    with pytest.raises(Exception, match="hidden_sigma_m"):
+        TrackerParams(hidden_sigma_m=-1.0)

@@ -64,6 +64,7 @@ COUNTERS = (
     "measurements_in",
     "measurements_dropped",
     "measurements_associated",
+    "measurements_explained",
     "tracks_started",
     "tracks_deleted",
     "tracks_merged",
@@ -100,6 +101,9 @@ class TrackerParams:
     merge_speed_mps: float = 0.5
     merge_frames: int = 5
     report_coast_s: float = 0.25  # a confirmed track unseen for longer is "coasting"
+    # a measurement flagged foot-hidden (edge/occluders.py) weights its filter with this σ;
+    # 0: it only counts as presence (Tracker._consume_hidden)
+    hidden_sigma_m: float = 0.0
     max_batch_age_s: float = 2.0
     max_future_s: float = 10.0
     reorder_window_s: float = 0.02
@@ -124,7 +128,7 @@ class TrackerParams:
         need(self.motion_model in MOTION_MODELS, "motion_model", f"one of {MOTION_MODELS}")
         for name in ("process_noise", "measurement_sigma", "gate_sigmas"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, name, "> 0")
-        for name in ("gate_floor_m", "report_coast_s", "max_batch_age_s", "max_future_s",
+        for name in ("gate_floor_m", "report_coast_s", "hidden_sigma_m", "max_batch_age_s", "max_future_s",
                      "reorder_window_s", "time_slot_s", "frame_s"):
             need(getattr(self, name) >= 0, name, ">= 0")
         need(0 <= self.friendly_rate <= 1, "friendly_rate", "in [0, 1]")
@@ -168,6 +172,7 @@ class Batch:
     t: float
     xy: np.ndarray  # (M, 2) ground metres
     marker: np.ndarray  # (M,) friendly marker score in [0, 1]
+    hidden: np.ndarray | None = None  # (M,) bool: foot hidden (edge/occluders.py); None: none
 
 
 @dataclass
@@ -278,13 +283,15 @@ class Tracker:
         t: float,
         xy: np.ndarray,
         marker: np.ndarray | None = None,
+        foot_hidden: np.ndarray | None = None,
     ) -> bool:
         """Buffer one camera frame: ``xy`` (M, 2) ground metres, ``marker`` (M,) scores in
-        [0, 1] (None: zeros). Returns False (and counts why) when the batch is dropped."""
+        [0, 1] (None: zeros), ``foot_hidden`` (M,) bool (None: none hidden). Returns False (and
+        counts why) when the batch is dropped."""
         c = self.counters
         p = self.params
         c["batches_in"] += 1
-        parsed = _parse_batch(camera, seq, t, xy, marker)
+        parsed = _parse_batch(camera, seq, t, xy, marker, foot_hidden)
         if isinstance(parsed, int):
             c["batches_malformed"] += 1
             c["measurements_dropped"] += parsed
@@ -406,7 +413,9 @@ class Tracker:
             lag = np.minimum(b.t - bank.time[slots], 0.0)
             shifted = mean + vel * lag[:, None] if bank.dim == 4 and lag.min() < 0 else mean
             assign = associate(b.xy, shifted, cov, self._gate)
-            hit = assign >= 0
+            hit = gated = assign >= 0
+            if b.hidden is not None and np.any(hit & b.hidden):
+                hit = self._consume_hidden(b, assign, hit, slots, lag, frame_lml)
             n_hit = int(np.count_nonzero(hit))
             if n_hit:
                 a = assign[hit]
@@ -417,9 +426,9 @@ class Tracker:
                 self.last_update[fs] = np.maximum(self.last_update[fs], b.t)
                 self.friendly.update(fs, b.marker[hit])
                 c["measurements_associated"] += n_hit
-            if n_hit < m:
-                miss = ~hit
-                left.append((b.xy[miss], np.full(m - n_hit, b.t), b.marker[miss]))
+            miss = ~gated
+            if np.any(miss):
+                left.append((b.xy[miss], np.full(int(np.count_nonzero(miss)), b.t), b.marker[miss]))
         if filters:
             fs = np.concatenate(filters) if len(filters) > 1 else filters[0]
             one = len(filters) == 1
@@ -481,6 +490,30 @@ class Tracker:
         births = self.initiator.step(xy, t, mk)
         if len(births):
             self._start(births)
+
+    def _consume_hidden(self, b: Batch, assign: np.ndarray, hit: np.ndarray, slots: np.ndarray,
+                        lag: np.ndarray, frame_lml: np.ndarray) -> np.ndarray:
+        """Measurements whose feet the camera could not see (over a box, below the frame) are
+        a person's presence but only a guess of his position: gated to a filter, one is
+        explained by it (not left for initiation) and counts as a detection for the τ rule
+        and for coasting, and weights it only with ``hidden_sigma_m`` (0: not at all), so it
+        cannot drag a filter that another camera sees away from that camera's measurement.
+        Returns the hits that weight their filter with the usual σ."""
+        assert b.hidden is not None
+        p = self.params
+        hid = hit & b.hidden
+        a = assign[hid]
+        fs = slots[a]
+        self.last_update[fs] = np.maximum(self.last_update[fs], b.t)
+        self.friendly.update(fs, b.marker[hid])
+        if p.hidden_sigma_m > 0:
+            lml = self.bank.update(fs, b.xy[hid], p.hidden_sigma_m, lag[a], resample=True,
+                                   ess_fraction=p.resample_ess_fraction)
+            np.maximum.at(frame_lml, fs, np.maximum(lml, self._del.log_lik_threshold))
+        else:
+            np.maximum.at(frame_lml, fs, self._del.log_lik_threshold)
+        self.counters["measurements_explained"] += int(fs.shape[0])
+        return hit & ~b.hidden
 
     def _delete(self, slots: np.ndarray) -> None:
         self.bank.remove(slots)
@@ -612,7 +645,7 @@ class Tracker:
 
 
 def _parse_batch(
-    camera: object, seq: object, t: object, xy: object, marker: object
+    camera: object, seq: object, t: object, xy: object, marker: object, hidden: object = None
 ) -> Batch | int:
     """A validated Batch, or the number of measurements (0 if unknown) of a malformed one."""
     try:
@@ -649,7 +682,18 @@ def _parse_batch(
                 return m
             if lo < 0.0 or hi > 1.0:
                 np.clip(mk, 0.0, 1.0, out=mk)
-    return Batch(camera, int(seq), tf, arr, mk)
+    hid = None
+    if hidden is not None:
+        try:
+            hid = np.asarray(hidden).reshape(-1)
+        except (TypeError, ValueError):
+            return m
+        if hid.shape[0] != m or hid.dtype.kind not in "bui":
+            return m
+        hid = hid.astype(bool)
+        if not hid.any():
+            hid = None
+    return Batch(camera, int(seq), tf, arr, mk, hid)
 
 
 __all__ = [

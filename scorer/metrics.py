@@ -84,6 +84,7 @@ class TrackMetrics:
     slow_fraction: float = math.nan
     stopped_fraction: float = math.nan
     off_map_samples: int = 0  # samples farther than NEAR_MAP_M outside the map, left out
+    guard_samples_off_map: int = 0  # guard samples beyond the near-map margin, taken as absent
     missing: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
@@ -243,10 +244,12 @@ def track_metrics(
         prox = np.zeros(len(t))
         for g in guards:
             gpos, ghead, present = _guard_at(g, t, p)
+            # a guard's tracker output can stray beyond the map (a foot point behind a wall,
+            # a coasting track): such samples say nothing about where the guard looks
             gpos = clamp_near_map(grid, gpos)
-            # a guard farther off the map than NEAR_MAP_M is absent there (no line of sight
-            # can be cast from outside the map)
-            present &= grid.in_bounds(grid.world_to_cell(gpos))
+            near = grid.in_bounds(grid.world_to_cell(gpos))
+            m.guard_samples_off_map += int(np.count_nonzero(present & ~near))
+            present &= near
             if not present.any():
                 continue
             gpos = gpos[present]

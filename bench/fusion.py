@@ -230,11 +230,34 @@ def memory(hours: float) -> None:
                   f"{tracker.counters['tracks_started']:>9}{el:>10.2f}", flush=True)
 
 
+def seeds(n: int, steps: int) -> None:
+    """darkpath alone over seeds 1..n of the head-to-head scenario: MOTA / IDF1 of the recorded
+    rows (and of the per-step rows), clean and with misses and clutter."""
+    for p_miss, clutter in ((0.0, 0.0), (0.05, 1.0)):
+        rec, step = [], []
+        for seed in range(1, n + 1):
+            truth, batches = scenario(10, steps, seed=seed, p_miss=p_miss, clutter=clutter)
+            _, step_rows, recorded = run_darkpath(batches, TrackerParams(n_particles=500))
+            rec.append(evaluate(truth, recorded))
+            step.append(evaluate(truth, step_rows))
+        print(f"\n== seeds 1-{n}, {steps} steps, {p_miss:.0%} missed, {clutter:g} clutter/frame")
+        print("recorded MOTA " + " ".join(f"{m['mota']:.3f}" for m in rec))
+        for name, ms in (("recorded", rec), ("per-step", step)):
+            print(f"{name:<9} mean MOTA {np.mean([m['mota'] for m in ms]):.4f}  mean IDF1 "
+                  f"{np.mean([m['idf1'] for m in ms]):.4f}  switches "
+                  f"{sum(m['num_switches'] for m in ms):.0f}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps, 6 simulated minutes")
     ap.add_argument("--no-memory", action="store_true")
+    ap.add_argument("--seeds", type=int, default=0, metavar="N",
+                    help="only darkpath's accuracy over seeds 1..N (150 steps each)")
     args = ap.parse_args()
+    if args.seeds:
+        seeds(args.seeds, 150)
+        return 0
     steps = 100 if args.quick else 300
     head_to_head(steps)
     head_to_head(steps, p_miss=0.05, clutter=1.0)

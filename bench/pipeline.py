@@ -108,7 +108,7 @@ class CameraEncoder:
             "ground_xy": None, "bbox": array_to_wire(bbox), "foot_px": array_to_wire(foot),
             "area_px": array_to_wire(np.full(BLOBS, 2400.0)),
             "area_m2": array_to_wire(np.full(BLOBS, 0.5)),
-            "marker": array_to_wire(np.zeros(BLOBS)), "state": "running",
+            "marker": array_to_wire(np.zeros(BLOBS)), "foot_hidden": None, "state": "running",
         }
         self.envelope = {"v": SCHEMA_VERSION, "kind": BlobBatch.kind, "data": self.data}
         self._xy = {"dtype": "<f8", "shape": [BLOBS, 2], "data": b""}

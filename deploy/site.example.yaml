@@ -57,6 +57,11 @@ cameras:                          # one entry per camera; `darkpath edge --camer
       axis: centroid              # centroid (camera ray through the blob centroid) or box (paper)
       half_depth_m: 0.18          # footprint centre behind the silhouette's near edge
       shadow_reach_m: 0.5         # legs lost as shadow are looked for this far below the blob
+      occluder_height_m: 1.5      # the map's obstacles are this tall for the hidden-foot test
+                                  # (a blob resting on an obstacle's image: feet unseen); set it
+                                  # to the site's tallest furniture, 0 turns the test off
+      hidden_fraction: 0.5        # a hidden foot is put this far along the floor the camera
+                                  # cannot see behind the obstacle
     marker:                       # the guards' marker colour, OpenCV HSV (H 0-179), per camera
       hsv_lower: [5, 150, 120]
       hsv_upper: [22, 255, 255]
@@ -75,6 +80,8 @@ fusion:                           # null = the tracker's tuned default (fusion/t
   delete_tau: null                # deletion window τ (frames)
   delete_log_likelihood: null     # weak-likelihood threshold (log of the marginal)
   history_length: null            # positions kept per track (bounded memory)
+  hidden_sigma_m: null            # σ with which a foot-hidden blob moves its track (default 0:
+                                  # it only keeps the track alive)
   seed: 0
 
 scorer:

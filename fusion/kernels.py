@@ -46,6 +46,44 @@ def _moments_of(
 
 
 @njit(inline="always")
+def _weighted_moments(
+    s: np.ndarray, f: int, w: np.ndarray, tot: float
+) -> tuple[float, float, float, float, float, float, float]:
+    """Moments of filter f's particles under weights w / tot (unnormalised w, length P).
+    _uniform_moments is the same for equal weights without the weight loads (the common case:
+    after resampling)."""
+    p = s.shape[2]
+    four = s.shape[0] == 4
+    x = s[0, f]
+    y = s[1, f]
+    mx = 0.0
+    my = 0.0
+    vx = 0.0
+    vy = 0.0
+    for i in range(p):
+        mx += w[i] * x[i]
+        my += w[i] * y[i]
+    if four:
+        for i in range(p):
+            vx += w[i] * s[2, f, i]
+            vy += w[i] * s[3, f, i]
+    mx /= tot
+    my /= tot
+    vx /= tot
+    vy /= tot
+    sxx = 0.0
+    sxy = 0.0
+    syy = 0.0
+    for i in range(p):
+        dx = x[i] - mx
+        dy = y[i] - my
+        sxx += w[i] * dx * dx
+        sxy += w[i] * dx * dy
+        syy += w[i] * dy * dy
+    return mx, my, sxx / tot, sxy / tot, syy / tot, vx, vy
+
+
+@njit(inline="always")
 def _uniform_moments(s: np.ndarray, f: int) -> tuple[float, float, float, float, float, float, float]:
     """Moments of filter f's particles with equal weights (after resampling)."""
     p = s.shape[2]
@@ -161,42 +199,6 @@ def moments(
     for j in range(slots.shape[0]):
         f = slots[j]
         _put_moments(f if by_slot else j, _moments_of(s, lw, uniform, f, w), mean, cov, vel)
-
-
-@njit(inline="always")
-def _weighted_moments(
-    s: np.ndarray, f: int, w: np.ndarray, tot: float
-) -> tuple[float, float, float, float, float, float, float]:
-    """Moments of filter f's particles under weights w / tot (unnormalised w, length P)."""
-    p = s.shape[2]
-    four = s.shape[0] == 4
-    x = s[0, f]
-    y = s[1, f]
-    mx = 0.0
-    my = 0.0
-    vx = 0.0
-    vy = 0.0
-    for i in range(p):
-        mx += w[i] * x[i]
-        my += w[i] * y[i]
-    if four:
-        for i in range(p):
-            vx += w[i] * s[2, f, i]
-            vy += w[i] * s[3, f, i]
-    mx /= tot
-    my /= tot
-    vx /= tot
-    vy /= tot
-    sxx = 0.0
-    sxy = 0.0
-    syy = 0.0
-    for i in range(p):
-        dx = x[i] - mx
-        dy = y[i] - my
-        sxx += w[i] * dx * dx
-        sxy += w[i] * dx * dy
-        syy += w[i] * dy * dy
-    return mx, my, sxx / tot, sxy / tot, syy / tot, vx, vy
 
 
 @njit(**_OPTS)

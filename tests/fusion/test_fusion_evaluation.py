@@ -88,6 +88,16 @@ def _write(tmp_path, truth: np.ndarray, roles: dict[int, str], tracks: np.ndarra
     return tp, kp
 
 
+def _evaluate_cli(capsys, truth_csv, tracks_csv, *extra: str) -> dict:
+    """`darkpath evaluate --truth T --tracks K [extra]` through its parser; its JSON."""
+    parser = argparse.ArgumentParser()
+    cmd.add_parser(parser.add_subparsers())
+    args = parser.parse_args(["evaluate", "--truth", str(truth_csv), "--tracks", str(tracks_csv),
+                              *extra])
+    assert args.func(args) == 0
+    return json.loads(capsys.readouterr().out)
+
+
 @pytest.mark.parametrize("with_role_column", [True, False])
 def test_evaluate_command_per_role(tmp_path, capsys, with_role_column: bool) -> None:
     truth = _truth()
@@ -95,19 +105,12 @@ def test_evaluate_command_per_role(tmp_path, capsys, with_role_column: bool) -> 
     tracks[:, 1] += 10
     tp, kp = _write(tmp_path, truth, {1: "intruder", 2: "guard"}, tracks,
                     {11: "intruder", 12: "guard"} if with_role_column else None)
-    parser = argparse.ArgumentParser()
-    cmd.add_parser(parser.add_subparsers())
-    args = parser.parse_args(["evaluate", "--truth", str(tp), "--tracks", str(kp),
-                              "--role", "intruder,guard"])
-    assert args.func(args) == 0
-    out = json.loads(capsys.readouterr().out)
+    out = _evaluate_cli(capsys, tp, kp, "--role", "intruder,guard")
     assert set(out) == {"intruder", "guard"}
     for role in out:
         assert out[role]["mota"] == 1.0  # the other role's track is neither hit nor FP
         assert out[role]["num_objects"] == 20
-    args = parser.parse_args(["evaluate", "--truth", str(tp), "--tracks", str(kp)])
-    assert args.func(args) == 0
-    assert json.loads(capsys.readouterr().out)["all"]["num_objects"] == 40
+    assert _evaluate_cli(capsys, tp, kp)["all"]["num_objects"] == 40
 
 
 def test_rows_out_of_time_order_score_the_same(tmp_path, capsys) -> None:
@@ -131,12 +134,7 @@ def test_rows_out_of_time_order_score_the_same(tmp_path, capsys) -> None:
             t, i, x, y = tracks[k]
             role = "unknown" if late[k] or t < 0.45 else roles[int(i)]
             f.write(f"{t:.3f},{int(i)},{x:.3f},{y:.3f},{role}\n")
-    parser = argparse.ArgumentParser()
-    cmd.add_parser(parser.add_subparsers())
-    args = parser.parse_args(["evaluate", "--truth", str(tp), "--tracks", str(kp),
-                              "--role", "intruder,guard"])
-    assert args.func(args) == 0
-    out = json.loads(capsys.readouterr().out)
+    out = _evaluate_cli(capsys, tp, kp, "--role", "intruder,guard")
     for role in ("intruder", "guard"):
         assert out[role]["mota"] == 1.0 and out[role]["num_misses"] == 0
 

@@ -13,6 +13,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -91,11 +92,22 @@ def site_children(site: SiteConfig, site_path: Path, router: bool = True,
 
 
 class Launcher:
-    def __init__(self, specs: list[ChildSpec], out=None) -> None:  # type: ignore[no-untyped-def]
+    """Runs children, restarts those that fail (with backoff), stops them all on a signal.
+
+    ``held`` children start only once ``ready()`` is true (checked about twice a second), or
+    after ``hold_max_s`` anyway: cameras wait for the services that listen to them."""
+
+    def __init__(self, specs: list[ChildSpec], out=None,  # type: ignore[no-untyped-def]
+                 held: Collection[str] = (), ready: Callable[[], bool] | None = None,
+                 hold_max_s: float = 120.0) -> None:
         self.children = [Child(s) for s in specs]
         self.out = out or sys.stdout
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        held_names = set(held)
+        self._held = [c for c in self.children if c.spec.name in held_names] if ready else []
+        self._ready = ready
+        self._hold_max_s = hold_max_s
 
     def say(self, name: str, line: str) -> None:
         with self._lock:
@@ -157,19 +169,42 @@ class Launcher:
             for s in (signal.SIGINT, signal.SIGTERM):
                 previous[s] = signal.signal(s, lambda *_: self.stop())
         try:
-            for i, child in enumerate(self.children):
+            held_ids = {id(c) for c in self._held}
+            for i, child in enumerate(c for c in self.children if id(c) not in held_ids):
                 self._start(child)
                 if i == 0 and child.spec.name == "router":
                     time.sleep(0.3)
-            end = None if duration_s is None else time.monotonic() + duration_s
+            t0 = time.monotonic()
+            end = None if duration_s is None else t0 + duration_s
+            next_check = t0
+            if self._held:
+                self.say("up", f"{', '.join(c.spec.name for c in self._held)} wait for the "
+                               "services they feed (a first start compiles kernels, ~20 s)")
             while not self._stop.is_set() and (end is None or time.monotonic() < end):
                 self.poll()
+                if self._held and time.monotonic() >= next_check:
+                    self._release_held(time.monotonic() - t0)
+                    next_check = time.monotonic() + 0.5
                 self._stop.wait(0.1)
         finally:
             self.shutdown()
             for s, h in previous.items():
                 signal.signal(s, h)
         return 0
+
+    def _release_held(self, waited_s: float) -> None:
+        assert self._ready is not None
+        ready = self._ready()
+        if not ready and waited_s < self._hold_max_s:
+            return
+        if ready:
+            self.say("up", f"services live after {waited_s:.0f} s: starting the held children")
+        else:
+            self.say("up", f"services not live after {waited_s:.0f} s: starting the held "
+                           "children anyway")
+        held, self._held = self._held, []
+        for child in held:
+            self._start(child)
 
     def shutdown(self) -> None:
         live = [c for c in self.children if c.proc is not None and c.proc.poll() is None]

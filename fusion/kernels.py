@@ -591,34 +591,32 @@ def duplicates(
                 out[i] = True
 
 
-_warm = False
+_warm: set[str] = set()
 
 
-def warm_up() -> None:
-    """Compile (or load from the cache) every kernel for float32 and float64 banks, once per
-    process, so no compilation lands in a timed or real-time loop."""
-    global _warm
-    if _warm:
+def warm_up(dtype: type | np.dtype = np.float32) -> None:
+    """Compile (or load from the cache) every kernel for a bank of ``dtype``, once per process
+    and dtype, so no compilation lands in a timed or real-time loop. A cold compile takes tens
+    of seconds of CPU (the particle kernels per dtype about two thirds of it); cached, ~2 s."""
+    name = np.dtype(dtype).name
+    if name in _warm:
         return
-    _warm = True
-    two = np.zeros((2, 2))
-    gated_cost(two, two, np.zeros((2, 2, 2)), 1.0, 1.0, 1.0, np.zeros((2, 2)))
-    optimal_assign(two, np.zeros(2, dtype=np.int64))
-    radius_components(two, 1.0, np.zeros(2, dtype=np.int64))
-    duplicates(two, two, np.arange(2, dtype=np.int64), 1.0, 1.0, np.zeros(2, dtype=np.bool_))
+    if not _warm:
+        two = np.zeros((2, 2))
+        gated_cost(two, two, np.zeros((2, 2, 2)), 1.0, 1.0, 1.0, np.zeros((2, 2)))
+        optimal_assign(two, np.zeros(2, dtype=np.int64))
+        radius_components(two, 1.0, np.zeros(2, dtype=np.int64))
+        duplicates(two, two, np.arange(2, dtype=np.int64), 1.0, 1.0, np.zeros(2, dtype=np.bool_))
+    _warm.add(name)
     st = stream.new_stream(0)
-    stream.fill_normal(st, np.zeros(2))
-    stream.fill_uniform(st, np.zeros(2))
-    for dtype in (np.float32, np.float64):
-        s = np.zeros((4, 2, 3), dtype=dtype)
-        lw = np.full((2, 3), -math.log(3), dtype=dtype)
-        uni = np.zeros(2, dtype=np.bool_)
-        sl = np.arange(2, dtype=np.int64)
-        flags = np.zeros(2, dtype=np.bool_)
-        m, c, v = np.zeros((2, 2)), np.zeros((2, 2, 2)), np.zeros((2, 2))
-        for sd in (s, s[:2]):
-            predict(sd, lw, uni, sl, np.ones(2), 0.1, np.ones(3, dtype=dtype), st, m, c, v)
-            moments(sd, lw, uni, sl, m, c, v, True)
-            update(sd, lw, uni, sl, np.zeros((2, 2)), np.zeros(2), 1.0, 0.0, np.zeros(2), True,
-                   np.zeros(0), st, 1.0, flags, flags.copy(), m, c, v)
-            resample(sd, lw, uni, sl, np.zeros(0), st, 1.0, flags)
+    s = np.zeros((4, 2, 3), dtype=dtype)
+    lw = np.full((2, 3), -math.log(3), dtype=dtype)
+    uni = np.zeros(2, dtype=np.bool_)
+    sl = np.arange(2, dtype=np.int64)
+    flags = np.zeros(2, dtype=np.bool_)
+    m, c, v = np.zeros((2, 2)), np.zeros((2, 2, 2)), np.zeros((2, 2))
+    predict(s, lw, uni, sl, np.ones(2), 0.1, np.ones(3, dtype=dtype), st, m, c, v)
+    moments(s, lw, uni, sl, m, c, v, True)
+    update(s, lw, uni, sl, np.zeros((2, 2)), np.zeros(2), 1.0, 0.0, np.zeros(2), True,
+           np.zeros(0), st, 1.0, flags, flags.copy(), m, c, v)
+    resample(s, lw, uni, sl, np.zeros(0), st, 1.0, flags)

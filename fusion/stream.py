@@ -87,16 +87,32 @@ def uniform(s0: int, s1: int, s2: int, s3: int) -> tuple[float, int, int, int, i
 
 
 @njit(inline="always")
+def _draw(s0: int, s1: int, s2: int, s3: int) -> tuple[int, int, int, int, int, int]:
+    """A ziggurat draw: (signed 32-bit value hz, its layer iz, new state words)."""
+    b, s0, s1, s2, s3 = bits(s0, s1, s2, s3)
+    hz = np.int64(np.int32(np.uint32(b >> uint64(32))))
+    return hz, hz & (_LAYERS - 1), s0, s1, s2, s3
+
+
+@njit(inline="always")
 def normal(
     s0: int, s1: int, s2: int, s3: int, kn: np.ndarray, wn: np.ndarray, fn: np.ndarray
 ) -> tuple[float, int, int, int, int]:
-    """A standard normal and the new state words (ziggurat; kn, wn, fn = KN, WN, FN)."""
+    """A standard normal and the new state words (ziggurat; kn, wn, fn = KN, WN, FN). The
+    ~99 % fast path is inlined where it is used; the rest is one shared compiled function."""
+    hz, iz, s0, s1, s2, s3 = _draw(s0, s1, s2, s3)
+    if abs(hz) < kn[iz]:
+        return hz * wn[iz], s0, s1, s2, s3
+    return _normal_rest(hz, iz, s0, s1, s2, s3, kn, wn, fn)
+
+
+@njit(**_OPTS)
+def _normal_rest(
+    hz: int, iz: int, s0: int, s1: int, s2: int, s3: int, kn: np.ndarray, wn: np.ndarray,
+    fn: np.ndarray,
+) -> tuple[float, int, int, int, int]:
+    """The ziggurat's wedge and tail tests for a draw the fast path rejected, and redraws."""
     while True:
-        b, s0, s1, s2, s3 = bits(s0, s1, s2, s3)
-        hz = np.int64(np.int32(np.uint32(b >> uint64(32))))
-        iz = hz & (_LAYERS - 1)
-        if abs(hz) < kn[iz]:
-            return hz * wn[iz], s0, s1, s2, s3
         f, s0, s1, s2, s3 = uniform(s0, s1, s2, s3)
         if iz == 0:
             while True:
@@ -110,6 +126,9 @@ def normal(
         x = hz * wn[iz]
         if fn[iz] + f * (fn[iz - 1] - fn[iz]) < math.exp(-0.5 * x * x):
             return x, s0, s1, s2, s3
+        hz, iz, s0, s1, s2, s3 = _draw(s0, s1, s2, s3)
+        if abs(hz) < kn[iz]:
+            return hz * wn[iz], s0, s1, s2, s3
 
 
 @njit(inline="always")

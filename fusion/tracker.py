@@ -234,7 +234,7 @@ class Tracker:
 
     def __init__(self, params: TrackerParams | None = None) -> None:
         self.params = p = params or TrackerParams()
-        kernels.warm_up()
+        kernels.warm_up(np.dtype(p.dtype))
         self.bank = ParticleBank(
             p.n_particles, p.motion_model, 16, np.dtype(p.dtype).type,
             p.manoeuvre_fraction, p.manoeuvre_scale, seed=p.seed,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from darkpath.commands.status import live_services
 from darkpath.common import add_site_argument, site_or_exit
 from darkpath.launcher import Launcher, site_children
 
@@ -22,4 +23,14 @@ def run(args: argparse.Namespace) -> int:
     if missing:
         print(f"[up] not built yet, not started: {', '.join(missing)}", flush=True)
     print(f"[up] site {site.site}: starting {', '.join(s.name for s in specs)}", flush=True)
-    return Launcher(specs).run(args.duration)
+    cameras = [s.name for s in specs if s.name.startswith("edge:")]
+    want = {"fusion/main"} if any(s.name == "fusion" for s in specs) and cameras else set()
+
+    def fusion_live() -> bool:
+        try:
+            return want <= {f"{r['service']}/{r['id']}" for r in live_services(site, 0.0)}
+        except Exception:  # the router is not up yet
+            return False
+
+    # cameras on this host wait for the fusion they feed: a video would play to nobody
+    return Launcher(specs, held=cameras if want else (), ready=fusion_live).run(args.duration)

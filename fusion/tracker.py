@@ -20,14 +20,21 @@ the batch is counted as out of order. Clock skew between hosts enters as such a 
 
 Time slots. The ready batches of a cycle are grouped into slots of at most ``time_slot_s`` of
 capture time (0: one slot per distinct capture time, i.e. per batch). Per slot: predict every
-filter once to the slot's newest batch time and take the moments once; per batch associate
-(association.associate, one distance matrix) against those moments moved by velocity × lag
-(lag <= 0, the batch's time minus the filter's); then weight (eq. 20) each filter by all the
-slot's measurements in time order, and resample each updated filter once (fused with its last
-weighting, bank.update). At 32 cameras × 15 fps this predicts and resamples once per cycle
-instead of once per camera frame. Per cycle with at least one batch (a "frame" for the paper's τ):
-confirmation, deletion by the τ-majority rule and duplicate suppression (deletion.py), then
-initiation from the leftovers of all cameras (initiation.py), then one history sample per track.
+filter once to the slot's newest batch time (the bank's kernels keep each filter's moments
+current in the same pass); per batch associate (association.associate, one distance matrix)
+against those moments moved by velocity × lag (lag <= 0, the batch's time minus the
+filter's); then weight (eq. 20) each filter by all the slot's measurements in time order, and
+resample each updated filter once (fused with its last weighting, bank.update). At 32
+cameras × 15 fps this predicts and resamples once per cycle instead of once per camera frame.
+A blob whose feet its camera could not see (``foot_hidden``, edge/occluders.py) that gates to
+a track is presence, not a position (``_consume_hidden``).
+
+Frames. The paper's "frame" (for τ, K-of-N and confirmation) is ``frame_s`` of capture time,
+however often the tracker cycles. Per frame: confirmation, deletion by the τ-majority rule
+and duplicate suppression (deletion.py), then initiation from the leftovers of all cameras
+(initiation.py), then one history sample per track. A track born from an initiation cluster
+keeps the cluster's points as its history before its first sample, and the first table in
+which it is reported hands them on once (``TrackTable.past``, fusion/past.py).
 """
 
 from __future__ import annotations

@@ -104,6 +104,9 @@ class TrackerParams:
     # a measurement flagged foot-hidden (edge/occluders.py) weights its filter with this σ;
     # 0: it only counts as presence (Tracker._consume_hidden)
     hidden_sigma_m: float = 0.0
+    # a foot-hidden leftover this near a filter or a seen leftover starts no track
+    # (Tracker._unexplained); 0: every leftover may start one
+    hidden_explain_m: float = 2.0
     max_batch_age_s: float = 2.0
     max_future_s: float = 10.0
     reorder_window_s: float = 0.02
@@ -128,8 +131,8 @@ class TrackerParams:
         need(self.motion_model in MOTION_MODELS, "motion_model", f"one of {MOTION_MODELS}")
         for name in ("process_noise", "measurement_sigma", "gate_sigmas"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, name, "> 0")
-        for name in ("gate_floor_m", "report_coast_s", "hidden_sigma_m", "max_batch_age_s", "max_future_s",
-                     "reorder_window_s", "time_slot_s", "frame_s"):
+        for name in ("gate_floor_m", "report_coast_s", "hidden_sigma_m", "hidden_explain_m",
+                     "max_batch_age_s", "max_future_s", "reorder_window_s", "time_slot_s", "frame_s"):
             need(getattr(self, name) >= 0, name, ">= 0")
         need(0 <= self.friendly_rate <= 1, "friendly_rate", "in [0, 1]")
         need(0 < self.resample_ess_fraction <= 1, "resample_ess_fraction", "in (0, 1]")
@@ -266,7 +269,7 @@ class Tracker:
         self._frame_lml: np.ndarray | None = None
         self._frame_start = -math.inf
         self._last_cutoff = -math.inf
-        self._left: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._left: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]] = []
         self._seen: dict[str, tuple[deque[int], set[int]]] = {}
         self.newest_t = -math.inf
         self.horizon = -math.inf
@@ -381,7 +384,7 @@ class Tracker:
         self,
         group: list[Batch],
         frame_lml: np.ndarray,
-        left: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+        left: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]],
     ) -> None:
         """One time slot of batches (sorted, within time_slot_s of capture time): predict
         every filter once to the newest batch time, take the moments once, associate each
@@ -399,7 +402,7 @@ class Tracker:
         if slots.shape[0] == 0:
             for b in group:
                 if b.xy.shape[0]:
-                    left.append((b.xy, np.full(b.xy.shape[0], b.t), b.marker))
+                    left.append((b.xy, np.full(b.xy.shape[0], b.t), b.marker, b.hidden))
             return
         bank._predict(slots, np.maximum(group[-1].t - bank.time[slots], 0.0), p.process_noise)
         mean, cov, vel = bank.mean[slots], bank.cov[slots], bank.vel[slots]
@@ -428,7 +431,8 @@ class Tracker:
                 c["measurements_associated"] += n_hit
             miss = ~gated
             if np.any(miss):
-                left.append((b.xy[miss], np.full(int(np.count_nonzero(miss)), b.t), b.marker[miss]))
+                left.append((b.xy[miss], np.full(int(np.count_nonzero(miss)), b.t), b.marker[miss],
+                             None if b.hidden is None else b.hidden[miss]))
         if filters:
             fs = np.concatenate(filters) if len(filters) > 1 else filters[0]
             one = len(filters) == 1
@@ -455,7 +459,9 @@ class Tracker:
         self._mean_t[slots] = self.bank.time[slots]
 
     def _end_frame(
-        self, frame_lml: np.ndarray, left: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+        self,
+        frame_lml: np.ndarray,
+        left: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]],
     ) -> None:
         slots = self.bank.slots()
         if slots.shape[0]:
@@ -482,9 +488,14 @@ class Tracker:
             self.hist.push(alive, self.bank.time[alive], self.bank.mean[alive],
                            spread_of(self.bank.cov[alive]))
         if left:
-            xy = np.concatenate([a for a, _, _ in left])
-            t = np.concatenate([b for _, b, _ in left])
-            mk = np.concatenate([m for _, _, m in left])
+            xy = np.concatenate([a for a, _, _, _ in left])
+            t = np.concatenate([b for _, b, _, _ in left])
+            mk = np.concatenate([m for _, _, m, _ in left])
+            if any(h is not None for _, _, _, h in left):
+                hid = np.concatenate([np.zeros(a.shape[0], bool) if h is None else h
+                                      for a, _, _, h in left])
+                keep = self._unexplained(xy, hid)
+                xy, t, mk = xy[keep], t[keep], mk[keep]
         else:
             xy, t, mk = np.zeros((0, 2)), np.zeros(0), np.zeros(0)
         births = self.initiator.step(xy, t, mk)
@@ -514,6 +525,28 @@ class Tracker:
             np.maximum.at(frame_lml, fs, self._del.log_lik_threshold)
         self.counters["measurements_explained"] += int(fs.shape[0])
         return hit & ~b.hidden
+
+    def _unexplained(self, xy: np.ndarray, hidden: np.ndarray) -> np.ndarray:
+        """Which leftovers go on to initiation. A foot-hidden one's ground point is a guess
+        along the camera ray (on rendered arena video: median error 0.6 m, 90th percentile
+        1.4 m, past the gate), so within ``hidden_explain_m`` of a filter or of a seen leftover
+        of the same frame it is that person seen badly, not a new one; kept, it would start
+        a ghost track beside him that only such guesses feed. Farther from everyone it is
+        kept: a person entering with his feet cut by the image border must still start one."""
+        keep = ~hidden
+        r = self.params.hidden_explain_m
+        if r <= 0 or keep.all():
+            return np.ones(hidden.shape[0], dtype=bool)
+        cand = np.flatnonzero(hidden)
+        others = np.concatenate([self.bank.mean[self.bank.slots()].astype(np.float64), xy[keep]])
+        if others.shape[0]:
+            d2 = ((xy[cand, None, :] - others[None, :, :]) ** 2).sum(axis=2).min(axis=1)
+            far = d2 > r * r
+        else:
+            far = np.ones(cand.shape[0], dtype=bool)
+        keep[cand[far]] = True
+        self.counters["measurements_explained"] += int(np.count_nonzero(~far))
+        return keep
 
     def _delete(self, slots: np.ndarray) -> None:
         self.bank.remove(slots)

@@ -68,3 +68,51 @@ def test_hidden_flag_must_match_the_measurements() -> None:
     assert tr.push("cam0", 1, 0.0, np.zeros((2, 2)), None, np.array([True, False]))
     with pytest.raises(Exception, match="hidden_sigma_m"):
         TrackerParams(hidden_sigma_m=-1.0)
+
+
+def _ghost_run(shift: float, seconds: float = 5.0, **over) -> set[int]:
+    """cam0 sees a walking person's feet; cam1 sees him over a box, its hidden-foot ground
+    point ``shift`` m beyond him (past the gate). Returns the ids of every reported track."""
+    rng = np.random.default_rng(5)
+    tr = Tracker(TrackerParams(seed=2, **over))
+    reported: set[int] = set()
+    for k in range(int(seconds * FPS)):
+        t = k / FPS
+        truth = np.array([1.0 + 0.8 * t, 2.0])
+        tr.push("cam0", k, t, truth[None] + rng.normal(0, 0.05, (1, 2)))
+        tr.push("cam1", k, t + 0.003, truth[None] + [0.0, shift] + rng.normal(0, 0.05, (1, 2)),
+                None, np.array([True]))
+        tab = tr.cycle(t + 0.03)
+        reported.update(tab.ids[tab.reported()].tolist())
+    return reported
+
+
+def test_hidden_feet_beyond_the_gate_start_no_ghost_beside_the_person() -> None:
+    # without the rule the displaced blobs cluster, start and confirm a second track
+    assert len(_ghost_run(1.6, hidden_explain_m=0.0)) == 2
+    assert len(_ghost_run(1.6)) == 1
+    assert len(_ghost_run(1.9)) == 1
+
+
+def test_a_person_entering_with_hidden_feet_far_from_everyone_starts_a_track() -> None:
+    rng = np.random.default_rng(6)
+    tr = Tracker(TrackerParams(seed=3))
+    reported: set[int] = set()
+    for k in range(int(3.0 * FPS)):
+        t = k / FPS
+        guard = np.array([1.0, 1.0 + 0.5 * t])
+        intruder = np.array([6.0 + 0.7 * t, 4.0])  # feet cut by the image border all along
+        tr.push("cam0", k, t, guard[None] + rng.normal(0, 0.05, (1, 2)))
+        tr.push("cam1", k, t + 0.003, intruder[None] + rng.normal(0, 0.05, (1, 2)), None,
+                np.array([True]))
+        tab = tr.cycle(t + 0.03)
+        r = tab.reported()
+        near = np.hypot(*(tab.mean[r] - intruder).T) < 1.0
+        reported.update(tab.ids[r][near].tolist())
+    assert len(reported) == 1
+    assert tr.counters["tracks_started"] == 2
+
+
+def test_hidden_explain_m_must_not_be_negative() -> None:
+    with pytest.raises(Exception, match="hidden_explain_m"):
+        TrackerParams(hidden_explain_m=-0.5)

@@ -82,6 +82,8 @@ fusion:                           # null = the tracker's tuned default (fusion/t
   history_length: null            # positions kept per track (bounded memory)
   hidden_sigma_m: null            # σ with which a foot-hidden blob moves its track (default 0:
                                   # it only keeps the track alive)
+  hidden_explain_m: null          # a foot-hidden blob this close to a track (or to a seen-foot
+                                  # blob) does not start a track (default 2.0, 0: off)
   seed: 0
 
 scorer:

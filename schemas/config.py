@@ -200,6 +200,9 @@ class FusionConfig(_Section):
     history_length: int | None = Field(None, ge=1)
     hidden_sigma_m: float | None = Field(
         None, ge=0, description="σ with which a foot-hidden blob weights its track (0: presence only)")
+    hidden_explain_m: float | None = Field(
+        None, ge=0, description="a foot-hidden leftover this close to a track or a seen-foot leftover "
+        "does not start a track (0: off)")
     seed: int = 0
 
     def tracker_overrides(self) -> dict[str, Any]:
@@ -211,7 +214,7 @@ class FusionConfig(_Section):
             "reorder_window_s": "reorder_window_s", "confirm_hits": "confirm_hits",
             "delete_tau": "deletion_tau", "delete_log_likelihood": "log_lik_threshold",
             "history_length": "history_length", "hidden_sigma_m": "hidden_sigma_m",
-            "seed": "seed",
+            "hidden_explain_m": "hidden_explain_m", "seed": "seed",
         }
         return {dst: getattr(self, src) for src, dst in names.items() if getattr(self, src) is not None}
 

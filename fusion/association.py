@@ -21,6 +21,21 @@ person. Conflicts (two gated measurements nearest to one filter) are resolved on
 On the ETH/UCY walkers (tests/fusion/test_eth_ucy.py) "optimal" made about a third fewer
 identity switches than "greedy" among people walking in groups. Measurements of one person
 from several cameras arrive as separate frames and may all update the same filter.
+
+The friendly marker (an addition to the paper). Given the blobs' marker scores and each
+filter's belief that it is a friendly (friendly.FriendlyEvidence.belief), every gated pair's
+distance gains ``marker_weight_m`` metres per nat of friendly.marker_penalty: an unmarked blob
+costs a filter that is surely a guard's up to log((1 − marker_false) / marker_miss) ≈ 2.9 nats
+(defaults), 2.3 at a steady guard's evidence 0.95: with the default 1 m per nat that is more
+than the gate floor, so when a guard and an intruder pass, a guard's filter takes the marked
+blob whenever one is in its gate (evidence 0.7, a few marked views: about 1.1 m). On the
+rendered arena runs (bench/marker.py) 97-99 % of a guard's blobs are marked (up to 6 % unmarked
+in one camera, for up to 1.7 s) and 99 % of an intruder's alone are not; 0.5-2 m per nat gave
+the same identities there (bench/occlusion.py), 0.2 too little.
+The gate is unchanged and the assignment still takes the most gated pairs first, so a term
+can only choose between blobs, never starve a filter: a guard whose marker is out of sight
+keeps his unmarked blob when no other filter wants it. With every belief 0 (no marker in use,
+or no filter has shown it) the term is not computed and the association is the paper's.
 """
 
 from __future__ import annotations
@@ -31,6 +46,7 @@ import numpy as np
 
 from fusion import kernels
 from fusion.errors import FusionInputError
+from fusion.friendly import marker_penalty
 
 ASSIGNMENTS = ("optimal", "greedy")
 
@@ -43,6 +59,9 @@ class GateParams:
     gate_sigmas: float = 1.5
     floor_m: float = 1.25
     assignment: str = "optimal"
+    marker_weight_m: float = 1.0  # metres of distance per nat of marker penalty; 0: unused
+    marker_miss: float = 0.05  # P(a guard's blob is unmarked)
+    marker_false: float = 0.1  # P(anybody else's blob is marked)
 
     def __post_init__(self) -> None:
         if self.assignment not in ASSIGNMENTS:
@@ -55,6 +74,12 @@ class GateParams:
             raise FusionInputError(f"gate_sigmas must be > 0, got {self.gate_sigmas}")
         if not self.floor_m >= 0:
             raise FusionInputError(f"floor_m must be >= 0, got {self.floor_m}")
+        if not self.marker_weight_m >= 0:
+            raise FusionInputError(f"marker_weight_m must be >= 0, got {self.marker_weight_m}")
+        for name in ("marker_miss", "marker_false"):
+            v = getattr(self, name)
+            if not 0 < v < 0.5:
+                raise FusionInputError(f"{name} must be in (0, 0.5), got {v}")
 
 
 def _checked(z: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -132,15 +157,34 @@ def optimal_assign(cost: np.ndarray) -> np.ndarray:
 
 
 def associate(
-    z: np.ndarray, mean: np.ndarray, cov: np.ndarray, params: GateParams = GateParams()
+    z: np.ndarray,
+    mean: np.ndarray,
+    cov: np.ndarray,
+    params: GateParams = GateParams(),
+    marker: np.ndarray | None = None,
+    belief: np.ndarray | None = None,
 ) -> np.ndarray:
     """Assign one camera frame's measurements ``z`` (M, 2) to filters (``mean`` (K, 2),
-    ``cov`` (K, 2, 2)). Returns (M,) filter index per measurement, -1 for unassociated."""
+    ``cov`` (K, 2, 2)). With ``marker`` (M,) scores in [0, 1] and ``belief`` (K,) that each
+    filter is a friendly, the marker term of the module docstring is added. Returns (M,)
+    filter index per measurement, -1 for unassociated."""
     z, mean, cov = _checked(z, mean, cov)
     # distance_matrices and the gate in one compiled pass (same rule, no (M, K, 2) temporaries)
     cost = np.empty((z.shape[0], mean.shape[0]))
     kernels.gated_cost(z, mean, cov, float(params.measurement_sigma) ** 2, params.gate_sigmas,
                        params.floor_m, cost)
+    if marker is not None and belief is not None and params.marker_weight_m > 0:
+        marker = np.asarray(marker, dtype=np.float64).reshape(-1)
+        belief = np.asarray(belief, dtype=np.float64).reshape(-1)
+        if marker.shape[0] != z.shape[0] or belief.shape[0] != mean.shape[0]:
+            raise FusionInputError(
+                f"marker must be ({z.shape[0]},) and belief ({mean.shape[0]},), got "
+                f"{marker.shape} and {belief.shape}"
+            )
+        if z.shape[0] and mean.shape[0] and belief.max() > 0:
+            cost += params.marker_weight_m * marker_penalty(
+                marker, belief, params.marker_miss, params.marker_false
+            )
     if params.assignment == "greedy":
         return greedy_assign(cost)
     out = np.empty(z.shape[0], dtype=np.int64)

@@ -87,6 +87,11 @@ class TrackerParams:
     gate_sigmas: float = 1.5
     gate_floor_m: float = 1.25
     assignment: str = "optimal"  # or "greedy" (association.py)
+    # the friendly marker in the association (association.py, friendly.marker_penalty)
+    marker_weight_m: float = 1.0  # metres per nat; 0: the paper's association
+    marker_miss: float = 0.05
+    marker_false: float = 0.1
+    marker_min_marked: float = 1.0  # faded marked count before a track is believed friendly
     init_radius_m: float = 0.5
     init_max_speed_mps: float = 2.5
     init_window: int = 3  # N frames
@@ -132,6 +137,8 @@ class TrackerParams:
                      "reorder_window_s", "time_slot_s", "frame_s"):
             need(getattr(self, name) >= 0, name, ">= 0")
         need(0 <= self.friendly_rate <= 1, "friendly_rate", "in [0, 1]")
+        need(math.isfinite(self.marker_min_marked) and self.marker_min_marked > 0,
+             "marker_min_marked", "> 0")
         need(0 < self.resample_ess_fraction <= 1, "resample_ess_fraction", "in (0, 1]")
         need(self.history_length >= 1, "history_length", ">= 1")
         need(self.max_tracks >= 1, "max_tracks", ">= 1")
@@ -146,7 +153,8 @@ class TrackerParams:
 
     def gate(self) -> GateParams:
         return GateParams(
-            self.measurement_sigma, self.gate_sigmas, self.gate_floor_m, self.assignment
+            self.measurement_sigma, self.gate_sigmas, self.gate_floor_m, self.assignment,
+            self.marker_weight_m, self.marker_miss, self.marker_false,
         )
 
     def initiation(self) -> InitiationParams:
@@ -403,6 +411,7 @@ class Tracker:
             return
         bank._predict(slots, np.maximum(group[-1].t - bank.time[slots], 0.0), p.process_noise)
         mean, cov, vel = bank.mean[slots], bank.cov[slots], bank.vel[slots]
+        belief = self.friendly.belief(slots, p.marker_min_marked) if p.marker_weight_m > 0 else None
         filters: list[np.ndarray] = []
         zs: list[np.ndarray] = []
         lags: list[np.ndarray] = []
@@ -412,7 +421,7 @@ class Tracker:
                 continue
             lag = np.minimum(b.t - bank.time[slots], 0.0)
             shifted = mean + vel * lag[:, None] if bank.dim == 4 and lag.min() < 0 else mean
-            assign = associate(b.xy, shifted, cov, self._gate)
+            assign = associate(b.xy, shifted, cov, self._gate, b.marker, belief)
             hit = gated = assign >= 0
             if b.hidden is not None and np.any(hit & b.hidden):
                 hit = self._consume_hidden(b, assign, hit, slots, lag, frame_lml)

@@ -84,6 +84,8 @@ fusion:                           # null = the tracker's tuned default (fusion/t
                                   # it only keeps the track alive)
   hidden_explain_m: null          # a foot-hidden blob this close to a track (or to a seen-foot
                                   # blob) does not start a track (default 2.0, 0: off)
+  marker_weight_m: null           # association cost of an unmarked blob for a track believed a
+                                  # guard, metres per nat (default 1.0, 0: marker not used)
   seed: 0
 
 scorer:

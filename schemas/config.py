@@ -203,6 +203,9 @@ class FusionConfig(_Section):
     hidden_explain_m: float | None = Field(
         None, ge=0, description="a foot-hidden leftover this close to a track or a seen-foot leftover "
         "does not start a track (0: off)")
+    marker_weight_m: float | None = Field(
+        None, ge=0, description="metres of association cost per nat of marker disagreement: an "
+        "unmarked blob offered to a track believed a guard (0: the marker is not used)")
     seed: int = 0
 
     def tracker_overrides(self) -> dict[str, Any]:
@@ -214,7 +217,8 @@ class FusionConfig(_Section):
             "reorder_window_s": "reorder_window_s", "confirm_hits": "confirm_hits",
             "delete_tau": "deletion_tau", "delete_log_likelihood": "log_lik_threshold",
             "history_length": "history_length", "hidden_sigma_m": "hidden_sigma_m",
-            "hidden_explain_m": "hidden_explain_m", "seed": "seed",
+            "hidden_explain_m": "hidden_explain_m", "marker_weight_m": "marker_weight_m",
+            "seed": "seed",
         }
         return {dst: getattr(self, src) for src, dst in names.items() if getattr(self, src) is not None}
 

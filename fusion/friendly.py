@@ -54,11 +54,13 @@ class FriendlyEvidence:
         return (a + 1.0) / (a + b + 2.0)
 
     def belief(self, slots: np.ndarray, min_marked: float) -> np.ndarray:
-        """(K,) belief that each track is a friendly, for the association: its evidence once
-        its (faded) count of marked measurements α reaches ``min_marked``, else 0 (a track
-        that has not shown the marker is not taken for a friendly; with no marker in use every
-        belief is 0)."""
-        return np.where(self.alpha[slots] >= min_marked, self.value(slots), 0.0)
+        """(K,) belief that each track is a friendly, for the association: its evidence where
+        it is at least ½ (the track is believed a guard, as the scorer's default threshold) and
+        its (faded) count of marked measurements α reaches ``min_marked``, else 0. A track that
+        has not shown the marker, or whose weak scores only add up, is not taken for a
+        friendly; with no marker in use every belief is 0 and the association is the paper's."""
+        v = self.value(slots)
+        return np.where((self.alpha[slots] >= min_marked) & (v >= 0.5), v, 0.0)
 
 
 def marker_penalty(

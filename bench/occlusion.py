@@ -32,7 +32,8 @@ FOOT: dict = {}
 
 def cache_batches(run: Path) -> Path:
     tag = "".join(f"_{k}{v}" for k, v in sorted(FOOT.items()))
-    out = run / f"batches_{EDGE}{tag}.npz"
+    # "_st": the edge that splits stacked blobs (edge/stacked.py); older caches lack it
+    out = run / f"batches_{EDGE}_st{tag}.npz"
     if out.exists():
         return out
     from darkpath.replay import SiteReplay

@@ -65,6 +65,10 @@ class FootParams:
     # a hidden foot is put this far along the hidden floor on its ray, from the obstacle's far
     # side (0) to where the ray through the blob's lower edge meets the floor (1)
     hidden_fraction: float = 0.5
+    # a blob taller than this × a person's height at its ground point is two people, one
+    # behind the other, and is cut at the near one's head (edge/stacked.py); 0 disables
+    stack_ratio: float = 1.6
+    person_height_m: float = 1.7
 
     def __post_init__(self) -> None:
         if self.axis not in ("centroid", "box"):
@@ -75,6 +79,10 @@ class FootParams:
             raise FootError(f"shadow_reach_m must be >= 0 (0 disables), got {self.shadow_reach_m}")
         if not 0.0 <= self.hidden_fraction <= 1.0:
             raise FootError(f"hidden_fraction must be in [0, 1], got {self.hidden_fraction}")
+        if not (self.stack_ratio == 0 or self.stack_ratio >= 1):
+            raise FootError(f"stack_ratio must be 0 (off) or >= 1, got {self.stack_ratio}")
+        if not 0.5 <= self.person_height_m <= 2.5:
+            raise FootError(f"person_height_m must be in [0.5, 2.5] m, got {self.person_height_m}")
         if not self.occluder_height_m >= 0:
             raise FootError(f"occluder_height_m must be >= 0 (0 disables), got {self.occluder_height_m}")
 
@@ -87,6 +95,7 @@ class CameraGeometry:
     nadir: np.ndarray  # (2,)
     vertical_vp: np.ndarray  # (3,)
     height: float  # camera centre above the ground plane, metres (sign-free)
+    scale: float = 1.0  # λ: a point h above ground g images at λ H⁻¹ g + h · vertical_vp
 
     @classmethod
     def from_homography(cls, H: np.ndarray, K: np.ndarray) -> CameraGeometry:
@@ -100,7 +109,8 @@ class CameraGeometry:
         u, _, vt = np.linalg.svd(np.stack([r1, r2, np.cross(r1, r2)], axis=1))
         R = u @ vt  # nearest rotation (H from marked points is only nearly metric)
         C = -R.T @ t
-        return cls(nadir=C[:2].copy(), vertical_vp=K @ R[:, 2], height=float(abs(C[2])))
+        return cls(nadir=C[:2].copy(), vertical_vp=K @ R[:, 2], height=float(abs(C[2])),
+                   scale=float(lam))
 
 
 def blob_centroids(bbox: np.ndarray, masks: list[np.ndarray]) -> np.ndarray:

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from edge.background import BackgroundModel, BackgroundParams, ProgressFn, State
-from edge.blobs import BlobExtractor, BlobParams
+from edge.blobs import BlobExtractor, BlobParams, Blobs
 from edge.calibration import (
     CalibrationError,
     CameraIntrinsics,
@@ -26,10 +26,11 @@ from edge.calibration import (
     image_to_ground,
     undistort_points,
 )
-from edge.foot import FootLocator, FootParams
+from edge.foot import FootLocator, FootParams, FootResult
 from edge.marker import MarkerParams, marker_evidence, marker_scores
 from edge.occluders import Occluders
 from edge.shadows import ShadowFilter, ShadowParams
+from edge.stacked import person_pixel_height, split_stacked
 
 _DU = np.array([1.0, 0.0])
 _DV = np.array([0.0, 1.0])
@@ -140,6 +141,9 @@ class EdgeParams:
                    fps=float(fps), occluders=occluders)
 
 
+STACK_MIN_GAP_M = 1.0  # edge/stacked.py: an upper part this near the lower one is not a person
+
+
 class EdgePipeline:
     """Frames in, ``BlobArrays`` out; ``timings`` holds the last frame's seconds per stage."""
 
@@ -208,6 +212,8 @@ class EdgePipeline:
         tm["blobs"] = t4 - t3
         located = self.locator.locate_all(
             blobs.bbox, blobs.masks, fg if self.params.shadow.enabled else None, mask.shape[0])
+        if self.params.foot.stack_ratio > 0 and self.locator.geometry is not None and len(blobs):
+            blobs, located = self._split_stacked(blobs, located, fg, mask.shape[0])
         foot, ground, hidden = located.foot_px, located.ground, located.hidden
         area_m2 = self.ground_area(foot, blobs.area_px)
         keep = None
@@ -230,6 +236,34 @@ class EdgePipeline:
         tm["total"] = t6 - t0
         return BlobArrays(ground_xy=ground, bbox=bbox, foot_px=foot, area_px=area_px,
                           area_m2=area_m2, marker=marker, foot_hidden=hidden)
+
+    def _split_stacked(self, blobs: Blobs, located: FootResult, fg: np.ndarray, rows: int
+                       ) -> tuple[Blobs, FootResult]:
+        """Blobs of two people one behind the other, cut in two (edge/stacked.py), and their
+        foot points located again."""
+        p = self.params.foot
+        assert self.locator.geometry is not None and self.params.homography is not None
+        e = person_pixel_height(self.locator.geometry, self.params.homography,
+                                self.params.intrinsics, located.foot_px, located.ground,
+                                p.person_height_m)
+        e[located.hidden] = np.nan  # a hidden foot's ground point is a guess: no height test
+        bbox, masks, source = split_stacked(blobs.bbox, blobs.masks, e, p.stack_ratio)
+        if bbox.shape[0] == len(blobs):
+            return blobs, located
+        area = np.array([cv2.countNonZero(m) for m in masks], np.int32)
+        B = len(blobs)
+        low = self.locator.locate_all(bbox[:B], masks[:B],
+                                      fg if self.params.shadow.enabled else None, rows)
+        # an upper part has the near person below it: no legs-lost-as-shadow search there
+        up = self.locator.locate_all(bbox[B:], masks[B:], None, rows)
+        # a second person is farther along the ray than the near one by at least a body depth;
+        # an upper part that lands on the near person is his own head or a raised arm
+        gap = np.hypot(*(up.ground - low.ground[source[B:]]).T)
+        keep = np.concatenate([np.ones(B, bool), gap >= STACK_MIN_GAP_M])
+        located = FootResult(*(np.concatenate([getattr(low, k), getattr(up, k)])[keep]
+                               for k in ("foot_px", "ground", "hidden")))
+        masks = [m for m, k in zip(masks, keep, strict=True) if k]
+        return Blobs(bbox=bbox[keep], area_px=area[keep], masks=masks), located
 
     def ground_area(self, foot_px: np.ndarray, area_px: np.ndarray) -> np.ndarray:
         """Blob area in m² at the foot point (NaN without H).

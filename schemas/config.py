@@ -136,6 +136,11 @@ class FootConfig(_Section):
     hidden_fraction: float = Field(
         0.5, ge=0, le=1, description="a hidden foot is placed this far along the floor hidden behind "
         "the obstacle (0: right behind it, 1: where the blob's lower edge meets the floor)")
+    stack_ratio: float = Field(
+        1.6, ge=0, description="a blob taller than this times a person's height at its ground "
+        "point is two people, one behind the other, and is cut at the near one's head "
+        "(edge/stacked.py); 0 disables")
+    person_height_m: float = Field(1.7, ge=0.5, le=2.5, description="a standing person's height")
 
 
 class MarkerConfig(_Section):

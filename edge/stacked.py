@@ -1,0 +1,82 @@
+"""Two people in one blob, one behind the other: split the blob at the near person's head.
+
+A camera above and in front sees a person farther along its ray higher in the image; closer
+than the camera can part them, the two silhouettes touch and are one blob, whose foot point
+is the near person's (its lower envelope's nearest point, edge/foot.py): the far person has no
+measurement and his track starves. On the rendered arena runs this is how two people walking
+within ~2 m are merged (bench/merged_blobs.py): the merged box is hardly wider than one
+person's (median 1.1–1.2×) but up to twice as tall.
+
+The test is the camera geometry: a person standing at the blob's ground point is
+``person_height_m`` tall, which at that point is ``e`` pixels (``person_pixel_height``). A blob
+taller than ``stack_ratio`` × e holds a second person above the first in the image; it is cut
+at the near person's expected head row (with a margin of ``HEAD_MARGIN`` × e above it). The part
+above the cut is a blob of its own, located like any other (no legs-lost-as-shadow search: the
+near person is below it): its lower envelope is the far person's feet where they show above the
+near person's head; where the near person hides them it is the cut, which maps beyond him (a
+known error, see bench/merged_blobs.py). An upper part that lands within
+``STACK_MIN_GAP_M`` of the lower one is the near person's own head or raised arm and is dropped
+(edge/pipeline.py). The part below is the near person.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from edge.calibration import CameraIntrinsics, distort_points
+from edge.foot import CameraGeometry
+
+HEAD_MARGIN = 0.08  # of a person's pixel height: hair, a raised head, box slack
+MIN_PART = 0.25  # each part at least this fraction of a person's pixel height tall
+
+
+def person_pixel_height(geometry: CameraGeometry, H: np.ndarray,
+                        intrinsics: CameraIntrinsics | None, foot_px: np.ndarray,
+                        ground: np.ndarray, height_m: float) -> np.ndarray:
+    """(B,) raw-pixel height of a ``height_m`` person standing at ``ground`` (B, 2), his foot
+    at ``foot_px`` (B, 2) raw pixels: the foot row minus the row of the point ``height_m``
+    above the ground point (x ~ λ H⁻¹ g + h · v, v the vertical vanishing point)."""
+    g = np.column_stack([ground, np.ones(ground.shape[0])])
+    head = geometry.scale * (g @ np.linalg.inv(H).T) + height_m * geometry.vertical_vp[None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        head = head[:, :2] / head[:, 2:3]
+    if intrinsics is not None:
+        head = distort_points(head, intrinsics)
+    return foot_px[:, 1] - head[:, 1]
+
+
+def split_stacked(bbox: np.ndarray, masks: list[np.ndarray], expected_px: np.ndarray,
+                  ratio: float) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+    """Cut each blob taller than ``ratio`` × its person's pixel height ``expected_px`` (B,) at
+    the near person's head row. Returns the boxes (B', 4), masks and each new blob's source
+    index (B',): the lower part keeps its blob's place, upper parts are appended."""
+    bb = np.asarray(bbox, np.int64).reshape(-1, 4)
+    h = bb[:, 3] - bb[:, 1]
+    e = np.asarray(expected_px, np.float64)
+    tall = np.flatnonzero(np.isfinite(e) & (e > 0) & (h > ratio * e))
+    out_box = [tuple(int(v) for v in b) for b in bb]
+    out_mask = list(masks)
+    source = list(range(bb.shape[0]))
+    for i in tall.tolist():
+        x0, y0, _, y1 = out_box[i]
+        cut = round(y1 - (1.0 + HEAD_MARGIN) * e[i])  # absolute row: first row of the lower part
+        if cut - y0 < MIN_PART * e[i] or y1 - cut < MIN_PART * e[i]:
+            continue
+        m = masks[i]
+        upper, lower = m[:cut - y0], m[cut - y0:]
+        parts = []
+        for part, oy in ((lower, cut), (upper, y0)):
+            rows = np.flatnonzero(part.any(axis=1))
+            cols = np.flatnonzero(part.any(axis=0))
+            if rows.size == 0:
+                break
+            r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+            parts.append(((x0 + int(c0), oy + int(r0), x0 + int(c1), oy + int(r1)),
+                          np.ascontiguousarray(part[r0:r1, c0:c1])))
+        if len(parts) < 2:
+            continue
+        (out_box[i], out_mask[i]), (ub, um) = parts
+        out_box.append(ub)
+        out_mask.append(um)
+        source.append(i)
+    return np.asarray(out_box, np.int32).reshape(-1, 4), out_mask, np.asarray(source, np.int64)

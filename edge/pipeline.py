@@ -159,6 +159,7 @@ class EdgePipeline:
         self.locator = FootLocator(self.params.foot, self.params.homography,
                                    self.params.intrinsics, self.params.occluders)
         self._shadow_version = -1
+        self._H_inv: np.ndarray | None = None
         self.timings: dict[str, float] = dict.fromkeys(self.STAGES, 0.0)
         self.frames = 0
         self.foreground: np.ndarray | None = None  # last mask after shadow removal
@@ -243,9 +244,11 @@ class EdgePipeline:
         foot points located again."""
         p = self.params.foot
         assert self.locator.geometry is not None and self.params.homography is not None
+        if self._H_inv is None:
+            self._H_inv = np.linalg.inv(self.params.homography)
         e = person_pixel_height(self.locator.geometry, self.params.homography,
                                 self.params.intrinsics, located.foot_px, located.ground,
-                                p.person_height_m)
+                                p.person_height_m, self._H_inv)
         e[located.hidden] = np.nan  # a hidden foot's ground point is a guess: no height test
         bbox, masks, source = split_stacked(blobs.bbox, blobs.masks, e, p.stack_ratio)
         if bbox.shape[0] == len(blobs):

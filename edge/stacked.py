@@ -32,12 +32,15 @@ MIN_PART = 0.25  # each part at least this fraction of a person's pixel height t
 
 def person_pixel_height(geometry: CameraGeometry, H: np.ndarray,
                         intrinsics: CameraIntrinsics | None, foot_px: np.ndarray,
-                        ground: np.ndarray, height_m: float) -> np.ndarray:
+                        ground: np.ndarray, height_m: float,
+                        H_inv: np.ndarray | None = None) -> np.ndarray:
     """(B,) raw-pixel height of a ``height_m`` person standing at ``ground`` (B, 2), his foot
     at ``foot_px`` (B, 2) raw pixels: the foot row minus the row of the point ``height_m``
-    above the ground point (x ~ λ H⁻¹ g + h · v, v the vertical vanishing point)."""
+    above the ground point (x ~ λ H⁻¹ g + h · v, v the vertical vanishing point). ``H_inv``:
+    H's inverse, when the caller keeps it."""
     g = np.column_stack([ground, np.ones(ground.shape[0])])
-    head = geometry.scale * (g @ np.linalg.inv(H).T) + height_m * geometry.vertical_vp[None, :]
+    Hi = np.linalg.inv(H) if H_inv is None else H_inv
+    head = geometry.scale * (g @ Hi.T) + height_m * geometry.vertical_vp[None, :]
     with np.errstate(divide="ignore", invalid="ignore"):
         head = head[:, :2] / head[:, 2:3]
     if intrinsics is not None:
@@ -53,7 +56,10 @@ def split_stacked(bbox: np.ndarray, masks: list[np.ndarray], expected_px: np.nda
     bb = np.asarray(bbox, np.int64).reshape(-1, 4)
     h = bb[:, 3] - bb[:, 1]
     e = np.asarray(expected_px, np.float64)
-    tall = np.flatnonzero(np.isfinite(e) & (e > 0) & (h > ratio * e))
+    with np.errstate(invalid="ignore"):
+        tall = np.flatnonzero(np.isfinite(e) & (e > 0) & (h > ratio * e))
+    if tall.size == 0:
+        return bbox, list(masks), np.arange(bb.shape[0])
     out_box = [tuple(int(v) for v in b) for b in bb]
     out_mask = list(masks)
     source = list(range(bb.shape[0]))

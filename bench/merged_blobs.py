@@ -21,7 +21,7 @@ import numpy as np
 sys.path[0] = str(Path(__file__).resolve().parents[1])
 sys.path.insert(1, str(Path(__file__).resolve().parent))
 
-from occlusion import cache_batches  # noqa: E402
+from occlusion import cache_batches, drive  # noqa: E402
 
 from fusion.tracker import CONFIRMED, Tracker, TrackerParams  # noqa: E402
 
@@ -45,21 +45,9 @@ def all_rows(run: Path, over: dict) -> list[tuple[float, np.ndarray, np.ndarray,
     base = json.loads(str(z["overrides"]))
     base.update(over)
     tracker = Tracker(TrackerParams(**base))
-    period = 1.0 / float(z["cycle_hz"])
-    cams = [str(c) for c in z["cams"]]
-    off = np.concatenate([[0], np.cumsum(z["n"])])
     out = []
-    nxt = None
-    for k in range(z["t"].shape[0]):
-        t = float(z["t"][k])
-        if nxt is None:
-            nxt = t + period
-        while t >= nxt:
-            tab = tracker.cycle(nxt)
-            out.append((nxt, tab.ids, tab.mean, tab.reported(), tab.status == CONFIRMED))
-            nxt += period
-        tracker.push(cams[z["cam"][k]], int(z["seq"][k]), t, z["xy"][off[k]:off[k + 1]],
-                     z["mk"][off[k]:off[k + 1]], z["hid"][off[k]:off[k + 1]])
+    drive(tracker, z, lambda now, tab: out.append(
+        (now, tab.ids, tab.mean, tab.reported(), tab.status == CONFIRMED)))
     return out
 
 

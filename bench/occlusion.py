@@ -72,39 +72,46 @@ def cache_batches(run: Path) -> Path:
     return out
 
 
+def drive(tracker: Tracker, z, on_cycle, hidden: bool = True, push=None) -> None:  # type: ignore[no-untyped-def]
+    """Feed a run's cached batches ``z`` to ``tracker`` in capture order, cycling at the site's
+    fusion rate as the service does; ``on_cycle(now, table)`` after every cycle. ``push``
+    replaces tracker.push (to watch what goes in)."""
+    push = push or tracker.push
+    period = 1.0 / float(z["cycle_hz"])
+    cams = [str(c) for c in z["cams"]]
+    off = np.concatenate([[0], np.cumsum(z["n"])])
+    nxt = None
+    t_last = 0.0
+    for k in range(z["t"].shape[0]):
+        t = float(z["t"][k])
+        if nxt is None:
+            nxt = t + period
+        while t >= nxt:
+            on_cycle(nxt, tracker.cycle(nxt))
+            nxt += period
+        sl = slice(off[k], off[k + 1])
+        push(cams[z["cam"][k]], int(z["seq"][k]), t, z["xy"][sl], z["mk"][sl],
+             z["hid"][sl] if hidden else None)
+        t_last = t
+    end = t_last + 2 * period + tracker.params.reorder_window_s
+    while nxt is not None and nxt <= end:
+        on_cycle(nxt, tracker.cycle(nxt))
+        nxt += period
+
+
 def track(run: Path, tracker: Tracker | None = None, **over) -> np.ndarray:
     z = np.load(cache_batches(run))
     if tracker is None:
         base = json.loads(str(z["overrides"]))
         base.update(over)
         tracker = Tracker(TrackerParams(**base))
-    period = 1.0 / float(z["cycle_hz"])
-    cams = [str(c) for c in z["cams"]]
-    off = np.concatenate([[0], np.cumsum(z["n"])])
     rows = []
-    nxt = None
-    t_last = 0.0
 
-    def cyc(now):
-        tab = tracker.cycle(now)
-        r = tab.reported()
-        for i in np.flatnonzero(r):
+    def cyc(now, tab):  # type: ignore[no-untyped-def]
+        for i in np.flatnonzero(tab.reported()):
             rows.append((now, tab.ids[i], tab.mean[i, 0], tab.mean[i, 1]))
 
-    for k in range(z["t"].shape[0]):
-        t = float(z["t"][k])
-        if nxt is None:
-            nxt = t + period
-        while t >= nxt:
-            cyc(nxt)
-            nxt += period
-        tracker.push(cams[z["cam"][k]], int(z["seq"][k]), t, z["xy"][off[k]:off[k + 1]],
-                     z["mk"][off[k]:off[k + 1]], None if IGNORE_HIDDEN else z["hid"][off[k]:off[k + 1]])
-        t_last = t
-    end = t_last + 2 * period + tracker.params.reorder_window_s
-    while nxt <= end:
-        cyc(nxt)
-        nxt += period
+    drive(tracker, z, cyc, hidden=not IGNORE_HIDDEN)
     return np.array(rows, float).reshape(-1, 4)
 
 

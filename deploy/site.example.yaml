@@ -62,6 +62,9 @@ cameras:                          # one entry per camera; `darkpath edge --camer
                                   # to the site's tallest furniture, 0 turns the test off
       hidden_fraction: 0.5        # a hidden foot is put this far along the floor the camera
                                   # cannot see behind the obstacle
+      stack_ratio: 1.6            # a blob taller than this x a person's image height at its foot
+                                  # point holds two people one behind the other: cut (0: off)
+      person_height_m: 1.7        # the height that image height is computed for
     marker:                       # the guards' marker colour, OpenCV HSV (H 0-179), per camera
       hsv_lower: [5, 150, 120]
       hsv_upper: [22, 255, 255]

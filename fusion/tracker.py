@@ -450,16 +450,10 @@ class Tracker:
                 left.append((b.xy[miss], np.full(int(np.count_nonzero(miss)), b.t), b.marker[miss],
                              None if b.hidden is None else b.hidden[miss]))
         if filters:
-            fs = np.concatenate(filters) if len(filters) > 1 else filters[0]
-            one = len(filters) == 1
-            lml = bank._update(
-                fs, zs[0] if one else np.concatenate(zs), p.measurement_sigma,
-                lags[0] if one else np.concatenate(lags), True, p.resample_ess_fraction,
-            )
-            if not one:
-                np.maximum.at(frame_lml, fs, lml)
-            else:  # one camera frame: each filter at most once
-                frame_lml[fs] = np.maximum(frame_lml[fs], lml)
+            fs = np.concatenate(filters)
+            lml = bank._update(fs, np.concatenate(zs), p.measurement_sigma, np.concatenate(lags),
+                               True, p.resample_ess_fraction)
+            np.maximum.at(frame_lml, fs, lml)
 
     def _smooth_velocity(self, slots: np.ndarray) -> None:
         """Random walk only: one smoothing step of the reported velocity from the change of

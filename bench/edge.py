@@ -29,9 +29,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from edge.background import BackgroundModel, BackgroundParams  # noqa: E402
-from edge.calibration import CameraIntrinsics  # noqa: E402
-from edge.pipeline import BlobArrays, EdgeParams, EdgePipeline  # noqa: E402
+from darkpath.edge.background import BackgroundModel, BackgroundParams  # noqa: E402
+from darkpath.edge.calibration import CameraIntrinsics  # noqa: E402
+from darkpath.edge.pipeline import BlobArrays, EdgeParams, EdgePipeline  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data" / "bgslibrary_traffic"
 VIDEOS = ("video.avi", "video02.avi", "video03.avi")
@@ -99,9 +99,9 @@ CHILD = r"""
 import sys, cv2
 sys.path.insert(0, {root!r})
 cv2.setNumThreads(1)
-from edge.sources import open_source
-from edge.background import BackgroundParams
-from edge.pipeline import EdgeParams, EdgePipeline
+from darkpath.edge.sources import open_source
+from darkpath.edge.background import BackgroundParams
+from darkpath.edge.pipeline import EdgeParams, EdgePipeline
 p = EdgePipeline(EdgeParams(background=BackgroundParams(color=True)))
 for fr in open_source({video!r}, "bench", loop=True):
     p.process(cv2.resize(fr.image, (640, 480)))

@@ -23,8 +23,8 @@ from scipy.optimize import linear_sum_assignment
 
 sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-import fusion.tracker as ft  # noqa: E402
-from fusion.evaluation import evaluate  # noqa: E402
+import darkpath.fusion.tracker as ft  # noqa: E402
+from darkpath.fusion.evaluation import evaluate  # noqa: E402
 
 COLS = ("ground_xy", "bbox", "foot_px", "area_px", "area_m2", "marker", "foot_hidden")
 
@@ -35,10 +35,10 @@ def edge_blobs(run: Path, tag: str) -> dict[str, np.ndarray]:
         return dict(np.load(out))
     import cv2
 
-    from edge.configure import edge_params
-    from edge.pipeline import EdgePipeline
-    from edge.sources import open_source
-    from schemas.config import load_site
+    from darkpath.edge.configure import edge_params
+    from darkpath.edge.pipeline import EdgePipeline
+    from darkpath.edge.sources import open_source
+    from darkpath.schemas.config import load_site
 
     site = load_site(run / "site.yaml")
     cams = sorted(site.cameras)

@@ -35,9 +35,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from fusion.evaluation import evaluate
-from fusion.synthetic import measure, straight_targets
-from fusion.tracker import Tracker, TrackerParams
+from darkpath.fusion.evaluation import evaluate
+from darkpath.fusion.synthetic import measure, straight_targets
+from darkpath.fusion.tracker import Tracker, TrackerParams
 
 SIGMA = 0.15
 RATE = 10.0

@@ -23,7 +23,7 @@ sys.path.insert(1, str(Path(__file__).resolve().parent))
 
 from occlusion import cache_batches, drive  # noqa: E402
 
-from fusion.tracker import CONFIRMED, Tracker, TrackerParams  # noqa: E402
+from darkpath.fusion.tracker import CONFIRMED, Tracker, TrackerParams  # noqa: E402
 
 
 def truth_tables(run: Path):

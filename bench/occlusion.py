@@ -22,8 +22,8 @@ import numpy as np
 # bench/fusion.py would shadow the fusion package
 sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-from fusion.evaluation import evaluate  # noqa: E402
-from fusion.tracker import Tracker, TrackerParams  # noqa: E402
+from darkpath.fusion.evaluation import evaluate  # noqa: E402
+from darkpath.fusion.tracker import Tracker, TrackerParams  # noqa: E402
 
 EDGE = "occl"
 IGNORE_HIDDEN = False
@@ -37,7 +37,7 @@ def cache_batches(run: Path) -> Path:
     if out.exists():
         return out
     from darkpath.replay import SiteReplay
-    from schemas.config import load_site
+    from darkpath.schemas.config import load_site
 
     site = load_site(run / "site.yaml")
     for cam in site.cameras.values():

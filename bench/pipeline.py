@@ -51,10 +51,11 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from fusion.tracker import TrackerParams  # noqa: E402
-from schemas import keys  # noqa: E402
-from schemas.codec import array_to_wire, decode, encode  # noqa: E402
-from schemas.models import SCHEMA_VERSION, BlobBatch, ServiceStatus, TrackSet  # noqa: E402
+from darkpath.fusion.tracker import TrackerParams  # noqa: E402
+from darkpath.schemas import keys  # noqa: E402
+from darkpath.schemas.arrays import array_to_wire  # noqa: E402
+from darkpath.schemas.codec import decode, encode  # noqa: E402
+from darkpath.schemas.models import SCHEMA_VERSION, BlobBatch, ServiceStatus, TrackSet  # noqa: E402
 from tests.conftest import free_port, write_minimal_site  # noqa: E402
 from tests.services.procs import wait_for  # noqa: E402
 
@@ -104,7 +105,7 @@ class CameraEncoder:
         foot = np.column_stack([np.linspace(60.0, 580.0, BLOBS), np.full(BLOBS, 400.0)])
         bbox = np.column_stack([foot[:, 0] - 15, foot[:, 1] - 80, foot[:, 0] + 15, foot[:, 1]])
         self.data: dict[str, Any] = {
-            "site": SITE, "camera": camera, "seq": 0, "t": 0.0, "image_size": (640, 480),
+            "site": SITE, "camera": camera, "epoch": 0, "seq": 0, "t": 0.0, "image_size": (640, 480),
             "ground_xy": None, "bbox": array_to_wire(bbox), "foot_px": array_to_wire(foot),
             "area_px": array_to_wire(np.full(BLOBS, 2400.0)),
             "area_m2": array_to_wire(np.full(BLOBS, 0.5)),

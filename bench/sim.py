@@ -24,7 +24,7 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirna
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sim.experiment import _site_and_renderers, simulate  # noqa: E402
+from darkpath.sim.experiment import _site_and_renderers, simulate  # noqa: E402
 
 
 def main() -> None:

@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 
-from scorer.grid import OccupancyGrid
-from scorer.visibility import general_visibility, general_visibility_bruteforce, sentry_visibility
+from darkpath.scorer.grid import OccupancyGrid
+from darkpath.scorer.visibility import general_visibility, general_visibility_bruteforce, sentry_visibility
 
 
 def rect_map(n: int, rects: int, frac: float, seed: int) -> np.ndarray:

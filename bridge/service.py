@@ -16,7 +16,7 @@ import time
 
 import zenoh
 
-from bridge.cdr import (
+from darkpath.bridge.cdr import (
     POSE_STAMPED_RIHS01,
     POSE_STAMPED_TYPE,
     CdrError,
@@ -25,10 +25,10 @@ from bridge.cdr import (
     encode_pose_stamped,
     rmw_zenoh_attachment,
 )
-from bridge.goals import Goal, GoalLimiter
-from bus.service import Service
-from schemas import keys
-from schemas.models import InterceptTarget, RobotPose
+from darkpath.bridge.goals import Goal, GoalLimiter
+from darkpath.bus.service import Service
+from darkpath.schemas import keys
+from darkpath.schemas.models import InterceptTarget, RobotPose
 
 CDR = zenoh.Encoding("application/cdr")
 

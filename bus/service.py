@@ -22,12 +22,12 @@ from typing import Any, TypeVar
 
 import zenoh
 
-from bus.bridge import Bridge
-from bus.session import open_session
-from schemas import keys
-from schemas.codec import DecodeError, decode, encode
-from schemas.config import SiteConfig
-from schemas.models import Message, ServiceStatus
+from darkpath.bus.bridge import Bridge
+from darkpath.bus.session import open_session
+from darkpath.schemas import keys
+from darkpath.schemas.codec import DecodeError, decode, encode
+from darkpath.schemas.config import SiteConfig
+from darkpath.schemas.models import Message, ServiceStatus
 
 M = TypeVar("M", bound=Message)
 MSGPACK = zenoh.Encoding("application/msgpack")

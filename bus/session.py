@@ -7,7 +7,7 @@ from typing import Literal
 
 import zenoh
 
-from schemas.config import ZenohConfig
+from darkpath.schemas.config import ZenohConfig
 
 Mode = Literal["client", "peer", "router"]
 

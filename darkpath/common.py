@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from schemas.config import ConfigError, SiteConfig, load_site
+from darkpath.schemas.config import ConfigError, SiteConfig, load_site
 
 EXIT_CONFIG = 2
 

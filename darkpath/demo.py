@@ -21,10 +21,10 @@ from pathlib import Path
 
 import yaml
 
-from bus.session import open_session
+from darkpath.bus.session import open_session
 from darkpath.launcher import Launcher, free_port, site_children
 from darkpath.monitor import SiteMonitor
-from schemas.config import load_site
+from darkpath.schemas.config import load_site
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO_CALIBRATION = ROOT / "deploy" / "calibration" / "arena.json"
@@ -146,9 +146,9 @@ def _replay_one(args: tuple[str, str]) -> tuple[str, float, int]:
 
 def run_demo(out: Path, runs: int = 8, live: int = 2, speed: float = 2.0, seed: int = 0,
              duration_s: float | None = None, workers: int | None = None) -> int:
-    from scorer.classifier import Calibration
-    from scorer.experiment import run_experiment
-    from sim.experiment import make_experiment
+    from darkpath.scorer.classifier import Calibration
+    from darkpath.scorer.experiment import run_experiment
+    from darkpath.sim.experiment import make_experiment
 
     t_start = time.monotonic()
     out = out.resolve()

@@ -17,7 +17,7 @@ from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from schemas.config import SiteConfig
+from darkpath.schemas.config import SiteConfig
 
 BACKOFF_START_S = 0.5
 BACKOFF_MAX_S = 30.0
@@ -26,10 +26,10 @@ STOP_GRACE_S = 3.0
 
 # service name -> the module whose presence means the service is built
 SERVICE_MODULES = {
-    "edge": "edge.service",
-    "fusion": "fusion.service",
-    "scorer": "scorer.service",
-    "bridge": "bridge.service",
+    "edge": "darkpath.edge.service",
+    "fusion": "darkpath.fusion.service",
+    "scorer": "darkpath.scorer.service",
+    "bridge": "darkpath.bridge.service",
 }
 
 

@@ -14,10 +14,10 @@ from typing import IO
 
 import zenoh
 
-from schemas import keys
-from schemas.codec import DecodeError, decode
-from schemas.config import SiteConfig
-from schemas.models import TRACK_CONFIRMED, Alert, InterceptTarget, ScoreSet, TrackSet
+from darkpath.schemas import keys
+from darkpath.schemas.codec import DecodeError, decode
+from darkpath.schemas.config import SiteConfig
+from darkpath.schemas.models import TRACK_CONFIRMED, Alert, InterceptTarget, ScoreSet, TrackSet
 
 COAST_S = 0.5  # a confirmed track unseen for longer is coasting, not written to the CSV
 

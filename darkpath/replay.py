@@ -19,15 +19,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from edge.configure import edge_params
-from edge.pipeline import EdgePipeline
-from edge.sources import Frame, open_source
-from fusion.configure import tracker_from_site
-from fusion.tracker import CONFIRMED, TrackTable
-from schemas.config import SiteConfig
-from scorer.configure import online_scorer, site_grid_and_visibility
-from scorer.online import AlertEvent, OnlineScorer
-from scorer.service import FRESH_TRACK_S
+from darkpath.edge.configure import edge_params
+from darkpath.edge.pipeline import EdgePipeline
+from darkpath.edge.sources import Frame, open_source
+from darkpath.fusion.configure import tracker_from_site
+from darkpath.fusion.tracker import CONFIRMED, TrackTable
+from darkpath.schemas.config import SiteConfig
+from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
+from darkpath.scorer.online import AlertEvent, OnlineScorer
+from darkpath.scorer.service import FRESH_TRACK_S
 
 Progress = Callable[[float, str], None]
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scorer.grid import MapError, OccupancyGrid, snap_to_free
+from darkpath.scorer.grid import MapError, OccupancyGrid, snap_to_free
 
 __all__ = [
     "ROLE_COLOURS",
@@ -131,7 +131,7 @@ def guard_fov(
     """The guard's sentry visibility (PAPER.md §4) with its heading taken from its velocity,
     or None when it cannot be known: the guard is still (< STILL_SPEED) or off the map. A
     position in an obstacle cell is snapped to the nearest free cell within SNAP_MAX_M."""
-    from scorer.visibility import sentry_visibility
+    from darkpath.scorer.visibility import sentry_visibility
 
     pos = np.asarray(position, dtype=float).reshape(2)
     vel = np.asarray(velocity, dtype=float).reshape(2)

@@ -6,14 +6,14 @@ from pathlib import Path
 
 import numpy as np
 
-from edge.pipeline import EdgeParams
-from schemas.config import CameraConfig, SiteConfig
+from darkpath.edge.pipeline import EdgeParams
+from darkpath.schemas.config import CameraConfig, SiteConfig
 
 
 def site_occupancy(site: SiteConfig) -> tuple[np.ndarray, float, tuple[float, float]] | None:
     """The site map as (occupied, resolution, origin) for the hidden-foot test; None when the
     map file is absent (a camera can run before the site is mapped)."""
-    from scorer.grid import load_map
+    from darkpath.scorer.grid import load_map
 
     if not Path(site.map.path).exists():
         return None

@@ -43,8 +43,8 @@ from typing import Literal
 import cv2
 import numpy as np
 
-from edge.calibration import CameraIntrinsics, distort_points, image_to_ground, undistort_points
-from edge.occluders import Occluders
+from darkpath.edge.calibration import CameraIntrinsics, distort_points, image_to_ground, undistort_points
+from darkpath.edge.occluders import Occluders
 
 FootAxis = Literal["centroid", "box"]
 _K3 = np.ones((3, 3), np.uint8)

@@ -17,20 +17,20 @@ from typing import Any
 import cv2
 import numpy as np
 
-from edge.background import BackgroundModel, BackgroundParams, ProgressFn, State
-from edge.blobs import BlobExtractor, BlobParams, Blobs
-from edge.calibration import (
+from darkpath.edge.background import BackgroundModel, BackgroundParams, ProgressFn, State
+from darkpath.edge.blobs import BlobExtractor, BlobParams, Blobs
+from darkpath.edge.calibration import (
     CalibrationError,
     CameraIntrinsics,
     fit_homography,
     image_to_ground,
     undistort_points,
 )
-from edge.foot import FootLocator, FootParams, FootResult
-from edge.marker import MarkerParams, marker_evidence, marker_scores
-from edge.occluders import Occluders
-from edge.shadows import ShadowFilter, ShadowParams
-from edge.stacked import person_pixel_height, split_stacked
+from darkpath.edge.foot import FootLocator, FootParams, FootResult
+from darkpath.edge.marker import MarkerParams, marker_evidence, marker_scores
+from darkpath.edge.occluders import Occluders
+from darkpath.edge.shadows import ShadowFilter, ShadowParams
+from darkpath.edge.stacked import person_pixel_height, split_stacked
 
 _DU = np.array([1.0, 0.0])
 _DV = np.array([0.0, 1.0])

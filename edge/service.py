@@ -16,14 +16,14 @@ import cv2
 import numpy as np
 import zenoh
 
-from bus.service import Service
-from edge.configure import edge_params
-from edge.pipeline import EdgePipeline
-from edge.sources import FrameSource, SourceError, open_source
-from schemas import keys
-from schemas.codec import encode
-from schemas.config import SiteConfig
-from schemas.models import BlobBatch, EdgeFrame
+from darkpath.bus.service import Service
+from darkpath.edge.configure import edge_params
+from darkpath.edge.pipeline import EdgePipeline
+from darkpath.edge.sources import FrameSource, SourceError, open_source
+from darkpath.schemas import keys
+from darkpath.schemas.codec import encode
+from darkpath.schemas.config import SiteConfig
+from darkpath.schemas.models import BlobBatch, EdgeFrame
 
 
 def blob_batch(site: str, camera: str, seq: int, t: float, size: tuple[int, int], blobs,  # type: ignore[no-untyped-def]

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from edge.background import in_range_all
+from darkpath.edge.background import in_range_all
 
 
 class ShadowError(ValueError):

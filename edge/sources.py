@@ -21,7 +21,7 @@ from typing import Any, Literal, NamedTuple, Protocol
 import cv2
 import numpy as np
 
-log = logging.getLogger("edge.sources")
+log = logging.getLogger(__name__)
 
 DEFAULT_FPS = 15.0
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp")

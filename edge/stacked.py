@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from edge.calibration import CameraIntrinsics, distort_points
-from edge.foot import CameraGeometry
+from darkpath.edge.calibration import CameraIntrinsics, distort_points
+from darkpath.edge.foot import CameraGeometry
 
 HEAD_MARGIN = 0.08  # of a person's pixel height: hair, a raised head, box slack
 MIN_PART = 0.25  # each part at least this fraction of a person's pixel height tall

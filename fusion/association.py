@@ -44,9 +44,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fusion import kernels
-from fusion.errors import FusionInputError
-from fusion.friendly import marker_penalty
+from darkpath.fusion import kernels
+from darkpath.fusion.errors import FusionInputError
+from darkpath.fusion.friendly import marker_penalty
 
 ASSIGNMENTS = ("optimal", "greedy")
 

@@ -33,8 +33,8 @@ import math
 
 import numpy as np
 
-from fusion import kernels, stream
-from fusion.errors import FusionInputError
+from darkpath.fusion import kernels, stream
+from darkpath.fusion.errors import FusionInputError
 
 RANDOM_WALK = "random_walk"
 CONSTANT_VELOCITY = "constant_velocity"

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from fusion.tracker import Tracker, TrackerParams
-from schemas.config import SiteConfig
+from darkpath.fusion.tracker import Tracker, TrackerParams
+from darkpath.schemas.config import SiteConfig
 
 
 def tracker_from_site(site: SiteConfig) -> Tracker:

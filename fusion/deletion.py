@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fusion import kernels
-from fusion.errors import FusionInputError
+from darkpath.fusion import kernels
+from darkpath.fusion.errors import FusionInputError
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ import motmetrics as mm
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from fusion.errors import FusionInputError
+from darkpath.fusion.errors import FusionInputError
 
 ALPHAS = np.arange(0.05, 0.99, 0.05)
 

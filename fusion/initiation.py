@@ -25,9 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fusion import kernels
-from fusion.association import greedy_assign
-from fusion.errors import FusionInputError
+from darkpath.fusion import kernels
+from darkpath.fusion.association import greedy_assign
+from darkpath.fusion.errors import FusionInputError
 
 
 @dataclass(frozen=True)

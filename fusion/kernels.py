@@ -16,8 +16,8 @@ import math
 import numpy as np
 from numba import njit
 
-from fusion import stream
-from fusion.stream import FN, KN, WN
+from darkpath.fusion import stream
+from darkpath.fusion.stream import FN, KN, WN
 
 _OPTS = {"cache": True, "nogil": True, "boundscheck": False}
 # reassociation lets the sums and maxima vectorise; no "nnan"/"ninf": -inf and inf are used

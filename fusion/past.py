@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fusion.history import HistoryRing
+from darkpath.fusion.history import HistoryRing
 
 NO_PAST = np.zeros((0, 4))
 

@@ -18,12 +18,12 @@ import time
 import numpy as np
 import zenoh
 
-from bus.service import Service
-from fusion.configure import tracker_from_site
-from fusion.tracker import TrackTable, UnknownTrackError
-from schemas import keys
-from schemas.codec import encode
-from schemas.models import BlobBatch, TrackQueryReply, TrackSet
+from darkpath.bus.service import Service
+from darkpath.fusion.configure import tracker_from_site
+from darkpath.fusion.tracker import TrackTable, UnknownTrackError
+from darkpath.schemas import keys
+from darkpath.schemas.codec import encode
+from darkpath.schemas.models import BlobBatch, TrackQueryReply, TrackSet
 
 MAX_HISTORY_QUERY = 10_000
 

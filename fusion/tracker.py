@@ -45,15 +45,15 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fusion import kernels
-from fusion.association import GateParams, associate
-from fusion.bank import CONSTANT_VELOCITY, MOTION_MODELS, ParticleBank, spread_of
-from fusion.deletion import DeletionParams, MissWindow, duplicate_of_older, majority_below
-from fusion.errors import FusionInputError
-from fusion.friendly import FriendlyEvidence
-from fusion.history import HistoryRing
-from fusion.initiation import Births, InitiationParams, Initiator, shrink_velocity
-from fusion.past import PastLedger
+from darkpath.fusion import kernels
+from darkpath.fusion.association import GateParams, associate
+from darkpath.fusion.bank import CONSTANT_VELOCITY, MOTION_MODELS, ParticleBank, spread_of
+from darkpath.fusion.deletion import DeletionParams, MissWindow, duplicate_of_older, majority_below
+from darkpath.fusion.errors import FusionInputError
+from darkpath.fusion.friendly import FriendlyEvidence
+from darkpath.fusion.history import HistoryRing
+from darkpath.fusion.initiation import Births, InitiationParams, Initiator, shrink_velocity
+from darkpath.fusion.past import PastLedger
 
 TENTATIVE = 0
 CONFIRMED = 1

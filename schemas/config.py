@@ -12,7 +12,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from schemas.keys import check_name
+from darkpath.schemas.keys import check_name
 
 
 class ConfigError(ValueError):

@@ -11,6 +11,8 @@ from typing import Annotated, Any, ClassVar, Literal
 import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PlainSerializer, model_validator
 
+from darkpath.schemas.arrays import array_from_wire
+
 SCHEMA_VERSION = 1
 
 _ALLOWED_KINDS = set("biuf")
@@ -20,8 +22,6 @@ def _to_array(value: Any) -> np.ndarray:
     if isinstance(value, np.ndarray):
         arr = value
     elif isinstance(value, dict) and {"dtype", "shape", "data"} <= value.keys():
-        from schemas.codec import array_from_wire
-
         arr = array_from_wire(value)
     elif isinstance(value, (list, tuple)):
         arr = np.asarray(value)
@@ -66,6 +66,7 @@ class BlobBatch(Message):
     kind: ClassVar[str] = "blobs"
     site: str
     camera: str
+    epoch: int = Field(0, ge=0, description="the sender's session: new at each start, seq restarts with it")
     seq: int = Field(ge=0)
     t: float = Field(description="capture time, seconds (edge clock)")
     image_size: tuple[int, int] = Field(description="(width, height) in pixels")
@@ -110,6 +111,7 @@ class TrackSet(Message):
 
     kind: ClassVar[str] = "tracks"
     site: str
+    epoch: int = Field(0, ge=0, description="the sender's session: new at each start, seq restarts with it")
     seq: int = Field(ge=0)
     t: float
     ids: NDArray = Field(default_factory=lambda: _empty(0, dtype=np.int64))
@@ -159,7 +161,7 @@ class TrackSet(Message):
         """The tracks at ``index`` (indices or a boolean mask), with their past rows."""
         arrays = {k: getattr(self, k)[index] for k in _TRACK_COLUMNS}
         past = self.past[np.isin(self.past[:, 1], arrays["ids"])]
-        return TrackSet(site=self.site, seq=self.seq, t=self.t, past=past, **arrays)
+        return TrackSet(site=self.site, epoch=self.epoch, seq=self.seq, t=self.t, past=past, **arrays)
 
     def rows(self) -> list[dict[str, Any]]:
         """Per-track dicts of plain Python values (for JSON and CSV)."""
@@ -211,6 +213,7 @@ class TrackScore(Message):
 class ScoreSet(Message):
     kind: ClassVar[str] = "scores"
     site: str
+    epoch: int = Field(0, ge=0, description="the sender's session: new at each start, seq restarts with it")
     seq: int = Field(ge=0)
     t: float
     scores: list[TrackScore] = Field(default_factory=list)

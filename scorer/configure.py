@@ -8,13 +8,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from schemas.config import ScorerConfig, SiteConfig
-from scorer.classifier import Calibration
-from scorer.dark_path import normalised_visibility
-from scorer.grid import OccupancyGrid, load_map
-from scorer.metrics import MetricParams
-from scorer.online import OnlineParams, OnlineScorer
-from scorer.visibility import load_or_build_general_visibility
+from darkpath.schemas.config import ScorerConfig, SiteConfig
+from darkpath.scorer.classifier import Calibration
+from darkpath.scorer.dark_path import normalised_visibility
+from darkpath.scorer.grid import OccupancyGrid, load_map
+from darkpath.scorer.metrics import MetricParams
+from darkpath.scorer.online import OnlineParams, OnlineScorer
+from darkpath.scorer.visibility import load_or_build_general_visibility
 
 
 def metric_params(cfg: ScorerConfig) -> MetricParams:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from scorer.grid import MapError, OccupancyGrid
+from darkpath.scorer.grid import MapError, OccupancyGrid
 
 __all__ = [
     "DEFAULT_ALPHA",

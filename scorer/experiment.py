@@ -13,12 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-from scorer.classifier import DEFAULT_FEATURES, Calibration, CalibrationError, calibrate
-from scorer.dark_path import normalised_visibility
-from scorer.grid import OccupancyGrid, load_map
-from scorer.metrics import MetricParams
-from scorer.offline import RunResult, TracksError, score_run
-from scorer.visibility import load_or_build_general_visibility
+from darkpath.scorer.classifier import DEFAULT_FEATURES, Calibration, CalibrationError, calibrate
+from darkpath.scorer.dark_path import normalised_visibility
+from darkpath.scorer.grid import OccupancyGrid, load_map
+from darkpath.scorer.metrics import MetricParams
+from darkpath.scorer.offline import RunResult, TracksError, score_run
+from darkpath.scorer.visibility import load_or_build_general_visibility
 
 __all__ = [
     "ExperimentResult",
@@ -88,7 +88,7 @@ def calibrate_runs(
     params: MetricParams | None = None,
 ) -> Calibration:
     """A calibration fitted on every labelled run under runs_dir (`darkpath scorer calibrate`)."""
-    from scorer.classifier import feature_matrix
+    from darkpath.scorer.classifier import feature_matrix
 
     results = score_runs(runs_dir, params)
     return calibrate(feature_matrix([r.metrics for r in results], features), _labels(results), features)
@@ -142,7 +142,7 @@ def run_experiment(
 ) -> ExperimentResult:
     """Score every run, write fig4_sentry_visibility.png, fig5_general_visibility.png and
     runs.csv to out_dir; accuracy and ROC AUC of the covert score."""
-    from scorer.classifier import feature_matrix
+    from darkpath.scorer.classifier import feature_matrix
 
     log = log or (lambda s: print(s, file=sys.stderr))
     out_dir = Path(out_dir)

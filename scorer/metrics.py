@@ -26,9 +26,9 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
-from scorer.dark_path import DEFAULT_ALPHA, dark_path, path_conformity
-from scorer.grid import MapError, OccupancyGrid, snap_to_free
-from scorer.visibility import sentry_proximity_pairs
+from darkpath.scorer.dark_path import DEFAULT_ALPHA, dark_path, path_conformity
+from darkpath.scorer.grid import MapError, OccupancyGrid, snap_to_free
+from darkpath.scorer.visibility import sentry_proximity_pairs
 
 __all__ = [
     "GuardTrack",

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from scorer.classifier import Calibration
-from scorer.grid import MapError, OccupancyGrid
-from scorer.metrics import GuardTrack, MetricParams, track_metrics
+from darkpath.scorer.classifier import Calibration
+from darkpath.scorer.grid import MapError, OccupancyGrid
+from darkpath.scorer.metrics import GuardTrack, MetricParams, track_metrics
 
 __all__ = [
     "RunResult",

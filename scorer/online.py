@@ -27,11 +27,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scorer.classifier import Calibration
-from scorer.dark_path import dark_path, path_conformity
-from scorer.grid import MapError, OccupancyGrid, free_components, snap_to_free
-from scorer.metrics import MetricParams
-from scorer.visibility import sentry_proximity_pairs
+from darkpath.scorer.classifier import Calibration
+from darkpath.scorer.dark_path import dark_path, path_conformity
+from darkpath.scorer.grid import MapError, OccupancyGrid, free_components, snap_to_free
+from darkpath.scorer.metrics import MetricParams
+from darkpath.scorer.visibility import sentry_proximity_pairs
 
 __all__ = ["ROLES", "AlertEvent", "OnlineParams", "OnlineScorer", "TrackState"]
 

@@ -16,10 +16,10 @@ import time
 import numpy as np
 import zenoh
 
-from bus.service import Service
-from schemas import keys
-from schemas.codec import encode
-from schemas.models import (
+from darkpath.bus.service import Service
+from darkpath.schemas import keys
+from darkpath.schemas.codec import encode
+from darkpath.schemas.models import (
     Alert,
     InterceptTarget,
     RobotPose,
@@ -30,8 +30,8 @@ from schemas.models import (
     VisibilityMapReply,
     VisibilityPointReply,
 )
-from scorer.configure import online_scorer, site_grid_and_visibility
-from scorer.online import AlertEvent, OnlineScorer
+from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
+from darkpath.scorer.online import AlertEvent, OnlineScorer
 
 ROBOT_MATCH_M = 1.0
 ROBOT_POSE_FRESH_S = 2.0

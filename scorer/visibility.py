@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from scorer.grid import MapError, OccupancyGrid
+from darkpath.scorer.grid import MapError, OccupancyGrid
 
 __all__ = [
     "general_visibility",

@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from scorer.grid import OccupancyGrid
-from sim.body import Appearance
-from sim.planning import (
+from darkpath.scorer.grid import OccupancyGrid
+from darkpath.sim.body import Appearance
+from darkpath.sim.planning import (
     chaikin,
     inflate,
     nearest_free,

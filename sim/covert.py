@@ -32,9 +32,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from scorer.grid import OccupancyGrid
-from scorer.visibility import sentry_visibility
-from sim.actors import (
+from darkpath.scorer.grid import OccupancyGrid
+from darkpath.scorer.visibility import sentry_visibility
+from darkpath.sim.actors import (
     BODY_RADIUS,
     Actor,
     Beat,
@@ -42,7 +42,7 @@ from sim.actors import (
     _fill_motion,
     person_appearance,
 )
-from sim.planning import PlanningError, general_visibility_hat, inflate
+from darkpath.sim.planning import PlanningError, general_visibility_hat, inflate
 
 __all__ = ["CovertParams", "covert_intruder", "plan_covert"]
 

@@ -17,13 +17,13 @@ import cv2
 import numpy as np
 import yaml
 
-from scorer.grid import save_map
-from sim.actors import Actor, guard_actor, overt_intruder, robot_actor, standing_guard, walker
-from sim.covert import CovertParams, covert_intruder
-from sim.exposure import exposure
-from sim.planning import inflate, nearest_free
-from sim.render import CameraRenderer, floor_texture
-from sim.sites import GUARD_HSV_LOWER, GUARD_HSV_UPPER, Site, camera_sees, site_by_name
+from darkpath.scorer.grid import save_map
+from darkpath.sim.actors import Actor, guard_actor, overt_intruder, robot_actor, standing_guard, walker
+from darkpath.sim.covert import CovertParams, covert_intruder
+from darkpath.sim.exposure import exposure
+from darkpath.sim.planning import inflate, nearest_free
+from darkpath.sim.render import CameraRenderer, floor_texture
+from darkpath.sim.sites import GUARD_HSV_LOWER, GUARD_HSV_UPPER, Site, camera_sees, site_by_name
 
 __all__ = ["LABELS", "Scenario", "make_experiment", "make_run", "simulate", "site_yaml"]
 

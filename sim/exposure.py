@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from scorer.grid import OccupancyGrid, load_map
-from scorer.visibility import sentry_proximity_many
+from darkpath.scorer.grid import OccupancyGrid, load_map
+from darkpath.scorer.visibility import sentry_proximity_many
 
 __all__ = ["exposure", "exposure_arrays", "exposure_from_truth"]
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from scorer.grid import OccupancyGrid
+from darkpath.scorer.grid import OccupancyGrid
 
 __all__ = ["Box", "boxes_to_grid", "ray_boxes"]
 

@@ -8,10 +8,10 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from scorer.dark_path import normalised_visibility
-from scorer.grid import OccupancyGrid
-from scorer.visibility import general_visibility, line_of_sight
-from sim.sites import clearance
+from darkpath.scorer.dark_path import normalised_visibility
+from darkpath.scorer.grid import OccupancyGrid
+from darkpath.scorer.visibility import general_visibility, line_of_sight
+from darkpath.sim.sites import clearance
 
 __all__ = [
     "PlanningError",

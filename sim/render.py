@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sim.body import PART_POINTS, Appearance, body_parts, shadow_outline
-from sim.camera import Camera
-from sim.geometry import Box, ray_boxes
+from darkpath.sim.body import PART_POINTS, Appearance, body_parts, shadow_outline
+from darkpath.sim.camera import Camera
+from darkpath.sim.geometry import Box, ray_boxes
 
 __all__ = ["CameraRenderer", "FrameTruth", "floor_texture"]
 

@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from scorer.grid import OccupancyGrid
-from sim.camera import Camera, look_at
-from sim.geometry import Box, boxes_to_grid, ray_boxes
+from darkpath.scorer.grid import OccupancyGrid
+from darkpath.sim.camera import Camera, look_at
+from darkpath.sim.geometry import Box, boxes_to_grid, ray_boxes
 
 __all__ = [
     "GUARD_HSV_LOWER",

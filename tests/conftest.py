@@ -25,7 +25,7 @@ def write_minimal_site(folder: Path, port: int, site: str = "t", cameras: dict |
     import numpy as np
     import yaml
 
-    from scorer.grid import OccupancyGrid, save_map
+    from darkpath.scorer.grid import OccupancyGrid, save_map
 
     folder.mkdir(parents=True, exist_ok=True)
     occ = np.zeros((40, 50), bool)

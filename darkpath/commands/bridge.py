@@ -15,6 +15,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bridge.service import BridgeService
+    from darkpath.bridge.service import BridgeService
 
     return BridgeService(site_or_exit(args.site), args.id).run()

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 import yaml
 
-from edge.calibration import (
+from darkpath.edge.calibration import (
     CalibrationError,
     CameraIntrinsics,
     calibrate_intrinsics,

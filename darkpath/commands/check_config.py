@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from schemas.config import ConfigError, load_site, summary
+from darkpath.schemas.config import ConfigError, load_site, summary
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

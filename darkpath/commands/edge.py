@@ -17,8 +17,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from edge.pipeline import EdgeConfigError
-    from edge.service import EdgeService
+    from darkpath.edge.pipeline import EdgeConfigError
+    from darkpath.edge.service import EdgeService
 
     site = site_or_exit(args.site)
     if args.camera not in site.cameras:

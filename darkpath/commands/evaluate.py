@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fusion.evaluation import evaluate
+from darkpath.fusion.evaluation import evaluate
 
 
 class EvaluateInputError(ValueError):

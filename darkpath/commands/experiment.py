@@ -20,10 +20,10 @@ def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
 
 
 def run(args: argparse.Namespace) -> int:
-    from scorer.classifier import Calibration, CalibrationError
-    from scorer.experiment import run_experiment
-    from scorer.grid import MapError
-    from scorer.offline import TracksError
+    from darkpath.scorer.classifier import Calibration, CalibrationError
+    from darkpath.scorer.experiment import run_experiment
+    from darkpath.scorer.grid import MapError
+    from darkpath.scorer.offline import TracksError
 
     out = args.out or args.runs / "experiment"
     try:

@@ -15,6 +15,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from fusion.service import FusionService
+    from darkpath.fusion.service import FusionService
 
     return FusionService(site_or_exit(args.site), args.id).run()

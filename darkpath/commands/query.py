@@ -6,10 +6,10 @@ import argparse
 import json
 from pathlib import Path
 
-from bus.session import open_session
+from darkpath.bus.session import open_session
 from darkpath.common import jsonable, site_or_exit
-from schemas.codec import DecodeError, decode
-from schemas.config import ZenohConfig
+from darkpath.schemas.codec import DecodeError, decode
+from darkpath.schemas.config import ZenohConfig
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

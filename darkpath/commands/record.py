@@ -14,10 +14,10 @@ import threading
 import time
 from pathlib import Path
 
-from bus.session import open_session
+from darkpath.bus.session import open_session
 from darkpath.common import add_site_argument, site_or_exit
 from darkpath.monitor import SiteMonitor
-from schemas import keys
+from darkpath.schemas import keys
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from bus.service import Service
+from darkpath.bus.service import Service
 from darkpath.common import add_site_argument, site_or_exit
 
 

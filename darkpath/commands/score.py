@@ -27,12 +27,12 @@ def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
 
 
 def run(args: argparse.Namespace) -> int:
-    from scorer.classifier import Calibration, CalibrationError
-    from scorer.dark_path import normalised_visibility
-    from scorer.grid import MapError, load_map
-    from scorer.metrics import MetricParams
-    from scorer.offline import TracksError, read_tracks_csv, score_tracks
-    from scorer.visibility import load_or_build_general_visibility
+    from darkpath.scorer.classifier import Calibration, CalibrationError
+    from darkpath.scorer.dark_path import normalised_visibility
+    from darkpath.scorer.grid import MapError, load_map
+    from darkpath.scorer.metrics import MetricParams
+    from darkpath.scorer.offline import TracksError, read_tracks_csv, score_tracks
+    from darkpath.scorer.visibility import load_or_build_general_visibility
 
     params = MetricParams()
     cal_path = args.calibration

@@ -29,7 +29,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.site is None:
         raise CommandError("--site is required (or use `darkpath scorer calibrate --runs DIR`)")
-    from scorer.service import ScorerService
+    from darkpath.scorer.service import ScorerService
 
     return ScorerService(site_or_exit(args.site), args.id).run()
 
@@ -37,8 +37,8 @@ def run(args: argparse.Namespace) -> int:
 def run_calibrate(args: argparse.Namespace) -> int:
     import yaml
 
-    from scorer.classifier import DEFAULT_FEATURES, PAPER_FEATURES
-    from scorer.experiment import calibrate_runs
+    from darkpath.scorer.classifier import DEFAULT_FEATURES, PAPER_FEATURES
+    from darkpath.scorer.experiment import calibrate_runs
 
     if args.features is None:
         features = DEFAULT_FEATURES

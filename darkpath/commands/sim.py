@@ -35,7 +35,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim.experiment import ExperimentError, make_experiment, make_run, print_progress
+    from darkpath.sim.experiment import ExperimentError, make_experiment, make_run, print_progress
 
     t0 = time.perf_counter()
     try:

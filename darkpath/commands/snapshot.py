@@ -21,13 +21,13 @@ import cv2
 import numpy as np
 import zenoh
 
-from bus.session import open_session
+from darkpath.bus.session import open_session
 from darkpath.common import CommandError, add_site_argument, site_or_exit
+from darkpath.schemas import keys
+from darkpath.schemas.codec import DecodeError, decode
+from darkpath.schemas.config import SiteConfig
+from darkpath.schemas.models import TRACK_CONFIRMED, EdgeFrame, ScoreSet, TrackQueryReply, TrackScore
 from darkpath.snapshot import CameraView, TrackView, render_snapshot
-from schemas import keys
-from schemas.codec import DecodeError, decode
-from schemas.config import SiteConfig
-from schemas.models import TRACK_CONFIRMED, EdgeFrame, ScoreSet, TrackQueryReply, TrackScore
 
 SCORES_WAIT_S = 1.5
 
@@ -157,7 +157,7 @@ def snapshot(
 ) -> Gathered:
     """Gather the site's state over ``session`` and draw figure 3 to ``out_png`` (unless
     nothing answered). The demo calls this with its own session at the moment of an alert."""
-    from scorer.grid import load_map
+    from darkpath.scorer.grid import load_map
 
     grid = load_map(site.map.path)
     got = gather(session, site, timeout, scores_wait, report)
@@ -182,7 +182,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from scorer.grid import MapError
+    from darkpath.scorer.grid import MapError
 
     site = site_or_exit(args.site)
     if not (args.timeout > 0):

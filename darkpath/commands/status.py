@@ -6,12 +6,12 @@ import argparse
 import threading
 import time
 
-from bus.session import open_session
+from darkpath.bus.session import open_session
 from darkpath.common import add_site_argument, print_json, site_or_exit
-from schemas import keys
-from schemas.codec import DecodeError, decode
-from schemas.config import SiteConfig
-from schemas.models import ServiceStatus
+from darkpath.schemas import keys
+from darkpath.schemas.codec import DecodeError, decode
+from darkpath.schemas.config import SiteConfig
+from darkpath.schemas.models import ServiceStatus
 
 
 def live_services(site: SiteConfig, wait_s: float = 1.5) -> list[dict[str, object]]:

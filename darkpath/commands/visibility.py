@@ -38,8 +38,8 @@ class _Bar:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from scorer.grid import MapError, load_map
-    from scorer.visibility import load_or_build_general_visibility
+    from darkpath.scorer.grid import MapError, load_map
+    from darkpath.scorer.visibility import load_or_build_general_visibility
 
     try:
         grid = load_map(args.map)

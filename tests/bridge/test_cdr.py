@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from bridge.cdr import (
+from darkpath.bridge.cdr import (
     POSE_STAMPED_RIHS01,
     CdrError,
     decode_odometry,
     decode_pose_stamped,
     encode_pose_stamped,
 )
-from bridge.goals import Goal, GoalLimiter
+from darkpath.bridge.goals import Goal, GoalLimiter
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 

@@ -6,10 +6,10 @@ import sys
 
 import zenoh
 
-from bus.service import Service
-from schemas import keys
-from schemas.config import load_site
-from schemas.models import BlobBatch, TrackSet
+from darkpath.bus.service import Service
+from darkpath.schemas import keys
+from darkpath.schemas.config import load_site
+from darkpath.schemas.models import BlobBatch, TrackSet
 
 
 class EchoService(Service):

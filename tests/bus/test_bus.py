@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 import zenoh
 
-from bus.bridge import Bridge
-from bus.session import open_session
+from darkpath.bus.bridge import Bridge
+from darkpath.bus.session import open_session
 from darkpath.commands.status import live_services
-from schemas import keys
-from schemas.codec import decode, encode
-from schemas.config import load_site
-from schemas.models import BlobBatch, TrackSet
+from darkpath.schemas import keys
+from darkpath.schemas.codec import decode, encode
+from darkpath.schemas.config import load_site
+from darkpath.schemas.models import BlobBatch, TrackSet
 from tests.conftest import ROOT
 from tests.services.procs import live_names, wait_for
 

@@ -13,7 +13,7 @@ OVERT_SEED = 102
 
 @pytest.fixture(scope="session")
 def e2e_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    from sim.experiment import make_run
+    from darkpath.sim.experiment import make_run
 
     root = tmp_path_factory.mktemp("e2e_runs")
     return {

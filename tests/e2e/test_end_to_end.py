@@ -15,7 +15,7 @@ from rosbags.typesys import Stores, get_typestore
 from darkpath.demo import DEMO_CALIBRATION, live_run, prepare_site
 from darkpath.launcher import free_port
 from darkpath.replay import replay_site
-from schemas.config import load_site
+from darkpath.schemas.config import load_site
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 SPEED = 2.0

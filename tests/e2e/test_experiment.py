@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scorer.classifier import PAPER_FEATURES, feature_matrix
-from scorer.experiment import calibrate_runs, run_experiment, score_runs
+from darkpath.scorer.classifier import PAPER_FEATURES, feature_matrix
+from darkpath.scorer.experiment import calibrate_runs, run_experiment, score_runs
 
 
 @pytest.fixture(scope="module")
 def experiment(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    from sim.experiment import make_experiment
+    from darkpath.sim.experiment import make_experiment
 
     root = tmp_path_factory.mktemp("experiment")
     test = root / "seed0"

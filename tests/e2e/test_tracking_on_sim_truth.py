@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fusion.evaluation import evaluate
-from fusion.synthetic import measure
-from fusion.tracker import Tracker, TrackerParams
+from darkpath.fusion.evaluation import evaluate
+from darkpath.fusion.synthetic import measure
+from darkpath.fusion.tracker import Tracker, TrackerParams
 
 
 def truth_rows(run: Path) -> np.ndarray:
@@ -24,7 +24,7 @@ def truth_rows(run: Path) -> np.ndarray:
 
 @pytest.mark.parametrize("label,seed", [("covert", 201), ("overt", 202)])
 def test_mota_and_idf1_on_simulated_people(tmp_path: Path, label: str, seed: int) -> None:
-    from sim.experiment import make_run
+    from darkpath.sim.experiment import make_run
 
     run = make_run(tmp_path / "run", site="arena", label=label, seed=seed, walkers=2, robots=1, render=False)
     truth = truth_rows(run)

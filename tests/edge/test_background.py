@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from edge.background import BackgroundError, BackgroundModel, BackgroundParams, train_w4
-from edge.blobs import foot_points
-from edge.pipeline import EdgeParams, EdgePipeline
-from edge.shadows import ShadowParams
+from darkpath.edge.background import BackgroundError, BackgroundModel, BackgroundParams, train_w4
+from darkpath.edge.blobs import foot_points
+from darkpath.edge.pipeline import EdgeParams, EdgePipeline
+from darkpath.edge.shadows import ShadowParams
 
 from .synth import floor, render
 

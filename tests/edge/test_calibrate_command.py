@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from darkpath.commands import calibrate
-from edge.calibration import CameraIntrinsics, distort_points, image_to_ground
+from darkpath.edge.calibration import CameraIntrinsics, distort_points, image_to_ground
 
 H = np.array([[0.02, 0.003, -4.0], [0.001, 0.05, -6.0], [0.0002, 0.004, 1.0]])
 

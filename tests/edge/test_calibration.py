@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from edge.calibration import (
+from darkpath.edge.calibration import (
     CalibrationError,
     CameraIntrinsics,
     calibrate_intrinsics,

@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from edge.calibration import CameraIntrinsics, image_to_ground
-from edge.foot import CameraGeometry, FootError, FootLocator, FootParams
+from darkpath.edge.calibration import CameraIntrinsics, image_to_ground
+from darkpath.edge.foot import CameraGeometry, FootError, FootLocator, FootParams
 
 K = np.array([[300.0, 0, 320], [0, 300, 240], [0, 0, 1]])
 CAM = np.array([0.5, -1.0, 4.0])  # camera centre, metres (z up)

@@ -6,10 +6,10 @@ import cv2
 import numpy as np
 import pytest
 
-from edge.background import BackgroundParams
-from edge.calibration import CameraIntrinsics, distort_points, image_to_ground, undistort_points
-from edge.marker import MarkerError, MarkerParams, hsv_in_range, marker_scores
-from edge.pipeline import EdgeConfigError, EdgeParams, EdgePipeline
+from darkpath.edge.background import BackgroundParams
+from darkpath.edge.calibration import CameraIntrinsics, distort_points, image_to_ground, undistort_points
+from darkpath.edge.marker import MarkerError, MarkerParams, hsv_in_range, marker_scores
+from darkpath.edge.pipeline import EdgeConfigError, EdgeParams, EdgePipeline
 
 from .synth import floor, render
 
@@ -107,7 +107,7 @@ def test_camera_section_errors_name_the_field() -> None:
 
 
 def test_marker_evidence_counts_a_vest_not_stray_pixels() -> None:
-    from edge.marker import marker_evidence
+    from darkpath.edge.marker import marker_evidence
 
     ev = marker_evidence(np.array([0.0, 0.03, 0.05, 0.075, 0.1, 0.3, 1.0]), 0.1)
     assert ev[0] == 0 and ev[1] == 0 and ev[2] == 0

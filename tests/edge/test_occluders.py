@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from edge.calibration import CameraIntrinsics
-from edge.foot import FootLocator, FootParams
-from edge.occluders import OccluderError, Occluders
+from darkpath.edge.calibration import CameraIntrinsics
+from darkpath.edge.foot import FootLocator, FootParams
+from darkpath.edge.occluders import OccluderError, Occluders
 from tests.edge.test_foot import CAM, K, _blob, _cylinder_mask, _homography, _pose, _project
 
 RES = 0.05

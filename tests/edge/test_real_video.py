@@ -8,9 +8,9 @@ import cv2
 import numpy as np
 import pytest
 
-from edge.background import BackgroundParams
-from edge.pipeline import EdgeParams, EdgePipeline
-from edge.sources import open_source
+from darkpath.edge.background import BackgroundParams
+from darkpath.edge.pipeline import EdgeParams, EdgePipeline
+from darkpath.edge.sources import open_source
 
 
 @pytest.mark.parametrize(("name", "n_frames", "colour"),

@@ -28,9 +28,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from edge.pipeline import EdgeParams, EdgePipeline
-from edge.sources import open_source
-from schemas.config import load_site
+from darkpath.edge.pipeline import EdgeParams, EdgePipeline
+from darkpath.edge.sources import open_source
+from darkpath.schemas.config import load_site
 
 SEED = 4242  # not among the runs looked at while choosing the foot-point rules
 # colour segmentation: in gray, a green shirt or an orange vest on grey concrete falls inside the
@@ -117,7 +117,7 @@ def score_run(run: Path, overrides: dict[str, Any] | None = None) -> dict[str, C
 
 @pytest.fixture(scope="module")
 def sim_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from sim.experiment import make_run
+    from darkpath.sim.experiment import make_run
     return make_run(tmp_path_factory.mktemp("sim_accuracy") / "run", site="arena",
                     label="overt", seed=SEED, duration_s=None)
 

@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from edge.sources import (
+from darkpath.edge.sources import (
     ImageFolderSource,
     LiveSource,
     SourceError,
@@ -127,7 +127,7 @@ def test_stalled_stream_is_reopened_with_backoff(caplog: pytest.LogCaptureFixtur
                      stall_timeout_s=1.0, backoff_initial_s=0.5, monotonic=lambda: clock[0],
                      sleep=sleep, clock=lambda: 1000.0 + clock[0])
     got = []
-    with caplog.at_level(logging.WARNING, logger="edge.sources"):
+    with caplog.at_level(logging.WARNING, logger="darkpath.edge.sources"):
         for f in src:
             got.append(f)
             if len(got) == 5:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from edge.calibration import CameraIntrinsics
-from edge.foot import CameraGeometry, FootError, FootLocator, FootParams
-from edge.stacked import person_pixel_height, split_stacked
+from darkpath.edge.calibration import CameraIntrinsics
+from darkpath.edge.foot import CameraGeometry, FootError, FootLocator, FootParams
+from darkpath.edge.stacked import person_pixel_height, split_stacked
 from tests.edge.test_foot import CAM, K, _blob, _cylinder_mask, _homography, _pose
 
 NEAR = np.array([3.0, 4.0])

@@ -5,16 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fusion.association import (
+from darkpath.fusion.association import (
     GateParams,
     associate,
     distance_matrices,
     greedy_assign,
     optimal_assign,
 )
-from fusion.errors import FusionInputError
-from fusion.initiation import Births
-from fusion.tracker import Tracker, TrackerParams
+from darkpath.fusion.errors import FusionInputError
+from darkpath.fusion.initiation import Births
+from darkpath.fusion.tracker import Tracker, TrackerParams
 
 BOTH = ("optimal", "greedy")
 

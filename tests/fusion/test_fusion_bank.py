@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from fusion.bank import (
+from darkpath.fusion.bank import (
     CONSTANT_VELOCITY,
     RANDOM_WALK,
     ParticleBank,
@@ -15,7 +15,7 @@ from fusion.bank import (
     spread_of,
     systematic_resample,
 )
-from fusion.errors import FusionInputError
+from darkpath.fusion.errors import FusionInputError
 
 
 def _reference_systematic(w: np.ndarray, u: float) -> np.ndarray:

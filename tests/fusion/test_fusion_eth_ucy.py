@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fusion.evaluation import evaluate
-from fusion.synthetic import measure
-from fusion.tracker import Tracker, TrackerParams
+from darkpath.fusion.evaluation import evaluate
+from darkpath.fusion.synthetic import measure
+from darkpath.fusion.tracker import Tracker, TrackerParams
 
 SCENES = ("seq_eth", "seq_hotel", "zara01", "zara02")
 DT = 0.4  # 2.5 Hz annotation

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from fusion.evaluation import evaluate
+from darkpath.fusion.evaluation import evaluate
 from tests.fusion.test_fusion_eth_ucy import SCENES, load_obsmat, track_scene
 
 

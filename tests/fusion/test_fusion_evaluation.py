@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from darkpath.commands import evaluate as cmd
-from fusion.errors import FusionInputError
-from fusion.evaluation import ALPHAS, evaluate
+from darkpath.fusion.errors import FusionInputError
+from darkpath.fusion.evaluation import ALPHAS, evaluate
 
 
 def _truth(frames: int = 20) -> np.ndarray:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fusion.tracker import CONFIRMED, Tracker, TrackerParams
+from darkpath.fusion.tracker import CONFIRMED, Tracker, TrackerParams
 
 FPS = 15.0
 

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from fusion import stream
-from fusion.association import optimal_assign
-from fusion.deletion import MissWindow
-from fusion.errors import FusionInputError
+from darkpath.fusion import stream
+from darkpath.fusion.association import optimal_assign
+from darkpath.fusion.deletion import MissWindow
+from darkpath.fusion.errors import FusionInputError
 
 
 def test_stream_normals_are_standard_normal_including_the_tails() -> None:
@@ -115,7 +115,7 @@ def test_leftover_clusters_are_the_radius_graphs_components() -> None:
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    from fusion.initiation import cluster_frame
+    from darkpath.fusion.initiation import cluster_frame
 
     rng = np.random.default_rng(3)
     for m in (0, 1, 2, 7, 60):

@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from fusion.association import GateParams, associate
-from fusion.errors import FusionInputError
-from fusion.friendly import FriendlyEvidence, marker_penalty
-from fusion.synthetic import crossing_walkers, measure
-from fusion.tracker import Tracker, TrackerParams
+from darkpath.fusion.association import GateParams, associate
+from darkpath.fusion.errors import FusionInputError
+from darkpath.fusion.friendly import FriendlyEvidence, marker_penalty
+from darkpath.fusion.synthetic import crossing_walkers, measure
+from darkpath.fusion.tracker import Tracker, TrackerParams
 
 DT = 1.0 / 15.0
 

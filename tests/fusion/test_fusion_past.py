@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from bench.fusion import RATE, scenario
-from fusion.evaluation import evaluate
-from fusion.history import HistoryRing
-from fusion.initiation import InitiationParams, Initiator
-from fusion.tracker import CONFIRMED, Tracker, TrackerParams
+from darkpath.fusion.evaluation import evaluate
+from darkpath.fusion.history import HistoryRing
+from darkpath.fusion.initiation import InitiationParams, Initiator
+from darkpath.fusion.tracker import CONFIRMED, Tracker, TrackerParams
 
 
 def _walk(init: Initiator, steps: int, dt: float = 0.1) -> tuple[list, np.ndarray]:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fusion.errors import FusionInputError
-from fusion.evaluation import evaluate
-from fusion.synthetic import crossing_walkers, measure
-from fusion.tracker import CONFIRMED, Tracker, TrackerParams, UnknownTrackError
+from darkpath.fusion.errors import FusionInputError
+from darkpath.fusion.evaluation import evaluate
+from darkpath.fusion.synthetic import crossing_walkers, measure
+from darkpath.fusion.tracker import CONFIRMED, Tracker, TrackerParams, UnknownTrackError
 
 CAMERAS = {"camA": 0.0, "camB": 0.004}  # two hosts, capture clocks 4 ms apart
 

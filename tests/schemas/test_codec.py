@@ -8,9 +8,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from schemas import keys
-from schemas.codec import DecodeError, array_from_wire, array_to_wire, decode, encode
-from schemas.models import (
+from darkpath.schemas import keys
+from darkpath.schemas.arrays import array_from_wire, array_to_wire
+from darkpath.schemas.codec import DecodeError, decode, encode
+from darkpath.schemas.models import (
     MESSAGE_TYPES,
     SCHEMA_VERSION,
     Alert,

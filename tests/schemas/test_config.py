@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from schemas.config import ConfigError, load_site, summary
+from darkpath.schemas.config import ConfigError, load_site, summary
 from tests.conftest import ROOT
 
 EXAMPLE = ROOT / "deploy" / "site.example.yaml"

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from scorer.dark_path import dark_path, normalised_visibility
-from scorer.grid import OccupancyGrid, save_map
-from scorer.visibility import general_visibility
+from darkpath.scorer.dark_path import dark_path, normalised_visibility
+from darkpath.scorer.grid import OccupancyGrid, save_map
+from darkpath.scorer.visibility import general_visibility
 
 RES = 0.25
 

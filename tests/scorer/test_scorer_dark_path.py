@@ -7,8 +7,8 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from scorer.dark_path import covert_path_transform, dark_path, path_conformity
-from scorer.grid import MapError, OccupancyGrid
+from darkpath.scorer.dark_path import covert_path_transform, dark_path, path_conformity
+from darkpath.scorer.grid import MapError, OccupancyGrid
 from tests.scorer.scorer_fixtures import GOAL, START, hall_vhat, hall_with_corridor
 
 

@@ -7,10 +7,16 @@ import json
 import numpy as np
 import pytest
 
-from scorer.classifier import PAPER_FEATURES, Calibration, CalibrationError, calibrate, feature_matrix
-from scorer.dark_path import dark_path
-from scorer.grid import MapError, OccupancyGrid
-from scorer.metrics import GuardTrack, headings_from_track, speeds, track_metrics
+from darkpath.scorer.classifier import (
+    PAPER_FEATURES,
+    Calibration,
+    CalibrationError,
+    calibrate,
+    feature_matrix,
+)
+from darkpath.scorer.dark_path import dark_path
+from darkpath.scorer.grid import MapError, OccupancyGrid
+from darkpath.scorer.metrics import GuardTrack, headings_from_track, speeds, track_metrics
 from tests.scorer.scorer_fixtures import (
     GOAL,
     START,

@@ -12,10 +12,10 @@ from darkpath.commands import experiment as experiment_cmd
 from darkpath.commands import score as score_cmd
 from darkpath.commands import visibility as visibility_cmd
 from darkpath.common import CommandError
-from scorer.dark_path import dark_path
-from scorer.experiment import calibrate_runs, roc_auc, run_experiment
-from scorer.grid import OccupancyGrid, save_map
-from scorer.offline import TracksError, read_tracks_csv
+from darkpath.scorer.dark_path import dark_path
+from darkpath.scorer.experiment import calibrate_runs, roc_auc, run_experiment
+from darkpath.scorer.grid import OccupancyGrid, save_map
+from darkpath.scorer.offline import TracksError, read_tracks_csv
 from tests.scorer.scorer_fixtures import (
     GOAL,
     START,

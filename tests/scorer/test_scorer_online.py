@@ -7,9 +7,9 @@ import itertools
 import numpy as np
 import pytest
 
-from scorer.classifier import Calibration
-from scorer.grid import MapError, OccupancyGrid, free_components
-from scorer.online import OnlineParams, OnlineScorer
+from darkpath.scorer.classifier import Calibration
+from darkpath.scorer.grid import MapError, OccupancyGrid, free_components
+from darkpath.scorer.online import OnlineParams, OnlineScorer
 from tests.scorer.scorer_fixtures import hall_vhat, hall_with_corridor
 
 # covert score from general visibility alone: low visibility -> high score

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scorer.grid import MapError, OccupancyGrid
-from scorer.visibility import (
+from darkpath.scorer.grid import MapError, OccupancyGrid
+from darkpath.scorer.visibility import (
     general_visibility,
     general_visibility_bruteforce,
     line_of_sight,

@@ -14,7 +14,7 @@ from pathlib import Path
 import zenoh
 
 from darkpath.commands.status import live_services
-from schemas.config import load_site
+from darkpath.schemas.config import load_site
 from tests.conftest import ROOT
 
 

@@ -9,14 +9,14 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from bus.session import open_session
+from darkpath.bus.session import open_session
 from darkpath.commands.status import live_services
-from fusion.configure import tracker_from_site
-from schemas import keys
-from schemas.codec import decode, encode
-from schemas.config import load_site
-from schemas.models import BlobBatch, TrackQueryReply, TrackSet
-from scorer.offline import read_tracks_csv
+from darkpath.fusion.configure import tracker_from_site
+from darkpath.schemas import keys
+from darkpath.schemas.codec import decode, encode
+from darkpath.schemas.config import load_site
+from darkpath.schemas.models import BlobBatch, TrackQueryReply, TrackSet
+from darkpath.scorer.offline import read_tracks_csv
 from tests.services.procs import services, wait_for
 
 

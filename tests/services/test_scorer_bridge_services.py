@@ -13,12 +13,12 @@ import yaml
 import zenoh
 from rosbags.typesys import Stores, get_typestore
 
-from bridge.cdr import encode_pose_stamped
-from bus.session import open_session
-from schemas import keys
-from schemas.codec import decode, encode
-from schemas.config import load_site
-from schemas.models import (
+from darkpath.bridge.cdr import encode_pose_stamped
+from darkpath.bus.session import open_session
+from darkpath.schemas import keys
+from darkpath.schemas.codec import decode, encode
+from darkpath.schemas.config import load_site
+from darkpath.schemas.models import (
     Alert,
     InterceptTarget,
     RoleAssignment,
@@ -27,7 +27,7 @@ from schemas.models import (
     VisibilityMapReply,
     VisibilityPointReply,
 )
-from scorer.classifier import PAPER_FEATURES, Calibration
+from darkpath.scorer.classifier import PAPER_FEATURES, Calibration
 from tests.conftest import free_port, write_minimal_site
 from tests.services.procs import services, wait_for
 

@@ -14,8 +14,13 @@ import numpy as np
 import pytest
 import zenoh
 
-from bus.session import open_session
+from darkpath.bus.session import open_session
 from darkpath.commands import snapshot as snapshot_cmd
+from darkpath.schemas import keys
+from darkpath.schemas.codec import decode
+from darkpath.schemas.config import load_site
+from darkpath.schemas.models import BlobBatch
+from darkpath.scorer.grid import OccupancyGrid
 from darkpath.snapshot import (
     FOV_ALPHA,
     OBSTACLE_GREY,
@@ -28,11 +33,6 @@ from darkpath.snapshot import (
     label_blobs,
     render_snapshot,
 )
-from schemas import keys
-from schemas.codec import decode
-from schemas.config import load_site
-from schemas.models import BlobBatch
-from scorer.grid import OccupancyGrid
 from tests.conftest import free_port, write_minimal_site
 from tests.services.procs import services, wait_for
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.experiment import simulate
-from sim.planning import general_visibility_hat
-from sim.sites import arena
+from darkpath.sim.experiment import simulate
+from darkpath.sim.planning import general_visibility_hat
+from darkpath.sim.sites import arena
 
 
 @pytest.fixture(scope="module")

@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from sim.body import Appearance
-from sim.render import CameraRenderer, floor_texture
-from sim.sites import arena, camera_sees
+from darkpath.sim.body import Appearance
+from darkpath.sim.render import CameraRenderer, floor_texture
+from darkpath.sim.sites import arena, camera_sees
 
 GUARD = Appearance((0, 110, 255), (60, 40, 30), (55, 45, 40), (150, 180, 225), (25, 25, 30))
 
@@ -83,7 +83,7 @@ def _undistort(uv, cam):
 
 
 def test_markers_calibrate_the_ground_plane_within_3cm(site, tmp_path):
-    from sim.experiment import _marker_pixels
+    from darkpath.sim.experiment import _marker_pixels
 
     marks = _marker_pixels(site)
     for cam in site.cameras:
@@ -101,7 +101,7 @@ def test_markers_calibrate_the_ground_plane_within_3cm(site, tmp_path):
 
 
 def test_markers_are_painted_where_reported(site, renderers):
-    from sim.experiment import _marker_pixels
+    from darkpath.sim.experiment import _marker_pixels
 
     marks = _marker_pixels(site)
     for rend in renderers:

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import yaml
 
-from sim.experiment import LABELS, ExperimentError, make_run, simulate
-from sim.exposure import exposure, exposure_from_truth
-from sim.planning import general_visibility_hat
-from sim.sites import arena
+from darkpath.sim.experiment import LABELS, ExperimentError, make_run, simulate
+from darkpath.sim.exposure import exposure, exposure_from_truth
+from darkpath.sim.planning import general_visibility_hat
+from darkpath.sim.sites import arena
 
 
 def test_covert_runs_less_exposed_than_overt_median():
@@ -92,7 +92,7 @@ def test_run_folder_contract(run_dir):
 
 
 def test_site_yaml_validates(run_dir):
-    config = pytest.importorskip("schemas.config")
+    config = pytest.importorskip("darkpath.schemas.config")
     cfg = config.load_site(run_dir / "site.yaml")
     assert set(cfg.cameras) == {"cam0", "cam1"}
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.body import Appearance
-from sim.render import CameraRenderer, floor_texture
-from sim.sites import arena
+from darkpath.sim.body import Appearance
+from darkpath.sim.render import CameraRenderer, floor_texture
+from darkpath.sim.sites import arena
 
 INTRUDER = Appearance((150, 80, 40), (35, 35, 35), (150, 80, 40), (110, 140, 190), (25, 25, 30))
 

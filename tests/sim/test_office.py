@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.planning import inflate, shortest_path
-from sim.sites import camera_coverage, camera_sees, office
+from darkpath.sim.planning import inflate, shortest_path
+from darkpath.sim.sites import camera_coverage, camera_sees, office
 
 
 def test_office_layout_cameras_and_markers():

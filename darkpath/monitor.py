@@ -17,9 +17,8 @@ import zenoh
 from darkpath.schemas import keys
 from darkpath.schemas.codec import DecodeError, decode
 from darkpath.schemas.config import SiteConfig
-from darkpath.schemas.models import TRACK_CONFIRMED, Alert, InterceptTarget, ScoreSet, TrackSet
-
-COAST_S = 0.5  # a confirmed track unseen for longer is coasting, not written to the CSV
+from darkpath.schemas.models import Alert, InterceptTarget, ScoreSet, TrackSet
+from darkpath.schemas.tracks import TRACK_CONFIRMED, TRACK_FRESH_S
 
 
 @dataclass
@@ -96,7 +95,7 @@ class SiteMonitor:
             return
         self._written_t = ts.t
         for i in range(len(ts)):
-            if ts.status[i] == TRACK_CONFIRMED and ts.t - ts.last_update[i] <= COAST_S:
+            if ts.status[i] == TRACK_CONFIRMED and ts.t - ts.last_update[i] <= TRACK_FRESH_S:
                 tid = int(ts.ids[i])
                 self._writer.writerow([f"{ts.t:.3f}", tid, f"{ts.mean[i, 0]:.3f}", f"{ts.mean[i, 1]:.3f}",
                                        roles.get(tid, "unknown")])

@@ -23,11 +23,11 @@ from darkpath.edge.configure import edge_params
 from darkpath.edge.pipeline import EdgePipeline
 from darkpath.edge.sources import Frame, open_source
 from darkpath.fusion.configure import tracker_from_site
-from darkpath.fusion.tracker import CONFIRMED, TrackTable
+from darkpath.fusion.tracker import TrackTable
 from darkpath.schemas.config import SiteConfig
+from darkpath.schemas.tracks import TRACK_CONFIRMED, TRACK_FRESH_S
 from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
 from darkpath.scorer.online import AlertEvent, OnlineScorer
-from darkpath.scorer.service import FRESH_TRACK_S
 
 Progress = Callable[[float, str], None]
 
@@ -110,7 +110,7 @@ class SiteReplay:
                     write_rows(now, table)
                     return
                 next_score = now + score_period
-                conf = (table.status == CONFIRMED) & (now - table.last_update <= FRESH_TRACK_S)
+                conf = (table.status == TRACK_CONFIRMED) & (now - table.last_update <= TRACK_FRESH_S)
                 events = self.scorer.update(now, table.ids[conf], table.mean[conf], table.velocity[conf],
                                             None, table.friendly[conf])
                 for row in self.scorer.state():
@@ -122,7 +122,7 @@ class SiteReplay:
                 if now >= next_intercept:
                     next_intercept = now + intercept_period
                     for tid, st in self.scorer.tracks.items():
-                        fresh = st.alerted and st.last_t >= now - FRESH_TRACK_S
+                        fresh = st.alerted and st.last_t >= now - TRACK_FRESH_S
                         xy = self.scorer.intercept_target(tid) if fresh else None
                         if xy is not None:
                             intercepts.append(self._intercept(st.last_t, tid, xy, st.score))

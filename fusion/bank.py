@@ -44,57 +44,6 @@ _LOG_2PI = math.log(2.0 * math.pi)
 _NO_UNIFORMS = np.zeros(0)
 
 
-def gaussian_log_likelihood(d2: np.ndarray, sigma: float) -> np.ndarray:
-    """Eq. 20 in log form for a ground-plane measurement: log N(z; x_i, σ_m² I).
-
-    ``d2`` holds squared particle–measurement distances Δm². The paper writes the 1-D
-    normaliser 1/(σ_m√2π); a 2-D measurement's density has 1/(2πσ_m²). Normalised weights
-    are the same either way; the 2-D form makes the log marginal likelihood a density in 1/m².
-    """
-    var = float(sigma) ** 2
-    return (-0.5 / var) * d2 - np.asarray(_LOG_2PI + math.log(var), dtype=d2.dtype)
-
-
-def systematic_resample(weights: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Systematic resampling of every row of ``weights`` (K, P) at once.
-
-    Row k draws the P points (j + u_k) / P, j = 0..P-1, with one uniform u_k in [0, 1); the
-    point p goes to the particle i with C_{i-1} <= p < C_i (C the normalised cumulative
-    weights). Particle i so receives ceil(C_i P − u_k) − ceil(C_{i-1} P − u_k) copies, which
-    ``np.repeat`` turns into indices for all rows in one pass: O(K·P), no search.
-    Returns (K, P) int64 indices into each row.
-    """
-    w = np.asarray(weights, dtype=np.float64)
-    if w.ndim != 2:
-        raise FusionInputError(f"weights must be (K, P), got shape {w.shape}")
-    k, p = w.shape
-    u = np.asarray(u, dtype=np.float64).reshape(-1)
-    if u.shape[0] != k:
-        raise FusionInputError(f"u must have one value per row ({k}), got {u.shape[0]}")
-    if k == 0:
-        return np.zeros((0, p), dtype=np.int64)
-    if np.any(w < 0):
-        raise FusionInputError("weights must be >= 0")
-    total = w.sum(axis=1)
-    if np.any(~np.isfinite(total)) or np.any(total <= 0):
-        raise FusionInputError("every row of weights needs a positive finite sum")
-    flat = _systematic_flat(w, u)
-    return flat.reshape(k, p) - (np.arange(k, dtype=np.int64) * p)[:, None]
-
-
-def _systematic_flat(w: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """systematic_resample without checks, as indices into the flattened (K·P) rows."""
-    k, p = w.shape
-    c = np.cumsum(w, axis=1)
-    c *= p / c[:, -1:]
-    c -= u[:, None]
-    np.ceil(c, out=c)
-    below = np.clip(c, 0, p).astype(np.int64)
-    below[:, -1] = p
-    below[:, 1:] -= below[:, :-1].copy()
-    return np.repeat(np.arange(k * p, dtype=np.int64), below.ravel())
-
-
 class ParticleBank:
     """All particle filters of a tracker in one (capacity × particles × D) array.
 
@@ -254,26 +203,10 @@ class ParticleBank:
         slots = np.ascontiguousarray(slots, dtype=np.int64)
         dt = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=np.float64), slots.shape))
         if not (dt.min(initial=0.0) >= 0 and np.isfinite(dt.max(initial=0.0))):
-            raise FusionInputError("predict needs finite dt >= 0 (use positions() to look back)")
-        self._predict(slots, dt, float(process_noise))
-
-    def _predict(self, slots: np.ndarray, dt: np.ndarray, q: float) -> None:
-        """predict without the checks: int64 slots and finite float64 dt >= 0, contiguous."""
-        kernels.predict(self._s, self.log_weight, self.uniform, slots, dt, q,
+            raise FusionInputError("predict needs finite dt >= 0 (update's lag looks back)")
+        kernels.predict(self._s, self.log_weight, self.uniform, slots, dt, float(process_noise),
                         self._noise_scale, self.stream, self.mean, self.cov, self.vel)
         self.time[slots] += dt
-
-    def positions(self, slots: np.ndarray, lag: np.ndarray | None = None) -> np.ndarray:
-        """Particle positions (2, k, P); with ``lag`` (k,) seconds (<= 0 to look back), each
-        filter's particles are moved deterministically by velocity × lag (constant velocity
-        only; a random walk has no drift). Used for measurements older than a filter."""
-        ix = self._index(np.asarray(slots, dtype=np.int64))
-        pos = self._s[:2, ix]
-        if lag is not None and self.dim == 4:
-            lag = np.asarray(lag, dtype=self.dtype)
-            if np.any(lag != 0):
-                pos = pos + self._s[2:, ix] * lag[None, :, None]
-        return pos
 
     def update(
         self,
@@ -287,9 +220,11 @@ class ParticleBank:
     ) -> np.ndarray:
         """Weight filters ``slots`` by one measurement each, ``z`` (k, 2), with eq. 20; a slot
         listed more than once takes its measurements one after the other (sequential Bayes).
-        With ``resample``, each filter is then resampled as ``resample`` would, from the
-        weights of the same pass over its particles (uniforms ``u``, one per row, or from the
-        bank's stream).
+        With ``resample``, each filter is then resampled systematically (P points (j + u)/P on
+        its cumulative weights) from the weights of the same pass over its particles, with the
+        uniforms ``u`` (one per row; a slot listed twice uses its last) or from the bank's
+        stream; ``ess_fraction`` < 1 resamples only filters whose effective sample size fell
+        below that fraction of P.
 
         Returns the log marginal likelihood log Σ_i w_i N(z; x_i, σ²I) per measurement (the
         log of the paper's cumulative unnormalised weight), also kept in ``log_marginal``
@@ -305,75 +240,14 @@ class ParticleBank:
         u = _NO_UNIFORMS if u is None else np.ascontiguousarray(u, dtype=np.float64)
         if u.shape[0] not in (0, k):
             raise FusionInputError(f"u must have one value per row ({k}), got {u.shape[0]}")
-        return self._update(slots, z, float(sigma), lag, resample, float(ess_fraction), u)
-
-    def _update(
-        self, slots: np.ndarray, z: np.ndarray, sigma: float, lag: np.ndarray, resample: bool,
-        ess_fraction: float, u: np.ndarray = _NO_UNIFORMS,
-    ) -> np.ndarray:
-        """update without the checks: contiguous int64 slots, float64 z (k, 2) and lag (k,)."""
-        var = sigma * sigma
-        k = slots.shape[0]
+        var = float(sigma) ** 2
         out = np.empty(k)
         flags = np.empty((2, k), dtype=np.bool_)
         kernels.update(self._s, self.log_weight, self.uniform, slots, z, lag, 0.5 / var,
-                       _LOG_2PI + math.log(var), out, resample, u, self.stream, ess_fraction,
+                       _LOG_2PI + math.log(var), out, resample, u, self.stream, float(ess_fraction),
                        flags[0], flags[1], self.mean, self.cov, self.vel)
         self.log_marginal[slots] = out
         return out
-
-    def _weights(self, slots: np.ndarray) -> np.ndarray:
-        lw = self.log_weight[slots]
-        w = np.exp(lw - lw.max(axis=1, keepdims=True))
-        w /= w.sum(axis=1, keepdims=True)
-        return w
-
-    def ess(self, slots: np.ndarray) -> np.ndarray:
-        """Effective sample size 1 / Σ w_i² per filter."""
-        w = self._weights(np.asarray(slots, dtype=np.int64)).astype(np.float64)
-        return 1.0 / np.sum(w * w, axis=1)
-
-    def resample(
-        self, slots: np.ndarray, ess_fraction: float = 1.0, u: np.ndarray | None = None
-    ) -> np.ndarray:
-        """Systematic resampling of the filters whose ESS is below ess_fraction × P (1.0:
-        every filter given, as the paper resamples each frame; filters whose weights are
-        already uniform are left as they are, which is what resampling would give), with
-        uniforms ``u`` (one per slot) or from the bank's stream. Returns the resampled slots."""
-        slots = np.ascontiguousarray(slots, dtype=np.int64)
-        k = slots.shape[0]
-        if k == 0:
-            return slots
-        done = np.zeros(k, dtype=np.bool_)
-        u = _NO_UNIFORMS if u is None else np.ascontiguousarray(u, dtype=np.float64)
-        if u.shape[0] not in (0, k):
-            raise FusionInputError(f"u must have one value per slot ({k}), got {u.shape[0]}")
-        kernels.resample(self._s, self.log_weight, self.uniform, slots, u, self.stream,
-                         float(ess_fraction), done)
-        kernels.moments(self._s, self.log_weight, self.uniform, slots[done], self.mean, self.cov,
-                        self.vel, True)
-        return slots[done]
-
-    def moments_velocity(
-        self, slots: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Weighted mean (k, 2), covariance (k, 2, 2) and mean velocity (k, 2; zeros for the
-        random walk) of each filter, computed afresh from its particles."""
-        slots = np.ascontiguousarray(slots, dtype=np.int64)
-        k = slots.shape[0]
-        mean, cov, vel = np.empty((k, 2)), np.empty((k, 2, 2)), np.empty((k, 2))
-        if k:
-            kernels.moments(self._s, self.log_weight, self.uniform, slots, mean, cov, vel, False)
-        return mean, cov, vel
-
-    def moments(self, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Weighted mean (k, 2) and covariance (k, 2, 2) of each filter's positions."""
-        mean, cov, _ = self.moments_velocity(slots)
-        return mean, cov
-
-    def velocity(self, slots: np.ndarray) -> np.ndarray:
-        """Weighted mean velocity (k, 2); zeros for the random walk (no velocity state)."""
-        return self.moments_velocity(slots)[2]
 
 
 def spread_of(cov: np.ndarray) -> np.ndarray:

@@ -256,7 +256,7 @@ def update(
     both, one after the other): lw += −Δm²/2σ² − log(2πσ²), Δm from the particles moved by
     velocity × lag[h] (D = 4); renormalise. ``out[h]`` = log marginal likelihood
     log Σ_i w_i N(z_h; x_i, σ² I). ``last[h]`` is set where h is its filter's last
-    measurement; there, with ``resample``, the filter is resampled (as ``resample`` would,
+    measurement; there, with ``resample``, the filter is resampled (systematically,
     from the weights of this pass, with u[h] if given, else a uniform from ``st``;
     ``done[h]`` says whether it was), and its moments go to the filter's slot row of mean,
     cov, vel (capacity rows each)."""
@@ -322,54 +322,6 @@ def update(
             uniform[f] = False
             if last[h]:
                 _put_moments(f, _weighted_moments(s, f, w, tot), mean, cov, vel)
-    stream.store(st, s0, s1, s2, s3)
-
-
-@njit(**_OPTS)
-def resample(
-    s: np.ndarray,
-    lw: np.ndarray,
-    uniform: np.ndarray,
-    slots: np.ndarray,
-    u: np.ndarray,
-    st: np.ndarray,
-    ess_fraction: float,
-    done: np.ndarray,
-) -> None:
-    """Systematic resampling of each listed filter whose effective sample size is below
-    ess_fraction × P (≥ 1: every filter), with u[k] if given, else a uniform from ``st``.
-    Weights become uniform; ``done[k]`` says whether filter k was resampled (filters with
-    uniform weights are left as they are)."""
-    p = s.shape[2]
-    c = np.empty(p)
-    idx = np.empty(p, dtype=np.int64)
-    buf = np.empty(p, dtype=s.dtype)
-    flat = -math.log(p)
-    s0, s1, s2, s3 = stream.load(st)
-    for k in range(slots.shape[0]):
-        f = slots[k]
-        done[k] = False
-        if uniform[f]:
-            continue
-        row = lw[f]
-        m = -np.inf
-        for i in range(p):
-            if row[i] > m:
-                m = row[i]
-        tot = 0.0
-        sq = 0.0
-        for i in range(p):
-            e = math.exp(row[i] - m)
-            tot += e
-            sq += e * e
-            c[i] = tot
-        if ess_fraction < 1.0 and tot * tot / sq >= ess_fraction * p:
-            continue
-        uk, s0, s1, s2, s3 = _uniform_for(k, u, s0, s1, s2, s3)
-        _systematic(s, f, c, tot, uk, idx, buf)
-        row[:] = flat
-        uniform[f] = True
-        done[k] = True
     stream.store(st, s0, s1, s2, s3)
 
 
@@ -619,4 +571,3 @@ def warm_up(dtype: type | np.dtype = np.float32) -> None:
     moments(s, lw, uni, sl, m, c, v, True)
     update(s, lw, uni, sl, np.zeros((2, 2)), np.zeros(2), 1.0, 0.0, np.zeros(2), True,
            np.zeros(0), st, 1.0, flags, flags.copy(), m, c, v)
-    resample(s, lw, uni, sl, np.zeros(0), st, 1.0, flags)

@@ -24,10 +24,9 @@ class MeasuredBatch:
 
 def _integrate(
     pos: np.ndarray, vel: np.ndarray, steps: int, dt: float, q: float,
-    rng: np.random.Generator, reflect_at: float | None = None,
+    rng: np.random.Generator,
 ) -> np.ndarray:
-    """Truth rows (steps·n, 4) t, id, x, y of white-noise-acceleration motion (density q),
-    reflected at the walls of a ``reflect_at`` square when given."""
+    """Truth rows (steps·n, 4) t, id, x, y of white-noise-acceleration motion (density q)."""
     n = pos.shape[0]
     rows = np.empty((steps, n, 4))
     ids = np.arange(1, n + 1, dtype=np.float64)
@@ -37,24 +36,7 @@ def _integrate(
         rows[k, :, 2:] = pos
         vel = vel + rng.normal(0.0, np.sqrt(q * dt), vel.shape)
         pos = pos + vel * dt
-        if reflect_at is not None:
-            low, high = pos < 0, pos > reflect_at
-            pos = np.where(low, -pos, np.where(high, 2 * reflect_at - pos, pos))
-            vel = np.where(low | high, -vel, vel)
     return rows.reshape(-1, 4)
-
-
-def cv_targets(
-    n: int, steps: int, dt: float, size_m: float, rng: np.random.Generator,
-    speed: tuple[float, float] = (0.5, 1.5), q: float = 0.01,
-) -> np.ndarray:
-    """``n`` near-constant-velocity targets in a ``size_m`` square (white-noise acceleration
-    with density q, reflected at the walls). Returns truth rows (steps·n, 4)."""
-    pos = rng.uniform(1.0, size_m - 1.0, (n, 2))
-    ang = rng.uniform(0, 2 * np.pi, n)
-    spd = rng.uniform(*speed, n)
-    vel = np.stack([np.cos(ang), np.sin(ang)], axis=1) * spd[:, None]
-    return _integrate(pos, vel, steps, dt, q, rng, reflect_at=size_m)
 
 
 def straight_targets(

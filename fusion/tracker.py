@@ -419,7 +419,7 @@ class Tracker:
                 if b.xy.shape[0]:
                     left.append((b.xy, np.full(b.xy.shape[0], b.t), b.marker, b.hidden))
             return
-        bank._predict(slots, np.maximum(group[-1].t - bank.time[slots], 0.0), p.process_noise)
+        bank.predict(slots, np.maximum(group[-1].t - bank.time[slots], 0.0), p.process_noise)
         mean, cov, vel = bank.mean[slots], bank.cov[slots], bank.vel[slots]
         belief = self.friendly.belief(slots, p.marker_min_marked) if p.marker_weight_m > 0 else None
         filters: list[np.ndarray] = []
@@ -451,8 +451,8 @@ class Tracker:
                              None if b.hidden is None else b.hidden[miss]))
         if filters:
             fs = np.concatenate(filters)
-            lml = bank._update(fs, np.concatenate(zs), p.measurement_sigma, np.concatenate(lags),
-                               True, p.resample_ess_fraction)
+            lml = bank.update(fs, np.concatenate(zs), p.measurement_sigma, np.concatenate(lags),
+                              True, p.resample_ess_fraction)
             np.maximum.at(frame_lml, fs, lml)
 
     def _smooth_velocity(self, slots: np.ndarray) -> None:

@@ -12,6 +12,7 @@ import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PlainSerializer, model_validator
 
 from darkpath.schemas.arrays import array_from_wire
+from darkpath.schemas.tracks import TRACK_CONFIRMED, TRACK_FRESH_S
 
 SCHEMA_VERSION = 1
 
@@ -102,10 +103,6 @@ class BlobBatch(Message):
         return int(self.ground_xy.shape[0])
 
 
-TRACK_TENTATIVE = 0
-TRACK_CONFIRMED = 1
-
-
 class TrackSet(Message):
     """All tracks of a site after one fusion cycle (one row per track)."""
 
@@ -152,7 +149,7 @@ class TrackSet(Message):
     def __len__(self) -> int:
         return int(self.ids.shape[0])
 
-    def observed(self, max_age_s: float) -> np.ndarray:
+    def observed(self, max_age_s: float = TRACK_FRESH_S) -> np.ndarray:
         """(K,) bool: confirmed tracks with a measurement within ``max_age_s`` of ``t`` (the
         others are coasting on prediction alone)."""
         return (self.status == TRACK_CONFIRMED) & (self.t - self.last_update <= max_age_s)

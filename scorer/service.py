@@ -1,6 +1,6 @@
 """The scorer service: tracks -> roles, covert scores, alerts and intercept targets.
 
-Subscribes ``darkpath/<site>/tracks`` (confirmed tracks seen within FRESH_TRACK_S are
+Subscribes ``darkpath/<site>/tracks`` (confirmed tracks seen within TRACK_FRESH_S are
 scored), ``.../roles`` (operator overrides) and ``.../robot/pose`` (the robot is a friendly:
 the confirmed track nearest its pose, within ROBOT_MATCH_M, kept while that track lives);
 publishes ``.../scores`` at ``scorer.publish_hz``, ``.../alerts`` on every raise or clear,
@@ -30,12 +30,12 @@ from darkpath.schemas.models import (
     VisibilityMapReply,
     VisibilityPointReply,
 )
+from darkpath.schemas.tracks import TRACK_FRESH_S
 from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
 from darkpath.scorer.online import AlertEvent, OnlineScorer
 
 ROBOT_MATCH_M = 1.0
 ROBOT_POSE_FRESH_S = 2.0
-FRESH_TRACK_S = 0.5  # tracks unseen for longer are coasting: not scored, no intercept targets
 
 
 def match_robot(ids: np.ndarray, mean: np.ndarray, robot_xy: np.ndarray | None,
@@ -109,7 +109,7 @@ class ScorerService(Service):
             if ts.t < self.t + 1.0 / self.site.scorer.update_hz - 1e-9 and ts.t >= self.t:
                 self.count("track_sets_skipped")
                 continue
-            self.update(ts.select(ts.observed(FRESH_TRACK_S)))
+            self.update(ts.select(ts.observed()))
 
     def update(self, ts: TrackSet) -> None:
         self.t = ts.t
@@ -178,7 +178,7 @@ class ScorerService(Service):
             self.put("", score_set(self.site.site, self.seq, t, self.scorer), self.scores_pub)
             for tid, st in list(self.scorer.tracks.items()):
                 # a track unseen for a while has no fresh prediction: the robot keeps its goal
-                if st.alerted and st.last_t >= self.t - FRESH_TRACK_S:
+                if st.alerted and st.last_t >= self.t - TRACK_FRESH_S:
                     xy = self.scorer.intercept_target(tid)
                     if xy is not None:
                         self.publish_intercept(tid, st.last_t, xy, float(st.score))

@@ -2,7 +2,7 @@
 
 Columns ``t,track_id,x,y,role`` — the format `darkpath score` reads. The role is the scorer's
 latest for the track (from ``darkpath/<site>/scores``), ``unknown`` until it has one. Tracks
-that have gone unseen for more than monitor.COAST_S (coasting on prediction alone) are not
+that have gone unseen for more than schemas.tracks.TRACK_FRESH_S (coasting on prediction alone) are not
 written.
 """
 

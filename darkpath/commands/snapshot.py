@@ -26,7 +26,8 @@ from darkpath.common import CommandError, add_site_argument, site_or_exit
 from darkpath.schemas import keys
 from darkpath.schemas.codec import DecodeError, decode
 from darkpath.schemas.config import SiteConfig
-from darkpath.schemas.models import TRACK_CONFIRMED, EdgeFrame, ScoreSet, TrackQueryReply, TrackScore
+from darkpath.schemas.models import EdgeFrame, ScoreSet, TrackQueryReply, TrackScore
+from darkpath.schemas.tracks import TRACK_CONFIRMED
 from darkpath.snapshot import CameraView, TrackView, render_snapshot
 
 SCORES_WAIT_S = 1.5

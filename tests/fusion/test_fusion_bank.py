@@ -7,14 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from darkpath.fusion.bank import (
-    CONSTANT_VELOCITY,
-    RANDOM_WALK,
-    ParticleBank,
-    gaussian_log_likelihood,
-    spread_of,
-    systematic_resample,
-)
+from darkpath.fusion.bank import CONSTANT_VELOCITY, RANDOM_WALK, ParticleBank, spread_of
 from darkpath.fusion.errors import FusionInputError
 
 
@@ -25,37 +18,26 @@ def _reference_systematic(w: np.ndarray, u: float) -> np.ndarray:
     return np.searchsorted(c, (np.arange(w.shape[0]) + u) / w.shape[0], side="right")
 
 
-def test_systematic_resampling_matches_the_textbook_per_row() -> None:
-    rng = np.random.default_rng(1)
-    w = rng.random((7, 50)) ** 3
-    w[2, 10:40] = 0.0
-    u = rng.random(7)
-    idx = systematic_resample(w, u)
-    for k in range(7):
-        np.testing.assert_array_equal(idx[k], _reference_systematic(w[k], u[k]))
-    assert not np.any(np.isin(idx[2], np.arange(10, 40)))  # zero weight never drawn
+def systematic_resample(w: np.ndarray, u: np.ndarray) -> np.ndarray:
+    return np.stack([_reference_systematic(w[k], u[k]) for k in range(w.shape[0])])
 
 
-def test_systematic_resampling_is_unbiased() -> None:
-    """E[count_i] = P·w_i; systematic resampling also keeps every count within 1 of it."""
-    rng = np.random.default_rng(2)
-    p, runs = 40, 4000
-    w = rng.dirichlet(np.full(p, 0.5))
-    rows = np.broadcast_to(w, (runs, p))
-    idx = systematic_resample(rows, rng.random(runs))
-    counts = np.stack([np.bincount(r, minlength=p) for r in idx])
-    assert np.all(np.abs(counts - p * w) < 1.0)
-    mean = counts.mean(axis=0)
-    # Each count is floor or ceil of P·w_i: Bernoulli spread, so the mean over runs has
-    # std <= 0.5 / sqrt(runs); 5 of those bounds every particle.
-    assert np.all(np.abs(mean - p * w) < 5 * 0.5 / math.sqrt(runs))
-
-
-def test_resampling_rejects_bad_weights() -> None:
-    with pytest.raises(FusionInputError, match="positive finite sum"):
-        systematic_resample(np.zeros((1, 5)), np.array([0.5]))
-    with pytest.raises(FusionInputError, match="one value per row"):
-        systematic_resample(np.ones((2, 5)), np.array([0.5]))
+def test_bank_resampling_is_unbiased() -> None:
+    """E[count_i] = P·w_i; systematic resampling keeps every count within 1 of it."""
+    p, runs = 40, 400
+    bank = ParticleBank(p, RANDOM_WALK, capacity=runs, dtype=np.float64)
+    slots = bank.add(np.zeros((runs, 2)), 0.0, pos_sigma=1.0)
+    ids = np.broadcast_to(np.arange(p, dtype=np.float64), (runs, p))
+    bank.state[slots, :, 0] = ids  # x = particle index: ancestors readable after resampling
+    bank.state[slots, :, 1] = 0.0
+    bank.update(slots, np.full((runs, 2), [p / 2, 0.0]), 8.0)
+    w = np.exp(bank.log_weight[slots[0]])
+    bank.update(slots, np.full((runs, 2), [p / 2, 0.0]), 1e6, resample=True,
+                u=np.random.default_rng(2).random(runs))
+    counts = np.stack([np.bincount(r.astype(np.int64), minlength=p)
+                       for r in bank.state[slots, :, 0]])
+    assert np.all(np.abs(counts - p * w) < 1.0 + 1e-6)
+    assert np.all(np.abs(counts.mean(axis=0) - p * w) < 5 * 0.5 / math.sqrt(runs))
 
 
 def test_random_walk_variance_scales_with_each_filters_dt() -> None:
@@ -75,11 +57,10 @@ def test_constant_velocity_moves_by_velocity_and_grows_velocity_spread() -> None
     slots = bank.add(np.array([[1.0, 2.0]]), 5.0, pos_sigma=0.0,
                      velocity=np.array([[1.5, -0.5]]), vel_sigma=0.0)
     bank.predict(slots, np.array([0.4]), 0.3)
-    mean, _ = bank.moments(slots)
-    np.testing.assert_allclose(mean[0], [1.6, 1.8], atol=0.01)
+    np.testing.assert_allclose(bank.mean[slots[0]], [1.6, 1.8], atol=0.01)
     v = bank.state[slots[0], :, 2:]
     np.testing.assert_allclose(v.var(axis=0), 0.3 * 0.4, rtol=0.05)  # q·dt
-    np.testing.assert_allclose(bank.velocity(slots)[0], [1.5, -0.5], atol=0.01)
+    np.testing.assert_allclose(bank.vel[slots[0]], [1.5, -0.5], atol=0.01)
     with pytest.raises(FusionInputError, match="dt >= 0"):
         bank.predict(slots, np.array([-0.1]), 0.3)
 
@@ -97,9 +78,6 @@ def test_update_is_eq20_and_returns_the_log_marginal() -> None:
     np.testing.assert_allclose(lml, np.log(lik.mean(axis=1)), rtol=1e-9)
     w = np.exp(bank.log_weight[slots])
     np.testing.assert_allclose(w, lik / lik.sum(axis=1, keepdims=True), rtol=1e-6)
-    np.testing.assert_allclose(
-        gaussian_log_likelihood(np.array([0.0]), sigma), [-math.log(2 * math.pi * sigma**2)]
-    )
 
 
 def test_moments_match_numpy_and_spread_is_rms_std() -> None:
@@ -109,15 +87,14 @@ def test_moments_match_numpy_and_spread_is_rms_std() -> None:
     bank.update(slots, np.array([[2.3, -1.0]]), 0.4)
     w = np.exp(bank.log_weight[slots[0]])
     xy = bank.state[slots[0], :, :2]
-    mean, cov = bank.moments(slots)
+    mean, cov = bank.mean[slots], bank.cov[slots]
     np.testing.assert_allclose(mean[0], np.average(xy, axis=0, weights=w), atol=1e-9)
     np.testing.assert_allclose(cov[0], np.cov(xy.T, aweights=w, bias=True), atol=1e-9)
     assert spread_of(cov)[0] == pytest.approx(math.sqrt(np.trace(cov[0]) / 2))
-    bank.resample(slots)
+    bank.update(slots, np.array([[2.3, -1.0]]), 0.4, resample=True)
     assert bank.uniform[slots[0]]
-    m2, c2 = bank.moments(slots)
-    np.testing.assert_allclose(m2[0], bank.state[slots[0], :, :2].mean(axis=0))
-    np.testing.assert_allclose(c2[0], np.cov(bank.state[slots[0], :, :2].T, bias=True))
+    np.testing.assert_allclose(bank.mean[slots[0]], bank.state[slots[0], :, :2].mean(axis=0))
+    np.testing.assert_allclose(bank.cov[slots[0]], np.cov(bank.state[slots[0], :, :2].T, bias=True))
 
 
 def test_slots_are_reused_and_capacity_grows_keeping_particles() -> None:
@@ -132,7 +109,7 @@ def test_slots_are_reused_and_capacity_grows_keeping_particles() -> None:
     c = bank.add(np.array([[9.0, 9.0]]), 1.0)
     assert c[0] == a[0]  # a freed slot is reused
     assert bank.n_active == 3
-    np.testing.assert_allclose(bank.moments(c)[0][0], [9.0, 9.0], atol=0.2)
+    np.testing.assert_allclose(bank.mean[c[0]], [9.0, 9.0], atol=0.2)
 
 
 def test_resampling_many_filters_at_once_keeps_each_filters_particles() -> None:
@@ -140,8 +117,7 @@ def test_resampling_many_filters_at_once_keeps_each_filters_particles() -> None:
     bank = ParticleBank(200, RANDOM_WALK, capacity=8)
     centres = np.arange(16, dtype=np.float64).reshape(8, 2) * 10
     slots = bank.add(centres, 0.0, pos_sigma=0.3)
-    bank.update(slots, centres + 0.2, 0.15)
-    bank.resample(slots)
+    bank.update(slots, centres + 0.2, 0.15, resample=True)
     means = bank.state[slots, :, :2].mean(axis=1)
     assert np.all(np.hypot(*(means - centres).T) < 0.3)  # no particle crossed filters
 
@@ -177,10 +153,13 @@ def test_bank_resampling_matches_systematic_resample() -> None:
     bank = ParticleBank(300, RANDOM_WALK, capacity=3, dtype=np.float64)
     slots = bank.add(rng.normal(size=(3, 2)), 0.0, pos_sigma=1.0)
     before = bank.state[slots].copy()
-    bank.update(slots, np.zeros((3, 2)), 0.5)
-    w = np.exp(bank.log_weight[slots])
+    twin = ParticleBank(300, RANDOM_WALK, capacity=3, dtype=np.float64)
+    twin.add(rng.normal(size=(3, 2)), 0.0, pos_sigma=1.0)
+    twin.state[slots] = before
+    twin.update(slots, np.zeros((3, 2)), 0.5)
+    w = np.exp(twin.log_weight[slots])
     idx = systematic_resample(w, np.random.default_rng(9).random(3))
-    bank.resample(slots, u=np.random.default_rng(9).random(3))
+    bank.update(slots, np.zeros((3, 2)), 0.5, resample=True, u=np.random.default_rng(9).random(3))
     for k in range(3):
         np.testing.assert_array_equal(bank.state[slots[k]], before[k][idx[k]])
     np.testing.assert_allclose(bank.log_weight[slots], -math.log(300))

@@ -2,8 +2,9 @@
 
 Deterministic: frames of every camera are merged in capture-time order (from the video's frame
 rate, or the site's ``fps`` override), each goes through its camera's EdgePipeline, the
-tracker cycles every ``1 / fusion.cycle_hz`` of capture time, and the online scorer sees every
-cycle's confirmed tracks, exactly as the services do over Zenoh.
+tracker cycles after every frame at that frame's capture time (the fusion service cycles on
+every arrival too), and the online scorer sees every cycle's confirmed tracks, exactly as the
+services do over Zenoh.
 """
 
 from __future__ import annotations
@@ -86,12 +87,10 @@ class SiteReplay:
                    for n, c in site.cameras.items()}
         total = sum(_frame_count(c.source) for c in site.cameras.values()) or 1
         merged = heapq.merge(*(_frames(n, iter(s)) for n, s in sources.items()), key=lambda x: (x[0], x[1]))
-        period = 1.0 / site.fusion.cycle_hz
         intercept_period = 1.0 / site.scorer.publish_hz
         score_period = 1.0 / site.scorer.update_hz
         next_score = -np.inf
         seqs = dict.fromkeys(sources, 0)
-        next_cycle: float | None = None
         next_intercept = -np.inf
         frames = cycles = 0
         t_first = t_last = 0.0
@@ -142,28 +141,24 @@ class SiteReplay:
                                      st.role if st is not None else "unknown"])
 
             for t, name, frame in merged:
-                if next_cycle is None:
-                    next_cycle, t_first = t + period, t
-                while t >= next_cycle:
-                    cycle(next_cycle)
-                    next_cycle += period
+                if frames == 0:
+                    t_first = t
                 cam = site.cameras[name]
                 img = frame.image
                 if (img.shape[1], img.shape[0]) != tuple(cam.image_size):
                     img = cv2.resize(img, tuple(cam.image_size), interpolation=cv2.INTER_AREA)
                 blobs = self.pipelines[name].process(img)
                 self.tracker.push(name, seqs[name], t, blobs.ground_xy, blobs.marker, blobs.foot_hidden)
+                cycle(t)
                 self.last_frames[name] = (img, blobs.bbox)
                 seqs[name] += 1
                 frames += 1
                 t_last = t
                 if self.progress is not None and frames % 100 == 0:
                     self.progress(frames / total, "frames")
-            if next_cycle is not None:
-                end = t_last + 2 * period + self.tracker.params.reorder_window_s
-                while next_cycle <= end:
-                    cycle(next_cycle)
-                    next_cycle += period
+            if frames:
+                p = self.tracker.params
+                cycle(t_last + 2 * p.frame_s + p.feeder.max_wait_s)
         for s in sources.values():
             s.close()
         result = ReplayResult(out_dir, frames, cycles, t_last - t_first, time.perf_counter() - t_wall,

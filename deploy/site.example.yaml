@@ -70,26 +70,37 @@ cameras:                          # one entry per camera; `darkpath edge --camer
       hsv_upper: [22, 255, 255]
       min_score: 0.1              # fraction of blob pixels in range to count as evidence
 
-fusion:                           # null = the tracker's tuned default (fusion/tracker.py)
-  cycle_hz: 50.0                  # tracker cycle (publishes the track set every cycle)
-  particles: null                 # per track (default 500)
-  measurement_sigma: null         # σ_m of eq. 20, metres (default 0.15)
-  process_noise: null             # motion noise (constant velocity: acceleration density)
-  motion_model: null              # random_walk (the paper's A = I) or constant_velocity
-  gate_sigmas: null               # association gate in standard deviations (default 1.5)
-  max_batch_age_s: null           # older blob batches are dropped and counted
-  reorder_window_s: null          # hold batches this long to put cameras in time order
-  confirm_hits: null              # tentative -> confirmed
-  delete_tau: null                # deletion window τ (frames)
-  delete_log_likelihood: null     # weak-likelihood threshold (log of the marginal)
-  history_length: null            # positions kept per track (bounded memory)
-  hidden_sigma_m: null            # σ with which a foot-hidden blob moves its track (default 0:
-                                  # it only keeps the track alive)
-  hidden_explain_m: null          # a foot-hidden blob this close to a track (or to a seen-foot
-                                  # blob) does not start a track (default 2.0, 0: off)
-  marker_weight_m: null           # association cost of an unmarked blob for a track believed a
-                                  # guard, metres per nat (default 1.0, 0: marker not used)
-  seed: 0
+fusion:                           # the tracker's settings (fusion/params.py); omit a key for its default
+  filter:
+    particles: 500                # per track
+    motion_model: constant_velocity  # or random_walk (the paper's A = I)
+    process_noise: 0.3            # constant velocity: acceleration density m²/s³ (random walk: m/√s)
+    seed: 0
+  gate:
+    sigma: 0.15                   # σ_m of eq. 20, metres (gate, weights and initiation)
+    sigmas: 1.5                   # association gate in standard deviations
+    floor_m: 1.25                 # ... or within this distance
+  marker:
+    weight_m: 1.0                 # association cost of an unmarked blob for a track believed a
+                                  # guard, metres per nat (0: marker not used)
+  hidden:
+    sigma_m: 0.0                  # σ with which a foot-hidden blob moves its track (0: it only
+                                  # keeps the track alive)
+    explain_m: 2.0                # a foot-hidden blob this close to a track (or to a seen-foot
+                                  # blob) does not start a track (0: off)
+  initiation:
+    window: 3                     # K of N frames: N
+    hits: 2                       # K
+  deletion:
+    tau: 10                       # deletion window τ (frames)
+    log_lik_threshold: -4.0       # weak-likelihood threshold (log of the marginal)
+    confirm_hits: 2               # tentative -> confirmed
+  feeder:
+    max_batch_age_s: 2.0          # older blob batches are dropped and counted (per camera)
+    max_future_s: 1.0             # a camera's batches this far ahead of the site clock are dropped
+    max_wait_s: 0.1               # a frame waits for a late camera at most this long (each
+                                  # camera's own wait is learned from its lateness)
+  history_length: 256             # positions kept per track (bounded memory)
 
 scorer:
   fov_deg: 180.0                  # guard field of view (±90° about its heading)

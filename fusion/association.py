@@ -2,7 +2,7 @@
 
 The gate. Filter k predicts a measurement with covariance S_k = Σ_k + σ_m² I, Σ_k the
 covariance of its particles. Measurement z is inside the gate of filter k when its Mahalanobis
-distance sqrt((z − μ_k)ᵀ S_k⁻¹ (z − μ_k)) is at most ``gate_sigmas`` (1.5: the paper's "within
+distance sqrt((z − μ_k)ᵀ S_k⁻¹ (z − μ_k)) is at most ``sigmas`` (1.5: the paper's "within
 1.5 standard deviations"), or when its plain distance |z − μ_k| is at most ``floor_m``. The
 floor keeps a compact filter from starving: with a tight cloud S_k → σ_m² I, and a 2-D 1.5σ
 gate holds only 1 − exp(−1.125) ≈ 68 % of the filter's own measurements, so a filter would
@@ -24,7 +24,7 @@ from several cameras arrive as separate frames and may all update the same filte
 
 The friendly marker (an addition to the paper). Given the blobs' marker scores and each
 filter's belief that it is a friendly (friendly.FriendlyEvidence.belief), every gated pair's
-distance gains ``marker_weight_m`` metres per nat of friendly.marker_penalty: an unmarked blob
+distance gains ``MarkerParams.weight_m`` metres per nat of friendly.marker_penalty: an unmarked blob
 costs a filter that is surely a guard's up to log((1 − marker_false) / marker_miss) ≈ 2.9 nats
 (defaults), 2.3 at a steady guard's evidence 0.95: with the default 1 m per nat that is more
 than the gate floor, so when a guard and an intruder pass, a guard's filter takes the marked
@@ -40,46 +40,12 @@ or no filter has shown it) the term is not computed and the association is the p
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from darkpath.fusion import kernels
 from darkpath.fusion.errors import FusionInputError
-from darkpath.fusion.friendly import marker_penalty
-
-ASSIGNMENTS = ("optimal", "greedy")
-
-
-@dataclass(frozen=True)
-class GateParams:
-    """The 1.5σ rule and its floor."""
-
-    measurement_sigma: float = 0.15
-    gate_sigmas: float = 1.5
-    floor_m: float = 1.25
-    assignment: str = "optimal"
-    marker_weight_m: float = 1.0  # metres of distance per nat of marker penalty; 0: unused
-    marker_miss: float = 0.05  # P(a guard's blob is unmarked)
-    marker_false: float = 0.1  # P(anybody else's blob is marked)
-
-    def __post_init__(self) -> None:
-        if self.assignment not in ASSIGNMENTS:
-            raise FusionInputError(
-                f"assignment must be one of {ASSIGNMENTS}, got {self.assignment!r}"
-            )
-        if not self.measurement_sigma > 0:
-            raise FusionInputError(f"measurement_sigma must be > 0, got {self.measurement_sigma}")
-        if not self.gate_sigmas > 0:
-            raise FusionInputError(f"gate_sigmas must be > 0, got {self.gate_sigmas}")
-        if not self.floor_m >= 0:
-            raise FusionInputError(f"floor_m must be >= 0, got {self.floor_m}")
-        if not self.marker_weight_m >= 0:
-            raise FusionInputError(f"marker_weight_m must be >= 0, got {self.marker_weight_m}")
-        for name in ("marker_miss", "marker_false"):
-            v = getattr(self, name)
-            if not 0 < v < 0.5:
-                raise FusionInputError(f"{name} must be in (0, 0.5), got {v}")
+from darkpath.fusion.friendly import FriendlyEvidence, marker_penalty
+from darkpath.fusion.params import GateParams, MarkerParams
 
 
 def _checked(z: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -163,17 +129,18 @@ def associate(
     params: GateParams = GateParams(),
     marker: np.ndarray | None = None,
     belief: np.ndarray | None = None,
+    marking: MarkerParams = MarkerParams(),
 ) -> np.ndarray:
     """Assign one camera frame's measurements ``z`` (M, 2) to filters (``mean`` (K, 2),
     ``cov`` (K, 2, 2)). With ``marker`` (M,) scores in [0, 1] and ``belief`` (K,) that each
-    filter is a friendly, the marker term of the module docstring is added. Returns (M,)
+    filter is a friendly, the marker term of the module docstring (``marking``) is added. Returns (M,)
     filter index per measurement, -1 for unassociated."""
     z, mean, cov = _checked(z, mean, cov)
     # distance_matrices and the gate in one compiled pass (same rule, no (M, K, 2) temporaries)
     cost = np.empty((z.shape[0], mean.shape[0]))
-    kernels.gated_cost(z, mean, cov, float(params.measurement_sigma) ** 2, params.gate_sigmas,
+    kernels.gated_cost(z, mean, cov, float(params.sigma) ** 2, params.sigmas,
                        params.floor_m, cost)
-    if marker is not None and belief is not None and params.marker_weight_m > 0:
+    if marker is not None and belief is not None and marking.weight_m > 0:
         marker = np.asarray(marker, dtype=np.float64).reshape(-1)
         belief = np.asarray(belief, dtype=np.float64).reshape(-1)
         if marker.shape[0] != z.shape[0] or belief.shape[0] != mean.shape[0]:
@@ -182,11 +149,29 @@ def associate(
                 f"{marker.shape} and {belief.shape}"
             )
         if z.shape[0] and mean.shape[0] and belief.max() > 0:
-            cost += params.marker_weight_m * marker_penalty(
-                marker, belief, params.marker_miss, params.marker_false
-            )
+            cost += marking.weight_m * marker_penalty(marker, belief, marking.miss, marking.false)
     if params.assignment == "greedy":
         return greedy_assign(cost)
     out = np.empty(z.shape[0], dtype=np.int64)
     kernels.optimal_assign(cost, out)
     return out
+
+
+class Associator:
+    """The tracker's association step: one batch against the filters' moments at the
+    batch's time (mean moved by velocity × lag), with the friendly marker when in use."""
+
+    def __init__(self, gate: GateParams, marking: MarkerParams) -> None:
+        self.gate = gate
+        self.marking = marking
+
+    def belief(self, friendly: FriendlyEvidence, slots: np.ndarray) -> np.ndarray | None:
+        """Per filter, the belief it is a friendly (None: the marker is not used)."""
+        return friendly.belief(slots, self.marking.min_marked) if self.marking.weight_m > 0 else None
+
+    def __call__(self, z: np.ndarray, marker: np.ndarray, mean: np.ndarray, vel: np.ndarray,
+                 cov: np.ndarray, lag: np.ndarray, belief: np.ndarray | None) -> np.ndarray:
+        """(M,) filter index per measurement of ``z`` (M, 2), -1: left over."""
+        if np.any(lag != 0):
+            mean = mean + vel * lag[:, None]
+        return associate(z, mean, cov, self.gate, marker, belief, self.marking)

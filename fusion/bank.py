@@ -35,10 +35,7 @@ import numpy as np
 
 from darkpath.fusion import kernels, stream
 from darkpath.fusion.errors import FusionInputError
-
-RANDOM_WALK = "random_walk"
-CONSTANT_VELOCITY = "constant_velocity"
-MOTION_MODELS = (RANDOM_WALK, CONSTANT_VELOCITY)
+from darkpath.fusion.params import CONSTANT_VELOCITY, MOTION_MODELS, RANDOM_WALK
 
 _LOG_2PI = math.log(2.0 * math.pi)
 _NO_UNIFORMS = np.zeros(0)

@@ -1,10 +1,10 @@
-"""Site configuration -> the tracker (the boundary between pydantic and the core)."""
+"""Site configuration -> the tracker (the site's fusion section is the tracker's params)."""
 
 from __future__ import annotations
 
-from darkpath.fusion.tracker import Tracker, TrackerParams
+from darkpath.fusion.tracker import Tracker
 from darkpath.schemas.config import SiteConfig
 
 
 def tracker_from_site(site: SiteConfig) -> Tracker:
-    return Tracker(TrackerParams(**site.fusion.tracker_overrides()))
+    return Tracker(site.fusion)

@@ -4,7 +4,7 @@
 is deactivated." A frame is one tracker cycle that processed at least one camera frame; a
 filter's cumulative weight in it is its best log marginal likelihood over that cycle's camera
 frames (−inf when no measurement was associated), compared with ``log_lik_threshold``
-(log of a density in 1/m², see bank.gaussian_log_likelihood). Tentative filters use the
+(log of a density in 1/m²: eq. 20 with the 2-D normaliser 1/(2πσ_m²)). Tentative filters use the
 shorter window ``tentative_tau``. A filter is confirmed after ``confirm_hits`` frames with an
 associated measurement (hits made while it was a candidate count).
 
@@ -17,36 +17,17 @@ differ in velocity, so they are kept apart).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from darkpath.fusion import kernels
 from darkpath.fusion.errors import FusionInputError
+from darkpath.fusion.params import DeletionParams
+from darkpath.schemas.tracks import TRACK_CONFIRMED, TRACK_TENTATIVE
 
-
-@dataclass(frozen=True)
-class DeletionParams:
-    tau: int = 10
-    tentative_tau: int = 4
-    log_lik_threshold: float = -4.0
-    confirm_hits: int = 2
-    merge_distance_m: float = 0.25
-    merge_speed_mps: float = 0.5
-    merge_frames: int = 5
-
-    def __post_init__(self) -> None:
-        if self.tau < 1 or self.tentative_tau < 1:
-            raise FusionInputError(f"tau and tentative_tau must be >= 1, got "
-                                   f"{self.tau}, {self.tentative_tau}")
-        if self.tentative_tau > self.tau:
-            raise FusionInputError(
-                f"tentative_tau ({self.tentative_tau}) must not exceed tau ({self.tau})"
-            )
-        if self.confirm_hits < 1:
-            raise FusionInputError(f"confirm_hits must be >= 1, got {self.confirm_hits}")
-        if self.merge_distance_m < 0 or self.merge_speed_mps < 0 or self.merge_frames < 1:
-            raise FusionInputError("merge_distance_m, merge_speed_mps >= 0 and merge_frames >= 1")
+if TYPE_CHECKING:
+    from darkpath.fusion.store import TrackStore
 
 
 class MissWindow:
@@ -119,3 +100,34 @@ def duplicate_of_older(
                            np.ascontiguousarray(ids, dtype=np.int64), params.merge_distance_m,
                            params.merge_speed_mps, out)
     return out
+
+
+class Deleter:
+    """The end of a frame for the existing tracks: confirmation, the τ-majority rule and
+    duplicate suppression."""
+
+    def __init__(self, params: DeletionParams) -> None:
+        self.params = params
+
+    def __call__(self, store: TrackStore, frame_lml: np.ndarray) -> tuple[np.ndarray, int]:
+        """Update the active tracks with this frame's best log marginal likelihoods
+        (``frame_lml``, -inf: no measurement); delete the stale and the duplicates. Returns
+        the surviving slots and how many were merged away."""
+        p = self.params
+        r = store.rows
+        slots = store.bank.slots()
+        lml = frame_lml[slots]
+        store.misses.push(slots, lml < p.log_lik_threshold)
+        r.hits[slots[np.isfinite(lml)]] += 1
+        tentative = r.status[slots] == TRACK_TENTATIVE
+        r.status[slots[tentative & (r.hits[slots] >= p.confirm_hits)]] = TRACK_CONFIRMED
+        if store.bank.dim == 2:
+            store.smooth_walk_velocity(slots)
+        dup = duplicate_of_older(store.bank.mean[slots], store.velocity(slots), r.ids[slots], p)
+        r.dup_count[slots] = np.where(dup, r.dup_count[slots] + 1, 0)
+        merged = r.dup_count[slots] >= p.merge_frames
+        stale = majority_below(store.misses, slots, r.status[slots] == TRACK_TENTATIVE, p)
+        kill = merged | stale
+        if np.any(kill):
+            store.delete(slots[kill])
+        return slots[~kill], int(np.count_nonzero(merged))

@@ -28,42 +28,7 @@ import numpy as np
 from darkpath.fusion import kernels
 from darkpath.fusion.association import greedy_assign
 from darkpath.fusion.errors import FusionInputError
-
-
-@dataclass(frozen=True)
-class InitiationParams:
-    """K-of-N persistence of clustered leftovers."""
-
-    radius_m: float = 0.5
-    max_speed_mps: float = 2.5
-    window: int = 3
-    hits: int = 2
-    min_span_s: float = 0.3
-    max_candidates: int = 4096
-    past_length: int = 16
-    measurement_sigma: float = 0.15  # per-axis noise of a cluster point, m
-    speed_sigma_mps: float = 1.0  # prior per-axis walking velocity spread
-
-    def __post_init__(self) -> None:
-        if not self.radius_m > 0:
-            raise FusionInputError(f"init radius_m must be > 0, got {self.radius_m}")
-        if not self.max_speed_mps >= 0:
-            raise FusionInputError(f"init max_speed_mps must be >= 0, got {self.max_speed_mps}")
-        if not 1 <= self.window <= 62:
-            raise FusionInputError(f"init window must be in 1..62 frames, got {self.window}")
-        if not 1 <= self.hits <= self.window:
-            raise FusionInputError(
-                f"init hits must be in 1..window ({self.window}), got {self.hits}"
-            )
-        if not self.min_span_s >= 0:
-            raise FusionInputError(f"init min_span_s must be >= 0, got {self.min_span_s}")
-        if not (self.measurement_sigma > 0 and self.speed_sigma_mps > 0):
-            raise FusionInputError("init measurement_sigma and speed_sigma_mps must be > 0, got "
-                                   f"{self.measurement_sigma}, {self.speed_sigma_mps}")
-        if self.max_candidates < 1:
-            raise FusionInputError(f"max_candidates must be >= 1, got {self.max_candidates}")
-        if self.past_length < 1:
-            raise FusionInputError(f"init past_length must be >= 1, got {self.past_length}")
+from darkpath.fusion.params import InitiationParams
 
 
 @dataclass
@@ -111,8 +76,9 @@ def cluster_frame(xy: np.ndarray, radius_m: float) -> tuple[np.ndarray, int]:
 class Initiator:
     """Candidate store and the per-frame K-of-N step."""
 
-    def __init__(self, params: InitiationParams = InitiationParams()) -> None:
+    def __init__(self, params: InitiationParams = InitiationParams(), sigma: float = 0.15) -> None:
         self.params = params
+        self.sigma = float(sigma)  # σ_m of a cluster point (GateParams.sigma), metres
         self.first_xy = np.zeros((0, 2))
         self.first_t = np.zeros(0)
         self.last_xy = np.zeros((0, 2))
@@ -185,7 +151,7 @@ class Initiator:
         if q and n_clusters:
             v, base = self._velocity()
             dt = c_t[None, :] - self.last_t[:, None]
-            v, v_std = shrink_velocity(v, base, p.measurement_sigma, p.speed_sigma_mps)
+            v, v_std = shrink_velocity(v, base, self.sigma, p.speed_sigma_mps)
             pred = self.last_xy[:, None, :] + v[:, None, :] * dt[..., None]
             d = np.hypot(*(c_xy[None, :, :] - pred).transpose(2, 0, 1))
             # How far the candidate may have gone beyond its prediction: a single point, any
@@ -268,3 +234,26 @@ def shrink_velocity(
     gain = np.where(ok, s0 * s0 / (s0 * s0 + sm * sm), 0.0)
     std = np.where(ok, s0 * sm / np.sqrt(s0 * s0 + sm * sm), s0)
     return v * gain[:, None], std
+
+
+def unexplained(xy: np.ndarray, hidden: np.ndarray, filters_xy: np.ndarray,
+                radius_m: float) -> np.ndarray:
+    """(M,) bool: which of a frame's leftovers go on to initiation. A foot-hidden one's
+    ground point is a guess along the camera ray (on rendered arena video: median error
+    0.6 m, 90th percentile 1.4 m, past the gate), so within ``radius_m``
+    (``HiddenParams.explain_m``) of a filter or of a seen leftover of the same frame it is
+    that person seen badly, not a new one; kept, it would start a ghost track beside him
+    that only such guesses feed. Farther from everyone it is kept: a person entering with
+    his feet cut by the image border must still start one."""
+    keep = ~hidden
+    if radius_m <= 0 or keep.all():
+        return np.ones(hidden.shape[0], dtype=bool)
+    cand = np.flatnonzero(hidden)
+    others = np.concatenate([filters_xy.astype(np.float64), xy[keep]])
+    if others.shape[0]:
+        d2 = ((xy[cand, None, :] - others[None, :, :]) ** 2).sum(axis=2).min(axis=1)
+        far = d2 > radius_m * radius_m
+    else:
+        far = np.ones(cand.shape[0], dtype=bool)
+    keep[cand[far]] = True
+    return keep

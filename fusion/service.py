@@ -1,13 +1,16 @@
-"""The fusion service: blob batches of every camera -> tracks, every cycle, over Zenoh.
+"""The fusion service: blob batches of every camera -> tracks, as they come, over Zenoh.
 
-Subscribes ``darkpath/<site>/edge/*/blobs``; pushes each batch into the tracker as it arrives;
-every ``1 / cycle_hz`` seconds runs a tracker cycle and publishes the TrackSet on
-``darkpath/<site>/tracks``. The queryable ``darkpath/<site>/tracks/**`` answers the current
-set (or ``tracks/<id>``), with ``history=N`` and ``particles=1``.
+Subscribes ``darkpath/<site>/edge/*/blobs`` and pushes each batch into the tracker with its
+arrival time. The cycle is driven by events, not a clock: after every burst of batches, and
+when the wait for a late camera runs out (``Tracker.due``), the tracker processes what the
+feeder releases (a frame as soon as every camera expected for its capture time has delivered,
+fusion/feeder.py) and, when that changed the tracks, the TrackSet goes out on
+``darkpath/<site>/tracks``; with no input it still goes out every ``IDLE_S``. The queryable
+``darkpath/<site>/tracks/**`` answers the current set (or ``tracks/<id>``), with
+``history=N`` and ``particles=1``.
 
-Time base: the tracker runs on capture times. A cycle's ``now`` is the newest capture time
-seen plus the wall time elapsed since it arrived, so the tracker advances when cameras are
-quiet and never runs ahead of the cameras' own clock by more than the silence.
+Time base: the tracker runs on capture times; the feeder's site clock maps the service's
+monotonic clock to them (the cameras' capture times plus the time since their batches came).
 """
 
 from __future__ import annotations
@@ -24,8 +27,10 @@ from darkpath.fusion.tracker import TrackTable, UnknownTrackError
 from darkpath.schemas import keys
 from darkpath.schemas.codec import encode
 from darkpath.schemas.models import BlobBatch, TrackQueryReply, TrackSet
+from darkpath.schemas.tracks import TRACK_CONFIRMED
 
 MAX_HISTORY_QUERY = 10_000
+IDLE_S = 0.25  # longest time between two track sets
 
 
 def track_set(site: str, seq: int, table: TrackTable) -> TrackSet:
@@ -48,14 +53,15 @@ class FusionService(Service):
         self.tracker = tracker_from_site(self.site)
         self.seq = 0
         self.cycle_ms = 0.0
-        self._newest_arrival = time.monotonic()
-        self._newest_t = -np.inf
+        self._wake = asyncio.Event()
+        self._published = time.monotonic()
         self.last_set = track_set(self.site.site, 0, self.tracker.table())
         self.tracks_pub = self.publisher(keys.tracks(self.site.site))
         self.subscribe(keys.all_blobs(self.site.site), self.on_blobs)
         self.queryable(keys.tracks_query(self.site.site), self.answer)
 
     def on_blobs(self, samples: list[zenoh.Sample]) -> None:
+        arrival = time.monotonic()
         for s in samples:
             batch = self.decode_sample(s, BlobBatch)
             if batch is None:
@@ -63,24 +69,25 @@ class FusionService(Service):
             if batch.site != self.site.site:
                 self.count("wrong_site")
                 continue
-            ok = self.tracker.push(batch.camera, batch.seq, batch.t, batch.ground_xy, batch.marker,
-                                   batch.foot_hidden)
-            if ok and batch.t > self._newest_t:
-                self._newest_t = batch.t
-                self._newest_arrival = time.monotonic()
-
-    def now(self) -> float:
-        if not np.isfinite(self._newest_t):
-            return -np.inf
-        return self._newest_t + (time.monotonic() - self._newest_arrival)
+            self.tracker.push(batch.camera, batch.seq, batch.t, batch.ground_xy, batch.marker,
+                              batch.foot_hidden, batch.epoch, arrival)
+        self.run_cycle()
 
     def run_cycle(self) -> None:
-        now = self.now()
+        """One tracker cycle at the site clock's now; publish when the tracks changed (or
+        nothing went out for IDLE_S)."""
+        wall = time.monotonic()
+        now = self.tracker.feeder.clock(wall)
         if not np.isfinite(now):
             return
+        before = self.tracker.table()
         t0 = time.perf_counter()
         table = self.tracker.cycle(now)
         self.cycle_ms = (time.perf_counter() - t0) * 1e3
+        self._wake.set()
+        if table is before and wall - self._published < IDLE_S:
+            return
+        self._published = wall
         self.seq += 1
         self.last_set = track_set(self.site.site, self.seq, table)
         self.tracks_pub.put(encode(self.last_set))
@@ -88,15 +95,16 @@ class FusionService(Service):
 
     async def main(self) -> None:
         assert self.stopping is not None
-        period = 1.0 / self.site.fusion.cycle_hz
-        next_t = time.monotonic()
         while not self.stopping.is_set():
-            next_t += period
-            self.run_cycle()
-            await asyncio.sleep(max(0.0, next_t - time.monotonic()))
-            if time.monotonic() - next_t > 5 * period:
-                self.count("cycles_skipped")
-                next_t = time.monotonic()
+            wall = time.monotonic()
+            now = self.tracker.feeder.clock(wall)
+            due = self.tracker.due(now) if np.isfinite(now) else np.inf
+            wait = min(max(self.tracker.feeder.wall_of(due) - wall, 0.001), IDLE_S)
+            self._wake.clear()
+            try:
+                await asyncio.wait_for(self._wake.wait(), wait)
+            except TimeoutError:
+                self.run_cycle()
 
     def answer(self, query: zenoh.Query) -> None:
         params = dict(query.parameters)
@@ -129,7 +137,7 @@ class FusionService(Service):
         return {
             "cycle_ms": round(self.cycle_ms, 3),
             "tracks": len(self.last_set),
-            "confirmed": int((self.last_set.status == 1).sum()),
+            "confirmed": int((self.last_set.status == TRACK_CONFIRMED).sum()),
             "measurements_in": c.get("measurements_in", 0),
             "measurements_dropped": c.get("measurements_dropped", 0),
             "pending": self.tracker.n_pending,
@@ -138,4 +146,6 @@ class FusionService(Service):
     def status_message(self):  # type: ignore[no-untyped-def]
         msg = super().status_message()
         msg.counters.update({f"tracker.{k}": int(v) for k, v in self.tracker.counters.items()})
+        for cam, drops in self.tracker.feeder.drops.items():
+            msg.counters.update({f"tracker.{cam}.{why}": n for why, n in drops.items()})
         return msg

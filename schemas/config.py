@@ -7,11 +7,13 @@ expected.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from darkpath.fusion.params import MOVED, TrackerParams
 from darkpath.schemas.keys import check_name
 
 
@@ -187,47 +189,6 @@ class CameraConfig(_Section):
         return not ("://" in s or s.startswith("/dev/") or s.isdigit())
 
 
-class FusionConfig(_Section):
-    """Tracker settings; a field left null takes the tracker's own default
-    (fusion.tracker.TrackerParams), so tuned defaults live in one place."""
-
-    cycle_hz: float = Field(50.0, gt=0, description="tracker cycles (and track sets) per second")
-    particles: int | None = Field(None, ge=10)
-    measurement_sigma: float | None = Field(None, gt=0, description="σ_m of eq. 20, metres")
-    process_noise: float | None = Field(None, gt=0)
-    motion_model: Literal["random_walk", "constant_velocity"] | None = None
-    gate_sigmas: float | None = Field(None, gt=0)
-    max_batch_age_s: float | None = Field(None, gt=0)
-    reorder_window_s: float | None = Field(None, ge=0)
-    confirm_hits: int | None = Field(None, ge=1)
-    delete_tau: int | None = Field(None, ge=1)
-    delete_log_likelihood: float | None = None
-    history_length: int | None = Field(None, ge=1)
-    hidden_sigma_m: float | None = Field(
-        None, ge=0, description="σ with which a foot-hidden blob weights its track (0: presence only)")
-    hidden_explain_m: float | None = Field(
-        None, ge=0, description="a foot-hidden leftover this close to a track or a seen-foot leftover "
-        "does not start a track (0: off)")
-    marker_weight_m: float | None = Field(
-        None, ge=0, description="metres of association cost per nat of marker disagreement: an "
-        "unmarked blob offered to a track believed a guard (0: the marker is not used)")
-    seed: int = 0
-
-    def tracker_overrides(self) -> dict[str, Any]:
-        """The set fields under fusion.tracker.TrackerParams' names."""
-        names = {
-            "particles": "n_particles", "measurement_sigma": "measurement_sigma",
-            "process_noise": "process_noise", "motion_model": "motion_model",
-            "gate_sigmas": "gate_sigmas", "max_batch_age_s": "max_batch_age_s",
-            "reorder_window_s": "reorder_window_s", "confirm_hits": "confirm_hits",
-            "delete_tau": "deletion_tau", "delete_log_likelihood": "log_lik_threshold",
-            "history_length": "history_length", "hidden_sigma_m": "hidden_sigma_m",
-            "hidden_explain_m": "hidden_explain_m", "marker_weight_m": "marker_weight_m",
-            "seed": "seed",
-        }
-        return {dst: getattr(self, src) for src, dst in names.items() if getattr(self, src) is not None}
-
-
 class ScorerConfig(_Section):
     fov_deg: float = Field(180.0, gt=0, le=360)
     max_range_m: float | None = Field(None, gt=0)
@@ -262,7 +223,8 @@ class SiteConfig(_Section):
     zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
     map: MapConfig
     cameras: dict[str, CameraConfig] = Field(default_factory=dict)
-    fusion: FusionConfig = Field(default_factory=FusionConfig)
+    # the tracker's own settings (fusion/params.py), validated here and used as they are
+    fusion: TrackerParams = Field(default_factory=TrackerParams)
     scorer: ScorerConfig = Field(default_factory=ScorerConfig)
     robot: RobotConfig = Field(default_factory=RobotConfig)
     source_file: Path | None = Field(None, exclude=True)
@@ -271,6 +233,15 @@ class SiteConfig(_Section):
     @classmethod
     def _site(cls, v: str) -> str:
         return check_name(v, "site")
+
+    @field_validator("fusion", mode="before")
+    @classmethod
+    def _moved(cls, v: Any) -> Any:
+        if isinstance(v, dict):
+            moved = [f"fusion.{k} {MOVED[k]}" for k in v if k in MOVED]
+            if moved:
+                raise ValueError("; ".join(moved))
+        return v
 
     @field_validator("cameras")
     @classmethod
@@ -295,7 +266,7 @@ def _describe(err: dict[str, Any]) -> str:
     loc = _fmt_loc(tuple(err.get("loc", ())))
     kind = err.get("type", "")
     msg = err.get("msg", "")
-    if kind == "extra_forbidden":
+    if kind in ("extra_forbidden", "unexpected_keyword_argument"):
         return f"{loc}: unknown field (not part of the site schema)"
     if kind == "missing":
         return f"{loc}: required field is missing"
@@ -382,6 +353,18 @@ def load_site(path: str | Path, check_files: bool = True) -> SiteConfig:
     return parse_site(data, path, check_files=check_files)
 
 
+def _changed(obj: Any, default: Any, prefix: str) -> list[tuple[str, Any]]:
+    """(dotted name, value) of the settings that differ from their defaults."""
+    out: list[tuple[str, Any]] = []
+    for f in dataclasses.fields(obj):
+        v, d = getattr(obj, f.name), getattr(default, f.name)
+        if dataclasses.is_dataclass(v):
+            out += _changed(v, d, f"{prefix}{f.name}.")
+        elif v != d:
+            out.append((prefix + f.name, v))
+    return out
+
+
 def summary(cfg: SiteConfig) -> str:
     """A readable multi-line summary for `darkpath check-config`."""
     lines = [f"site {cfg.site}  ({cfg.source_file})"]
@@ -408,8 +391,8 @@ def summary(cfg: SiteConfig) -> str:
             f"k={cam.background.k:g} D={cam.background.d_mode}"
         )
     f = cfg.fusion
-    tuned = ", ".join(f"{k}={v}" for k, v in f.tracker_overrides().items()) or "tracker defaults"
-    lines.append(f"  fusion: {f.cycle_hz:g} Hz cycle, {tuned}")
+    tuned = ", ".join(f"{k}={v}" for k, v in _changed(f, TrackerParams(), "")) or "tracker defaults"
+    lines.append(f"  fusion: {tuned}")
     s = cfg.scorer
     thr = f"calibration {s.calibration}" if s.calibration else f"threshold {s.threshold:g}"
     lines.append(f"  scorer: FOV {s.fov_deg:g}°, roles by {s.role_rule}, {thr}")

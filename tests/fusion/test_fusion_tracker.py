@@ -8,7 +8,9 @@ import pytest
 from darkpath.fusion.errors import FusionInputError
 from darkpath.fusion.evaluation import evaluate
 from darkpath.fusion.synthetic import crossing_walkers, measure
-from darkpath.fusion.tracker import CONFIRMED, Tracker, TrackerParams, UnknownTrackError
+from darkpath.fusion.params import FeederParams, FilterParams, GateParams, InitiationParams, TrackerParams
+from darkpath.fusion.tracker import Tracker, UnknownTrackError
+from darkpath.schemas.tracks import TRACK_CONFIRMED
 
 CAMERAS = {"camA": 0.0, "camB": 0.004}  # two hosts, capture clocks 4 ms apart
 
@@ -18,14 +20,14 @@ def _run(seed: int, params: TrackerParams | None = None, friendly: tuple[int, ..
     truth = crossing_walkers(45.0, 15.0, rng, n_extra=3)
     batches = measure(truth, rng, cameras=CAMERAS, sigma=0.15, p_miss=0.05,
                       clutter_per_frame=1.0, friendly_ids=friendly)
-    tracker = Tracker(params or TrackerParams(seed=seed))
+    tracker = Tracker(params or TrackerParams(filter=FilterParams(seed=seed)))
     rows = []
     for k in range(0, len(batches), len(CAMERAS)):
         frame = batches[k:k + len(CAMERAS)]
         for b in frame:
             assert tracker.push(b.camera, b.seq, b.t, b.xy, b.marker)
         t_frame = frame[0].t
-        table = tracker.cycle(t_frame + 0.004 + tracker.params.reorder_window_s)
+        table = tracker.cycle(t_frame + 0.004)
         r = table.rows()
         r[:, 0] = t_frame
         rows.append(r)
@@ -54,7 +56,7 @@ def test_walkers_with_crossings_two_cameras_15hz(seed: int) -> None:
 def test_one_slot_per_batch_tracks_as_well() -> None:
     """time_slot_s 0 (predict and resample per camera frame) meets the same bar as the
     default slots, which share one predict between the two cameras' frames."""
-    truth, rows, _ = _run(0, TrackerParams(seed=0, time_slot_s=0.0))
+    truth, rows, _ = _run(0, TrackerParams(filter=FilterParams(seed=0), time_slot_s=0.0))
     m = evaluate(truth, rows)
     assert m["mota"] >= 0.95
     assert m["idf1"] >= 0.9
@@ -80,7 +82,7 @@ def test_friendly_evidence_separates_the_marked_walker() -> None:
     others = truth[(truth[:, 1] != 1) & np.isclose(truth[:, 0], t_end)]
     assert others.shape[0] > 0
     # Re-run to that moment to read the evidence of every track then.
-    tr = Tracker(TrackerParams(seed=2))
+    tr = Tracker(TrackerParams(filter=FilterParams(seed=2)))
     rng = np.random.default_rng(2)
     truth2 = crossing_walkers(45.0, 15.0, rng, n_extra=3)
     batches = measure(truth2, rng, cameras=CAMERAS, clutter_per_frame=1.0, friendly_ids=(1,))
@@ -88,10 +90,10 @@ def test_friendly_evidence_separates_the_marked_walker() -> None:
         if b.t > t_end + 0.01:
             break
         tr.push(b.camera, b.seq, b.t, b.xy, b.marker)
-        table = tr.cycle(b.t + tr.params.reorder_window_s)
+        table = tr.cycle(b.t)
     ev = dict(zip(table.ids.tolist(), table.friendly.tolist(), strict=True))
     assert ev[friend_id] > 0.8
-    confirmed = table.ids[table.status == CONFIRMED].tolist()
+    confirmed = table.ids[table.status == TRACK_CONFIRMED].tolist()
     assert all(ev[i] < 0.25 for i in confirmed if i != friend_id)
 
 
@@ -100,7 +102,7 @@ def _feed_walker(tracker: Tracker, t: float, seq: int, x: float, cam: str = "a")
 
 
 def test_late_duplicate_out_of_order_and_malformed_batches_are_counted() -> None:
-    p = TrackerParams(max_batch_age_s=1.0, reorder_window_s=0.05, seed=0)
+    p = TrackerParams(filter=FilterParams(seed=0), feeder=FeederParams(max_batch_age_s=1.0))
     tr = Tracker(p)
     for k in range(40):
         t = k / 10.0
@@ -111,7 +113,7 @@ def test_late_duplicate_out_of_order_and_malformed_batches_are_counted() -> None
     # duplicate: same camera and seq
     assert not _feed_walker(tr, 3.95, 39, 3.95)
     assert c["batches_duplicate"] == 1
-    # late: older than max_batch_age_s behind the newest capture time
+    # late: older than max_batch_age_s behind the site clock
     assert not _feed_walker(tr, 2.0, 1000, 2.0)
     assert c["batches_late"] == 1
     # out of order but within the age bound: applied, counted
@@ -151,9 +153,9 @@ def test_late_duplicate_out_of_order_and_malformed_batches_are_counted() -> None
         tr.cycle(float("nan"))
 
 
-def test_batches_arriving_shuffled_within_the_reorder_window_are_processed_in_order() -> None:
+def test_batches_of_a_frame_arriving_shuffled_are_processed_in_order() -> None:
     rng = np.random.default_rng(4)
-    p = TrackerParams(reorder_window_s=0.3, seed=4)
+    p = TrackerParams(filter=FilterParams(seed=4))
     tr = Tracker(p)
     order = []
     for k in range(60):
@@ -170,7 +172,7 @@ def test_batches_arriving_shuffled_within_the_reorder_window_are_processed_in_or
 
 
 def test_history_and_particles_queries_are_bounded() -> None:
-    p = TrackerParams(history_length=16, n_particles=64, seed=1)
+    p = TrackerParams(filter=FilterParams(particles=64, seed=1), history_length=16)
     tr = Tracker(p)
     for k in range(100):
         t = k / 10.0
@@ -189,7 +191,7 @@ def test_history_and_particles_queries_are_bounded() -> None:
 
 def test_memory_stays_flat_with_people_coming_and_going() -> None:
     """Hundreds of short walkers one after another: slots, candidates and history reuse."""
-    p = TrackerParams(n_particles=50, seed=2)
+    p = TrackerParams(filter=FilterParams(particles=50, seed=2))
     tr = Tracker(p)
     rng = np.random.default_rng(2)
     caps = []
@@ -210,16 +212,16 @@ def test_memory_stays_flat_with_people_coming_and_going() -> None:
 
 
 def test_params_are_validated_with_the_field_named() -> None:
-    with pytest.raises(FusionInputError, match="gate_sigmas"):
-        TrackerParams(gate_sigmas=0.0)
-    with pytest.raises(FusionInputError, match="motion_model"):
-        TrackerParams(motion_model="ballistic")
-    with pytest.raises(FusionInputError, match="init hits"):
-        TrackerParams(init_hits=5, init_window=3)
+    with pytest.raises(FusionInputError, match="GateParams.sigmas"):
+        GateParams(sigmas=0.0)
+    with pytest.raises(FusionInputError, match="FilterParams.motion_model"):
+        FilterParams(motion_model="ballistic")  # type: ignore[arg-type]
+    with pytest.raises(FusionInputError, match="InitiationParams.hits"):
+        InitiationParams(hits=5, window=3)
 
 
 def test_random_walk_model_tracks_too() -> None:
-    truth, rows, _ = _run(1, TrackerParams(motion_model="random_walk", process_noise=1.0,
-                                           seed=1))
+    truth, rows, _ = _run(1, TrackerParams(filter=FilterParams(
+        motion_model="random_walk", process_noise=1.0, seed=1)))
     m = evaluate(truth, rows)
     assert m["mota"] >= 0.9

@@ -1,0 +1,75 @@
+"""The updater: eq. 20 for the measurements the associator gave each filter, then resampling.
+
+The measurements of a group of batches are collected in time order (``add``) and weight their
+filters in one pass (``apply``: a filter given several takes them one after the other), which
+also resamples each updated filter once. A blob whose feet its camera could not see
+(``foot_hidden``, edge/occluders.py) is presence, not a position: gated to a filter, it is
+explained by it (not left for initiation), counts as a detection for the τ rule and for
+coasting, and weights the filter only with ``HiddenParams.sigma_m`` (0: not at all), so it
+cannot drag a filter that another camera sees away from that camera's measurement.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from darkpath.fusion.feeder import Batch
+from darkpath.fusion.params import HiddenParams
+from darkpath.fusion.store import TrackStore
+
+
+class Updater:
+    def __init__(self, sigma: float, ess_fraction: float, hidden: HiddenParams,
+                 log_lik_floor: float) -> None:
+        self.sigma = float(sigma)
+        self.ess_fraction = float(ess_fraction)
+        self.hidden = hidden
+        self.floor = float(log_lik_floor)  # a hidden-feet hit's evidence for the τ rule
+        self._filters: list[np.ndarray] = []
+        self._z: list[np.ndarray] = []
+        self._lag: list[np.ndarray] = []
+
+    def add(self, store: TrackStore, b: Batch, assign: np.ndarray, slots: np.ndarray,
+            lag: np.ndarray, frame_lml: np.ndarray) -> int:
+        """Take batch ``b``'s associated measurements (``assign`` (M,) index into ``slots``,
+        -1: none) for the next ``apply``; returns how many were hidden-feet hits."""
+        hit = assign >= 0
+        n_hidden = 0
+        if b.hidden is not None and np.any(hit & b.hidden):
+            hid = hit & b.hidden
+            n_hidden = self._hidden(store, b, hid, slots[assign[hid]], lag[assign[hid]], frame_lml)
+            hit &= ~b.hidden
+        if np.any(hit):
+            a = assign[hit]
+            fs = slots[a]
+            self._filters.append(fs)
+            self._z.append(b.xy[hit])
+            self._lag.append(lag[a])
+            store.rows.last_update[fs] = np.maximum(store.rows.last_update[fs], b.t)
+            store.friendly.update(fs, b.marker[hit])
+        return n_hidden
+
+    def _hidden(self, store: TrackStore, b: Batch, hid: np.ndarray, fs: np.ndarray,
+                lag: np.ndarray, frame_lml: np.ndarray) -> int:
+        store.rows.last_update[fs] = np.maximum(store.rows.last_update[fs], b.t)
+        store.friendly.update(fs, b.marker[hid])
+        if self.hidden.sigma_m > 0:
+            lml = store.bank.update(fs, b.xy[hid], self.hidden.sigma_m, lag, resample=True,
+                                    ess_fraction=self.ess_fraction)
+            np.maximum.at(frame_lml, fs, np.maximum(lml, self.floor))
+        else:
+            np.maximum.at(frame_lml, fs, self.floor)
+        return int(fs.shape[0])
+
+    def apply(self, store: TrackStore, frame_lml: np.ndarray) -> int:
+        """Weight (eq. 20) and resample the filters by what ``add`` collected; each filter's
+        best log marginal likelihood of the frame goes to ``frame_lml``. Returns how many
+        measurements were used."""
+        if not self._filters:
+            return 0
+        fs = np.concatenate(self._filters)
+        lml = store.bank.update(fs, np.concatenate(self._z), self.sigma, np.concatenate(self._lag),
+                                True, self.ess_fraction)
+        np.maximum.at(frame_lml, fs, lml)
+        self._filters, self._z, self._lag = [], [], []
+        return int(fs.shape[0])

@@ -10,4 +10,4 @@ from __future__ import annotations
 
 TRACK_TENTATIVE = 0
 TRACK_CONFIRMED = 1
-TRACK_FRESH_S = 0.5
+TRACK_FRESH_S = 0.25

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from darkpath.fusion.evaluation import evaluate
+from darkpath.fusion.params import FilterParams, TrackerParams
 from darkpath.fusion.synthetic import measure
-from darkpath.fusion.tracker import Tracker, TrackerParams
+from darkpath.fusion.tracker import Tracker
 
 
 def truth_rows(run: Path) -> np.ndarray:
@@ -34,7 +35,7 @@ def test_mota_and_idf1_on_simulated_people(tmp_path: Path, label: str, seed: int
     rng = np.random.default_rng(seed)
     batches = measure(truth, rng, cameras={"cam0": 0.0, "cam1": 0.013}, sigma=0.15, p_miss=0.05,
                       clutter_per_frame=0.3, area=(x0, y0, x1, y1))
-    tracker = Tracker(TrackerParams(seed=seed))
+    tracker = Tracker(TrackerParams(filter=FilterParams(seed=seed)))
     period = 1.0 / 15
     out = []
     next_cycle = batches[0].t + period

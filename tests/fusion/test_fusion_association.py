@@ -14,7 +14,8 @@ from darkpath.fusion.association import (
 )
 from darkpath.fusion.errors import FusionInputError
 from darkpath.fusion.initiation import Births
-from darkpath.fusion.tracker import Tracker, TrackerParams
+from darkpath.fusion.params import FilterParams, TrackerParams
+from darkpath.fusion.tracker import Tracker
 
 BOTH = ("optimal", "greedy")
 
@@ -26,7 +27,7 @@ def _iso(*spreads: float) -> np.ndarray:
 @pytest.mark.parametrize("assignment", BOTH)
 def test_the_one_and_a_half_sigma_rule(assignment: str) -> None:
     # A wide filter: S = (1.0² + 0.15²) I, so 1.5σ is 1.5·sqrt(1.0225) = 1.517 m.
-    gp = GateParams(measurement_sigma=0.15, gate_sigmas=1.5, floor_m=0.0, assignment=assignment)
+    gp = GateParams(sigma=0.15, sigmas=1.5, floor_m=0.0, assignment=assignment)
     mean = np.zeros((1, 2))
     s = np.sqrt(1.0 + 0.15**2)
     inside = np.array([[1.45 * s, 0.0]])
@@ -89,7 +90,7 @@ def test_bad_shapes_are_named() -> None:
     with pytest.raises(FusionInputError, match="cov must be"):
         associate(np.zeros((1, 2)), np.zeros((2, 2)), _iso(0.1))
     with pytest.raises(FusionInputError, match="assignment"):
-        GateParams(assignment="soft")
+        GateParams(assignment="soft")  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("seed", [3, 4, 5, 6])
@@ -98,7 +99,7 @@ def test_one_person_seen_by_two_cameras_does_not_keep_two_filters(seed: int) -> 
     measurements); one must go and the other stay on him. When the duplicate rule removes
     one (rather than starvation, when one filter wins all his measurements), the older
     stays."""
-    p = TrackerParams(seed=seed)
+    p = TrackerParams(filter=FilterParams(seed=seed))
     tr = Tracker(p)
     rng = np.random.default_rng(seed)
     births = Births(
@@ -106,7 +107,7 @@ def test_one_person_seen_by_two_cameras_does_not_keep_two_filters(seed: int) -> 
         dtype=float), baseline_s=np.ones(2), hits=np.full(2, 5), marker_sum=np.zeros(2),
         marker_count=np.ones(2, dtype=np.int64),
     )
-    tr._start(births)
+    tr.store.add_births(births, 2, p.gate.sigma, p.initiation.speed_sigma_mps, p.deletion.confirm_hits)
     assert len(tr.bank.slots()) == 2
     for k in range(1, 60):
         t = k / 15.0
@@ -114,7 +115,7 @@ def test_one_person_seen_by_two_cameras_does_not_keep_two_filters(seed: int) -> 
         for cam, off in (("a", 0.0), ("b", 0.003)):
             z = truth + rng.normal(0, 0.15, (1, 2))
             tr.push(cam, k, t + off, z, np.zeros(1))
-        table = tr.cycle(t + 0.003 + p.reorder_window_s)
+        table = tr.cycle(t + 0.003)
     assert len(table) == 1
     if tr.counters["tracks_merged"]:
         assert table.ids[0] == 1  # the duplicate rule keeps the older filter

@@ -17,8 +17,9 @@ import numpy as np
 import pytest
 
 from darkpath.fusion.evaluation import evaluate
+from darkpath.fusion.params import FilterParams, TrackerParams
 from darkpath.fusion.synthetic import measure
-from darkpath.fusion.tracker import Tracker, TrackerParams
+from darkpath.fusion.tracker import Tracker
 
 SCENES = ("seq_eth", "seq_hotel", "zara01", "zara02")
 DT = 0.4  # 2.5 Hz annotation
@@ -40,8 +41,8 @@ def track_scene(truth: np.ndarray, cameras: dict[str, float], seed: int) -> np.n
     fill = [np.arange(a + DT, b - DT / 2, DT) for a, b in pairwise(ft) if b - a > 1.5 * DT]
     times = np.unique(np.concatenate([ft, *fill]))
     batches = measure(truth, rng, cameras=cameras, sigma=0.15, p_miss=0.05, times=times)
-    tracker = Tracker(TrackerParams(seed=seed))
-    lag = max(cameras.values()) + tracker.params.reorder_window_s
+    tracker = Tracker(TrackerParams(filter=FilterParams(seed=seed)))
+    lag = max(cameras.values())
     rows = []
     n = len(cameras)
     for k in range(0, len(batches), n):

@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from darkpath.fusion.tracker import CONFIRMED, Tracker, TrackerParams
+from darkpath.fusion.params import FilterParams, HiddenParams, TrackerParams
+from darkpath.fusion.tracker import Tracker
+from darkpath.schemas.tracks import TRACK_CONFIRMED as CONFIRMED
 
 FPS = 15.0
 
@@ -15,7 +17,7 @@ def _run(flag: bool | None, seconds: float = 6.0, only_hidden_after: float | Non
     foot point lies beyond him along +y, 0.2 m growing to 1.6 m. Returns the ids matched to him
     per frame and the distance of the matched track."""
     rng = np.random.default_rng(3)
-    tr = Tracker(TrackerParams(seed=1))
+    tr = Tracker(TrackerParams(filter=FilterParams(seed=1)))
     ids, err = [], []
     n = int(seconds * FPS)
     for k in range(n):
@@ -66,15 +68,15 @@ def test_hidden_flag_must_match_the_measurements() -> None:
     assert not tr.push("cam0", 0, 0.0, np.zeros((2, 2)), None, np.array([True]))
     assert tr.counters["batches_malformed"] == 1
     assert tr.push("cam0", 1, 0.0, np.zeros((2, 2)), None, np.array([True, False]))
-    with pytest.raises(Exception, match="hidden_sigma_m"):
-        TrackerParams(hidden_sigma_m=-1.0)
+    with pytest.raises(Exception, match=r"HiddenParams\.sigma_m"):
+        HiddenParams(sigma_m=-1.0)
 
 
 def _ghost_run(shift: float, seconds: float = 5.0, **over) -> set[int]:
     """cam0 sees a walking person's feet; cam1 sees him over a box, its hidden-foot ground
     point ``shift`` m beyond him (past the gate). Returns the ids of every reported track."""
     rng = np.random.default_rng(5)
-    tr = Tracker(TrackerParams(seed=2, **over))
+    tr = Tracker(TrackerParams(filter=FilterParams(seed=2), hidden=HiddenParams(**over)))
     reported: set[int] = set()
     for k in range(int(seconds * FPS)):
         t = k / FPS
@@ -89,14 +91,14 @@ def _ghost_run(shift: float, seconds: float = 5.0, **over) -> set[int]:
 
 def test_hidden_feet_beyond_the_gate_start_no_ghost_beside_the_person() -> None:
     # without the rule the displaced blobs cluster, start and confirm a second track
-    assert len(_ghost_run(1.6, hidden_explain_m=0.0)) == 2
+    assert len(_ghost_run(1.6, explain_m=0.0)) == 2
     assert len(_ghost_run(1.6)) == 1
     assert len(_ghost_run(1.9)) == 1
 
 
 def test_a_person_entering_with_hidden_feet_far_from_everyone_starts_a_track() -> None:
     rng = np.random.default_rng(6)
-    tr = Tracker(TrackerParams(seed=3))
+    tr = Tracker(TrackerParams(filter=FilterParams(seed=3)))
     reported: set[int] = set()
     for k in range(int(3.0 * FPS)):
         t = k / FPS
@@ -114,5 +116,5 @@ def test_a_person_entering_with_hidden_feet_far_from_everyone_starts_a_track() -
 
 
 def test_hidden_explain_m_must_not_be_negative() -> None:
-    with pytest.raises(Exception, match="hidden_explain_m"):
-        TrackerParams(hidden_explain_m=-0.5)
+    with pytest.raises(Exception, match=r"HiddenParams\.explain_m"):
+        HiddenParams(explain_m=-0.5)

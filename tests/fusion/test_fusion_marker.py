@@ -11,8 +11,9 @@ import pytest
 from darkpath.fusion.association import GateParams, associate
 from darkpath.fusion.errors import FusionInputError
 from darkpath.fusion.friendly import FriendlyEvidence, marker_penalty
+from darkpath.fusion.params import FilterParams, MarkerParams, TrackerParams
 from darkpath.fusion.synthetic import crossing_walkers, measure
-from darkpath.fusion.tracker import Tracker, TrackerParams
+from darkpath.fusion.tracker import Tracker
 
 DT = 1.0 / 15.0
 
@@ -50,8 +51,8 @@ def test_a_sure_friend_takes_the_marked_blob_not_the_nearer_unmarked_one() -> No
     assert associate(z, mean, cov, gp, marker, np.array([0.95])).tolist() == [-1, 0]
     # not believed friendly, or the term switched off: distance decides
     assert associate(z, mean, cov, gp, marker, np.array([0.0])).tolist() == [0, -1]
-    off = GateParams(marker_weight_m=0.0)
-    assert associate(z, mean, cov, off, marker, np.array([0.95])).tolist() == [0, -1]
+    off = MarkerParams(weight_m=0.0)
+    assert associate(z, mean, cov, gp, marker, np.array([0.95]), off).tolist() == [0, -1]
 
 
 def test_a_friend_whose_marker_is_out_of_sight_is_not_starved() -> None:
@@ -74,12 +75,12 @@ def test_the_marker_term_rejects_bad_inputs() -> None:
     cov = np.stack([np.eye(2)] * 2)
     with pytest.raises(FusionInputError, match="marker must be"):
         associate(np.zeros((3, 2)), mean, cov, GateParams(), np.zeros(2), np.zeros(2))
-    with pytest.raises(FusionInputError, match="marker_miss"):
-        GateParams(marker_miss=0.0)
-    with pytest.raises(FusionInputError, match="marker_weight_m"):
-        GateParams(marker_weight_m=-1.0)
-    with pytest.raises(FusionInputError, match="marker_min_marked"):
-        TrackerParams(marker_min_marked=0.0)
+    with pytest.raises(FusionInputError, match=r"MarkerParams\.miss"):
+        MarkerParams(miss=0.0)
+    with pytest.raises(FusionInputError, match=r"MarkerParams\.weight_m"):
+        MarkerParams(weight_m=-1.0)
+    with pytest.raises(FusionInputError, match=r"MarkerParams\.min_marked"):
+        MarkerParams(min_marked=0.0)
 
 
 def _crossing(seed: int, params: TrackerParams, hide_frames: int = 5, angle: float = 0.6):
@@ -104,7 +105,7 @@ def _crossing(seed: int, params: TrackerParams, hide_frames: int = 5, angle: flo
                 xy.append(guard[k] + rng.normal(0.0, 0.15, 2))
                 mk.append(1.0)
             assert tracker.push(cam, k, tk + 0.004 * c, np.array(xy), np.array(mk))
-        table = tracker.cycle(tk + 0.004 + tracker.params.reorder_window_s)
+        table = tracker.cycle(tk + 0.004)
         r = table.reported()
         for j, person in enumerate((guard, intruder)):
             if r.any():
@@ -128,7 +129,7 @@ def test_guard_and_intruder_keep_their_ids_when_the_guard_is_unseen_as_they_cros
     identity on these five (swaps the ids, or gives the guard's to the intruder; measured when
     the test was written) and on no other; with the marker term on none: the guard's track
     waits for the guard instead of taking the intruder's unmarked blobs."""
-    ids, t = _crossing(seed, TrackerParams(seed=seed))
+    ids, t = _crossing(seed, TrackerParams(filter=FilterParams(seed=seed)))
     before, after = t < 3.5, t > 6.0
     for j in (0, 1):
         assert _majority(ids[before, j]) == _majority(ids[after, j])
@@ -145,7 +146,7 @@ def _walkers(seed: int, params: TrackerParams, marker: float | None) -> np.ndarr
         for b in batches[k:k + 2]:
             mk = np.full(b.xy.shape[0], marker) if marker is not None else None
             tracker.push(b.camera, b.seq, b.t, b.xy, mk)
-        table = tracker.cycle(batches[k].t + 0.004 + tracker.params.reorder_window_s)
+        table = tracker.cycle(batches[k].t + 0.004)
         rows.append(np.column_stack([table.rows(), table.friendly[table.reported()]]))
     return np.concatenate(rows)
 
@@ -154,7 +155,8 @@ def _walkers(seed: int, params: TrackerParams, marker: float | None) -> np.ndarr
 def test_nothing_changes_when_no_marker_tells_people_apart(marker: float | None) -> None:
     """No marker (scores absent or all 0, as on ETH/UCY), or one everybody wears (all 1):
     the tracks are exactly those of the paper's association."""
-    with_term = _walkers(4, TrackerParams(seed=4), marker)
-    without = _walkers(4, TrackerParams(seed=4, marker_weight_m=0.0), marker)
+    with_term = _walkers(4, TrackerParams(filter=FilterParams(seed=4)), marker)
+    off = TrackerParams(filter=FilterParams(seed=4), marker=MarkerParams(weight_m=0.0))
+    without = _walkers(4, off, marker)
     assert with_term.shape[0] > 1000
     np.testing.assert_array_equal(with_term, without)

@@ -9,7 +9,10 @@ from bench.fusion import RATE, scenario
 from darkpath.fusion.evaluation import evaluate
 from darkpath.fusion.history import HistoryRing
 from darkpath.fusion.initiation import InitiationParams, Initiator
-from darkpath.fusion.tracker import CONFIRMED, Tracker, TrackerParams
+from darkpath.fusion.params import DeletionParams, TrackerParams
+from darkpath.fusion.tracker import Tracker
+from darkpath.schemas.tracks import TRACK_CONFIRMED as CONFIRMED
+from darkpath.schemas.tracks import TRACK_FRESH_S
 
 
 def _walk(init: Initiator, steps: int, dt: float = 0.1) -> tuple[list, np.ndarray]:
@@ -57,7 +60,7 @@ def _run(batches: list, params: TrackerParams) -> tuple[Tracker, list]:
     tables = []
     for b in batches:
         tracker.push(b.camera, b.seq, b.t, b.xy, b.marker)
-        tables.append(tracker.cycle(b.t + params.reorder_window_s))
+        tables.append(tracker.cycle(b.t))
     return tracker, tables
 
 
@@ -95,22 +98,22 @@ def test_past_rows_are_the_cluster_points_once_per_track() -> None:
     checked = 0
     for b in batches:
         tracker.push(b.camera, b.seq, b.t, b.xy, b.marker)
-        tables.append(tab := tracker.cycle(b.t + params.reorder_window_s))
+        tables.append(tab := tracker.cycle(b.t))
         for tid in np.unique(tab.past[:, 1]).astype(int).tolist():
             p = tab.past[tab.past[:, 1] == tid]
             h = tracker.history(tid)
             np.testing.assert_allclose(h[: len(p), :3], p[:, [0, 2, 3]])
-            np.testing.assert_allclose(h[: len(p), 3], params.measurement_sigma)
+            np.testing.assert_allclose(h[: len(p), 3], params.gate.sigma)
             assert h[len(p), 0] > p[-1, 0]
             checked += 1
     past = _check_once_before_first_row(tables, batches)
     assert checked == len(past)
     span = [p[-1, 0] - p[0, 0] for p in past.values()]
-    assert min(span) >= params.init_min_span_s - 1.0 / RATE - 1e-9  # the birth frame is not past
+    assert min(span) >= params.initiation.min_span_s - 1.0 / RATE - 1e-9  # the birth frame is not past
 
 
 def test_tentative_tracks_hand_on_their_samples_up_to_promotion() -> None:
-    params = TrackerParams(confirm_hits=6)
+    params = TrackerParams(deletion=DeletionParams(confirm_hits=6))
     _, batches = scenario(4, 30, seed=5)
     _, tables = _run(batches, params)
     _check_once_before_first_row(tables, batches)
@@ -131,28 +134,29 @@ def test_confirmed_while_coasting_gets_its_past_once_when_seen() -> None:
     """A track born in a cycle that also processes a later, empty frame is confirmed but
     coasting in that table; its past comes once, with its first reported row, and holds
     nothing from that first confirmed table on (a lenient recorder may have written it)."""
-    params = TrackerParams(report_coast_s=0.05)
-    tracker = Tracker(params)
+    tracker = Tracker(TrackerParams())
     tables = []
     for k in range(3):
         tracker.push("cam", k, 0.1 * k, np.array([[0.1 * k, 0.0]]))
-        tables.append(tracker.cycle(0.1 * k + params.reorder_window_s))
+        tables.append(tracker.cycle(0.1 * k))
     tracker.push("cam", 3, 0.3, np.array([[0.3, 0.0]]))
-    tracker.push("cam", 4, 0.4, np.zeros((0, 2)))
-    tables.append(tracker.cycle(0.4 + params.reorder_window_s))
+    empty = [0.4, 0.3 + TRACK_FRESH_S + 0.05]  # unseen longer than TRACK_FRESH_S, not deleted
+    for k, t in enumerate(empty):
+        tracker.push("cam", 4 + k, t, np.zeros((0, 2)))
+    tables.append(tracker.cycle(empty[-1]))
     tab = tables[-1]
     assert len(tab) == 1 and tab.status[0] == CONFIRMED and tab.coasting[0]
     assert len(tab.past) == 0
-    assert len(tracker.cycle(0.4 + params.reorder_window_s).past) == 0  # cached: no past
+    assert len(tracker.cycle(empty[-1]).past) == 0  # cached: no past
     first_confirmed_t = tab.t[0]
-    for k in range(5, 9):
-        t = 0.1 * k
-        tracker.push("cam", k, t, np.array([[t, 0.0]]))
-        tables.append(tracker.cycle(t + params.reorder_window_s))
+    for k in range(4):
+        t = empty[-1] + 0.1 * (k + 1)
+        tracker.push("cam", 10 + k, t, np.array([[t, 0.0]]))
+        tables.append(tracker.cycle(t))
     got = [tb.past for tb in tables if len(tb.past)]
     assert len(got) == 1
     past = got[0]
-    np.testing.assert_allclose(past[:, 0], [0.0, 0.1, 0.2, 0.3])
+    np.testing.assert_allclose(past[:, 0], [0.0, 0.1, 0.2, 0.3, *empty[:-1]])  # unseen samples too
     assert past[-1, 0] < first_confirmed_t
 
 
@@ -178,4 +182,4 @@ def test_recorded_rows_fill_the_misses_at_birth() -> None:
         start_step = step[step[:, 1] == tid, 0].min()
         start_rec = recorded[recorded[:, 1] == tid, 0].min()
         # the cluster persisted min_span_s; its birth frame is the first reported row
-        assert start_step - start_rec >= params.init_min_span_s - 1.0 / RATE - 1e-9
+        assert start_step - start_rec >= params.initiation.min_span_s - 1.0 / RATE - 1e-9

@@ -7,8 +7,8 @@ import pytest
 
 from darkpath.fusion.errors import FusionInputError
 from darkpath.fusion.evaluation import evaluate
-from darkpath.fusion.synthetic import crossing_walkers, measure
 from darkpath.fusion.params import FeederParams, FilterParams, GateParams, InitiationParams, TrackerParams
+from darkpath.fusion.synthetic import crossing_walkers, measure
 from darkpath.fusion.tracker import Tracker, UnknownTrackError
 from darkpath.schemas.tracks import TRACK_CONFIRMED
 
@@ -212,11 +212,11 @@ def test_memory_stays_flat_with_people_coming_and_going() -> None:
 
 
 def test_params_are_validated_with_the_field_named() -> None:
-    with pytest.raises(FusionInputError, match="GateParams.sigmas"):
+    with pytest.raises(FusionInputError, match=r"GateParams\.sigmas"):
         GateParams(sigmas=0.0)
-    with pytest.raises(FusionInputError, match="FilterParams.motion_model"):
+    with pytest.raises(FusionInputError, match=r"FilterParams\.motion_model"):
         FilterParams(motion_model="ballistic")  # type: ignore[arg-type]
-    with pytest.raises(FusionInputError, match="InitiationParams.hits"):
+    with pytest.raises(FusionInputError, match=r"InitiationParams\.hits"):
         InitiationParams(hits=5, window=3)
 
 

@@ -5,6 +5,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from darkpath.fusion.params import TrackerParams
 from darkpath.schemas.config import ConfigError, load_site, summary
 from tests.conftest import ROOT
 
@@ -44,8 +45,30 @@ def test_missing_field(tmp_path: Path) -> None:
 
 
 def test_wrong_type(tmp_path: Path) -> None:
-    text = problems(write(tmp_path, lambda d: d["fusion"].update(particles="many")))
-    assert "fusion.particles" in text and "integer" in text
+    text = problems(write(tmp_path, lambda d: d["fusion"]["filter"].update(particles="many")))
+    assert "fusion.filter.particles" in text and "integer" in text
+
+
+def test_fusion_settings_are_the_trackers_own(tmp_path: Path) -> None:
+    cfg = load_site(write(tmp_path, lambda d: d["fusion"].update(gate={"sigma": 0.2},
+                                                                 deletion={"tau": 12})))
+    assert isinstance(cfg.fusion, TrackerParams)
+    assert cfg.fusion.gate.sigma == 0.2 and cfg.fusion.deletion.tau == 12
+    assert cfg.fusion.gate.sigmas == TrackerParams().gate.sigmas  # unset: the default
+    assert "gate.sigma=0.2" in summary(cfg) and "deletion.tau=12" in summary(cfg)
+    text = problems(write(tmp_path, lambda d: d["fusion"].update(gate={"sigma": -1.0})))
+    assert "fusion.gate" in text and "GateParams.sigma must be > 0" in text
+    text = problems(write(tmp_path, lambda d: d["fusion"]["gate"].update(width=3)))
+    assert "fusion.gate.width: unknown field" in text
+
+
+def test_an_old_flat_fusion_section_names_the_new_places(tmp_path: Path) -> None:
+    old = {"cycle_hz": 50.0, "particles": 300, "delete_tau": 8, "measurement_sigma": None}
+    text = problems(write(tmp_path, lambda d: d.update(fusion=old)))
+    assert "fusion.delete_tau moved to fusion.deletion.tau" in text
+    assert "fusion.particles moved to fusion.filter.particles" in text
+    assert "fusion.measurement_sigma moved to fusion.gate.sigma" in text
+    assert "fusion.cycle_hz is gone" in text
 
 
 def test_unknown_key(tmp_path: Path) -> None:

@@ -228,6 +228,6 @@ MOVED = {
     "delete_tau": "moved to fusion.deletion.tau",
     "delete_log_likelihood": "moved to fusion.deletion.log_lik_threshold",
     "max_batch_age_s": "moved to fusion.feeder.max_batch_age_s",
-    "reorder_window_s": "moved to fusion.feeder.max_wait_s (now the longest wait; each camera's own is learned)",
+    "reorder_window_s": "moved to fusion.feeder.max_wait_s (the longest wait; each camera has its own)",
     "cycle_hz": "is gone: fusion processes a frame as soon as its cameras have delivered",
 }

@@ -55,7 +55,8 @@ def test_ground_writes_homography_through_intrinsics(tmp_path: Path,
     probe = rng.uniform([30, 250], [610, 470], (50, 2))
     assert np.abs(image_to_ground(Hw, probe) - image_to_ground(H, probe)).max() < 0.01
     assert len(data["cameras"]["cam0"]["ground_points"]) == 8
-    assert data["fusion"] == {"filter": {"particles": 300}} and data["cameras"]["cam1"] == {"source": "c1.avi"}
+    assert data["fusion"] == {"filter": {"particles": 300}}
+    assert data["cameras"]["cam1"] == {"source": "c1.avi"}
 
 
 def test_ground_degenerate_points_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -35,6 +35,7 @@ CDR = zenoh.Encoding("application/cdr")
 
 class BridgeService(Service):
     name = "bridge"
+    identity = "bridge"
 
     async def setup(self) -> None:
         r = self.site.robot

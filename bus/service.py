@@ -44,6 +44,7 @@ class Service:
     """Base class of the edge, fusion, scorer and bridge services."""
 
     name = "service"
+    identity = "core"  # the certificate this service presents on a secured site (bus/acl.py)
 
     def __init__(self, site: SiteConfig, instance: str | None = None, status_period_s: float = 1.0):
         self.site = site
@@ -208,8 +209,8 @@ class Service:
         for sig in (signal.SIGINT, signal.SIGTERM):
             with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
                 self.loop.add_signal_handler(sig, self.stopping.set)
-        overrides = self.session_overrides()
-        self.log.info("opening Zenoh session %s", overrides or self.site.zenoh.connect)
+        overrides = {"identity": self.identity, **self.session_overrides()}
+        self.log.info("opening Zenoh session to %s as %s", self.site.zenoh.connect, self.identity)
         self.session = await asyncio.to_thread(open_session, self.site.zenoh, **overrides)
         token: zenoh.LivelinessToken | None = None
         code = 0

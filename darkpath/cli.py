@@ -13,6 +13,7 @@ COMMANDS = [
     "up",
     "status",
     "check_config",
+    "secure",
     "query",
     "demo",
     "bridge",

@@ -22,6 +22,7 @@ from pathlib import Path
 import yaml
 
 from darkpath.bus.session import open_session
+from darkpath.commands.secure import init_site
 from darkpath.launcher import Launcher, free_port, site_children
 from darkpath.monitor import SiteMonitor
 from darkpath.schemas.config import load_site
@@ -46,6 +47,9 @@ def prepare_site(run_dir: Path, calibration: Path | None, speed: float, port: in
         cam.update(pace=True, speed=speed, loop=False)
     out = run_dir / "site.demo.yaml"
     out.write_text(yaml.safe_dump(data, sort_keys=False))
+    site = load_site(out, check_files=False)
+    if not site.zenoh.secured:  # the demo runs as a site should: mutual TLS and the ACL
+        init_site(site, [])
     return out
 
 

@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 import zenoh
 
+from darkpath.bus.credentials import camera_identity
 from darkpath.bus.service import Service
 from darkpath.edge.configure import edge_params
 from darkpath.edge.pipeline import EdgePipeline
@@ -44,6 +45,7 @@ class EdgeService(Service):
                  exit_at_end: bool = False) -> None:
         super().__init__(site, instance or camera)
         self.camera = camera
+        self.identity = camera_identity(camera)
         self.cam = site.camera(camera)
         self.exit_at_end = exit_at_end
         self.pipeline = EdgePipeline(edge_params(self.cam, site), progress=self._progress)

@@ -41,6 +41,18 @@ class AuthConfig(_Section):
     dictionary_file: Path | None = Field(None, description="router only: user:password lines")
 
 
+class SecurityConfig(_Section):
+    """The site's credentials from `darkpath secure init` (bus/credentials.py)."""
+
+    dir: Path = Field(Path("secure"), description="folder of the site CA, certificates and ACL")
+    enabled: bool | None = Field(
+        None, description="null: on when the folder holds a site CA; false: plain tcp, anyone "
+        "who reaches the router may publish (development only)")
+    identity: str | None = Field(
+        None, description="this host's identity for commands (default operator); services use "
+        "their own (core, bridge, camera-<name>)")
+
+
 class ZenohConfig(_Section):
     mode: Literal["client", "peer", "router"] = "client"
     connect: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
@@ -50,10 +62,22 @@ class ZenohConfig(_Section):
     connect_timeout_ms: int = Field(-1, description="-1 retries forever (services)")
     tls: TlsConfig | None = None
     auth: AuthConfig | None = None
+    security: SecurityConfig = Field(default_factory=SecurityConfig)
+    reconnect_ms: int = Field(
+        250, gt=0, description="a client retries the router at most this often (back within about "
+        "this long of the router's return)")
     router_listen: list[str] = Field(
         default_factory=lambda: ["tcp/127.0.0.1:7447"],
         description="where `darkpath router` / `darkpath up` listen",
     )
+
+    @property
+    def secured(self) -> bool:
+        """True when sessions use the site's certificates (mutual TLS and the router's ACL)."""
+        sec = self.security
+        if sec.enabled is not None:
+            return sec.enabled
+        return (sec.dir / "ca.pem").is_file()
 
     @field_validator("connect", "listen", "router_listen")
     @classmethod
@@ -329,6 +353,10 @@ def _resolve_paths(cfg: SiteConfig, base: Path) -> list[str]:
             setattr(z.tls, name, p)
             if p is not None and not p.is_file():
                 problems.append(f"zenoh.tls.{name}: file {p} does not exist")
+    z.security.dir = _resolve(base, z.security.dir)  # type: ignore[assignment]
+    if z.security.enabled and not (z.security.dir / "ca.pem").is_file():
+        problems.append(f"zenoh.security.dir: no site CA in {z.security.dir} "
+                        "(run `darkpath secure init --site SITE`)")
     if z.auth is not None and z.auth.dictionary_file is not None:
         z.auth.dictionary_file = _resolve(base, z.auth.dictionary_file)
     for name, cam in cfg.cameras.items():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from darkpath.bus.acl import site_access_control
 from darkpath.bus.service import Service
 from darkpath.common import add_site_argument, site_or_exit
 
@@ -14,7 +15,9 @@ class RouterService(Service):
     name = "router"
 
     def session_overrides(self) -> dict[str, object]:
-        return {"mode": "router", "connect": [], "listen": list(self.site.zenoh.router_listen)}
+        acl = site_access_control(self.site) if self.site.zenoh.secured else None
+        return {"mode": "router", "connect": [], "listen": list(self.site.zenoh.router_listen),
+                "access_control": acl}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

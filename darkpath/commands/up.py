@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 
 from darkpath.commands.status import live_services
-from darkpath.common import add_site_argument, site_or_exit
+from darkpath.commands.secure import init_site
+from darkpath.common import CommandError, add_site_argument, site_or_exit
 from darkpath.launcher import Launcher, site_children
 
 
@@ -14,11 +15,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_site_argument(p)
     p.add_argument("--no-router", action="store_true", help="use an external router (zenohd)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--insecure", action="store_true",
+                   help="do not make credentials for a site without them: plain tcp, anyone who "
+                        "reaches the router may publish")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     site = site_or_exit(args.site)
+    if not args.insecure and not site.zenoh.secured:
+        if site.zenoh.security.enabled is False:
+            raise CommandError(f"{args.site}: zenoh.security.enabled is false: pass --insecure to "
+                               "run a site anyone on its network can drive")
+        init_site(site, [])
+        print(f"[up] site {site.site}: no credentials yet; made them in {site.zenoh.security.dir} "
+              "(`darkpath secure init`)", flush=True)
+    if not site.zenoh.secured:
+        print("[up] INSECURE: plain tcp, no access control", flush=True)
     specs, missing = site_children(site, args.site.resolve(), router=not args.no_router)
     if missing:
         print(f"[up] not built yet, not started: {', '.join(missing)}", flush=True)

@@ -25,7 +25,10 @@ def _service_keys(site: str, service: str) -> list[str]:
     return [f"{root}/status/{service}/**", f"{root}/alive/{service}/**"]
 
 
-def grants(site: str, cameras: list[str], goal_keys: list[str], pose_key: str | None) -> dict[str, dict[str, list[str]]]:
+Grants = dict[str, dict[str, list[str]]]
+
+
+def grants(site: str, cameras: list[str], goal_keys: list[str], pose_key: str | None) -> Grants:
     """identity -> {"read": key exprs, "write": key exprs}."""
     root = keys.site_root(site)
     everything = [f"{root}/**"]
@@ -35,7 +38,7 @@ def grants(site: str, cameras: list[str], goal_keys: list[str], pose_key: str | 
                 keys.intercept(site), keys.visibility_map(site),
                 *_service_keys(site, "fusion"), *_service_keys(site, "scorer")]
     robot_keys = [pose_key] if pose_key else []
-    g: dict[str, dict[str, list[str]]] = {
+    g: Grants = {
         "core": {"read": [keys.all_blobs(site), keys.tracks(site), keys.tracks_query(site),
                           keys.roles(site), keys.robot_pose(site)],
                  "write": core_out},
@@ -59,7 +62,7 @@ def keys_status_alive(site: str) -> list[str]:
     return [keys.all_status(site), keys.all_alive(site)]
 
 
-def access_control(grants_by_identity: dict[str, dict[str, list[str]]]) -> dict[str, Any]:
+def access_control(grants_by_identity: Grants) -> dict[str, Any]:
     """Zenoh's ``access_control`` section: deny by default, each identity its own rules."""
     rules: list[dict[str, Any]] = []
     subjects: list[dict[str, Any]] = []

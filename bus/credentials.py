@@ -86,7 +86,10 @@ def make_ca(folder: Path, site: str) -> tuple[x509.Certificate, ec.EllipticCurve
         .serial_number(x509.random_serial_number())
         .not_valid_before(now - dt.timedelta(minutes=5)).not_valid_after(now + dt.timedelta(days=VALID_DAYS))
         .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
-        .add_extension(x509.KeyUsage(False, False, False, False, False, True, True, False, False), critical=True)
+        .add_extension(x509.KeyUsage(digital_signature=False, content_commitment=False,
+                                     key_encipherment=False, data_encipherment=False,
+                                     key_agreement=False, key_cert_sign=True, crl_sign=True,
+                                     encipher_only=False, decipher_only=False), critical=True)
         .sign(key, hashes.SHA256())
     )
     ca_certificate(folder).write_bytes(cert.public_bytes(serialization.Encoding.PEM))

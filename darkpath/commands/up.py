@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from darkpath.commands.status import live_services
 from darkpath.commands.secure import init_site
+from darkpath.commands.status import live_services
 from darkpath.common import CommandError, add_site_argument, site_or_exit
 from darkpath.launcher import Launcher, site_children
 

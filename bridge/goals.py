@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+
+from darkpath.bus.bounds import SiteBounds
+from darkpath.schemas.models import InterceptTarget
+
+MAX_LOOKAHEAD_S = 60.0  # an intercept predicted further ahead than this is not a goal
 
 
 @dataclass(frozen=True)
@@ -12,6 +18,21 @@ class Goal:
     y: float
     yaw: float
     track_id: int
+
+
+def target_problem(target: InterceptTarget, bounds: SiteBounds) -> str | None:
+    """Why ``target`` must not become a goal (None: it may). Fields are finite by the schema."""
+    if not bounds.contains(target.x, target.y):
+        return "outside_map"
+    if not 0.0 <= target.t_target - target.t <= MAX_LOOKAHEAD_S:
+        return "bad_time"
+    return None
+
+
+def goal_is_sane(goal: Goal, bounds: SiteBounds) -> bool:
+    """The last check before a goal is encoded for the robot."""
+    finite = all(math.isfinite(v) for v in (goal.x, goal.y, goal.yaw))
+    return finite and bounds.contains(goal.x, goal.y)
 
 
 @dataclass

@@ -25,7 +25,8 @@ from darkpath.bridge.cdr import (
     encode_pose_stamped,
     rmw_zenoh_attachment,
 )
-from darkpath.bridge.goals import Goal, GoalLimiter
+from darkpath.bridge.goals import Goal, GoalLimiter, goal_is_sane, target_problem
+from darkpath.bus.bounds import site_bounds
 from darkpath.bus.service import Service
 from darkpath.schemas import keys
 from darkpath.schemas.models import InterceptTarget, RobotPose
@@ -40,6 +41,7 @@ class BridgeService(Service):
     async def setup(self) -> None:
         r = self.site.robot
         self.limiter = GoalLimiter(r.rate_limit_hz)
+        self.bounds = site_bounds(self.site)
         self.robot: RobotPose | None = None
         assert self.session is not None
         self.goal_key = keys.ros2dds_topic(r.namespace, r.goal_topic)
@@ -64,6 +66,10 @@ class BridgeService(Service):
             target = self.decode_sample(s, InterceptTarget)
             if target is None:
                 continue
+            problem = "wrong_site" if target.site != self.site.site else target_problem(target, self.bounds)
+            if problem is not None:
+                self.count(f"rejected.{problem}")
+                continue
             yaw = 0.0
             if self.robot is not None:
                 yaw = math.atan2(target.y - self.robot.y, target.x - self.robot.x)
@@ -81,11 +87,18 @@ class BridgeService(Service):
                 self.count("invalid")
                 self.log.debug("bad robot pose: %s", exc)
                 continue
+            if not (all(math.isfinite(v) for v in (pose.x, pose.y, pose.yaw))
+                    and self.bounds.contains(pose.x, pose.y)):
+                self.count("rejected.robot_pose")
+                continue
             self.robot = RobotPose(site=self.site.site, t=pose.t or time.time(), x=pose.x, y=pose.y,
                                    yaw=pose.yaw, frame_id=pose.frame_id)
             self.put("", self.robot, self.pose_pub)
 
     def send(self, goal: Goal) -> None:
+        if not goal_is_sane(goal, self.bounds):
+            self.count("rejected.goal")
+            return
         payload = encode_pose_stamped(time.time(), goal.x, goal.y, goal.yaw, self.site.robot.frame_id)
         self.goal_pub.put(payload)
         self.count("goals_sent")

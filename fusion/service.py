@@ -18,8 +18,10 @@ import time
 import numpy as np
 import zenoh
 
+from darkpath.bus.bounds import site_bounds
 from darkpath.bus.service import Service
 from darkpath.fusion.configure import tracker_from_site
+from darkpath.fusion.ids import IdReservation
 from darkpath.fusion.tracker import TrackTable, UnknownTrackError
 from darkpath.schemas import keys
 from darkpath.schemas.codec import encode
@@ -46,6 +48,11 @@ class FusionService(Service):
 
     async def setup(self) -> None:
         self.tracker = tracker_from_site(self.site)
+        self.bounds = site_bounds(self.site)
+        assert self.site.fusion.state_dir is not None
+        self.ids = IdReservation(self.site.fusion.state_dir / f"fusion-{self.instance}.ids.json")
+        self.tracker.resume_ids(self.ids.start())
+        self.log.info("track ids resume at %d", self.tracker.next_id)
         self.seq = 0
         self.cycle_ms = 0.0
         self._newest_arrival = time.monotonic()
@@ -60,14 +67,26 @@ class FusionService(Service):
             batch = self.decode_sample(s, BlobBatch)
             if batch is None:
                 continue
-            if batch.site != self.site.site:
-                self.count("wrong_site")
+            problem = self.intake_problem(batch, str(s.key_expr))
+            if problem is not None:
+                self.count(f"rejected.{problem}")
+                self.count(f"rejected_by_camera.{keys.camera_of_blobs_key(str(s.key_expr))}")
                 continue
             ok = self.tracker.push(batch.camera, batch.seq, batch.t, batch.ground_xy, batch.marker,
                                    batch.foot_hidden)
             if ok and batch.t > self._newest_t:
                 self._newest_t = batch.t
                 self._newest_arrival = time.monotonic()
+
+    def intake_problem(self, batch: BlobBatch, key: str) -> str | None:
+        """Why a decoded batch must not reach the tracker (None: it may)."""
+        if batch.site != self.site.site:
+            return "wrong_site"
+        if batch.camera != keys.camera_of_blobs_key(key):
+            return "camera_not_its_key"
+        if len(batch) and not self.bounds.inside(batch.ground_xy).all():
+            return "outside_map"
+        return None
 
     def now(self) -> float:
         if not np.isfinite(self._newest_t):
@@ -79,10 +98,18 @@ class FusionService(Service):
         if not np.isfinite(now):
             return
         t0 = time.perf_counter()
-        table = self.tracker.cycle(now)
+        try:
+            table = self.tracker.cycle(now)
+            ts = track_set(self.site.site, self.seq + 1, table)
+        except Exception:  # one bad cycle must not end the service; the next may be fine
+            self.count("cycle_errors")
+            if self.counters["cycle_errors"] == 1:
+                self.log.exception("tracker cycle failed")
+            return
         self.cycle_ms = (time.perf_counter() - t0) * 1e3
+        self.ids.ensure(self.tracker.next_id)
         self.seq += 1
-        self.last_set = track_set(self.site.site, self.seq, table)
+        self.last_set = ts
         self.tracks_pub.put(encode(self.last_set))
         self.count("out.tracks")
 

@@ -686,6 +686,15 @@ class Tracker:
     def n_pending(self) -> int:
         return len(self._pending)
 
+    @property
+    def next_id(self) -> int:
+        """The id the next new track gets."""
+        return self._next_id
+
+    def resume_ids(self, first: int) -> None:
+        """New tracks get ids from ``first`` on (a restart continues above the ids it used)."""
+        self._next_id = max(self._next_id, int(first))
+
 
 def _parse_batch(
     camera: object, seq: object, t: object, xy: object, marker: object, hidden: object = None

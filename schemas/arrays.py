@@ -31,6 +31,8 @@ def array_from_wire(obj: dict[str, Any]) -> np.ndarray:
         raise ValueError(f"unknown dtype {dtype_s!r}") from exc
     if dtype.kind not in "biuf" or dtype.fields is not None or dtype.subdtype is not None:
         raise ValueError(f"dtype {dtype_s!r} is not a plain numeric type")
+    if dtype.itemsize > 8:
+        raise ValueError(f"dtype {dtype_s!r} is wider than 64 bits")
     count = 1
     for s in shape:
         count *= s

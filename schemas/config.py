@@ -90,6 +90,8 @@ class ZenohConfig(_Section):
 
 class MapConfig(_Section):
     path: Path = Field(description="ROS map_server YAML")
+    margin_m: float = Field(
+        2.0, ge=0, description="coordinates further than this outside the map are invalid input")
 
 
 class Intrinsics(_Section):
@@ -236,6 +238,9 @@ class FusionConfig(_Section):
         None, ge=0, description="metres of association cost per nat of marker disagreement: an "
         "unmarked blob offered to a track believed a guard (0: the marker is not used)")
     seed: int = 0
+    state_dir: Path | None = Field(
+        None, description="where fusion keeps the track ids it reserved, so a restart never reuses "
+        "one (default .darkpath-state beside the site file)")
 
     def tracker_overrides(self) -> dict[str, Any]:
         """The set fields under fusion.tracker.TrackerParams' names."""
@@ -368,6 +373,7 @@ def _resolve_paths(cfg: SiteConfig, base: Path) -> list[str]:
     cfg.scorer.calibration = _resolve(base, cfg.scorer.calibration)
     if cfg.scorer.calibration is not None and not cfg.scorer.calibration.is_file():
         problems.append(f"scorer.calibration: file {cfg.scorer.calibration} does not exist")
+    cfg.fusion.state_dir = _resolve(base, cfg.fusion.state_dir) or base / ".darkpath-state"
     cfg.scorer.visibility_cache = _resolve(base, cfg.scorer.visibility_cache) or (
         base / ".darkpath-cache"
     )

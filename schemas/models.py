@@ -16,6 +16,10 @@ from darkpath.schemas.arrays import array_from_wire
 SCHEMA_VERSION = 1
 
 _ALLOWED_KINDS = set("biuf")
+# services compute in float32: a float64 beyond it (1e39) would become inf there
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+MAX_ID = 2**53  # ids and sequence numbers stay exact in a float64 (the past rows carry ids)
+TrackId = Annotated[int, Field(ge=0, le=MAX_ID)]
 
 
 def _to_array(value: Any) -> np.ndarray:
@@ -44,7 +48,8 @@ NDArray = Annotated[
 class Message(BaseModel):
     """Base of every wire message; ``kind`` names it inside the envelope."""
 
-    model_config = ConfigDict(arbitrary_types_allowed=True, extra="forbid", frozen=False)
+    model_config = ConfigDict(arbitrary_types_allowed=True, extra="forbid", frozen=False,
+                              allow_inf_nan=False)
     kind: ClassVar[str] = "message"
 
     def _rows(self, n: int, columns: dict[str, tuple[int, ...]]) -> None:
@@ -52,8 +57,30 @@ class Message(BaseModel):
             arr = getattr(self, name)
             if arr.shape != (n, *tail):
                 raise ValueError(f"{name} must have shape {(n, *tail)}, got {arr.shape}")
-            if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
-                raise ValueError(f"{name} holds NaN or infinite values")
+            check_values(name, arr)
+
+    @model_validator(mode="after")
+    def _scalars(self) -> Message:
+        for name in type(self).model_fields:
+            v = getattr(self, name)
+            if isinstance(v, float) and abs(v) > FLOAT32_MAX:
+                raise ValueError(f"{name} is beyond float32 range")
+            if isinstance(v, int) and not isinstance(v, bool) and abs(v) > 2**63 - 1:
+                raise ValueError(f"{name} is beyond int64 range")
+        return self
+
+
+def check_values(name: str, arr: np.ndarray) -> None:
+    """Floats finite and within float32; integers within MAX_ID."""
+    if arr.size == 0:
+        return
+    if arr.dtype.kind == "f":
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} holds NaN or infinite values")
+        if float(np.max(np.abs(arr))) > FLOAT32_MAX:
+            raise ValueError(f"{name} holds values beyond float32 range")
+    elif arr.dtype.kind in "iu" and (int(arr.max()) > MAX_ID or int(arr.min()) < -MAX_ID):
+        raise ValueError(f"{name} holds integers beyond ±2**53")
 
 
 def _empty(*shape: int, dtype: Any = np.float64) -> np.ndarray:
@@ -67,7 +94,7 @@ class BlobBatch(Message):
     site: str
     camera: str
     epoch: int = Field(0, ge=0, description="the sender's session: new at each start, seq restarts with it")
-    seq: int = Field(ge=0)
+    seq: int = Field(ge=0, le=MAX_ID)
     t: float = Field(description="capture time, seconds (edge clock)")
     image_size: tuple[int, int] = Field(description="(width, height) in pixels")
     ground_xy: NDArray = Field(default_factory=lambda: _empty(0, 2), description="(B,2) metres")
@@ -94,8 +121,6 @@ class BlobBatch(Message):
             if self.foot_hidden.dtype.kind not in "bui":
                 raise ValueError(f"foot_hidden must be bool, got dtype {self.foot_hidden.dtype}")
             self.foot_hidden = self.foot_hidden.astype(bool)
-        if not np.isfinite(self.t):
-            raise ValueError("t must be finite")
         return self
 
     def __len__(self) -> int:
@@ -112,7 +137,7 @@ class TrackSet(Message):
     kind: ClassVar[str] = "tracks"
     site: str
     epoch: int = Field(0, ge=0, description="the sender's session: new at each start, seq restarts with it")
-    seq: int = Field(ge=0)
+    seq: int = Field(ge=0, le=MAX_ID)
     t: float
     ids: NDArray = Field(default_factory=lambda: _empty(0, dtype=np.int64))
     status: NDArray = Field(
@@ -144,8 +169,7 @@ class TrackSet(Message):
             self.past = _empty(0, 4)
         if self.past.ndim != 2 or self.past.shape[1] != 4:
             raise ValueError(f"past must have shape (n, 4), got {self.past.shape}")
-        if not np.all(np.isfinite(self.past)):
-            raise ValueError("past holds NaN or infinite values")
+        check_values("past", self.past)
         self.past = self.past.astype(np.float64, copy=False)
         return self
 
@@ -203,7 +227,7 @@ Verdict = Literal["covert", "overt", "unknown"]
 
 class TrackScore(Message):
     kind: ClassVar[str] = "track_score"
-    track_id: int
+    track_id: TrackId
     role: Role = "unknown"
     covert_score: float | None = None
     verdict: Verdict = "unknown"
@@ -214,7 +238,7 @@ class ScoreSet(Message):
     kind: ClassVar[str] = "scores"
     site: str
     epoch: int = Field(0, ge=0, description="the sender's session: new at each start, seq restarts with it")
-    seq: int = Field(ge=0)
+    seq: int = Field(ge=0, le=MAX_ID)
     t: float
     scores: list[TrackScore] = Field(default_factory=list)
 
@@ -223,7 +247,7 @@ class Alert(Message):
     kind: ClassVar[str] = "alert"
     site: str
     t: float
-    track_id: int
+    track_id: TrackId
     state: Literal["raised", "cleared"]
     covert_score: float
     position: tuple[float, float]
@@ -237,7 +261,7 @@ class InterceptTarget(Message):
     site: str
     t: float
     t_target: float
-    track_id: int
+    track_id: TrackId
     x: float
     y: float
     covert_score: float
@@ -249,7 +273,7 @@ class RoleAssignment(Message):
 
     kind: ClassVar[str] = "role"
     site: str
-    track_id: int
+    track_id: TrackId
     role: Role
     t: float = 0.0
 

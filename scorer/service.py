@@ -32,6 +32,7 @@ from darkpath.schemas.models import (
 )
 from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
 from darkpath.scorer.online import AlertEvent, OnlineScorer
+from darkpath.scorer.roles import RoleOverrides
 
 ROBOT_MATCH_M = 1.0
 ROBOT_POSE_FRESH_S = 2.0
@@ -83,6 +84,11 @@ class ScorerService(Service):
 
         self.grid, self.general_vis = await asyncio.to_thread(site_grid_and_visibility, self.site, progress)
         self.scorer = online_scorer(self.site, self.grid, self.general_vis)
+        assert self.site.fusion.state_dir is not None
+        self.overrides = RoleOverrides(self.scorer.params.track_timeout_s,
+                                       self.site.fusion.state_dir / f"scorer-{self.instance}.roles.json")
+        for tid, role in self.overrides.roles.items():
+            self.scorer.set_role(tid, role)
         self.state = "running"
         self.robot: RobotPose | None = None
         self.robot_seen = -np.inf
@@ -121,6 +127,8 @@ class ScorerService(Service):
         events = self.scorer.update(ts.t, ts.ids, ts.mean, ts.velocity, roles, ts.friendly)
         for ev in events:
             self.publish_event(ev)
+        for tid in self.overrides.expire(set(self.scorer.tracks), ts.t):
+            self.scorer.set_role(tid, None)
 
     def publish_event(self, ev: AlertEvent) -> None:
         st = self.scorer.tracks.get(ev.track_id)
@@ -158,9 +166,15 @@ class ScorerService(Service):
     def on_roles(self, samples: list[zenoh.Sample]) -> None:
         for s in samples:
             msg = self.decode_sample(s, RoleAssignment)
-            if msg is not None:
-                self.scorer.set_role(msg.track_id, None if msg.role == "unknown" else msg.role)
+            if msg is None:
+                continue
+            role = None if msg.role == "unknown" else msg.role
+            known = msg.site == self.site.site and msg.track_id in self.scorer.tracks
+            if self.overrides.set(msg.track_id, role, known, self.t):
+                self.scorer.set_role(msg.track_id, role)
                 self.log.info("operator set track %d to %s", msg.track_id, msg.role)
+            else:
+                self.count("roles_refused")
 
     def on_robot(self, samples: list[zenoh.Sample]) -> None:
         for s in samples:

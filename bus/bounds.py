@@ -1,0 +1,38 @@
+"""Where a site's coordinates may be: the map's extent plus a margin.
+
+A message whose coordinates fall outside is invalid (counted and dropped by the receiving
+service): nothing outside the site drives tracks, scores or the robot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from darkpath.schemas.config import SiteConfig
+from darkpath.scorer.grid import load_map
+
+
+@dataclass(frozen=True)
+class SiteBounds:
+    x_min: float
+    y_min: float
+    x_max: float
+    y_max: float
+
+    def inside(self, xy: np.ndarray) -> np.ndarray:
+        """(N,) bool for (N,2) points (NaN is outside)."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        x, y = xy[:, 0], xy[:, 1]
+        return (x >= self.x_min) & (x <= self.x_max) & (y >= self.y_min) & (y <= self.y_max)
+
+    def contains(self, x: float, y: float) -> bool:
+        return bool(self.inside(np.array([[x, y]]))[0])
+
+
+def site_bounds(site: SiteConfig) -> SiteBounds:
+    """The map's extent grown by ``map.margin_m`` on every side."""
+    x0, x1, y0, y1 = load_map(site.map.path).extent
+    m = site.map.margin_m
+    return SiteBounds(x0 - m, y0 - m, x1 + m, y1 + m)

@@ -1,0 +1,73 @@
+"""Operator role overrides: bounded, kept only while their track lives, kept across restarts.
+
+Track ids are unique within a site's run (fusion reserves them across restarts, fusion/ids.py),
+so an override keyed by id cannot land on another person. An override for a track the scorer
+does not know is refused; one whose track has been gone for ``ttl_s`` expires. The overrides
+are saved to a small JSON file on every change, so a scorer restart keeps them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+MAX_OVERRIDES = 256
+
+
+@dataclass
+class RoleOverrides:
+    ttl_s: float
+    path: Path | None = None
+    max_overrides: int = MAX_OVERRIDES
+    roles: dict[int, str] = field(default_factory=dict)
+    last_seen: dict[int, float] = field(default_factory=dict)
+    refused: int = 0
+    expired: int = 0
+
+    def __post_init__(self) -> None:
+        if self.path is not None:
+            with contextlib.suppress(FileNotFoundError, ValueError, TypeError, AttributeError):
+                saved = json.loads(self.path.read_text())
+                self.roles = {int(k): str(v) for k, v in saved.items()}
+
+    def set(self, track_id: int, role: str | None, known: bool, t: float) -> bool:
+        """Set (or clear, role None) an override; refused for an unknown track or when full."""
+        if role is None:
+            if self.roles.pop(track_id, None) is not None:
+                self.last_seen.pop(track_id, None)
+                self._save()
+            return True
+        if not known or (track_id not in self.roles and len(self.roles) >= self.max_overrides):
+            self.refused += 1
+            return False
+        self.roles[track_id] = role
+        self.last_seen[track_id] = t
+        self._save()
+        return True
+
+    def expire(self, live: set[int], t: float) -> list[int]:
+        """Forget overrides whose track has not been live for ``ttl_s``; returns their ids."""
+        gone = []
+        for tid in list(self.roles):
+            if tid in live or tid not in self.last_seen:
+                self.last_seen[tid] = t
+            elif t - self.last_seen[tid] > self.ttl_s:
+                gone.append(tid)
+        for tid in gone:
+            del self.roles[tid]
+            del self.last_seen[tid]
+        self.expired += len(gone)
+        if gone:
+            self._save()
+        return gone
+
+    def _save(self) -> None:
+        if self.path is None:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text(json.dumps({str(k): v for k, v in self.roles.items()}))
+        os.replace(tmp, self.path)

@@ -32,6 +32,9 @@ from darkpath.schemas.models import Message, ServiceStatus
 M = TypeVar("M", bound=Message)
 MSGPACK = zenoh.Encoding("application/msgpack")
 CLOSE_TIMEOUT_S = 1.5
+INTAKE_BYTES = 16 * 2**20  # per subscription, shared fairly among the keys it matches
+HANDLER_BUDGET_S = 0.005  # handler work per loop turn before cycles and status get the loop
+MAX_CHUNK = 1024
 
 
 def default_instance() -> str:
@@ -121,11 +124,14 @@ class Service:
 
     def subscribe(
         self, key: str, on_batch: Callable[[list[zenoh.Sample]], Awaitable[None] | None],
-        maxlen: int = 8192,
+        maxlen: int = 8192, max_bytes: int = INTAKE_BYTES,
     ) -> Bridge[zenoh.Sample]:
-        """Samples on ``key`` delivered to ``on_batch`` on the loop, a burst at a time."""
+        """Samples on ``key`` delivered to ``on_batch`` on the loop, a few ms of work at a time;
+        at most ``max_bytes`` held, each key that matches ``key`` its fair share of them."""
         assert self.session is not None and self.loop is not None
-        bridge: Bridge[zenoh.Sample] = Bridge(self.loop, maxlen)
+        bridge: Bridge[zenoh.Sample] = Bridge(
+            self.loop, maxlen, key=lambda s: str(s.key_expr), size=lambda s: len(s.payload),
+            max_bytes=max_bytes)
         self._declared.append(self.session.declare_subscriber(key, bridge))
         self._bridges.append(bridge)
         self._tasks.append(asyncio.ensure_future(self._pump(bridge, on_batch)))
@@ -136,7 +142,7 @@ class Service:
     ) -> Bridge[zenoh.Query]:
         """Queries on ``key`` answered by ``answer`` on the loop; each query is dropped after."""
         assert self.session is not None and self.loop is not None
-        bridge: Bridge[zenoh.Query] = Bridge(self.loop, maxlen)
+        bridge: Bridge[zenoh.Query] = Bridge(self.loop, maxlen, key=lambda q: str(q.key_expr))
         self._declared.append(self.session.declare_queryable(key, bridge))
         self._bridges.append(bridge)
 
@@ -157,11 +163,15 @@ class Service:
         return bridge
 
     async def _pump(self, bridge: Bridge[Any], handler: Callable[[list[Any]], Any]) -> None:
+        """Hand ``bridge``'s items to ``handler`` in chunks sized to HANDLER_BUDGET_S of work,
+        yielding the loop between chunks."""
         assert self.stopping is not None
+        chunk = 16
         while not self.stopping.is_set():
-            batch = await bridge.get_batch(timeout=0.2)
+            batch = await bridge.get_batch(timeout=0.2, max_items=chunk)
             if not batch:
                 continue
+            t0 = time.perf_counter()
             try:
                 result = handler(batch)
                 if asyncio.iscoroutine(result):
@@ -169,11 +179,19 @@ class Service:
             except Exception:
                 self.count("handler_errors")
                 self.log.exception("handler failed on a batch of %d", len(batch))
+            dt = time.perf_counter() - t0
+            if dt > HANDLER_BUDGET_S:
+                chunk = max(1, chunk // 2)
+            elif dt < HANDLER_BUDGET_S / 2 and len(batch) == chunk:
+                chunk = min(MAX_CHUNK, chunk * 2)
+            await asyncio.sleep(0)
 
     def status_message(self) -> ServiceStatus:
-        dropped = sum(b.dropped for b in self._bridges)
         counters = dict(self.counters)
-        counters["bridge_dropped"] = dropped
+        counters["bridge_dropped"] = sum(b.dropped for b in self._bridges)
+        for b in self._bridges:
+            for key, n in list(b.dropped_by_key.items()):
+                counters[f"dropped:{key}"] = n
         return ServiceStatus(
             site=self.site.site, service=self.name, instance=self.instance, t=time.time(),
             uptime_s=time.monotonic() - self._started, state=self.state,

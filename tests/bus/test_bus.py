@@ -159,3 +159,31 @@ def test_bridge_wakes_once_per_burst_and_counts_drops() -> None:
     n, dropped, wakes, received = asyncio.run(scenario())
     assert n == 100 and received == 100 and dropped == 50
     assert wakes == 1, "150 items in one burst must wake the loop once"
+
+
+def test_bridge_intake_is_fair_and_bounded_in_bytes() -> None:
+    """A flooding key fills only its share of the byte budget; a quiet key loses nothing and is
+    served round-robin, not after the flood."""
+
+    async def scenario() -> tuple[list[str], Bridge[tuple[str, int]]]:
+        loop = asyncio.get_running_loop()
+        bridge: Bridge[tuple[str, int]] = Bridge(loop, maxlen=100_000, key=lambda it: it[0],
+                                                 size=lambda it: 100, max_bytes=10_000)
+
+        def produce() -> None:
+            for i in range(20_000):
+                bridge(("flood", i))
+                if i % 4000 == 0:
+                    bridge(("quiet", i))
+
+        t = threading.Thread(target=produce)
+        t.start()
+        t.join()
+        first = await bridge.get_batch(timeout=1.0, max_items=10)
+        return [k for k, _ in first], bridge
+
+    first, bridge = asyncio.run(scenario())
+    assert bridge.dropped_by_key.get("quiet", 0) == 0
+    assert bridge.dropped_by_key["flood"] > 19_000
+    assert bridge.buffered_bytes <= 10_000 // 2  # the flood holds at most its half
+    assert first.count("quiet") == 5, f"the quiet key is served in turn: {first}"

@@ -119,6 +119,14 @@ class TrackStore:
         self._slot_of: dict[int, int] = {}
         self._next_id = 1
 
+    @property
+    def next_id(self) -> int:
+        return self._next_id
+
+    def resume_ids(self, first: int) -> None:
+        """New tracks get ids from ``first`` on (a restart continues above the ids it used)."""
+        self._next_id = max(self._next_id, int(first))
+
     def velocity(self, slots: np.ndarray) -> np.ndarray:
         """(k, 2) reported velocity: the bank's for constant velocity, else the smoothed one."""
         return self.bank.vel[slots] if self.bank.dim == 4 else self.rows.walk_velocity[slots]

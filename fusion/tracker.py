@@ -277,5 +277,14 @@ class Tracker:
     def n_pending(self) -> int:
         return len(self.feeder.pending)
 
+    @property
+    def next_id(self) -> int:
+        """The id the next new track gets."""
+        return self.store.next_id
+
+    def resume_ids(self, first: int) -> None:
+        """New tracks get ids from ``first`` on (a restart continues above the ids it used)."""
+        self.store.resume_ids(first)
+
 
 __all__ = ["Batch", "TrackTable", "Tracker", "TrackerParams", "UnknownTrackError"]

@@ -13,6 +13,7 @@ import asyncio
 import contextlib
 import logging
 import os
+import secrets
 import signal
 import socket
 import time
@@ -32,6 +33,22 @@ from darkpath.schemas.models import Message, ServiceStatus
 M = TypeVar("M", bound=Message)
 MSGPACK = zenoh.Encoding("application/msgpack")
 CLOSE_TIMEOUT_S = 1.5
+CONNECTION_POLL_S = 0.1
+EPOCH_BITS = 62
+
+
+def new_epoch() -> int:
+    """A session epoch: random, positive, 62 bits (0 means unknown on the wire)."""
+    return secrets.randbelow(2**EPOCH_BITS - 1) + 1
+
+
+def connection_state(session: zenoh.Session, mode: str) -> str:
+    """``connected`` while the session has a router (a peer: any peer), else ``disconnected``;
+    a router is ``listening``."""
+    if mode == "router":
+        return "listening"
+    linked = session.info.peers_zid() if mode == "peer" else session.info.routers_zid()
+    return "connected" if list(linked) else "disconnected"
 
 
 def default_instance() -> str:
@@ -62,6 +79,10 @@ class Service:
         self._warned_sources: set[str] = set()
         self._started = time.monotonic()
         self._tasks: list[asyncio.Task[Any]] = []
+        self.epoch = new_epoch()
+        self.connection = "connecting"
+        self.connection_since = time.time()
+        self._mode: str = site.zenoh.mode
 
     # -- hooks for subclasses -------------------------------------------------------------
     async def setup(self) -> None:
@@ -81,6 +102,9 @@ class Service:
 
     async def teardown(self) -> None:
         """Called before the session closes."""
+
+    def on_connection(self, state: str) -> None:
+        """Called on the loop when the connection state changes (the edge sends its backlog)."""
 
     # -- helpers --------------------------------------------------------------------------
     def count(self, name: str, n: int = 1) -> None:
@@ -177,7 +201,34 @@ class Service:
             site=self.site.site, service=self.name, instance=self.instance, t=time.time(),
             uptime_s=time.monotonic() - self._started, state=self.state,
             rates=dict(self.rates), counters=counters, info=self.status_info(),
+            epoch=self.epoch, connection=self.connection, connection_since=self.connection_since,
         )
+
+    def _check_connection(self) -> None:
+        """Note a change of the connection state: logged and counted once per change."""
+        assert self.session is not None
+        state = connection_state(self.session, self._mode)
+        if state == self.connection:
+            return
+        now = time.time()
+        held = now - self.connection_since
+        was, self.connection, self.connection_since = self.connection, state, now
+        self.count(f"connection.{state}")
+        if state == "disconnected":
+            self.log.warning("lost the router (%s for %.1f s before)", was, held)
+        else:
+            self.log.info("%s (%s for %.1f s before)", state, was, held)
+        self.on_connection(state)
+
+    async def _connection_loop(self) -> None:
+        assert self.stopping is not None
+        while not self.stopping.is_set():
+            try:
+                self._check_connection()
+            except Exception as exc:  # the watch must never take the service down
+                self.log.warning("connection check failed: %s", exc)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self.stopping.wait(), CONNECTION_POLL_S)
 
     async def _status_loop(self) -> None:
         assert self.stopping is not None
@@ -209,6 +260,7 @@ class Service:
             with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
                 self.loop.add_signal_handler(sig, self.stopping.set)
         overrides = self.session_overrides()
+        self._mode = str(overrides.get("mode", self.site.zenoh.mode))
         self.log.info("opening Zenoh session %s", overrides or self.site.zenoh.connect)
         self.session = await asyncio.to_thread(open_session, self.site.zenoh, **overrides)
         token: zenoh.LivelinessToken | None = None
@@ -220,6 +272,8 @@ class Service:
                 keys.alive(self.site.site, self.name, self.instance)
             )
             self.state = "running" if self.state == "starting" else self.state
+            self._check_connection()
+            self._tasks.append(asyncio.ensure_future(self._connection_loop()))
             self._tasks.append(asyncio.ensure_future(self._status_loop()))
             main = asyncio.ensure_future(self.main())
             stop = asyncio.ensure_future(self.stopping.wait())

@@ -10,6 +10,7 @@ import zenoh
 from darkpath.schemas.config import ZenohConfig
 
 Mode = Literal["client", "peer", "router"]
+ONE_HOST_LISTEN = ["tcp/127.0.0.1:7447"]
 
 
 def zenoh_config(
@@ -52,6 +53,25 @@ def zenoh_config(
                 "transport/auth/usrpwd/dictionary_file", json.dumps(str(auth.dictionary_file))
             )
     return conf
+
+
+def _file_listen(cfg: ZenohConfig) -> list[str]:
+    """The listen endpoints the Zenoh config file sets for a router ([] when it sets none)."""
+    if cfg.config_file is None:
+        return []
+    default = zenoh.Config().get_json("listen/endpoints")
+    found = zenoh.Config.from_file(str(cfg.config_file)).get_json("listen/endpoints")
+    if found == default:
+        return []
+    value = json.loads(found)
+    endpoints = value.get("router", []) if isinstance(value, dict) else value
+    return [str(e) for e in endpoints]
+
+
+def router_listen(cfg: ZenohConfig) -> list[str]:
+    """Where `darkpath router` listens: ``zenoh.router_listen``, else the listen endpoints of
+    ``zenoh.config_file``, else 127.0.0.1:7447 (a one-host site)."""
+    return list(cfg.router_listen) or _file_listen(cfg) or list(ONE_HOST_LISTEN)
 
 
 def open_session(cfg: ZenohConfig, **overrides: object) -> zenoh.Session:

@@ -6,6 +6,7 @@ import argparse
 import json
 import logging
 import sys
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
@@ -24,9 +25,11 @@ def add_site_argument(p: argparse.ArgumentParser, required: bool = True) -> None
     p.add_argument("--site", required=required, type=Path, help="site YAML file")
 
 
-def site_or_exit(path: Path) -> SiteConfig:
+def site_or_exit(path: Path, cameras: Collection[str] | None = None) -> SiteConfig:
+    """The site file, or a CommandError listing its problems; ``cameras``: the cameras this
+    host runs (only their sources must exist; () on the core; None: all)."""
     try:
-        return load_site(path)
+        return load_site(path, cameras=cameras)
     except ConfigError as exc:
         raise CommandError(f"invalid site configuration:\n{exc}") from None
 

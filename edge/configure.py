@@ -15,7 +15,7 @@ def site_occupancy(site: SiteConfig) -> tuple[np.ndarray, float, tuple[float, fl
     map file is absent (a camera can run before the site is mapped)."""
     from darkpath.scorer.grid import load_map
 
-    if not Path(site.map.path).exists():
+    if site.map is None or not Path(site.map.path).exists():
         return None
     grid = load_map(site.map.path)
     return np.asarray(grid.occupied, bool), float(grid.resolution), tuple(grid.origin)[:2]

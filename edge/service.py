@@ -1,9 +1,12 @@
 """The edge agent: one camera's frames -> ground-plane blobs on Zenoh.
 
 A worker thread reads the source (blocking OpenCV I/O, pacing) and runs the pipeline; each
-frame becomes one BlobBatch on ``darkpath/<site>/edge/<camera>/blobs`` with its capture time
-and sequence number. The loop answers ``darkpath/<site>/edge/<camera>/frame`` (latest frame as
-JPEG, ``?mask=1`` adds the foreground mask as PNG) and publishes the status.
+frame becomes one BlobBatch on ``darkpath/<site>/edge/<camera>/blobs`` with its capture time,
+the session's epoch (new at each start) and its sequence number (from 0 in each epoch). While
+nothing can receive them (no router, or no fusion subscribed yet) batches wait in a bounded
+backlog (edge/backlog.py) and go out, oldest first, before the next one. The loop answers
+``darkpath/<site>/edge/<camera>/frame`` (latest frame as JPEG, ``?mask=1`` adds the foreground
+mask as PNG) and publishes the status.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import numpy as np
 import zenoh
 
 from darkpath.bus.service import Service
+from darkpath.edge.backlog import Backlog
 from darkpath.edge.configure import edge_params
 from darkpath.edge.pipeline import EdgePipeline
 from darkpath.edge.sources import FrameSource, SourceError, open_source
@@ -26,10 +30,10 @@ from darkpath.schemas.config import SiteConfig
 from darkpath.schemas.models import BlobBatch, EdgeFrame
 
 
-def blob_batch(site: str, camera: str, seq: int, t: float, size: tuple[int, int], blobs,  # type: ignore[no-untyped-def]
-               state: str) -> BlobBatch:
+def blob_batch(site: str, camera: str, epoch: int, seq: int, t: float, size: tuple[int, int],  # type: ignore[no-untyped-def]
+               blobs, state: str) -> BlobBatch:
     return BlobBatch(
-        site=site, camera=camera, seq=seq, t=t, image_size=size,
+        site=site, camera=camera, epoch=epoch, seq=seq, t=t, image_size=size,
         ground_xy=blobs.ground_xy, bbox=blobs.bbox, foot_px=blobs.foot_px,
         area_px=blobs.area_px, area_m2=blobs.area_m2, marker=blobs.marker,
         foot_hidden=blobs.foot_hidden,
@@ -41,7 +45,8 @@ class EdgeService(Service):
     name = "edge"
 
     def __init__(self, site: SiteConfig, camera: str, instance: str | None = None,
-                 exit_at_end: bool = False) -> None:
+                 exit_at_end: bool = False, start_at: float | None = None) -> None:
+        """``start_at``: the shared wall-clock start of file sources (default: the site's)."""
         super().__init__(site, instance or camera)
         self.camera = camera
         self.cam = site.camera(camera)
@@ -53,6 +58,10 @@ class EdgeService(Service):
         self._frame_times: deque[float] = deque(maxlen=60)
         self._blob_counts: deque[int] = deque(maxlen=60)
         self._ended = threading.Event()
+        self.start_at = start_at if start_at is not None else (
+            site.start_at.timestamp() if site.start_at is not None else None)
+        self.backlog = Backlog(self.cam.backlog.max_bytes, self.cam.backlog.max_age_s)
+        self._send_lock = threading.Lock()
 
     def _progress(self, done: int, total: int) -> None:
         if done == total or done % max(total // 4, 1) == 0:
@@ -65,6 +74,7 @@ class EdgeService(Service):
             self.source = open_source(
                 self.cam.source, self.camera, fps=self.cam.fps, pace=self.cam.pace,
                 loop=self.cam.loop, start_time=self.cam.start_time, speed=self.cam.speed,
+                start_at=self.start_at,
             )
         except SourceError as exc:
             self.log.error("%s", exc)
@@ -91,10 +101,9 @@ class EdgeService(Service):
                     self.count("frames_rejected")
                     self.log.warning("frame %d rejected: %s", frame.index, exc)
                     continue
-                batch = blob_batch(self.site.site, self.camera, seq, frame.capture_time, size, blobs,
-                                   self.pipeline.state)
-                self.blobs_pub.put(encode(batch))
-                self.count("out.blobs")
+                batch = blob_batch(self.site.site, self.camera, self.epoch, seq, frame.capture_time,
+                                   size, blobs, self.pipeline.state)
+                self.send(encode(batch))
                 self.count("blobs", len(blobs))
                 seq += 1
                 self._frame_times.append(time.monotonic())
@@ -110,6 +119,35 @@ class EdgeService(Service):
             self.log.info("source ended after %d frames", seq)
             if self.exit_at_end:
                 self.request_stop()
+
+    def deliverable(self) -> bool:
+        """A batch put now reaches a fusion: the router is there and a subscriber matches."""
+        return self.connection == "connected" and bool(self.blobs_pub.matching_status.matching)  # type: ignore[attr-defined]
+
+    def send(self, payload: bytes | None) -> None:
+        """Publish ``payload`` after the held batches, or hold it while it would reach nobody;
+        None only sends what is held."""
+        now = time.monotonic()
+        with self._send_lock:
+            if not self.deliverable():
+                if payload is not None:
+                    self.backlog.add(payload, now)
+                    self.count("backlog_held")
+                return
+            held = self.backlog.take(now)
+            for p in held:
+                self.blobs_pub.put(p)
+            if held:
+                self.count("backlog_sent", len(held))
+                self.count("out.blobs", len(held))
+                self.log.info("sent %d held batches", len(held))
+            if payload is not None:
+                self.blobs_pub.put(payload)
+                self.count("out.blobs")
+
+    def on_connection(self, state: str) -> None:
+        if state == "connected" and len(self.backlog):
+            threading.Thread(target=self.send, args=(None,), daemon=True).start()
 
     def answer_frame(self, query: zenoh.Query) -> None:
         with self._lock:
@@ -142,11 +180,16 @@ class EdgeService(Service):
             "fps": round(fps, 2),
             "blobs_per_frame": round(float(np.mean(counts)), 2) if counts else 0.0,
             "model": str(self.pipeline.state),
+            "backlog": len(self.backlog),
+            "backlog_bytes": self.backlog.nbytes,
+            "backlog_dropped_full": self.backlog.dropped_full,
+            "backlog_dropped_old": self.backlog.dropped_old,
         }
         if self.source is not None:
             st = self.source.stats
             info.update(source=str(st.state), frames=st.frames, corrupt_skipped=st.corrupt_skipped,
-                        reopens=st.reopen_count, stalled_s=round(st.stalled_s, 1))
+                        reopens=st.reopen_count, stalled_s=round(st.stalled_s, 1),
+                        behind_skipped=st.behind_skipped)
         for stage, sec in self.pipeline.timings.items():
             info[f"ms.{stage}"] = round(sec * 1e3, 3)
         return info

@@ -2,8 +2,11 @@
 
 Every source iterates ``Frame(index, capture_time, image)``. Capture time is
 ``start_time + index / fps`` for files and folders (fps: the argument, else the video header,
-else 15) and the wall clock for live sources. Corrupt or empty frames are skipped and counted.
-A live source that stops delivering is reopened with exponential backoff and logged as
+else 15) and the wall clock for live sources. Paced files play frame ``index`` at
+``index / fps / speed`` after their first; with a shared ``start_at`` (a wall-clock time) after
+``start_at`` on every host, so several hosts replay a recording in step, and an edge that starts
+late (or restarts) skips the frames already due and joins in step. Corrupt or empty frames are
+skipped and counted. A live source that stops delivering is reopened with exponential backoff and logged as
 "no frames from <camera> for N s"; ``stats`` exposes the counters and state for the service.
 """
 
@@ -48,6 +51,7 @@ class SourceStats:
     stalled_s: float = 0.0
     state: SourceState = "opening"
     fps: float = DEFAULT_FPS
+    behind_skipped: int = 0
 
 
 class Capture(Protocol):
@@ -78,7 +82,8 @@ class FrameSource:
     def __init__(self, camera: str, *, fps: float | None = None, pace: bool = False,
                  speed: float = 1.0,
                  start_time: float = 0.0, clock: Callable[[], float] = time.time,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+                 sleep: Callable[[float], None] = time.sleep,
+                 start_at: float | None = None) -> None:
         if fps is not None and fps <= 0:
             raise SourceError(f"{camera}: fps must be > 0, got {fps}")
         self.camera = camera
@@ -92,13 +97,17 @@ class FrameSource:
         self.sleep = sleep
         self.stats = SourceStats()
         self._closed = False
+        self.start_at = start_at
 
     def __iter__(self) -> Iterator[Frame]:
         t_wall0: float | None = None
         for index, t, img in self._frames():
             if self._closed:
                 break
-            if self.pace and not self.live:
+            if self.pace and not self.live and self.start_at is not None:
+                if not self._in_step(t):
+                    continue
+            elif self.pace and not self.live:
                 now = time.monotonic()
                 if t_wall0 is None:
                     t_wall0 = now - (t - self.start_time) / self.speed
@@ -112,6 +121,19 @@ class FrameSource:
 
     def _frames(self) -> Iterator[tuple[int, float, np.ndarray]]:
         raise NotImplementedError
+
+    def _in_step(self, t: float) -> bool:
+        """Wait for the wall-clock moment the frame of capture time ``t`` is due after the
+        shared ``start_at``; False (skip it) when it was due more than a frame ago."""
+        assert self.start_at is not None
+        delay = self.start_at + (t - self.start_time) / self.speed - self.clock()
+        if delay > 0:
+            self.sleep(delay)
+            return True
+        if -delay > 1.0 / (self.stats.fps * self.speed):
+            self.stats.behind_skipped += 1
+            return False
+        return True
 
     def close(self) -> None:
         self._closed = True

@@ -3,14 +3,30 @@
 ``load_site(path)`` returns a :class:`SiteConfig` whose relative paths are resolved against the
 file's folder, or raises :class:`ConfigError` naming the file, each field path and what was
 expected.
+
+Several hosts: a host's file holds only what the host runs. A camera host's needs ``site``, the
+router endpoint (``zenoh.connect``) and its own camera; the core's needs ``map`` and no camera.
+One file can still serve every host: ``load_site(path, cameras=[...])`` checks only the sources
+of the cameras the host runs (``cameras=()`` on the core).
 """
 
 from __future__ import annotations
 
+from collections.abc import Collection
+from datetime import datetime
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    AwareDatetime,
+    BaseModel,
+    ConfigDict,
+    Field,
+    TypeAdapter,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from darkpath.schemas.keys import check_name
 
@@ -51,8 +67,9 @@ class ZenohConfig(_Section):
     tls: TlsConfig | None = None
     auth: AuthConfig | None = None
     router_listen: list[str] = Field(
-        default_factory=lambda: ["tcp/127.0.0.1:7447"],
-        description="where `darkpath router` / `darkpath up` listen",
+        default_factory=list,
+        description="where `darkpath router` / `darkpath up` listen; empty: the listen endpoints "
+        "of config_file, else tcp/127.0.0.1:7447",
     )
 
     @field_validator("connect", "listen", "router_listen")
@@ -149,6 +166,13 @@ class MarkerConfig(_Section):
     min_score: float = Field(0.1, ge=0, le=1)
 
 
+class BacklogConfig(_Section):
+    """What an edge keeps while no fusion can receive its batches (edge/backlog.py)."""
+
+    max_bytes: int = Field(4_000_000, ge=0, description="encoded batches held at most (0: none)")
+    max_age_s: float = Field(10.0, ge=0, description="a held batch older than this is let go")
+
+
 class CameraConfig(_Section):
     source: str = Field(description="video file, rtsp://, http://, /dev/videoN, or image folder")
     fps: float | None = Field(None, gt=0, description="overrides the video header")
@@ -164,6 +188,7 @@ class CameraConfig(_Section):
     shadow: ShadowConfig = Field(default_factory=ShadowConfig)
     foot: FootConfig = Field(default_factory=FootConfig)
     marker: MarkerConfig = Field(default_factory=MarkerConfig)
+    backlog: BacklogConfig = Field(default_factory=BacklogConfig)
 
     @field_validator("homography")
     @classmethod
@@ -260,8 +285,12 @@ class RobotConfig(_Section):
 class SiteConfig(_Section):
     site: str
     zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
-    map: MapConfig
+    map: MapConfig | None = Field(None, description="needed where the scorer runs; the edge "
+                                  "takes the obstacles for its hidden-foot test from it when present")
     cameras: dict[str, CameraConfig] = Field(default_factory=dict)
+    start_at: AwareDatetime | None = Field(
+        None, description="wall-clock time (Unix seconds or ISO 8601 with a zone) at which every "
+        "paced file source plays its first frame, so cameras on several hosts replay in step")
     fusion: FusionConfig = Field(default_factory=FusionConfig)
     scorer: ScorerConfig = Field(default_factory=ScorerConfig)
     robot: RobotConfig = Field(default_factory=RobotConfig)
@@ -278,6 +307,13 @@ class SiteConfig(_Section):
         for name in v:
             check_name(name, "camera")
         return v
+
+    def require_map(self, who: str) -> MapConfig:
+        """The map, or a ConfigError naming the file: ``who`` needs it on this host."""
+        if self.map is None:
+            raise ConfigError(self.source_file or "<site>",
+                              [f"map: required field is missing ({who} needs the site map)"])
+        return self.map
 
     def camera(self, name: str) -> CameraConfig:
         if name not in self.cameras:
@@ -313,12 +349,13 @@ def _resolve(base: Path, p: Path | None) -> Path | None:
     return p if p.is_absolute() else (base / p).resolve()
 
 
-def _resolve_paths(cfg: SiteConfig, base: Path) -> list[str]:
+def _resolve_paths(cfg: SiteConfig, base: Path, cameras: Collection[str] | None) -> list[str]:
     """Make relative paths absolute and report files that must exist but do not."""
     problems: list[str] = []
-    cfg.map.path = _resolve(base, cfg.map.path)  # type: ignore[assignment]
-    if not cfg.map.path.is_file():
-        problems.append(f"map.path: file {cfg.map.path} does not exist")
+    if cfg.map is not None:
+        cfg.map.path = _resolve(base, cfg.map.path)  # type: ignore[assignment]
+        if not cfg.map.path.is_file():
+            problems.append(f"map.path: file {cfg.map.path} does not exist")
     z = cfg.zenoh
     z.config_file = _resolve(base, z.config_file)
     if z.config_file is not None and not z.config_file.is_file():
@@ -331,12 +368,7 @@ def _resolve_paths(cfg: SiteConfig, base: Path) -> list[str]:
                 problems.append(f"zenoh.tls.{name}: file {p} does not exist")
     if z.auth is not None and z.auth.dictionary_file is not None:
         z.auth.dictionary_file = _resolve(base, z.auth.dictionary_file)
-    for name, cam in cfg.cameras.items():
-        if cam.is_file_source:
-            src = _resolve(base, Path(cam.source))
-            cam.source = str(src)
-            if not src.exists():
-                problems.append(f"cameras.{name}.source: {src} does not exist")
+    problems += _resolve_sources(cfg, base, cameras)
     cfg.scorer.calibration = _resolve(base, cfg.scorer.calibration)
     if cfg.scorer.calibration is not None and not cfg.scorer.calibration.is_file():
         problems.append(f"scorer.calibration: file {cfg.scorer.calibration} does not exist")
@@ -346,8 +378,45 @@ def _resolve_paths(cfg: SiteConfig, base: Path) -> list[str]:
     return problems
 
 
-def parse_site(data: Any, path: str | Path = "<site>", check_files: bool = True) -> SiteConfig:
-    """Validate an already-loaded mapping as a site configuration."""
+def _resolve_sources(cfg: SiteConfig, base: Path, cameras: Collection[str] | None) -> list[str]:
+    """Resolve every file source; report the missing ones among ``cameras`` (None: all) and the
+    ``cameras`` the file does not name: a host checks only the cameras it runs."""
+    problems = [f"cameras.{name}: no such camera (known: {', '.join(cfg.cameras) or 'none'})"
+                for name in (cameras or ()) if name not in cfg.cameras]
+    for name, cam in cfg.cameras.items():
+        if cam.is_file_source:
+            src = _resolve(base, Path(cam.source))
+            cam.source = str(src)
+            if not src.exists() and (cameras is None or name in cameras):
+                problems.append(f"cameras.{name}.source: {src} does not exist")
+    return problems
+
+
+_START_AT = TypeAdapter(AwareDatetime)
+
+
+def parse_start_at(text: str) -> float:
+    """``--start-at``: Unix seconds or ISO 8601 with a zone -> Unix seconds."""
+    try:
+        value: datetime = _START_AT.validate_python(float(text) if _is_number(text) else text)
+    except ValidationError:
+        raise ValueError(f"--start-at {text!r}: expected Unix seconds or ISO 8601 with a zone "
+                         "(2026-12-16T23:00:00Z)") from None
+    return value.timestamp()
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def parse_site(data: Any, path: str | Path = "<site>", check_files: bool = True,
+               cameras: Collection[str] | None = None) -> SiteConfig:
+    """Validate an already-loaded mapping as a site configuration; ``cameras``: the cameras this
+    host runs, whose sources must exist (None: every camera of the file)."""
     path = Path(path)
     if not isinstance(data, dict):
         raise ConfigError(path, [f"<top>: expected a mapping of sections, got {type(data).__name__}"])
@@ -356,14 +425,15 @@ def parse_site(data: Any, path: str | Path = "<site>", check_files: bool = True)
     except ValidationError as exc:
         raise ConfigError(path, [_describe(e) for e in exc.errors()]) from None
     cfg.source_file = path.resolve() if path.exists() else path
-    problems = _resolve_paths(cfg, path.resolve().parent)
+    problems = _resolve_paths(cfg, path.resolve().parent, cameras)
     if problems and check_files:
         raise ConfigError(path, problems)
     return cfg
 
 
-def load_site(path: str | Path, check_files: bool = True) -> SiteConfig:
-    """Read and validate a site YAML file."""
+def load_site(path: str | Path, check_files: bool = True,
+              cameras: Collection[str] | None = None) -> SiteConfig:
+    """Read and validate a site YAML file (``cameras``: see :func:`parse_site`)."""
     import yaml
 
     path = Path(path)
@@ -379,7 +449,7 @@ def load_site(path: str | Path, check_files: bool = True) -> SiteConfig:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "<file>"
         raise ConfigError(path, [f"{where}: not valid YAML: {getattr(exc, 'problem', exc)}"]) from None
-    return parse_site(data, path, check_files=check_files)
+    return parse_site(data, path, check_files=check_files, cameras=cameras)
 
 
 def summary(cfg: SiteConfig) -> str:
@@ -393,11 +463,13 @@ def summary(cfg: SiteConfig) -> str:
         sec.append("user/password")
     lines.append(
         f"  zenoh: mode {z.mode}, connect {', '.join(z.connect) or '-'}, "
-        f"router listens on {', '.join(z.router_listen)}"
+        f"router listens on {', '.join(z.router_listen) or 'its config file / 127.0.0.1:7447'}"
         + (f", config file {z.config_file}" if z.config_file else "")
         + (f", {' + '.join(sec)}" if sec else "")
     )
-    lines.append(f"  map: {cfg.map.path}")
+    lines.append(f"  map: {cfg.map.path if cfg.map else 'none (only the scorer needs it)'}")
+    if cfg.start_at is not None:
+        lines.append(f"  file sources start at {cfg.start_at.isoformat()}")
     lines.append(f"  cameras ({len(cfg.cameras)}):")
     for name, cam in cfg.cameras.items():
         calib = "homography" if cam.homography else f"{len(cam.ground_points)} marked points"

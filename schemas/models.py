@@ -277,6 +277,11 @@ class ServiceStatus(Message):
     rates: dict[str, float] = Field(default_factory=dict, description="messages per second")
     counters: dict[str, int] = Field(default_factory=dict)
     info: dict[str, float | int | str | None] = Field(default_factory=dict)
+    epoch: int = Field(0, ge=0, description="the sender's session: new at each start")
+    connection: str = Field("unknown", description="connected / disconnected from the router; "
+                            "a router: listening")
+    connection_since: float = Field(0.0, description="when the connection state last changed "
+                                    "(sender's clock, Unix seconds)")
 
 
 class EdgeFrame(Message):

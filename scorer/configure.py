@@ -48,7 +48,7 @@ def calibration(cfg: ScorerConfig) -> Calibration:
 def site_grid_and_visibility(
     site: SiteConfig, progress: Callable[[float], None] | None = None
 ) -> tuple[OccupancyGrid, np.ndarray]:
-    grid = load_map(site.map.path)
+    grid = load_map(site.require_map("the scorer").path)
     assert site.scorer.visibility_cache is not None
     vis = load_or_build_general_visibility(grid, site.scorer.visibility_cache, progress)
     return grid, vis

@@ -17,4 +17,4 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from darkpath.bridge.service import BridgeService
 
-    return BridgeService(site_or_exit(args.site), args.id).run()
+    return BridgeService(site_or_exit(args.site, cameras=()), args.id).run()

@@ -17,4 +17,4 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from darkpath.fusion.service import FusionService
 
-    return FusionService(site_or_exit(args.site), args.id).run()
+    return FusionService(site_or_exit(args.site, cameras=()), args.id).run()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 from darkpath.bus.session import open_session
@@ -16,8 +17,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("query", help="query a Zenoh key and print the replies as JSON")
     p.add_argument("key", help="key expression, e.g. darkpath/arena/tracks/**")
     p.add_argument("--param", action="append", default=[], metavar="K=V", help="query parameter")
-    p.add_argument("--site", type=Path, help="take the Zenoh settings from this site file")
-    p.add_argument("--connect", action="append", help="router endpoint (default tcp/127.0.0.1:7447)")
+    p.add_argument("--site", type=Path, default=os.environ.get("DARKPATH_SITE") or None,
+                   help="take the Zenoh settings from this site file (default: $DARKPATH_SITE, "
+                   "which deploy/systemd/darkpath.env sets)")
+    p.add_argument("--connect", action="append",
+                   help="router endpoint (default: the site's zenoh.connect, else tcp/127.0.0.1:7447)")
     p.add_argument("--timeout", type=float, default=3.0)
     p.set_defaults(func=run)
 
@@ -30,7 +34,7 @@ def selector(key: str, params: list[str]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    zcfg = site_or_exit(args.site).zenoh if args.site else ZenohConfig()
+    zcfg = site_or_exit(Path(args.site), cameras=()).zenoh if args.site else ZenohConfig()
     if args.connect:
         zcfg.connect = args.connect
     zcfg.connect_timeout_ms = int(args.timeout * 1000)

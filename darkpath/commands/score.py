@@ -42,8 +42,8 @@ def run(args: argparse.Namespace) -> int:
 
         from darkpath.common import site_or_exit
 
-        site = site_or_exit(args.site)
-        map_path = Path(site.map.path)
+        site = site_or_exit(args.site, cameras=())
+        map_path = Path(site.require_map("score").path)
         sc = site.scorer
         params = MetricParams(
             fov=math.radians(sc.fov_deg),

@@ -31,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError("--site is required (or use `darkpath scorer calibrate --runs DIR`)")
     from darkpath.scorer.service import ScorerService
 
-    return ScorerService(site_or_exit(args.site), args.id).run()
+    return ScorerService(site_or_exit(args.site, cameras=()), args.id).run()
 
 
 def run_calibrate(args: argparse.Namespace) -> int:

@@ -159,7 +159,7 @@ def snapshot(
     nothing answered). The demo calls this with its own session at the moment of an alert."""
     from darkpath.scorer.grid import load_map
 
-    grid = load_map(site.map.path)
+    grid = load_map(site.require_map("the snapshot").path)
     got = gather(session, site, timeout, scores_wait, report)
     for line in got.missing:
         report(f"missing {line}")
@@ -184,7 +184,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from darkpath.scorer.grid import MapError
 
-    site = site_or_exit(args.site)
+    site = site_or_exit(args.site, cameras=())
     if not (args.timeout > 0):
         raise CommandError(f"--timeout must be > 0 seconds, got {args.timeout}")
 

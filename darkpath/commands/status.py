@@ -1,4 +1,5 @@
-"""`darkpath status --site S`: the live services (liveliness) and their last status."""
+"""`darkpath status --site S`: the live services (liveliness), their last status, their
+connection to the router and each camera host's clock offset against fusion's."""
 
 from __future__ import annotations
 
@@ -14,11 +15,24 @@ from darkpath.schemas.config import SiteConfig
 from darkpath.schemas.models import ServiceStatus
 
 
+def clock_offsets(sent: dict[tuple[str, str], float], received: dict[tuple[str, str], float],
+                  reference: tuple[str, str]) -> dict[tuple[str, str], float]:
+    """Each sender's clock minus the ``reference`` sender's, seconds: a status's send time (its
+    sender's clock) against when it arrived here (this host's clock), so this host's own
+    offset cancels; what is left is the difference of the two messages' delays."""
+    if reference not in sent:
+        return {}
+    ref = sent[reference] - received[reference]
+    return {k: (sent[k] - received[k]) - ref for k in sent}
+
+
 def live_services(site: SiteConfig, wait_s: float = 1.5) -> list[dict[str, object]]:
-    """[(service, id, last status or None)] for every live token on the site."""
+    """[(service, id, last status or None, clock offset against fusion's or None)] for every
+    live token on the site."""
     cfg = site.zenoh.model_copy()
     cfg.connect_timeout_ms = 3000
     statuses: dict[tuple[str, str], ServiceStatus] = {}
+    received: dict[tuple[str, str], float] = {}
     lock = threading.Lock()
 
     def on_status(sample) -> None:  # type: ignore[no-untyped-def]
@@ -28,6 +42,7 @@ def live_services(site: SiteConfig, wait_s: float = 1.5) -> list[dict[str, objec
             return
         with lock:
             statuses[(msg.service, msg.instance)] = msg
+            received[(msg.service, msg.instance)] = time.time()
 
     with open_session(cfg) as session:
         sub = session.declare_subscriber(keys.all_status(site.site), on_status)
@@ -44,10 +59,15 @@ def live_services(site: SiteConfig, wait_s: float = 1.5) -> list[dict[str, objec
                     break
             time.sleep(0.05)
         sub.undeclare()
+    with lock:
+        sent = {k: st.t for k, st in statuses.items()}
+        fusion = next((k for k in sorted(sent) if k[0] == "fusion"), ("fusion", "main"))
+        offsets = clock_offsets(sent, dict(received), fusion)
     rows = []
     for service, inst in sorted(alive):
         st = statuses.get((service, inst))
-        rows.append({"service": service, "id": inst, "status": st})
+        rows.append({"service": service, "id": inst, "status": st,
+                     "clock_offset_s": offsets.get((service, inst))})
     return rows
 
 
@@ -60,7 +80,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    site = site_or_exit(args.site)
+    site = site_or_exit(args.site, cameras=())
     rows = live_services(site, args.wait)
     if args.json:
         print_json(rows)
@@ -68,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
     if not rows:
         print(f"no live services on site {site.site}")
         return 1
-    print(f"{'service':10} {'id':28} {'state':12} {'uptime':>8}  counters")
+    print(f"{'service':10} {'id':28} {'state':12} {'connection':24} {'offset':>8} {'uptime':>8}  "
+          "counters")
     for r in rows:
         st = r["status"]
         if st is None:
@@ -76,5 +97,10 @@ def run(args: argparse.Namespace) -> int:
             continue
         assert isinstance(st, ServiceStatus)
         ctr = ", ".join(f"{k}={v}" for k, v in sorted(st.counters.items()) if v)
-        print(f"{r['service']:10} {r['id']:28} {st.state:12} {st.uptime_s:7.0f}s  {ctr}")
+        since = time.strftime("%H:%M:%S", time.localtime(st.connection_since))
+        conn = f"{st.connection} since {since}"
+        off = r["clock_offset_s"]
+        off_s = f"{off * 1e3:+.0f}ms" if isinstance(off, float) else "-"
+        print(f"{r['service']:10} {r['id']:28} {st.state:12} {conn:24} {off_s:>8} "
+              f"{st.uptime_s:7.0f}s  {ctr}")
     return 0

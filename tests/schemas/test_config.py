@@ -39,8 +39,8 @@ def test_example_is_valid_and_summarised() -> None:
 
 
 def test_missing_field(tmp_path: Path) -> None:
-    text = problems(write(tmp_path, lambda d: d.pop("map")))
-    assert "map: required field is missing" in text
+    text = problems(write(tmp_path, lambda d: d.pop("site")))
+    assert "site: required field is missing" in text
 
 
 def test_wrong_type(tmp_path: Path) -> None:
@@ -82,3 +82,81 @@ def test_bad_site_name_and_yaml(tmp_path: Path) -> None:
 def test_relative_paths_resolve_against_the_file(tmp_path: Path) -> None:
     cfg = load_site(EXAMPLE)
     assert cfg.map.path == (EXAMPLE.parent / "maps" / "example.yaml").resolve()
+
+
+def check_config(*args: str) -> tuple[int, str]:
+    """`darkpath check-config ARGS` in a subprocess: (exit code, output)."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "darkpath", "check-config", *args],
+                          capture_output=True, text=True, timeout=60)
+    return done.returncode, done.stdout + done.stderr
+
+
+def camera_only(tmp_path: Path, video: Path) -> Path:
+    """A camera host's file: the site name, the router endpoint and its own camera."""
+    example = yaml.safe_load(EXAMPLE.read_text())
+    cam = example["cameras"]["cam0"]
+    cam["source"] = str(video)
+    data = {"site": "example", "zenoh": {"connect": ["tcp/10.0.0.1:7447"]}, "cameras": {"cam0": cam}}
+    p = tmp_path / "cam0.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def test_camera_host_file_naming_only_its_camera_passes_check_config(tmp_path: Path) -> None:
+    video = tmp_path / "cam0.avi"
+    video.write_bytes(b"")  # existence is what the file check asks
+    code, out = check_config(str(camera_only(tmp_path, video)))
+    assert code == 0, out
+    assert "cam0" in out and "10.0.0.1" in out and "map: none" in out
+    cfg = load_site(camera_only(tmp_path, video), cameras=["cam0"])
+    assert cfg.map is None and list(cfg.cameras) == ["cam0"]
+    with pytest.raises(ConfigError) as info:
+        cfg.require_map("the scorer")
+    assert "map" in str(info.value) and "scorer" in str(info.value)
+
+
+def test_core_file_needs_the_map_and_no_camera(tmp_path: Path) -> None:
+    core = write(tmp_path, lambda d: d.pop("cameras"))
+    code, out = check_config(str(core), "--core")
+    assert code == 0, out
+    assert "cameras (0)" in out
+    no_map = tmp_path / "nomap.yaml"
+    no_map.write_text(yaml.safe_dump({"site": "example"}))
+    code, out = check_config(str(no_map), "--core")
+    assert code == 2 and "map: required field is missing" in out, out
+
+
+def test_one_file_serves_every_host(tmp_path: Path) -> None:
+    """Each host holds only its own camera's video: a host checks only the sources it runs."""
+    here = tmp_path / "cam0.avi"
+    here.write_bytes(b"")
+
+    def two_cameras(d: dict) -> None:
+        d["cameras"]["cam0"]["source"] = str(here)
+        d["cameras"]["cam1"] = dict(d["cameras"]["cam0"], source=str(tmp_path / "elsewhere.avi"))
+
+    site = write(tmp_path, two_cameras)
+    assert "cameras.cam1.source" in problems(site)
+    cfg = load_site(site, cameras=["cam0"])
+    assert set(cfg.cameras) == {"cam0", "cam1"}
+    assert load_site(site, cameras=()).cameras["cam1"].source == str(tmp_path / "elsewhere.avi")
+    assert check_config(str(site), "--camera", "cam0")[0] == 0
+    assert check_config(str(site), "--core")[0] == 0
+    code, out = check_config(str(site), "--camera", "cam1")
+    assert code == 2 and "cameras.cam1.source" in out
+    code, out = check_config(str(site), "--camera", "cam9")
+    assert code == 2 and "cameras.cam9: no such camera" in out
+
+
+def test_shared_start_time(tmp_path: Path) -> None:
+    from darkpath.schemas.config import parse_start_at
+
+    cfg = load_site(write(tmp_path, lambda d: d.update(start_at="2026-12-16T23:00:00Z")))
+    assert cfg.start_at is not None and cfg.start_at.timestamp() == 1797462000.0
+    assert parse_start_at("1797462000") == parse_start_at("2026-12-16T23:00:00+00:00")
+    assert "start_at" in problems(write(tmp_path, lambda d: d.update(start_at="2026-12-16T23:00:00")))
+    with pytest.raises(ValueError, match="--start-at"):
+        parse_start_at("tomorrow")

@@ -1,0 +1,66 @@
+"""File sources replayed in step on several hosts: a shared wall-clock start time."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from darkpath.edge.sources import ImageFolderSource
+
+FPS = 10.0
+
+
+def folder(tmp_path: Path, n: int = 20) -> Path:
+    d = tmp_path / "frames"
+    d.mkdir()
+    for i in range(n):
+        cv2.imwrite(str(d / f"f{i}.png"), np.full((8, 8, 3), i, np.uint8))
+    return d
+
+
+class Clock:
+    """A wall clock that sleeping advances; records when each frame was handed out."""
+
+    def __init__(self, t0: float) -> None:
+        self.t = t0
+
+    def __call__(self) -> float:
+        return self.t
+
+    def sleep(self, s: float) -> None:
+        self.t += max(s, 0.0)
+
+
+def play(path: Path, created_at: float, start_at: float,
+         work_s: float = 0.0) -> list[tuple[int, float, float]]:
+    """(index, capture time, wall time handed out) of every frame of a paced source made at
+    ``created_at``; ``work_s`` of processing per frame."""
+    clock = Clock(created_at)
+    src = ImageFolderSource(path, "cam", fps=FPS, pace=True, start_time=100.0, start_at=start_at,
+                            clock=clock, sleep=clock.sleep)
+    out = []
+    for f in src:
+        out.append((f.index, f.capture_time, clock.t))
+        clock.t += work_s
+    return out
+
+
+def test_two_hosts_started_apart_play_each_frame_at_the_same_moment(tmp_path: Path) -> None:
+    d = folder(tmp_path)
+    start = 1_800_000_000.0
+    a = play(d, created_at=start - 3.0, start_at=start)
+    b = play(d, created_at=start - 0.1, start_at=start, work_s=0.02)
+    assert [f[0] for f in a] == [f[0] for f in b] == list(range(20))
+    for (i, ta, wa), (_, tb, wb) in zip(a, b, strict=True):
+        assert ta == tb == 100.0 + i / FPS  # the recording's time base, not the host's start
+        assert abs(wa - (start + i / FPS)) < 1e-6 and abs(wb - wa) < 1e-6
+
+
+def test_a_late_or_restarted_host_joins_in_step(tmp_path: Path) -> None:
+    d = folder(tmp_path)
+    start = 1_800_000_000.0
+    late = play(d, created_at=start + 0.95, start_at=start)
+    assert late[0][0] == 9  # frames 0..8 were due more than a frame ago
+    assert all(abs(w - (start + i / FPS)) < 0.11 for i, _, w in late)

@@ -38,9 +38,10 @@ def write_video(path: Path, seed: int = 0) -> Path:
     return path
 
 
-def camera(source: str) -> dict[str, Any]:
-    """The camera section: a looping paced file over a 6.4 m x 4.8 m floor."""
-    corners = [((0, 0), (0.0, 4.8)), ((W, 0), (6.4, 4.8)), ((W, H), (6.4, 0.0)), ((0, H), (0.0, 0.0))]
+def camera(source: str, x0: float = 0.0) -> dict[str, Any]:
+    """The camera section: a looping paced file over a 6.4 m x 4.8 m floor from x = ``x0``."""
+    corners = [((0, 0), (x0, 4.8)), ((W, 0), (x0 + 6.4, 4.8)), ((W, H), (x0 + 6.4, 0.0)),
+               ((0, H), (x0, 0.0))]
     return {
         "source": source, "fps": FPS, "pace": True, "loop": True, "image_size": [W, H],
         "ground_points": [{"pixel": list(p), "ground": list(g)} for p, g in corners],
@@ -55,7 +56,8 @@ def write_site(path: Path, site: str, connect: list[str], *, cameras: dict[str, 
     data: dict[str, Any] = {"site": site, "zenoh": {"connect": connect, **zenoh},
                             "robot": {"enabled": False}}
     if with_map:
-        save_map(OccupancyGrid(np.zeros((48, 64), bool), 0.1, (0.0, 0.0)), path.parent / "map.yaml")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        save_map(OccupancyGrid(np.zeros((48, 170), bool), 0.1, (0.0, 0.0)), path.parent / "map.yaml")
         data["map"] = {"path": "map.yaml"}
     if cameras:
         data["cameras"] = cameras

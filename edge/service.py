@@ -4,7 +4,7 @@ A worker thread reads the source (blocking OpenCV I/O, pacing) and runs the pipe
 frame becomes one BlobBatch on ``darkpath/<site>/edge/<camera>/blobs`` with its capture time,
 the session's epoch (new at each start) and its sequence number (from 0 in each epoch). While
 nothing can receive them (no router, or no fusion subscribed yet) batches wait in a bounded
-backlog (edge/backlog.py) and go out, oldest first, before the next one. The loop answers
+backlog (edge/backlog.py) and go out, oldest first, right after the next one. The loop answers
 ``darkpath/<site>/edge/<camera>/frame`` (latest frame as JPEG, ``?mask=1`` adds the foreground
 mask as PNG) and publishes the status.
 """
@@ -125,8 +125,9 @@ class EdgeService(Service):
         return self.connection == "connected" and bool(self.blobs_pub.matching_status.matching)  # type: ignore[attr-defined]
 
     def send(self, payload: bytes | None) -> None:
-        """Publish ``payload`` after the held batches, or hold it while it would reach nobody;
-        None only sends what is held."""
+        """Publish ``payload``, then the held batches oldest first (the present is not kept
+        waiting behind an outage's backlog), or hold it while it would reach nobody; None only
+        sends what is held."""
         now = time.monotonic()
         with self._send_lock:
             if not self.deliverable():
@@ -134,6 +135,9 @@ class EdgeService(Service):
                     self.backlog.add(payload, now)
                     self.count("backlog_held")
                 return
+            if payload is not None:
+                self.blobs_pub.put(payload)
+                self.count("out.blobs")
             held = self.backlog.take(now)
             for p in held:
                 self.blobs_pub.put(p)
@@ -141,9 +145,6 @@ class EdgeService(Service):
                 self.count("backlog_sent", len(held))
                 self.count("out.blobs", len(held))
                 self.log.info("sent %d held batches", len(held))
-            if payload is not None:
-                self.blobs_pub.put(payload)
-                self.count("out.blobs")
 
     def on_connection(self, state: str) -> None:
         if state == "connected" and len(self.backlog):

@@ -170,7 +170,7 @@ class BacklogConfig(_Section):
     """What an edge keeps while no fusion can receive its batches (edge/backlog.py)."""
 
     max_bytes: int = Field(4_000_000, ge=0, description="encoded batches held at most (0: none)")
-    max_age_s: float = Field(10.0, ge=0, description="a held batch older than this is let go")
+    max_age_s: float = Field(30.0, ge=0, description="a held batch older than this is let go")
 
 
 class CameraConfig(_Section):

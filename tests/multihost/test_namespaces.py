@@ -255,3 +255,9 @@ def test_router_down_10_s(site: Deployment) -> None:
     assert set(edges) == {"cam0", "cam1"} and all(e["conn"] == "connected" for e in edges.values())
     assert all(e["counters"].get("connection.disconnected") == 1 for e in edges.values())
     assert t is not None and t - back <= 1.0, "tracks again within 1 s of the router's return"
+    let_go = {k: int(v["info"].get("backlog_dropped_old", 0)) + int(v["info"].get("backlog_dropped_full", 0))
+              for k, v in edges.items()}
+    assert let_go == {"cam0": 0, "cam1": 0}, "the edges held the outage's batches"
+    # what is lost: the batches put between the router's death and the edge noticing it
+    # (polled every CONNECTION_POLL_S = 0.1 s: at most a frame or two at 15 fps)
+    assert all(n <= 2 for n in lost.values()), lost

@@ -17,6 +17,7 @@ DEFAULT_IDENTITY = "operator"
 def as_tls(endpoints: list[str]) -> list[str]:
     """With the site's certificates every tcp endpoint is served over TLS at the same address."""
     return ["tls/" + e.removeprefix("tcp/") if e.startswith("tcp/") else e for e in endpoints]
+ONE_HOST_LISTEN = ["tcp/127.0.0.1:7447"]
 
 
 def zenoh_config(
@@ -51,6 +52,25 @@ def zenoh_config(
     if cfg.auth is not None:
         set_auth(conf, cfg, the_mode == "router")
     return conf
+
+
+def _file_listen(cfg: ZenohConfig) -> list[str]:
+    """The listen endpoints the Zenoh config file sets for a router ([] when it sets none)."""
+    if cfg.config_file is None:
+        return []
+    default = zenoh.Config().get_json("listen/endpoints")
+    found = zenoh.Config.from_file(str(cfg.config_file)).get_json("listen/endpoints")
+    if found == default:
+        return []
+    value = json.loads(found)
+    endpoints = value.get("router", []) if isinstance(value, dict) else value
+    return [str(e) for e in endpoints]
+
+
+def router_listen(cfg: ZenohConfig) -> list[str]:
+    """Where `darkpath router` listens: ``zenoh.router_listen``, else the listen endpoints of
+    ``zenoh.config_file``, else 127.0.0.1:7447 (a one-host site)."""
+    return list(cfg.router_listen) or _file_listen(cfg) or list(ONE_HOST_LISTEN)
 
 
 def set_endpoints(conf: zenoh.Config, mode: Mode, connect: list[str], listen: list[str]) -> None:

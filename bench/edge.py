@@ -29,9 +29,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from darkpath.edge.background import BackgroundModel, BackgroundParams  # noqa: E402
+from darkpath.edge.background import BackgroundModel  # noqa: E402
 from darkpath.edge.calibration import CameraIntrinsics  # noqa: E402
 from darkpath.edge.pipeline import BlobArrays, EdgeParams, EdgePipeline  # noqa: E402
+from darkpath.schemas.config import BackgroundConfig  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data" / "bgslibrary_traffic"
 VIDEOS = ("video.avi", "video02.avi", "video03.avi")
@@ -62,7 +63,7 @@ def encode(b: BlobArrays) -> bytes:
 
 
 def bench_speed(n: int, colour: bool) -> tuple[float, float, dict[str, float], float]:
-    params = EdgeParams(background=BackgroundParams(color=colour), intrinsics=K_BENCH,
+    params = EdgeParams(background=BackgroundConfig(color=colour), intrinsics=K_BENCH,
                         homography=H_BENCH, fps=25.0)
     pipe = EdgePipeline(params)
     mog = cv2.createBackgroundSubtractorMOG2()
@@ -100,9 +101,9 @@ import sys, cv2
 sys.path.insert(0, {root!r})
 cv2.setNumThreads(1)
 from darkpath.edge.sources import open_source
-from darkpath.edge.background import BackgroundParams
+from darkpath.schemas.config import BackgroundConfig
 from darkpath.edge.pipeline import EdgeParams, EdgePipeline
-p = EdgePipeline(EdgeParams(background=BackgroundParams(color=True)))
+p = EdgePipeline(EdgeParams(background=BackgroundConfig(color=True)))
 for fr in open_source({video!r}, "bench", loop=True):
     p.process(cv2.resize(fr.image, (640, 480)))
     if fr.index >= 600:
@@ -145,7 +146,7 @@ def _objects(rng: np.random.Generator, colour: bool) -> list[np.ndarray]:
 
 def _eval(train: list[np.ndarray], test: list[np.ndarray], gts: list[np.ndarray],
           d_mode: str, colour: bool) -> tuple[float, float, float]:
-    m = BackgroundModel(BackgroundParams(train_frames=len(train), d_mode=d_mode, color=colour,
+    m = BackgroundModel(BackgroundConfig(train_frames=len(train), d_mode=d_mode, color=colour,
                                          update_rate=0.0))
     m.fit(np.stack(train))
     agg = np.zeros(3)

@@ -39,20 +39,45 @@ cameras:                          # one entry per camera; `darkpath edge --camer
       - {pixel: [520, 110], ground: [9.0, 7.0]}
       - {pixel: [130, 105], ground: [1.0, 7.0]}
     background:
-      train_frames: 40            # frames of empty scene to learn min/max/max-difference
+      model: w4                   # w4 (the paper's band rule), mog2 or knn (OpenCV's)
+      train_frames: 40            # training samples per pixel (people may walk and stand meanwhile)
+      train_stride: 3             # every 3rd frame is a sample: the window outlasts a passer-by
       k: 4.0                      # band width in units of D (PAPER.md §1)
       d_mode: pixel               # pixel (per-pixel D, measured better) or global (median of D(x))
       color: false                # segment in colour (all channels) instead of gray
-      min_area_px: 60             # smallest blob in pixels
-      min_area_m2: 0.02           # smallest blob on the ground
       update_rate: 0.02           # per-frame blend of background pixels into the model
       absorb_after_s: 30.0        # a blob still this long becomes background
       retrain_fraction: 0.6       # this much of the frame foreground at once: retrain
-      morph_kernel: 3             # opening/closing kernel size, pixels
+      retrain_after_frames: 2     # ... for this many frames in a row
+      update_every: 8             # upkeep (update, band, ghosts) every n frames
+      reject_sigma: 2.5           # training: a sample this many robust sigmas (MAD) off the
+                                  # pixel's median is a passer-by, not background
+      d_floor: 2.0                # D is at least this many grey levels
+      gain_compensation: true     # divide out the camera's automatic gain
+      gain_sample_step: 8         # gain measured on every 8th pixel and row
+      band_quantile: 0.1          # N and M keep tracking this low/high quantile of background
+      band_step: 2.0              # ... this many grey levels per upkeep (0: band fixed)
+      ghost_edge_ratio: 0.5       # a blob whose outline is an edge of the background, not of
+                                  # the frame (< this fraction), is a ghost: absorbed (0: off)
+      mog2: {history: 500, var_threshold: 16.0, detect_shadows: true}   # model: mog2
+      knn: {history: 500, dist2_threshold: 400.0, detect_shadows: true} # model: knn
+    blobs:
+      min_area_px: 60             # smallest blob in pixels
+      min_area_m2: 0.02           # smallest blob on the ground
+      morph_kernel: 3             # closing kernel size, pixels of the reduced mask
+      scale: 2                    # labelling on the mask reduced by this
+      min_fill: 0.3               # a reduced pixel is on at this fill
+      open_iterations: 0
+      close_iterations: 1
+      connectivity: 8
+    mask:                         # image regions to ignore, polygons in raw pixels
+      ignore:                     # (timestamp overlays, fluttering tape, trees, screens)
+        - [[0, 0], [200, 0], [200, 24], [0, 24]]
     shadow:
       enabled: true
       beta: 0.8                   # shadow if beta <= I / I_b <= gamma (eq. 2)
       gamma: 1.0                  # > 1 also removes highlights
+      chroma_tol: 0.1             # colour: a shadow darkens the channels alike, to this
     foot:                         # where on a blob the person stands
       axis: centroid              # centroid (camera ray through the blob centroid) or box (paper)
       half_depth_m: 0.18          # footprint centre behind the silhouette's near edge
@@ -64,7 +89,13 @@ cameras:                          # one entry per camera; `darkpath edge --camer
                                   # cannot see behind the obstacle
       stack_ratio: 1.6            # a blob taller than this x a person's image height at its foot
                                   # point holds two people one behind the other: cut (0: off)
-      person_height_m: 1.7        # the height that image height is computed for
+      person_height_m: 1.7        # a standing person's height (0.5-2.5 m): the person model
+      person_width_m: 0.5         # a person's width, arms in
+      min_height_m: 0.6           # a blob shorter than a person this tall at its foot: dropped
+      join_gap_m: 0.4             # a too-short blob this near above another: one person (split
+                                  # clothing), joined (0: off)
+      split_width_ratio: 1.7      # a full-height blob wider than this many person widths:
+                                  # people side by side, cut at the column profile (0: off)
     marker:                       # the guards' marker colour, OpenCV HSV (H 0-179), per camera
       hsv_lower: [5, 150, 120]
       hsv_upper: [22, 255, 255]

@@ -1,9 +1,13 @@
 """The W4-style background model (paper section 2), vectorised, for gray and colour frames.
 
-Training over N frames gives, per pixel, the minimum N(x), the maximum M(x), the largest
+Training over N samples gives, per pixel, the minimum N(x), the maximum M(x), the largest
 inter-frame difference D(x) and the mean I_b(x). As in W4 (Haritaoglu et al. 2000), a training
-sample counts only where it lies within ``reject_sigma`` standard deviations of the pixel's
-median, so something moving through the view while the model trains does not widen the band.
+sample counts only where it lies near the pixel's median, so something moving through the view
+while the model trains does not widen the band. W4 measures "near" in standard deviations, which
+people walking through inflate (a pixel covered a third of the time has a σ of tens of grey
+levels); here it is ``reject_sigma`` robust sigmas, 1.4826 × the median absolute deviation,
+which stays the sensor's noise while the background is seen in more than half the samples. The
+samples are every ``train_stride``-th frame, so the window outlasts a passer-by.
 
 Foreground (the band form adopted in PAPER.md; eq. 1 as printed is inverted):
 
@@ -25,9 +29,15 @@ where it misses dark objects. Per-pixel D(x) under-estimates the noise only wher
 none, which the floor ``d_floor`` (2 grey levels, so a band of at least ±8) covers. W4's
 global D remains available.
 
-Maintenance (the paper is silent; W4 has pixel and object updates):
-- slow update: I_b ← I_b + α (I − I_b) where the pixel is background (the band moves with
-  I_b, its widths stay those of training);
+Maintenance (the paper is silent; W4 has pixel and object updates), every ``update_every``
+frames, from the pixels classified background only:
+- slow update: I_b ← I_b + α (I − I_b) (the band moves with I_b);
+- band upkeep: N and M (kept relative to I_b) go on tracking the ``band_quantile`` low and high
+  quantiles of the background pixels, ``band_step`` grey levels at a time (a stochastic quantile
+  estimate: N rises by step·q, falls by step·(1 − q) when I < N), so a band trained too wide
+  narrows and one trained too narrow widens; the rule I < N − kD or I > M + kD is unchanged;
+- ghosts: edge/ghosts.py finds foreground that is the background's own object gone (its outline
+  has the background's edges, not the frame's); ``absorb`` makes it background at once;
 - absorption: a pixel foreground for ``absorb_after_s`` without a break takes the current
   value as its background (an object that stopped and stays becomes background);
 - exposure (gain) compensation: cameras with automatic gain brighten or darken the whole frame
@@ -48,49 +58,15 @@ from typing import Literal
 import cv2
 import numpy as np
 
+from darkpath.schemas.config import BackgroundConfig
+
 DMode = Literal["global", "pixel"]
 State = Literal["training", "running", "calibrating"]
 ProgressFn = Callable[[int, int], None]
 
 
 class BackgroundError(ValueError):
-    """Bad background-model input (wrong frame size or channels, bad parameters)."""
-
-
-@dataclass
-class BackgroundParams:
-    """Mirrors the ``background`` section of a camera in the site YAML."""
-
-    train_frames: int = 40
-    k: float = 4.0
-    d_mode: DMode = "pixel"
-    color: bool = False
-    update_rate: float = 0.02
-    absorb_after_s: float = 30.0
-    retrain_fraction: float = 0.6
-    retrain_after_frames: int = 2
-    update_every: int = 8
-    reject_sigma: float = 2.0
-    d_floor: float = 2.0
-    gain_compensation: bool = True
-    gain_sample_step: int = 8
-
-    def __post_init__(self) -> None:
-        if self.train_frames < 2:
-            raise BackgroundError(f"train_frames must be >= 2, got {self.train_frames}")
-        if self.k <= 0:
-            raise BackgroundError(f"k must be > 0, got {self.k}")
-        if self.d_mode not in ("global", "pixel"):
-            raise BackgroundError(f"d_mode must be 'global' or 'pixel', got {self.d_mode!r}")
-        if not 0.0 <= self.update_rate <= 1.0:
-            raise BackgroundError(f"update_rate must be in [0, 1], got {self.update_rate}")
-        if not 0.0 < self.retrain_fraction <= 1.0:
-            raise BackgroundError(f"retrain_fraction must be in (0, 1], "
-                                  f"got {self.retrain_fraction}")
-        if self.absorb_after_s <= 0:
-            raise BackgroundError(f"absorb_after_s must be > 0, got {self.absorb_after_s}")
-        if self.update_every < 1 or self.retrain_after_frames < 1:
-            raise BackgroundError("update_every and retrain_after_frames must be >= 1")
+    """Bad background-model input (wrong frame size or channels)."""
 
 
 @dataclass
@@ -118,11 +94,15 @@ def in_range_all(img: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.nd
     return cv2.threshold(both, 254, 255, cv2.THRESH_BINARY)[1]
 
 
-def train_w4(stack: np.ndarray, reject_sigma: float = 2.0, rows_per_chunk: int = 8) -> W4Stats:
+MAD_SIGMA = 1.4826  # σ of a normal distribution per median absolute deviation
+MIN_SPREAD = 2.0  # grey levels: a sample this near the median is always used (coding, rounding)
+
+
+def train_w4(stack: np.ndarray, reject_sigma: float = 2.5, rows_per_chunk: int = 8) -> W4Stats:
     """W4 statistics of a (T, H, W[, C]) uint8 stack of training frames.
 
-    A sample is used where |I − median| ≤ max(reject_sigma·σ, 1); D(x) is the largest
-    |I_t − I_{t−1}| over consecutive frames whose samples are both used. Worked in row chunks
+    A sample is used where |I − median| ≤ max(reject_sigma · 1.4826 · MAD, 2); D(x) is the
+    largest |I_t − I_{t−1}| over consecutive samples that are both used. Worked in row chunks
     so the float temporaries stay small.
     """
     if stack.ndim not in (3, 4) or stack.dtype != np.uint8 or stack.shape[0] < 2:
@@ -136,8 +116,9 @@ def train_w4(stack: np.ndarray, reject_sigma: float = 2.0, rows_per_chunk: int =
     for r0 in range(0, shape[0], rows_per_chunk):
         s = stack[:, r0:r0 + rows_per_chunk].astype(np.int16)
         med = np.median(s, axis=0)
-        sd = s.std(axis=0, dtype=np.float32)
-        used = np.abs(s - med) <= np.maximum(reject_sigma * sd, 1.0)
+        dev = np.abs(s - med)
+        sigma = MAD_SIGMA * np.median(dev, axis=0)
+        used = dev <= np.maximum(reject_sigma * sigma, MIN_SPREAD)
         N[r0:r0 + rows_per_chunk] = np.where(used, s, 255).min(axis=0)
         M[r0:r0 + rows_per_chunk] = np.where(used, s, 0).max(axis=0)
         both = used[1:] & used[:-1]
@@ -169,9 +150,9 @@ class BackgroundModel:
     time the background (``mean``) changes, so dependent bounds can be refreshed.
     """
 
-    def __init__(self, params: BackgroundParams | None = None, fps: float = 15.0,
+    def __init__(self, params: BackgroundConfig | None = None, fps: float = 15.0,
                  progress: ProgressFn | None = None) -> None:
-        self.params = params or BackgroundParams()
+        self.params = params or BackgroundConfig()
         if fps <= 0:
             raise BackgroundError(f"fps must be > 0, got {fps}")
         self.fps = float(fps)
@@ -181,6 +162,7 @@ class BackgroundModel:
         self.retrain_count = 0
         self._stack: np.ndarray | None = None
         self._n_train = 0
+        self._n_seen = 0
         self._shape: tuple[int, ...] | None = None
         self.mean: np.ndarray | None = None
         self.lower: np.ndarray | None = None
@@ -201,10 +183,6 @@ class BackgroundModel:
     def channels(self) -> int:
         return 3 if self.params.color else 1
 
-    @property
-    def training_progress(self) -> float:
-        return self._n_train / self.params.train_frames
-
     def _check(self, frame: np.ndarray) -> np.ndarray:
         if frame is None or frame.dtype != np.uint8:
             raise BackgroundError("frames must be uint8 arrays")
@@ -218,8 +196,11 @@ class BackgroundModel:
         return frame
 
     def train_step(self, frame: np.ndarray) -> bool:
-        """Add one training frame; True when this frame completed training."""
+        """Offer one frame (every ``train_stride``-th is a sample); True when training ended."""
         frame = self._check(frame)
+        self._n_seen += 1
+        if (self._n_seen - 1) % self.params.train_stride:
+            return False
         T = self.params.train_frames
         if self._stack is None or self._stack.shape[1:] != frame.shape:
             self._stack = np.empty((T, *frame.shape), np.uint8)
@@ -233,20 +214,20 @@ class BackgroundModel:
         self.fit(self._stack)
         self._stack = None
         self._n_train = 0
+        self._n_seen = 0
         return True
 
     def fit(self, stack: np.ndarray) -> None:
         """Train at once from a (T, H, W[, C]) stack; the model is then running."""
         p = self.params
         stats = train_w4(stack, p.reject_sigma)
-        Dk = p.k * band_width(stats, p.d_mode, p.d_floor)
+        self._Dk = p.k * band_width(stats, p.d_mode, p.d_floor)
         self.stats = stats
         self._shape = stack.shape[1:]
         self.mean = stats.mean.copy()
-        # I < L for integer I and real L  ⇔  I < ceil(L): the in-band range is [ceil L, floor U];
-        # the ±0.4999 turns cv2's round-to-nearest into ceil / floor
-        self._lo_off = stats.N.astype(np.float32) - stats.mean - Dk + np.float32(0.4999)
-        self._hi_off = stats.M.astype(np.float32) - stats.mean + Dk - np.float32(0.4999)
+        self._n_off = stats.N.astype(np.float32) - stats.mean  # N − I_b ≤ 0
+        self._m_off = stats.M.astype(np.float32) - stats.mean  # M − I_b ≥ 0
+        self._offsets()
         self._fg_run = np.zeros(self._shape[:2], np.uint16)
         self._big_run = 0
         step = p.gain_sample_step
@@ -254,6 +235,12 @@ class BackgroundModel:
         self.gain = 1.0
         self._refresh()
         self.state = "running"
+
+    def _offsets(self) -> None:
+        # I < L for integer I and real L  ⇔  I < ceil(L): the in-band range is [ceil L, floor U];
+        # the ±0.4999 turns cv2's round-to-nearest into ceil / floor
+        self._lo_off = self._n_off - self._Dk + np.float32(0.4999)
+        self._hi_off = self._m_off + self._Dk - np.float32(0.4999)
 
     def _refresh(self) -> None:
         self.lower = cv2.add(self.mean, self._lo_off, dtype=cv2.CV_8U)
@@ -266,6 +253,7 @@ class BackgroundModel:
         self.state = "calibrating"
         self.retrain_count += 1
         self._n_train = 0
+        self._n_seen = 0
         self._stack = None
 
     # ------------------------------------------------------------------ per frame
@@ -311,8 +299,42 @@ class BackgroundModel:
         lut = np.clip(np.rint(np.arange(256, dtype=np.float32) / g), 0, 255).astype(np.uint8)
         return cv2.LUT(frame, lut)
 
+    @property
+    def upkeep_now(self) -> bool:
+        """Whether the frame just segmented was an upkeep frame (every ``update_every``)."""
+        return self.state == "running" and self._frame_no % self.params.update_every == 0
+
+    def absorb(self, region: np.ndarray) -> None:
+        """Make the pixels of ``region`` (uint8 mask) background at once: I_b takes the last
+        frame's values there, the band keeps its widths (a ghost's removal)."""
+        if self.last_input is None or self.mean is None or not cv2.countNonZero(region):
+            return
+        where = region > 0
+        np.copyto(self.mean, self.last_input, where=where if self.mean.ndim == 2
+                  else where[..., None])
+        if self._fg_run is not None:
+            self._fg_run[where] = 0
+        self._refresh()
+
+    def _track_band(self, frame: np.ndarray, bg: np.ndarray) -> None:
+        """N and M follow the ``band_quantile`` quantiles of the background pixels."""
+        p = self.params
+        q, step = np.float32(p.band_quantile), np.float32(p.band_step)
+        f = frame.astype(np.float32) - self.mean
+        on = bg > 0
+        if f.ndim == 3:
+            on = on[..., None]
+        low = (f < self._n_off).astype(np.float32)
+        high = (f > self._m_off).astype(np.float32)
+        self._n_off += np.where(on, step * (q - low), 0.0).astype(np.float32)
+        self._m_off += np.where(on, step * (high - q), 0.0).astype(np.float32)
+        np.minimum(self._n_off, 0.0, out=self._n_off)
+        np.maximum(self._m_off, 0.0, out=self._m_off)
+        self._offsets()
+
     def maintain(self, frame: np.ndarray, fg: np.ndarray, bg: np.ndarray | None = None) -> bool:
-        """Slow update, absorption and the retrain trigger; True when a retrain started."""
+        """Slow update, band upkeep, absorption and the retrain trigger; True when a retrain
+        started."""
         p = self.params
         if bg is None:
             bg = cv2.bitwise_not(fg)
@@ -336,6 +358,9 @@ class BackgroundModel:
             a = 1.0 - (1.0 - p.update_rate) ** p.update_every
             cv2.accumulateWeighted(frame, self.mean, a, mask=bg)
             changed = True
+        if p.band_step > 0:
+            self._track_band(frame, bg)
+            changed = True
         absorb = cv2.compare(run, self.absorb_frames, cv2.CMP_GE)
         if cv2.countNonZero(absorb):
             np.copyto(self.mean, frame, where=(absorb > 0) if frame.ndim == 2
@@ -352,3 +377,89 @@ class BackgroundModel:
         if self.mean is None:
             raise BackgroundError("the model is not trained yet")
         return cv2.convertScaleAbs(self.mean)
+
+
+class OpenCVBackground:
+    """OpenCV's MOG2 or KNN subtractor behind the ``BackgroundModel`` interface.
+
+    Their own shadow label (127) counts as background; eq. 2 (edge/shadows.py) then runs on
+    their background image, refreshed at each upkeep. They learn from the first frame; the
+    first ``train_frames × train_stride`` frames return None, as W4's training does, so the
+    three start detecting at the same time.
+    """
+
+    def __init__(self, params: BackgroundConfig, fps: float = 15.0,
+                 progress: ProgressFn | None = None) -> None:
+        if fps <= 0:
+            raise BackgroundError(f"fps must be > 0, got {fps}")
+        self.params = params
+        self.fps = float(fps)
+        self.progress = progress
+        if params.model == "mog2":
+            m = params.mog2
+            self.sub = cv2.createBackgroundSubtractorMOG2(m.history, m.var_threshold,
+                                                          m.detect_shadows)
+        elif params.model == "knn":
+            n = params.knn
+            self.sub = cv2.createBackgroundSubtractorKNN(n.history, n.dist2_threshold,
+                                                         n.detect_shadows)
+        else:
+            raise BackgroundError(f"background.model {params.model!r} is not an OpenCV model")
+        self.state: State = "training"
+        self.version = 0
+        self.retrain_count = 0
+        self.gain = 1.0
+        self.last_fraction = 0.0
+        self.last_input: np.ndarray | None = None
+        self.mean: np.ndarray | None = None
+        self._frame_no = 0
+        self._warmup = params.train_frames * params.train_stride
+        self._shape: tuple[int, ...] | None = None
+
+    @property
+    def upkeep_now(self) -> bool:
+        return self.state == "running" and self._frame_no % self.params.update_every == 0
+
+    def absorb(self, region: np.ndarray) -> None:
+        """The OpenCV models keep their own upkeep; nothing to do."""
+
+    def apply(self, frame: np.ndarray) -> np.ndarray | None:
+        if frame is None or frame.dtype != np.uint8:
+            raise BackgroundError("frames must be uint8 arrays")
+        if self._shape is not None and frame.shape != self._shape:
+            raise BackgroundError(f"frame shape {frame.shape} differs from the model's "
+                                  f"{self._shape}")
+        self._shape = frame.shape
+        raw = self.sub.apply(frame)
+        self._frame_no += 1
+        self.last_input = frame
+        if self._frame_no <= self._warmup:
+            if self.progress is not None:
+                self.progress(self._frame_no, self._warmup)
+            return None
+        if self.state != "running" or self._frame_no % self.params.update_every == 0:
+            self.mean = self.sub.getBackgroundImage().astype(np.float32)
+            self.version += 1
+        self.state = "running"
+        fg = cv2.threshold(raw, 200, 255, cv2.THRESH_BINARY)[1]
+        self.last_fraction = cv2.countNonZero(fg) / fg.size
+        return fg
+
+    def foreground(self, frame: np.ndarray) -> np.ndarray:
+        """The mask the model would give, without learning from the frame."""
+        return cv2.threshold(self.sub.apply(frame, learningRate=0), 200, 255,
+                             cv2.THRESH_BINARY)[1]
+
+    @property
+    def background(self) -> np.ndarray:
+        if self.mean is None:
+            raise BackgroundError("the model is not trained yet")
+        return cv2.convertScaleAbs(self.mean)
+
+
+def background_model(params: BackgroundConfig, fps: float = 15.0,
+                     progress: ProgressFn | None = None) -> BackgroundModel | OpenCVBackground:
+    """The ``background.model`` the camera asks for."""
+    if params.model == "w4":
+        return BackgroundModel(params, fps, progress)
+    return OpenCVBackground(params, fps, progress)

@@ -19,30 +19,11 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from darkpath.schemas.config import BlobConfig
+
 
 class BlobError(ValueError):
-    """Bad blob-extraction parameters or input."""
-
-
-@dataclass
-class BlobParams:
-    scale: int = 2
-    min_fill: float = 0.3
-    morph_kernel: int = 3
-    open_iterations: int = 0
-    close_iterations: int = 1
-    min_area_px: int = 60
-    connectivity: int = 8
-
-    def __post_init__(self) -> None:
-        if self.scale < 1:
-            raise BlobError(f"scale must be >= 1, got {self.scale}")
-        if not 0.0 < self.min_fill <= 1.0:
-            raise BlobError(f"min_fill must be in (0, 1], got {self.min_fill}")
-        if self.morph_kernel < 1:
-            raise BlobError(f"morph_kernel must be >= 1, got {self.morph_kernel}")
-        if self.connectivity not in (4, 8):
-            raise BlobError(f"connectivity must be 4 or 8, got {self.connectivity}")
+    """Bad blob-extraction input."""
 
 
 @dataclass
@@ -66,8 +47,8 @@ def foot_points(bbox: np.ndarray) -> np.ndarray:
 class BlobExtractor:
     """Morphology, connected components and tight boxes, with buffers reused across frames."""
 
-    def __init__(self, params: BlobParams | None = None) -> None:
-        self.params = params or BlobParams()
+    def __init__(self, params: BlobConfig | None = None) -> None:
+        self.params = params or BlobConfig()
         k = self.params.morph_kernel
         self._kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
         self.last_small: np.ndarray | None = None

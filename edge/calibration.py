@@ -134,11 +134,6 @@ def image_to_ground(H: np.ndarray, pixels_undistorted: np.ndarray) -> np.ndarray
     return X[:, :2] / X[:, 2:3]
 
 
-def ground_to_image(H: np.ndarray, ground_xy: np.ndarray) -> np.ndarray:
-    """Inverse of ``image_to_ground``: ground metres (N, 2) → undistorted pixels (N, 2)."""
-    return image_to_ground(np.linalg.inv(H), ground_xy)
-
-
 @dataclass
 class HomographyFit:
     """A fitted H with its per-pair reprojection error on the ground (metres)."""

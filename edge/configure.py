@@ -24,4 +24,4 @@ def site_occupancy(site: SiteConfig) -> tuple[np.ndarray, float, tuple[float, fl
 def edge_params(cam: CameraConfig, site: SiteConfig | None = None) -> EdgeParams:
     """``site`` adds its map's obstacles (edge/occluders.py)."""
     occupancy = site_occupancy(site) if site is not None else None
-    return EdgeParams.from_mapping(cam.model_dump(mode="python"), occupancy)
+    return EdgeParams.from_camera(cam, occupancy)

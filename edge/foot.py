@@ -38,53 +38,15 @@ the centroid stands for the vertical, the foot pixel is that column at the box b
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import cv2
 import numpy as np
 
 from darkpath.edge.calibration import CameraIntrinsics, distort_points, image_to_ground, undistort_points
 from darkpath.edge.occluders import Occluders
+from darkpath.schemas.config import FootConfig
 
-FootAxis = Literal["centroid", "box"]
 _K3 = np.ones((3, 3), np.uint8)
-
-
-class FootError(ValueError):
-    """Bad foot-point parameters."""
-
-
-@dataclass
-class FootParams:
-    """How a blob's ground point is found; the ``foot`` section of a camera (if present)."""
-
-    axis: FootAxis = "centroid"
-    half_depth_m: float = 0.18
-    shadow_reach_m: float = 0.5
-    occluder_height_m: float = 1.5  # the map's obstacles, for the hidden-foot test; 0 disables
-    # a hidden foot is put this far along the hidden floor on its ray, from the obstacle's far
-    # side (0) to where the ray through the blob's lower edge meets the floor (1)
-    hidden_fraction: float = 0.5
-    # a blob taller than this × a person's height at its ground point is two people, one
-    # behind the other, and is cut at the near one's head (edge/stacked.py); 0 disables
-    stack_ratio: float = 1.6
-    person_height_m: float = 1.7
-
-    def __post_init__(self) -> None:
-        if self.axis not in ("centroid", "box"):
-            raise FootError(f"foot axis must be 'centroid' or 'box', got {self.axis!r}")
-        if not 0.0 <= self.half_depth_m <= 1.0:
-            raise FootError(f"half_depth_m must be in [0, 1] m, got {self.half_depth_m}")
-        if self.shadow_reach_m < 0:
-            raise FootError(f"shadow_reach_m must be >= 0 (0 disables), got {self.shadow_reach_m}")
-        if not 0.0 <= self.hidden_fraction <= 1.0:
-            raise FootError(f"hidden_fraction must be in [0, 1], got {self.hidden_fraction}")
-        if not (self.stack_ratio == 0 or self.stack_ratio >= 1):
-            raise FootError(f"stack_ratio must be 0 (off) or >= 1, got {self.stack_ratio}")
-        if not 0.5 <= self.person_height_m <= 2.5:
-            raise FootError(f"person_height_m must be in [0.5, 2.5] m, got {self.person_height_m}")
-        if not self.occluder_height_m >= 0:
-            raise FootError(f"occluder_height_m must be >= 0 (0 disables), got {self.occluder_height_m}")
 
 
 @dataclass(frozen=True)
@@ -111,20 +73,6 @@ class CameraGeometry:
         C = -R.T @ t
         return cls(nadir=C[:2].copy(), vertical_vp=K @ R[:, 2], height=float(abs(C[2])),
                    scale=float(lam))
-
-
-def blob_centroids(bbox: np.ndarray, masks: list[np.ndarray]) -> np.ndarray:
-    """(B, 2) centroid of each blob's pixels, continuous raw pixel coordinates."""
-    return blob_shapes(bbox, masks)[0]
-
-
-def lower_envelopes(bbox: np.ndarray, masks: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """The lower edge of the lowest pixel of every occupied column of every blob.
-
-    Returns points (P, 2) in raw pixels and the start index of each blob's points (B,).
-    """
-    _, env, starts = blob_shapes(bbox, masks)
-    return env, starts
 
 
 def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray,
@@ -220,9 +168,9 @@ class FootLocator:
     hidden floor on its ray (see edge/occluders.py).
     """
 
-    def __init__(self, params: FootParams | None, H: np.ndarray | None,
+    def __init__(self, params: FootConfig | None, H: np.ndarray | None,
                  intrinsics: CameraIntrinsics | None, occluders: Occluders | None = None) -> None:
-        self.params = params or FootParams()
+        self.params = params or FootConfig()
         self.H = H
         self.intrinsics = intrinsics
         self.occluders = occluders

@@ -9,34 +9,15 @@ converted to HSV, and only those in the blob's own mask are counted.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
+from darkpath.schemas.config import MarkerConfig
+
 
 class MarkerError(ValueError):
-    """Bad marker colour range."""
-
-
-@dataclass
-class MarkerParams:
-    """Mirrors the ``marker`` section of a camera in the site YAML."""
-
-    hsv_lower: tuple[int, int, int] = (5, 150, 120)
-    hsv_upper: tuple[int, int, int] = (22, 255, 255)
-    min_score: float = 0.1
-
-    def __post_init__(self) -> None:
-        self.hsv_lower = tuple(int(v) for v in self.hsv_lower)  # type: ignore[assignment]
-        self.hsv_upper = tuple(int(v) for v in self.hsv_upper)  # type: ignore[assignment]
-        for name, v in (("hsv_lower", self.hsv_lower), ("hsv_upper", self.hsv_upper)):
-            if len(v) != 3 or not 0 <= v[0] <= 179 or not all(0 <= c <= 255 for c in v[1:]):
-                raise MarkerError(f"{name} must be (H 0-179, S 0-255, V 0-255), got {v}")
-        for c, name in ((1, "S"), (2, "V")):
-            if self.hsv_lower[c] > self.hsv_upper[c]:
-                raise MarkerError(f"marker {name} range is empty: lower {self.hsv_lower[c]} > "
-                                  f"upper {self.hsv_upper[c]}")
+    """A frame the marker score cannot use."""
 
 
 def hsv_in_range(hsv: np.ndarray, lower: Sequence[int], upper: Sequence[int]) -> np.ndarray:
@@ -63,7 +44,7 @@ def marker_evidence(fraction: np.ndarray, min_score: float) -> np.ndarray:
 
 
 def marker_scores(frame_bgr: np.ndarray, bbox: np.ndarray, masks: Sequence[np.ndarray],
-                  params: MarkerParams) -> np.ndarray:
+                  params: MarkerConfig) -> np.ndarray:
     """(B,) float32: for each blob, marker pixels / blob pixels (0 for an empty mask)."""
     if frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3:
         raise MarkerError(f"marker scores need a BGR frame, got shape {frame_bgr.shape}")

@@ -1,8 +1,11 @@
 """The per-frame edge step: frame → ground-plane blobs (paper sections 2–3).
 
-background model (band rule) → shadow removal (eq. 2) → morphology and connected components →
-tight boxes and foot points → undistortion → homography (eq. 3) → ground point and ground area
-→ friendly-marker score. ``EdgePipeline.process(frame)`` trains itself on the first
+background model (band rule, or MOG2 / KNN) → the camera's ignore polygons → shadow removal
+(eq. 2) → morphology and connected components → ghosts absorbed (edge/ghosts.py) → blobs whose
+foot is above the horizon dropped → foot points → undistortion → homography (eq. 3) → ground
+point → the person model (edge/person.py: split clothing joined, side-by-side people split,
+blobs too small for a person dropped) and stacked people cut (edge/stacked.py) → ground area →
+friendly-marker score. ``EdgePipeline.process(frame)`` trains itself on the first
 ``train_frames`` frames (state "training"), then runs ("running"); a global retrain after a
 light switch shows as "calibrating". While not running it returns no blobs.
 """
@@ -10,15 +13,13 @@ light switch shows as "calibrating". While not running it returns no blobs.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any
 
 import cv2
 import numpy as np
 
-from darkpath.edge.background import BackgroundModel, BackgroundParams, ProgressFn, State
-from darkpath.edge.blobs import BlobExtractor, BlobParams, Blobs
+from darkpath.edge.background import ProgressFn, State, background_model
+from darkpath.edge.blobs import BlobExtractor, Blobs
 from darkpath.edge.calibration import (
     CalibrationError,
     CameraIntrinsics,
@@ -26,11 +27,22 @@ from darkpath.edge.calibration import (
     image_to_ground,
     undistort_points,
 )
-from darkpath.edge.foot import FootLocator, FootParams, FootResult
-from darkpath.edge.marker import MarkerParams, marker_evidence, marker_scores
+from darkpath.edge.foot import FootLocator, FootResult, box_bottom_centres
+from darkpath.edge.ghosts import ghost_blobs
+from darkpath.edge.marker import marker_evidence, marker_scores
 from darkpath.edge.occluders import Occluders
-from darkpath.edge.shadows import ShadowFilter, ShadowParams
+from darkpath.edge.person import join_split_parts, plausible, split_side_by_side
+from darkpath.edge.shadows import ShadowFilter
 from darkpath.edge.stacked import person_pixel_height, split_stacked
+from darkpath.schemas.config import (
+    BackgroundConfig,
+    BlobConfig,
+    CameraConfig,
+    FootConfig,
+    MarkerConfig,
+    Polygon,
+    ShadowConfig,
+)
 
 _DU = np.array([1.0, 0.0])
 _DV = np.array([0.0, 1.0])
@@ -73,14 +85,14 @@ class BlobArrays:
 
 @dataclass
 class EdgeParams:
-    """The pipeline's share of a camera section of the site YAML."""
+    """What one camera's pipeline runs with: its site-file sections and its calibration."""
 
-    background: BackgroundParams = field(default_factory=BackgroundParams)
-    shadow: ShadowParams = field(default_factory=ShadowParams)
-    marker: MarkerParams = field(default_factory=MarkerParams)
-    blobs: BlobParams = field(default_factory=BlobParams)
-    foot: FootParams = field(default_factory=FootParams)
-    min_area_m2: float = 0.02
+    background: BackgroundConfig = field(default_factory=BackgroundConfig)
+    shadow: ShadowConfig = field(default_factory=ShadowConfig)
+    marker: MarkerConfig = field(default_factory=MarkerConfig)
+    blobs: BlobConfig = field(default_factory=BlobConfig)
+    foot: FootConfig = field(default_factory=FootConfig)
+    ignore: list[Polygon] = field(default_factory=list)  # image polygons to ignore, raw pixels
     intrinsics: CameraIntrinsics | None = None
     homography: np.ndarray | None = None
     fps: float = 15.0
@@ -96,77 +108,108 @@ class EdgeParams:
             self.homography = H
 
     @classmethod
-    def from_mapping(cls, camera: Mapping[str, Any],
-                     occupancy: tuple[np.ndarray, float, tuple[float, float]] | None = None
-                     ) -> EdgeParams:
-        """From a camera section (a plain dict, e.g. ``CameraConfig.model_dump()``).
-
-        Keys the pipeline does not use at the top level (source, loop, ...) are ignored;
-        unknown keys inside background/shadow/marker are an error. Without a homography,
-        one is fitted from ``ground_points`` (pixels undistorted with the intrinsics first).
+    def from_camera(cls, camera: CameraConfig,
+                    occupancy: tuple[np.ndarray, float, tuple[float, float]] | None = None
+                    ) -> EdgeParams:
+        """From a validated camera section. Without a homography, one is fitted from
+        ``ground_points`` (pixels undistorted with the intrinsics first); H is scaled so that
+        the marked points' homogeneous w is positive (edge/foot.py's horizon test).
         ``occupancy`` (occupied (rows, cols) bool, resolution, origin): the site map, for the
         hidden-foot test at the foot section's ``occluder_height_m``.
         """
-        bg = dict(camera.get("background") or {})
-        blob_kw = {k: bg.pop(k) for k in ("min_area_px", "morph_kernel") if k in bg}
-        min_area_m2 = float(bg.pop("min_area_m2", 0.02))
-        try:
-            background = BackgroundParams(**bg)
-            shadow = ShadowParams(**(camera.get("shadow") or {}))
-            marker = MarkerParams(**(camera.get("marker") or {}))
-            blobs = BlobParams(**blob_kw)
-            foot = FootParams(**(camera.get("foot") or {}))
-        except TypeError as exc:
-            raise EdgeConfigError(f"camera section: {exc}") from exc
-        intr = camera.get("intrinsics")
-        intrinsics = CameraIntrinsics.from_mapping(intr) if intr else None
-        H = camera.get("homography")
-        if H is None and camera.get("ground_points"):
-            gp = camera["ground_points"]
-            px = np.array([p["pixel"] for p in gp], np.float64)
-            gr = np.array([p["ground"] for p in gp], np.float64)
-            try:
-                H = fit_homography(undistort_points(px, intrinsics), gr).H
-            except CalibrationError as exc:
-                raise EdgeConfigError(f"ground_points: {exc}") from exc
-        fps = camera.get("fps") or 15.0
+        intr = camera.intrinsics
+        intrinsics = CameraIntrinsics.from_mapping(intr.model_dump()) if intr else None
+        H = None if camera.homography is None else np.asarray(camera.homography, np.float64)
+        if camera.ground_points:
+            px = undistort_points(np.array([p.pixel for p in camera.ground_points], np.float64),
+                                  intrinsics)
+            if H is None:
+                gr = np.array([p.ground for p in camera.ground_points], np.float64)
+                try:
+                    H = fit_homography(px, gr).H
+                except CalibrationError as exc:
+                    raise EdgeConfigError(f"ground_points: {exc}") from exc
+            w = px @ H[2, :2] + H[2, 2]
+            if np.median(w) < 0:
+                H = -H
         occluders = None
+        foot = camera.foot
         if occupancy is not None and foot.occluder_height_m > 0:
             occ, res, origin = occupancy
             occluders = Occluders(np.asarray(occ, bool), float(res),
                                   (float(origin[0]), float(origin[1])), foot.occluder_height_m)
-        return cls(background=background, shadow=shadow, marker=marker, blobs=blobs, foot=foot,
-                   min_area_m2=min_area_m2, intrinsics=intrinsics,
-                   homography=None if H is None else np.asarray(H, np.float64),
-                   fps=float(fps), occluders=occluders)
+        return cls(background=camera.background, shadow=camera.shadow, marker=camera.marker,
+                   blobs=camera.blobs, foot=foot, ignore=list(camera.mask.ignore),
+                   intrinsics=intrinsics, homography=H, fps=float(camera.fps or 15.0),
+                   occluders=occluders)
+
+
+FLAG_HIDDEN = 1  # the foot is hidden (behind an obstacle or below the frame)
+FLAG_JOINED = 2  # parts of one person split vertically, joined (edge/person.py)
+FLAG_SPLIT = 4  # cut from a blob of people side by side (edge/person.py)
+FLAG_STACKED = 8  # the upper part of two people one behind the other (edge/stacked.py)
+FLAG_NAMES = {FLAG_HIDDEN: "hidden", FLAG_JOINED: "joined", FLAG_SPLIT: "split",
+              FLAG_STACKED: "stacked"}
+
+
+def _select(blobs: Blobs, keep: np.ndarray) -> Blobs:
+    return Blobs(bbox=blobs.bbox[keep], area_px=blobs.area_px[keep],
+                 masks=[m for m, k in zip(blobs.masks, keep, strict=True) if k])
+
+
+def _rebuild(bbox: np.ndarray, masks: list[np.ndarray]) -> Blobs:
+    return Blobs(bbox=np.asarray(bbox, np.int32).reshape(-1, 4),
+                 area_px=np.array([cv2.countNonZero(m) for m in masks], np.int32), masks=masks)
 
 
 STACK_MIN_GAP_M = 1.0  # edge/stacked.py: an upper part this near the lower one is not a person
 
 
 class EdgePipeline:
-    """Frames in, ``BlobArrays`` out; ``timings`` holds the last frame's seconds per stage."""
+    """Frames in, ``BlobArrays`` out; ``timings`` holds the last frame's seconds per stage,
+    ``counts`` the blobs dropped or changed since the start, by reason."""
 
     STAGES = ("convert", "segment", "shadow", "blobs", "ground", "marker", "total")
+    COUNTS = ("above_horizon", "ghosts", "joined", "split_side_by_side", "not_a_person",
+              "too_small_m2")
 
     def __init__(self, params: EdgeParams | None = None,
                  progress: ProgressFn | None = None) -> None:
         self.params = params or EdgeParams()
-        self.model = BackgroundModel(self.params.background, fps=self.params.fps,
-                                     progress=progress)
+        self.model = background_model(self.params.background, fps=self.params.fps,
+                                      progress=progress)
         self.shadows = ShadowFilter(self.params.shadow)
         self.extractor = BlobExtractor(self.params.blobs)
         self.locator = FootLocator(self.params.foot, self.params.homography,
                                    self.params.intrinsics, self.params.occluders)
         self._shadow_version = -1
         self._H_inv: np.ndarray | None = None
+        if self.params.homography is not None:
+            self._H_inv = np.linalg.inv(self.params.homography)
+        geo = self.locator.geometry
+        # the homogeneous w of a pixel that sees the ground has λ's sign (edge/foot.py)
+        self._w_sign = 1.0 if geo is None else float(np.sign(geo.scale))
+        self._keep_mask: np.ndarray | None = None
         self.timings: dict[str, float] = dict.fromkeys(self.STAGES, 0.0)
+        self.counts: dict[str, int] = dict.fromkeys(self.COUNTS, 0)
         self.frames = 0
-        self.foreground: np.ndarray | None = None  # last mask after shadow removal
+        self.foreground: np.ndarray | None = None  # last mask after shadow removal and ignores
+        self.last_flags: np.ndarray = np.zeros(0, np.uint8)  # per blob of the last frame
 
     @property
     def state(self) -> State:
         return self.model.state
+
+    def keep_mask(self, shape: tuple[int, int]) -> np.ndarray | None:
+        """uint8 mask of the pixels not in an ignore polygon (None: no polygons)."""
+        if not self.params.ignore:
+            return None
+        if self._keep_mask is None or self._keep_mask.shape != shape:
+            keep = np.full(shape, 255, np.uint8)
+            polys = [np.round(np.asarray(p, np.float64)).astype(np.int32) for p in self.params.ignore]
+            cv2.fillPoly(keep, polys, 0)
+            self._keep_mask = keep
+        return self._keep_mask
 
     def process(self, frame: np.ndarray) -> BlobArrays:
         """One frame (BGR (H, W, 3) or gray (H, W) uint8) → the frame's blobs."""
@@ -197,7 +240,11 @@ class EdgePipeline:
                 tm[k] = 0.0
             tm["total"] = t2 - t0
             self.foreground = None
+            self.last_flags = np.zeros(0, np.uint8)
             return BlobArrays.empty()
+        keep_px = self.keep_mask(fg.shape)
+        if keep_px is not None:
+            fg = cv2.bitwise_and(fg, keep_px)
         if self.params.shadow.enabled:
             if self._shadow_version != self.model.version:
                 self.shadows.refresh(self.model.mean)
@@ -209,50 +256,134 @@ class EdgePipeline:
         t3 = time.perf_counter()
         tm["shadow"] = t3 - t2
         blobs = self.extractor.extract(mask)
+        bgp = self.params.background
+        if len(blobs) and bgp.ghost_edge_ratio > 0 and self.model.upkeep_now:
+            blobs = self._absorb_ghosts(blobs)
         t4 = time.perf_counter()
         tm["blobs"] = t4 - t3
-        located = self.locator.locate_all(
-            blobs.bbox, blobs.masks, fg if self.params.shadow.enabled else None, mask.shape[0])
+        rows = mask.shape[0]
+        raw_fg = fg if self.params.shadow.enabled else None
+        flags = np.zeros(len(blobs), np.uint8)
+        if self.params.homography is not None and len(blobs):
+            blobs = self._below_horizon(blobs)
+        located = self.locator.locate_all(blobs.bbox, blobs.masks, raw_fg, rows)
+        if self.locator.geometry is not None and len(blobs):
+            blobs, located, flags = self._person_model(blobs, located, raw_fg, rows)
         if self.params.foot.stack_ratio > 0 and self.locator.geometry is not None and len(blobs):
-            blobs, located = self._split_stacked(blobs, located, fg, mask.shape[0])
+            n0 = len(blobs)
+            blobs, located, _ = self._split_stacked(blobs, located, fg, rows)
+            flags = np.concatenate([flags, np.full(len(blobs) - n0, FLAG_STACKED, np.uint8)])
         foot, ground, hidden = located.foot_px, located.ground, located.hidden
         area_m2 = self.ground_area(foot, blobs.area_px)
         keep = None
-        if self.params.homography is not None and self.params.min_area_m2 > 0:
-            keep = area_m2 >= self.params.min_area_m2
+        if self.params.homography is not None and self.params.blobs.min_area_m2 > 0:
+            keep = area_m2 >= self.params.blobs.min_area_m2
+            self.counts["too_small_m2"] += int(np.count_nonzero(~keep))
         t5 = time.perf_counter()
         tm["ground"] = t5 - t4
         bbox, area_px, masks = blobs.bbox, blobs.area_px, blobs.masks
         if keep is not None and not keep.all():
             bbox, area_px, foot = bbox[keep], area_px[keep], foot[keep]
-            ground, area_m2, hidden = ground[keep], area_m2[keep], hidden[keep]
+            ground, area_m2, hidden, flags = ground[keep], area_m2[keep], hidden[keep], flags[keep]
             masks = [m for m, k in zip(masks, keep, strict=True) if k]
         if colour_in and len(masks):
             fraction = marker_scores(frame, bbox, masks, self.params.marker)
             marker = marker_evidence(fraction, self.params.marker.min_score)
         else:
             marker = np.zeros(len(masks), np.float32)
+        self.last_flags = flags | np.where(hidden, FLAG_HIDDEN, 0).astype(np.uint8)
         t6 = time.perf_counter()
         tm["marker"] = t6 - t5
         tm["total"] = t6 - t0
         return BlobArrays(ground_xy=ground, bbox=bbox, foot_px=foot, area_px=area_px,
                           area_m2=area_m2, marker=marker, foot_hidden=hidden)
 
-    def _split_stacked(self, blobs: Blobs, located: FootResult, fg: np.ndarray, rows: int
-                       ) -> tuple[Blobs, FootResult]:
-        """Blobs of two people one behind the other, cut in two (edge/stacked.py), and their
-        foot points located again."""
-        p = self.params.foot
+    def _absorb_ghosts(self, blobs: Blobs) -> Blobs:
+        """Ghost blobs (edge/ghosts.py) become background and are dropped."""
+        model = self.model
+        assert model.last_input is not None and model.mean is not None
+        ghost = ghost_blobs(model.last_input, model.background, blobs.bbox, blobs.masks,
+                            self.params.background.ghost_edge_ratio)
+        if not ghost.any():
+            return blobs
+        region = np.zeros(model.last_input.shape[:2], np.uint8)
+        for i in np.flatnonzero(ghost):
+            x0, y0, x1, y1 = (int(v) for v in blobs.bbox[i])
+            region[y0:y1, x0:x1] |= blobs.masks[i]
+        model.absorb(cv2.dilate(region, np.ones((5, 5), np.uint8)))
+        self.counts["ghosts"] += int(ghost.sum())
+        return _select(blobs, ~ghost)
+
+    def _below_horizon(self, blobs: Blobs) -> Blobs:
+        """Blobs whose foot pixel (box bottom centre) sees no ground, dropped and counted."""
+        H = self.params.homography
+        assert H is not None
+        p = undistort_points(box_bottom_centres(blobs.bbox), self.params.intrinsics)
+        w = p @ H[2, :2] + H[2, 2]
+        ok = w * self._w_sign > 0
+        if ok.all():
+            return blobs
+        self.counts["above_horizon"] += int(np.count_nonzero(~ok))
+        return _select(blobs, ok)
+
+    def _pixel_heights(self, located: FootResult) -> np.ndarray:
+        """A person's pixel height at each located blob's foot (NaN where the foot is hidden)."""
         assert self.locator.geometry is not None and self.params.homography is not None
-        if self._H_inv is None:
-            self._H_inv = np.linalg.inv(self.params.homography)
         e = person_pixel_height(self.locator.geometry, self.params.homography,
                                 self.params.intrinsics, located.foot_px, located.ground,
-                                p.person_height_m, self._H_inv)
-        e[located.hidden] = np.nan  # a hidden foot's ground point is a guess: no height test
+                                self.params.foot.person_height_m, self._H_inv)
+        e[located.hidden] = np.nan  # a hidden foot's ground point is a guess: no size test
+        return e
+
+    def _person_model(self, blobs: Blobs, located: FootResult, raw_fg: np.ndarray | None,
+                      rows: int) -> tuple[Blobs, FootResult, np.ndarray]:
+        """edge/person.py: join split clothing, split people side by side, drop blobs that
+        cannot be a person. Returns the blobs, their foot points and their flags."""
+        p = self.params.foot
+        e = self._pixel_heights(located)
+        n0 = len(blobs)
+        joined = np.zeros(n0, bool)
+        if p.join_gap_m > 0:
+            bbox, masks, joined = join_split_parts(blobs.bbox, blobs.masks, e,
+                                                   p.join_gap_m * e / p.person_height_m)
+            if len(masks) != n0:
+                blobs = _rebuild(bbox, masks)
+                located = self.locator.locate_all(blobs.bbox, blobs.masks, raw_fg, rows)
+                e = self._pixel_heights(located)
+                self.counts["joined"] += n0 - len(masks)
+        flags = np.where(joined, FLAG_JOINED, 0).astype(np.uint8)
+        if p.split_width_ratio > 0:
+            n1 = len(blobs)
+            bbox, masks, src = split_side_by_side(blobs.bbox, blobs.masks, e,
+                                                  e * p.person_width_m / p.person_height_m,
+                                                  p.split_width_ratio)
+            if len(masks) != n1:
+                blobs = _rebuild(bbox, masks)
+                located = self.locator.locate_all(blobs.bbox, blobs.masks, raw_fg, rows)
+                e = self._pixel_heights(located)
+                split = np.bincount(src, minlength=n1)[src] > 1
+                flags = flags[src] | np.where(split, FLAG_SPLIT, 0).astype(np.uint8)
+                self.counts["split_side_by_side"] += len(masks) - n1
+        if p.min_height_m > 0:
+            cut = blobs.bbox[:, 3] >= rows
+            ok = plausible(blobs.bbox, e, p.min_height_m / p.person_height_m,
+                           located.hidden | cut)
+            if not ok.all():
+                self.counts["not_a_person"] += int(np.count_nonzero(~ok))
+                blobs = _select(blobs, ok)
+                located = FootResult(located.foot_px[ok], located.ground[ok], located.hidden[ok])
+                flags = flags[ok]
+        return blobs, located, flags
+
+    def _split_stacked(self, blobs: Blobs, located: FootResult, fg: np.ndarray, rows: int
+                       ) -> tuple[Blobs, FootResult, np.ndarray]:
+        """Blobs of two people one behind the other, cut in two (edge/stacked.py), and their
+        foot points located again; also each output blob's source index."""
+        p = self.params.foot
+        e = self._pixel_heights(located)
         bbox, masks, source = split_stacked(blobs.bbox, blobs.masks, e, p.stack_ratio)
         if bbox.shape[0] == len(blobs):
-            return blobs, located
+            return blobs, located, np.arange(len(blobs))
         area = np.array([cv2.countNonZero(m) for m in masks], np.int32)
         B = len(blobs)
         low = self.locator.locate_all(bbox[:B], masks[:B],
@@ -266,7 +397,7 @@ class EdgePipeline:
         located = FootResult(*(np.concatenate([getattr(low, k), getattr(up, k)])[keep]
                                for k in ("foot_px", "ground", "hidden")))
         masks = [m for m, k in zip(masks, keep, strict=True) if k]
-        return Blobs(bbox=bbox[keep], area_px=area[keep], masks=masks), located
+        return Blobs(bbox=bbox[keep], area_px=area[keep], masks=masks), located, source[keep]
 
     def ground_area(self, foot_px: np.ndarray, area_px: np.ndarray) -> np.ndarray:
         """Blob area in m² at the foot point (NaN without H).

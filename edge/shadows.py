@@ -10,39 +10,22 @@ darker than the floor in every channel is then still reported.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import cv2
 import numpy as np
 
 from darkpath.edge.background import in_range_all
+from darkpath.schemas.config import ShadowConfig
 
 
 class ShadowError(ValueError):
-    """Bad shadow parameters."""
-
-
-@dataclass
-class ShadowParams:
-    """Mirrors the ``shadow`` section of a camera in the site YAML."""
-
-    enabled: bool = True
-    beta: float = 0.8
-    gamma: float = 1.0
-    chroma_tol: float = 0.1
-
-    def __post_init__(self) -> None:
-        if not 0.0 < self.beta < self.gamma:
-            raise ShadowError(f"need 0 < beta < gamma, got beta={self.beta}, gamma={self.gamma}")
-        if self.chroma_tol < 0:
-            raise ShadowError(f"chroma_tol must be >= 0, got {self.chroma_tol}")
+    """Shadow removal used before its bounds were set."""
 
 
 class ShadowFilter:
     """Per-pixel shadow bounds from I_b, refreshed when the background changes."""
 
-    def __init__(self, params: ShadowParams | None = None) -> None:
-        self.params = params or ShadowParams()
+    def __init__(self, params: ShadowConfig | None = None) -> None:
+        self.params = params or ShadowConfig()
         self.lower: np.ndarray | None = None
         self.upper: np.ndarray | None = None
         self._mean: np.ndarray | None = None

@@ -97,23 +97,82 @@ class GroundPoint(_Section):
     ground: tuple[float, float] = Field(description="(x, y) metres in the site frame")
 
 
-class BackgroundConfig(_Section):
-    train_frames: int = Field(40, ge=2)
-    k: float = Field(4.0, gt=0)
+class _Edge(_Section):
+    """An edge component's parameters: the one definition, used directly by edge/ (frozen)."""
+
+    model_config = ConfigDict(extra="forbid", validate_default=True, frozen=True)
+
+
+class Mog2Config(_Edge):
+    """OpenCV's MOG2 (Zivkovic 2004), for ``background.model: mog2``."""
+
+    history: int = Field(500, ge=2, description="frames of history")
+    var_threshold: float = Field(16.0, gt=0, description="squared Mahalanobis distance to a mode")
+    detect_shadows: bool = Field(True, description="MOG2's own shadow test (its shadows are background)")
+
+
+class KnnConfig(_Edge):
+    """OpenCV's KNN background subtractor, for ``background.model: knn``."""
+
+    history: int = Field(500, ge=2, description="frames of history")
+    dist2_threshold: float = Field(400.0, gt=0, description="squared distance to count a sample near")
+    detect_shadows: bool = Field(True, description="KNN's own shadow test (its shadows are background)")
+
+
+class BackgroundConfig(_Edge):
+    """The background model (edge/background.py): the paper's band rule, trained robustly."""
+
+    model: Literal["w4", "mog2", "knn"] = Field(
+        "w4", description="w4: the paper's band rule (edge/background.py); mog2 / knn: OpenCV's")
+    train_frames: int = Field(40, ge=2, description="training samples per pixel")
+    train_stride: int = Field(
+        3, ge=1, description="take every n-th frame for training, so the window outlasts a "
+        "passer-by (train_frames x train_stride frames in all)")
+    k: float = Field(4.0, gt=0, description="band width in units of D (PAPER.md, eq. 1)")
     d_mode: Literal["global", "pixel"] = Field("pixel", description="per-pixel D measured better")
     color: bool = False
-    min_area_px: int = Field(60, ge=1)
-    min_area_m2: float = Field(0.02, ge=0)
-    update_rate: float = Field(0.02, ge=0, le=1)
-    absorb_after_s: float = Field(30.0, gt=0)
-    retrain_fraction: float = Field(0.6, gt=0, le=1)
-    morph_kernel: int = Field(3, ge=1)
+    update_rate: float = Field(0.02, ge=0, le=1, description="per-frame blend of background pixels")
+    absorb_after_s: float = Field(30.0, gt=0, description="a blob still this long becomes background")
+    retrain_fraction: float = Field(0.6, gt=0, le=1, description="this much foreground at once: retrain")
+    retrain_after_frames: int = Field(2, ge=1)
+    update_every: int = Field(8, ge=1, description="upkeep (update, band, ghosts) every n frames")
+    reject_sigma: float = Field(
+        2.5, gt=0, description="training samples farther than this many robust sigmas (MAD) from "
+        "the pixel's median are not background")
+    d_floor: float = Field(2.0, ge=0, description="D is at least this many grey levels")
+    gain_compensation: bool = True
+    gain_sample_step: int = Field(8, ge=1)
+    band_quantile: float = Field(
+        0.1, gt=0, lt=0.5, description="after training N and M keep tracking this low / high "
+        "quantile of the pixels classified background")
+    band_step: float = Field(2.0, ge=0, description="grey levels N and M move per upkeep (0: fixed)")
+    ghost_edge_ratio: float = Field(
+        0.5, ge=0, lt=1, description="a blob whose outline has less than this fraction of the "
+        "background's edge strength in the frame is a ghost and is absorbed (0: off)")
+    mog2: Mog2Config = Field(default_factory=Mog2Config)
+    knn: KnnConfig = Field(default_factory=KnnConfig)
 
 
-class ShadowConfig(_Section):
+class BlobConfig(_Edge):
+    """Mask to blobs (edge/blobs.py)."""
+
+    scale: int = Field(2, ge=1, description="morphology and labelling on the mask reduced by this")
+    min_fill: float = Field(0.3, gt=0, le=1, description="a reduced pixel is on at this fill")
+    morph_kernel: int = Field(3, ge=1, description="closing kernel size, reduced pixels")
+    open_iterations: int = Field(0, ge=0)
+    close_iterations: int = Field(1, ge=0)
+    min_area_px: int = Field(60, ge=1, description="smallest blob in pixels")
+    min_area_m2: float = Field(0.02, ge=0, description="smallest blob on the ground")
+    connectivity: Literal[4, 8] = 8
+
+
+class ShadowConfig(_Edge):
+    """Shadow removal, eq. 2 (edge/shadows.py)."""
+
     enabled: bool = True
     beta: float = Field(0.8, gt=0)
     gamma: float = Field(1.0, gt=0)
+    chroma_tol: float = Field(0.1, ge=0, description="colour: the channels' ratios agree this well")
 
     @model_validator(mode="after")
     def _band(self) -> ShadowConfig:
@@ -122,8 +181,8 @@ class ShadowConfig(_Section):
         return self
 
 
-class FootConfig(_Section):
-    """Where on a blob a person stands (edge/foot.py)."""
+class FootConfig(_Edge):
+    """Where on a blob a person stands (edge/foot.py) and how big a person is (edge/person.py)."""
 
     axis: Literal["centroid", "box"] = Field(
         "centroid", description="centroid: on the camera ray through the blob centroid; box: the "
@@ -141,12 +200,95 @@ class FootConfig(_Section):
         "point is two people, one behind the other, and is cut at the near one's head "
         "(edge/stacked.py); 0 disables")
     person_height_m: float = Field(1.7, ge=0.5, le=2.5, description="a standing person's height")
+    person_width_m: float = Field(0.5, ge=0.2, le=1.5, description="a person's width, arms in")
+    min_height_m: float = Field(
+        0.6, ge=0, description="a blob shorter than a person this tall at its foot point is not a "
+        "person (unless its foot is hidden or cut by the border; 0: off)")
+    join_gap_m: float = Field(
+        0.4, ge=0, description="a blob too short for a person, above another in the same columns "
+        "and at most this far above it, is the same person (split clothing); 0: off")
+    split_width_ratio: float = Field(
+        1.7, ge=0, description="a blob wider than this many person widths is people side by side "
+        "and is cut at its column profile's valleys; 0: off")
+
+    @field_validator("split_width_ratio", "stack_ratio")
+    @classmethod
+    def _ratio(cls, v: float) -> float:
+        if 0 < v < 1:
+            raise ValueError(f"must be 0 (off) or >= 1, got {v}")
+        return v
 
 
-class MarkerConfig(_Section):
+class MarkerConfig(_Edge):
+    """The guards' marker colour, OpenCV HSV (H 0-179, S and V 0-255) (edge/marker.py)."""
+
     hsv_lower: tuple[int, int, int] = (5, 150, 120)
     hsv_upper: tuple[int, int, int] = (22, 255, 255)
     min_score: float = Field(0.1, ge=0, le=1)
+
+    @field_validator("hsv_lower", "hsv_upper")
+    @classmethod
+    def _hsv(cls, v: tuple[int, int, int]) -> tuple[int, int, int]:
+        if not 0 <= v[0] <= 179 or not all(0 <= c <= 255 for c in v[1:]):
+            raise ValueError(f"must be (H 0-179, S 0-255, V 0-255), got {v}")
+        return v
+
+    @model_validator(mode="after")
+    def _ranges(self) -> MarkerConfig:
+        for c, name in ((1, "S"), (2, "V")):
+            if self.hsv_lower[c] > self.hsv_upper[c]:
+                raise ValueError(f"marker {name} range is empty: lower {self.hsv_lower[c]} > "
+                                 f"upper {self.hsv_upper[c]}")
+        return self
+
+
+Polygon = list[tuple[float, float]]
+
+
+def _segments_cross(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float],
+                    d: tuple[float, float]) -> bool:
+    """Whether segments ab and cd properly cross or touch (collinear overlap included)."""
+    def orient(p: tuple[float, float], q: tuple[float, float], r: tuple[float, float]) -> float:
+        return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+
+    def on(p: tuple[float, float], q: tuple[float, float], r: tuple[float, float]) -> bool:
+        return (min(p[0], q[0]) <= r[0] <= max(p[0], q[0])
+                and min(p[1], q[1]) <= r[1] <= max(p[1], q[1]))
+
+    o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
+    if ((o1 > 0) != (o2 > 0)) and ((o3 > 0) != (o4 > 0)) and o1 and o2 and o3 and o4:
+        return True
+    return any(o == 0 and on(p, q, r) for o, p, q, r in
+               ((o1, a, b, c), (o2, a, b, d), (o3, c, d, a), (o4, c, d, b)))
+
+
+def polygon_problem(poly: Polygon, size: tuple[int, int]) -> str | None:
+    """Why ``poly`` (image pixels) is not a usable mask polygon in a ``size`` (w, h) image."""
+    w, h = size
+    if len(poly) < 3:
+        return f"needs at least 3 points, got {len(poly)}"
+    for u, v in poly:
+        if not (0 <= u <= w and 0 <= v <= h):
+            return f"point ({u:g}, {v:g}) is outside the {w}x{h} image"
+    n = len(poly)
+    area2 = sum(poly[i][0] * poly[(i + 1) % n][1] - poly[(i + 1) % n][0] * poly[i][1]
+                for i in range(n))
+    if abs(area2) < 1e-9:
+        return "has no area"
+    for i in range(n):
+        for j in range(i + 1, n):
+            if j == i + 1 or (i == 0 and j == n - 1):
+                continue  # neighbours share a vertex
+            if _segments_cross(poly[i], poly[(i + 1) % n], poly[j], poly[(j + 1) % n]):
+                return f"is self-intersecting (edges {i} and {j} cross)"
+    return None
+
+
+class MaskConfig(_Edge):
+    """Image regions the edge ignores (timestamp overlays, fluttering tape, trees, screens)."""
+
+    ignore: list[Polygon] = Field(
+        default_factory=list, description="polygons [[u, v], ...] in raw image pixels")
 
 
 class CameraConfig(_Section):
@@ -161,9 +303,11 @@ class CameraConfig(_Section):
     homography: list[list[float]] | None = None
     ground_points: list[GroundPoint] = Field(default_factory=list)
     background: BackgroundConfig = Field(default_factory=BackgroundConfig)
+    blobs: BlobConfig = Field(default_factory=BlobConfig)
     shadow: ShadowConfig = Field(default_factory=ShadowConfig)
     foot: FootConfig = Field(default_factory=FootConfig)
     marker: MarkerConfig = Field(default_factory=MarkerConfig)
+    mask: MaskConfig = Field(default_factory=MaskConfig)
 
     @field_validator("homography")
     @classmethod
@@ -171,6 +315,14 @@ class CameraConfig(_Section):
         if v is not None and (len(v) != 3 or any(len(r) != 3 for r in v)):
             raise ValueError("homography must be 3x3")
         return v
+
+    @model_validator(mode="after")
+    def _mask(self) -> CameraConfig:
+        for i, poly in enumerate(self.mask.ignore):
+            problem = polygon_problem(poly, self.image_size)
+            if problem:
+                raise ValueError(f"mask.ignore.{i}: polygon {problem}")
+        return self
 
     @model_validator(mode="after")
     def _ground(self) -> CameraConfig:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from darkpath.edge.background import BackgroundError, BackgroundModel, BackgroundParams, train_w4
+from darkpath.edge.background import BackgroundError, BackgroundModel, train_w4
 from darkpath.edge.blobs import foot_points
 from darkpath.edge.pipeline import EdgeParams, EdgePipeline
-from darkpath.edge.shadows import ShadowParams
+from darkpath.schemas.config import BackgroundConfig, ShadowConfig
 
 from .synth import floor, render
 
@@ -16,7 +16,8 @@ SHADOW = (220, 150, 300, 225)
 
 
 def _pipeline(**bg: object) -> EdgePipeline:
-    params = EdgeParams(background=BackgroundParams(**{"train_frames": 30, **bg}), fps=10.0)
+    params = EdgeParams(background=BackgroundConfig(**{"train_frames": 30, "train_stride": 1, **bg}),
+                        fps=10.0)
     return EdgePipeline(params)
 
 
@@ -73,8 +74,8 @@ def test_shadow_attached_to_the_object_keeps_the_box_tight() -> None:
     blobs = p.process(render(base, rng, rect=rect, shadow=cast, noise=0.7))
     assert len(blobs) == 1
     np.testing.assert_array_equal(blobs.bbox[0], rect)
-    p_off = EdgePipeline(EdgeParams(background=BackgroundParams(train_frames=30),
-                                    shadow=ShadowParams(enabled=False)))
+    p_off = EdgePipeline(EdgeParams(background=BackgroundConfig(train_frames=30, train_stride=1),
+                                    shadow=ShadowConfig(enabled=False)))
     _train(p_off, base, rng, noise=0.7)
     b_off = p_off.process(render(base, rng, rect=rect, shadow=cast, noise=0.7))
     assert b_off.bbox[0, 3] == 175  # without shadow removal the foot point drops to the shadow
@@ -102,8 +103,8 @@ def test_highlight_band_is_configurable() -> None:
     x0, y0, x1, y1 = SHADOW
     lit[y0:y1, x0:x1] *= 1.15
     for gamma, expect in ((1.0, 1), (1.2, 0)):
-        p = EdgePipeline(EdgeParams(background=BackgroundParams(train_frames=30),
-                                    shadow=ShadowParams(gamma=gamma)))
+        p = EdgePipeline(EdgeParams(background=BackgroundConfig(train_frames=30, train_stride=1),
+                                    shadow=ShadowConfig(gamma=gamma)))
         _train(p, base, rng, noise=0.7)
         assert len(p.process(render(lit, rng, rect=None, noise=0.7))) == expect
 
@@ -150,11 +151,13 @@ def test_stopped_object_is_absorbed() -> None:
     assert np.abs(p.model.mean[90:140, 155:170] - 30.0).max() < 6  # it became background
 
 
-@pytest.mark.parametrize(("rate", "expect_clean"), [(0.05, True), (0.0, False)])
-def test_slow_local_light_drift_is_followed(rate: float, expect_clean: bool) -> None:
+@pytest.mark.parametrize(("rate", "step", "expect_clean"),
+                         [(0.05, 0.0, True), (0.0, 2.0, True), (0.0, 0.0, False)])
+def test_slow_local_light_drift_is_followed(rate: float, step: float, expect_clean: bool) -> None:
+    """By the slow update of I_b, or by the band upkeep alone; not with both off."""
     rng = np.random.default_rng(8)
     base = floor(8)
-    p = _pipeline(update_rate=rate, gain_compensation=False)
+    p = _pipeline(update_rate=rate, band_step=step, gain_compensation=False)
     _train(p, base, rng, noise=1.0)
     drift = np.zeros_like(base)
     last = 0
@@ -165,14 +168,14 @@ def test_slow_local_light_drift_is_followed(rate: float, expect_clean: bool) -> 
 
 
 def test_bad_frames_raise() -> None:
-    m = BackgroundModel(BackgroundParams(train_frames=3))
+    m = BackgroundModel(BackgroundConfig(train_frames=3, train_stride=1))
     with pytest.raises(BackgroundError, match="gray"):
         m.apply(np.zeros((10, 10, 3), np.uint8))
     m.apply(np.zeros((10, 10), np.uint8))
     with pytest.raises(BackgroundError, match="differs"):
         m.apply(np.zeros((12, 10), np.uint8))
-    with pytest.raises(BackgroundError, match="d_mode"):
-        BackgroundParams(d_mode="median")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="d_mode"):
+        BackgroundConfig(d_mode="median")  # type: ignore[arg-type]
 
 
 def test_foot_points_are_bottom_centres() -> None:

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from darkpath.edge.calibration import CameraIntrinsics, image_to_ground
-from darkpath.edge.foot import CameraGeometry, FootError, FootLocator, FootParams
+from darkpath.edge.foot import CameraGeometry, FootLocator
+from darkpath.schemas.config import FootConfig
 
 K = np.array([[300.0, 0, 320], [0, 300, 240], [0, 0, 1]])
 CAM = np.array([0.5, -1.0, 4.0])  # camera centre, metres (z up)
@@ -66,14 +67,14 @@ def test_upright_cylinder_ground_point_is_its_centre(centre: tuple[float, float]
     radius = 0.15
     mask = _cylinder_mask(R, centre, radius, 1.7)
     bbox, masks = _blob(mask)
-    loc = FootLocator(FootParams(half_depth_m=radius), H, CameraIntrinsics(K, np.zeros(5)))
+    loc = FootLocator(FootConfig(half_depth_m=radius), H, CameraIntrinsics(K, np.zeros(5)))
     foot, ground = loc.locate(bbox, masks)
     err = np.linalg.norm(ground[0] - centre)
     # within a pixel and a half of ground at the foot (the silhouette is rasterised)
     px = np.linalg.norm(np.diff(image_to_ground(H, foot[0] + [[0, 0], [0, 1.0]]), axis=0))
     assert err < 0.01 + 1.5 * px, (ground, centre, px)
     # the paper's bottom centre of the box lands on the near edge or beside it
-    box = FootLocator(FootParams(axis="box", half_depth_m=0.0), H, None)
+    box = FootLocator(FootConfig(axis="box", half_depth_m=0.0), H, None)
     _, g_box = box.locate(bbox, masks)
     assert np.linalg.norm(g_box[0] - centre) > err + 0.1
     # the foot pixel is the near edge of the footprint: on the ray to the nadir
@@ -86,13 +87,13 @@ def test_an_arm_out_to_one_side_barely_moves_the_ground_point() -> None:
     H = _homography(R)
     centre = (3.0, 4.0)
     mask = _cylinder_mask(R, centre, 0.15, 1.7)
-    loc = FootLocator(FootParams(half_depth_m=0.15), H, CameraIntrinsics(K, np.zeros(5)))
+    loc = FootLocator(FootConfig(half_depth_m=0.15), H, CameraIntrinsics(K, np.zeros(5)))
     g0 = loc.locate(*_blob(mask))[1][0]
     arm = _project(R, np.array([[3.1, 4.0, 1.4], [3.7, 4.2, 0.9]]))
     cv2.line(mask, tuple(int(v) for v in arm[0]), tuple(int(v) for v in arm[1]), 255, 3)
     bbox, masks = _blob(mask)
     g1 = loc.locate(bbox, masks)[1][0]
-    box = FootLocator(FootParams(axis="box", half_depth_m=0.15), H,
+    box = FootLocator(FootConfig(axis="box", half_depth_m=0.15), H,
                       CameraIntrinsics(K, np.zeros(5)))
     g_box = box.locate(bbox, masks)[1][0]
     assert np.linalg.norm(g1 - g0) < 0.05
@@ -108,7 +109,7 @@ def test_legs_lost_as_shadow_are_recovered_from_the_raw_foreground() -> None:
     hip = _project(R, np.array([[*centre, 0.85]]))[0]
     mask = raw.copy()
     mask[int(hip[1]):] = 0  # the legs fell inside the shadow band
-    loc = FootLocator(FootParams(half_depth_m=0.15), H, CameraIntrinsics(K, np.zeros(5)))
+    loc = FootLocator(FootConfig(half_depth_m=0.15), H, CameraIntrinsics(K, np.zeros(5)))
     bbox, masks = _blob(mask)
     without = loc.locate(bbox, masks)[1][0]
     recovered = loc.locate(bbox, masks, raw)[1][0]
@@ -129,14 +130,14 @@ def test_without_intrinsics_the_column_through_the_centroid_is_used() -> None:
     mask[100:300, 200:230] = 255
     mask[150:160, 230:300] = 255  # an arm: the box widens, the centroid barely moves
     bbox, masks = _blob(mask)
-    foot, ground = FootLocator(FootParams(half_depth_m=0.0), H, None).locate(bbox, masks)
+    foot, ground = FootLocator(FootConfig(half_depth_m=0.0), H, None).locate(bbox, masks)
     assert foot[0, 1] == 299.5
     assert 214.5 < foot[0, 0] < 230 < (200 + 300 - 1) / 2
     np.testing.assert_allclose(ground[0], image_to_ground(H, foot)[0])
 
 
 def test_bad_foot_parameters_are_named() -> None:
-    with pytest.raises(FootError, match="axis"):
-        FootParams(axis="middle")  # type: ignore[arg-type]
-    with pytest.raises(FootError, match="half_depth_m"):
-        FootParams(half_depth_m=-0.1)
+    with pytest.raises(ValueError, match="axis"):
+        FootConfig(axis="middle")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="half_depth_m"):
+        FootConfig(half_depth_m=-0.1)

@@ -6,14 +6,15 @@ import cv2
 import numpy as np
 import pytest
 
-from darkpath.edge.background import BackgroundParams
 from darkpath.edge.calibration import CameraIntrinsics, distort_points, image_to_ground, undistort_points
-from darkpath.edge.marker import MarkerError, MarkerParams, hsv_in_range, marker_scores
+from darkpath.edge.marker import hsv_in_range, marker_scores
 from darkpath.edge.pipeline import EdgeConfigError, EdgeParams, EdgePipeline
+from darkpath.schemas.config import BackgroundConfig, CameraConfig, MarkerConfig
 
 from .synth import floor, render
 
 ORANGE_BGR = (0, 128, 255)  # OpenCV HSV (15, 255, 255)
+ORANGE = MarkerConfig(hsv_lower=(5, 150, 120), hsv_upper=(22, 255, 255))
 RED_BGR = (10, 0, 250)  # hue ~178: just below the wrap
 
 
@@ -28,29 +29,31 @@ def _blob_frame(colour: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray, l
 
 def test_marker_score_is_fraction_of_blob_pixels() -> None:
     frame, bbox, masks = _blob_frame(ORANGE_BGR)
-    s = marker_scores(frame, bbox, masks, MarkerParams((5, 150, 120), (22, 255, 255)))
+    s = marker_scores(frame, bbox, masks, ORANGE)
     assert s[0] == pytest.approx(0.5)
-    none = marker_scores(frame, bbox, masks, MarkerParams((100, 150, 120), (130, 255, 255)))
+    none = marker_scores(frame, bbox, masks, MarkerConfig(hsv_lower=(100, 150, 120),
+                                                          hsv_upper=(130, 255, 255)))
     assert none[0] == 0.0
     masks[0][:30] = 0  # the blob is only its bottom half
-    assert marker_scores(frame, bbox, masks, MarkerParams((5, 150, 120), (22, 255, 255)))[0] == 0
+    assert marker_scores(frame, bbox, masks, ORANGE)[0] == 0
 
 
 def test_marker_hue_wraps_around_red() -> None:
     frame, bbox, masks = _blob_frame(RED_BGR)
-    wrap = MarkerParams((170, 150, 120), (8, 255, 255))
+    wrap = MarkerConfig(hsv_lower=(170, 150, 120), hsv_upper=(8, 255, 255))
     assert marker_scores(frame, bbox, masks, wrap)[0] == pytest.approx(0.5)
     hsv = cv2.cvtColor(np.array([[[0, 0, 255], [0, 255, 0]]], np.uint8), cv2.COLOR_BGR2HSV)
     assert list(hsv_in_range(hsv, (170, 100, 100), (8, 255, 255))[0]) == [255, 0]
-    with pytest.raises(MarkerError, match="S range is empty"):
-        MarkerParams((0, 200, 0), (10, 100, 255))
-    with pytest.raises(MarkerError, match="H 0-179"):
-        MarkerParams((0, 0, 0), (200, 255, 255))
+    with pytest.raises(ValueError, match="S range is empty"):
+        MarkerConfig(hsv_lower=(0, 200, 0), hsv_upper=(10, 100, 255))
+    with pytest.raises(ValueError, match="H 0-179"):
+        MarkerConfig(hsv_lower=(0, 0, 0), hsv_upper=(200, 255, 255))
 
 
-def _site_camera(H: np.ndarray, intr: CameraIntrinsics | None = None) -> dict:
-    cam = {"source": "x.avi", "fps": 10.0, "background": {"train_frames": 20, "min_area_px": 40,
-           "min_area_m2": 0.05, "morph_kernel": 3}, "shadow": {"enabled": True},
+def _site_camera(H: np.ndarray, intr: CameraIntrinsics | None = None) -> CameraConfig:
+    cam = {"source": "x.avi", "fps": 10.0, "background": {"train_frames": 20, "train_stride": 1},
+           "blobs": {"min_area_px": 40, "min_area_m2": 0.05, "morph_kernel": 3},
+           "shadow": {"enabled": True},
            "marker": {"hsv_lower": [5, 150, 120], "hsv_upper": [22, 255, 255]}}
     rng = np.random.default_rng(0)
     px = rng.uniform([10, 10], [310, 230], (8, 2))
@@ -60,15 +63,15 @@ def _site_camera(H: np.ndarray, intr: CameraIntrinsics | None = None) -> dict:
                                                                                   strict=True)]
     if intr is not None:
         cam["intrinsics"] = intr.to_mapping()
-    return cam
+    return CameraConfig.model_validate(cam)
 
 
 def test_pipeline_projects_foot_points_through_undistortion_and_homography() -> None:
     H = np.array([[0.02, 0.0, -3.0], [0.0, 0.03, -1.0], [0.0, 0.0005, 1.0]])
     intr = CameraIntrinsics(np.array([[300.0, 0, 160], [0, 300, 120], [0, 0, 1]]),
                             np.array([-0.2, 0.05, 0, 0, 0]))
-    params = EdgeParams.from_mapping(_site_camera(H, intr))
-    assert params.blobs.min_area_px == 40 and params.min_area_m2 == 0.05
+    params = EdgeParams.from_camera(_site_camera(H, intr))
+    assert params.blobs.min_area_px == 40 and params.blobs.min_area_m2 == 0.05
     p = EdgePipeline(params)
     rng = np.random.default_rng(1)
     base = floor(1, colour=True)
@@ -92,17 +95,18 @@ def test_pipeline_projects_foot_points_through_undistortion_and_homography() -> 
     assert blobs.area_m2[0] > 0.05
     assert set(p.timings) >= {"segment", "shadow", "blobs", "ground", "marker", "total"}
     # the same blob is dropped when the ground-area floor is above its area
-    params.min_area_m2 = float(blobs.area_m2[0]) * 1.5
+    params.blobs = params.blobs.model_copy(update={"min_area_m2": float(blobs.area_m2[0]) * 1.5})
     assert len(p.process(frame)) == 0
 
 
 def test_camera_section_errors_name_the_field() -> None:
     with pytest.raises(EdgeConfigError, match="ground_points"):
-        EdgeParams.from_mapping({"ground_points": [{"pixel": [0, 0], "ground": [0, 0]}] * 4})
-    with pytest.raises(EdgeConfigError, match="unexpected keyword"):
-        EdgeParams.from_mapping({"background": {"trian_frames": 3}})
+        EdgeParams.from_camera(CameraConfig.model_validate(
+            {"source": "x.avi", "ground_points": [{"pixel": [0, 0], "ground": [0, 0]}] * 4}))
+    with pytest.raises(ValueError, match="trian_frames"):
+        BackgroundConfig.model_validate({"trian_frames": 3})
     with pytest.raises(ValueError, match="colour mode needs BGR"):
-        EdgePipeline(EdgeParams(background=BackgroundParams(color=True))).process(
+        EdgePipeline(EdgeParams(background=BackgroundConfig(color=True))).process(
             np.zeros((10, 10), np.uint8))
 
 

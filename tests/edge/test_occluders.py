@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from darkpath.edge.calibration import CameraIntrinsics
-from darkpath.edge.foot import FootLocator, FootParams
+from darkpath.edge.foot import FootLocator
 from darkpath.edge.occluders import OccluderError, Occluders
+from darkpath.schemas.config import FootConfig
 from tests.edge.test_foot import CAM, K, _blob, _cylinder_mask, _homography, _pose, _project
 
 RES = 0.05
@@ -36,8 +37,8 @@ def _box_image(R: np.ndarray, shape: tuple[int, int] = (480, 640)) -> np.ndarray
 def _locators(H: np.ndarray) -> tuple[FootLocator, FootLocator]:
     intr = CameraIntrinsics(K, np.zeros(5))
     occ = Occluders(_grid(), RES, (0.0, 0.0), BOX_H)
-    return (FootLocator(FootParams(half_depth_m=0.15), H, intr),
-            FootLocator(FootParams(half_depth_m=0.15), H, intr, occ))
+    return (FootLocator(FootConfig(half_depth_m=0.15), H, intr),
+            FootLocator(FootConfig(half_depth_m=0.15), H, intr, occ))
 
 
 def test_a_person_seen_over_a_box_is_flagged_and_moved_back_toward_him() -> None:
@@ -69,7 +70,7 @@ def test_a_person_in_full_view_is_not_flagged_and_not_moved(centre: tuple[float,
     if centre == PERSON:  # the same spot with the box taken away: the feet are seen
         mask = _cylinder_mask(R, centre, 0.15, 1.7)
         plain, _ = _locators(H)
-        aware = FootLocator(FootParams(half_depth_m=0.15), H, CameraIntrinsics(K, np.zeros(5)),
+        aware = FootLocator(FootConfig(half_depth_m=0.15), H, CameraIntrinsics(K, np.zeros(5)),
                             Occluders(np.zeros((200, 200), bool), RES, (0.0, 0.0), BOX_H))
     else:
         mask = _cylinder_mask(R, centre, 0.15, 1.7)

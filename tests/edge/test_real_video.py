@@ -8,9 +8,9 @@ import cv2
 import numpy as np
 import pytest
 
-from darkpath.edge.background import BackgroundParams
 from darkpath.edge.pipeline import EdgeParams, EdgePipeline
 from darkpath.edge.sources import open_source
+from darkpath.schemas.config import BackgroundConfig
 
 
 @pytest.mark.parametrize(("name", "n_frames", "colour"),
@@ -19,7 +19,7 @@ from darkpath.edge.sources import open_source
 def test_traffic_video_runs_and_vehicles_make_blobs(shared_data: Path, name: str,
                                                     n_frames: int, colour: bool) -> None:
     src = open_source(shared_data / "bgslibrary_traffic" / name, "traffic")
-    p = EdgePipeline(EdgeParams(background=BackgroundParams(color=colour)))
+    p = EdgePipeline(EdgeParams(background=BackgroundConfig(color=colour)))
     counts, big, states, fg_frac = [], 0, set(), []
     for fr in src:
         if fr.index >= n_frames:

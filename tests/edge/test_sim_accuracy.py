@@ -30,7 +30,7 @@ import pytest
 
 from darkpath.edge.pipeline import EdgeParams, EdgePipeline
 from darkpath.edge.sources import open_source
-from darkpath.schemas.config import load_site
+from darkpath.schemas.config import CameraConfig, load_site
 
 SEED = 4242  # not among the runs looked at while choosing the foot-point rules
 # colour segmentation: in gray, a green shirt or an orange vest on grey concrete falls inside the
@@ -76,7 +76,7 @@ def score_run(run: Path, overrides: dict[str, Any] | None = None) -> dict[str, C
         section = cam.model_dump(mode="python")
         for k, v in (overrides or {}).items():
             section[k] = {**(section.get(k) or {}), **v}
-        pipe = EdgePipeline(EdgeParams.from_mapping(section))
+        pipe = EdgePipeline(EdgeParams.from_camera(CameraConfig.model_validate(section)))
         sc = CameraScore()
         for fr in open_source(str(run / cam.source), name, fps=cam.fps):
             blobs = pipe.process(fr.image)

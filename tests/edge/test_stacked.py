@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from darkpath.edge.calibration import CameraIntrinsics
-from darkpath.edge.foot import CameraGeometry, FootError, FootLocator, FootParams
+from darkpath.edge.foot import CameraGeometry, FootLocator
 from darkpath.edge.stacked import person_pixel_height, split_stacked
+from darkpath.schemas.config import FootConfig
 from tests.edge.test_foot import CAM, K, _blob, _cylinder_mask, _homography, _pose
 
 NEAR = np.array([3.0, 4.0])
@@ -15,7 +16,7 @@ RAY = (NEAR - CAM[:2]) / np.linalg.norm(NEAR - CAM[:2])
 
 
 def _locator(R: np.ndarray) -> FootLocator:
-    return FootLocator(FootParams(half_depth_m=0.15), _homography(R), CameraIntrinsics(K, np.zeros(5)))
+    return FootLocator(FootConfig(half_depth_m=0.15), _homography(R), CameraIntrinsics(K, np.zeros(5)))
 
 
 def test_person_pixel_height_is_the_projected_height() -> None:
@@ -73,7 +74,7 @@ def test_camera_geometry_scale_images_a_point_above_the_ground() -> None:
 
 
 def test_bad_stack_parameters_are_named() -> None:
-    with pytest.raises(FootError, match="stack_ratio"):
-        FootParams(stack_ratio=0.5)
-    with pytest.raises(FootError, match="person_height_m"):
-        FootParams(person_height_m=3.0)
+    with pytest.raises(ValueError, match="stack_ratio"):
+        FootConfig(stack_ratio=0.5)
+    with pytest.raises(ValueError, match="person_height_m"):
+        FootConfig(person_height_m=3.0)

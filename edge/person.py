@@ -1,0 +1,162 @@
+"""The person model: how big a person standing at a blob's foot point looks to this camera.
+
+With the calibration (H and K, edge/foot.py's ``CameraGeometry``) a person ``person_height_m``
+tall standing at ground point g is ``e`` pixels tall in the image (edge/stacked.py's
+``person_pixel_height``) and about e · width/height wide. Blobs are then judged against it:
+
+- **split clothing, joined**: trousers matching the floor split a person into a torso blob and
+  a feet blob. The torso's foot point is its waist, which maps 1-2 m too far; there a person
+  would be taller than the torso is (``h < JOIN_SHORT · e``). Such a part, above another blob
+  in the same columns, at most ``join_gap_m`` (at the lower blob's distance) above it and
+  together no taller than a person there (``JOIN_TALL``), is joined to it.
+- **side by side, split**: a blob wider than ``split_width_ratio`` person widths and at least
+  ``SPLIT_MIN_HEIGHT`` of a person tall is that many people next to each other; it is cut at
+  the valleys of its column profile (the foreground count per column, where two bodies meet
+  it is lowest), each searched near the even cut.
+- **not a person, dropped**: a blob shorter than a person ``min_height_m`` tall at its foot
+  point (tape, a leaf, noise), or flatter than ``MIN_ASPECT`` (height / width). Blobs whose
+  foot is hidden or cut by the image border are kept: their foot point is a guess.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+JOIN_SHORT = 0.8  # a part shorter than this × a person at its own foot point is not a person
+JOIN_TALL = 1.25  # joined parts are at most this × a person at the lower part's foot point
+JOIN_OVERLAP = 0.5  # of the narrower part's width, shared columns
+SPLIT_MIN_HEIGHT = 0.6  # of a person's height: only full-height blobs are split sideways
+SPLIT_SEARCH = 0.3  # of a person's width: a cut's valley is searched this far from the even cut
+MAX_SIDE_BY_SIDE = 4
+MIN_ASPECT = 0.5  # height / width of a blob that can be one or more people standing
+
+
+def _tight(part: np.ndarray, x0: int, y0: int) -> tuple[tuple[int, int, int, int], np.ndarray] | None:
+    rows = np.flatnonzero(part.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(part.any(axis=0))
+    r0, r1, c0, c1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+    return (x0 + c0, y0 + r0, x0 + c1, y0 + r1), np.ascontiguousarray(part[r0:r1, c0:c1])
+
+
+def join_split_parts(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
+                     gap_px: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+    """Join each too-short blob to the blob below it in the same columns.
+
+    ``e`` (B,): a person's pixel height at each blob's foot point (NaN: unknown); ``gap_px``
+    (B,): the largest vertical gap, in pixels at each blob's distance. Returns boxes, masks and
+    whether each output blob is a join (B',).
+    """
+    bb = np.asarray(bbox, np.int64).reshape(-1, 4)
+    B = bb.shape[0]
+    h = bb[:, 3] - bb[:, 1]
+    with np.errstate(invalid="ignore"):
+        short = np.isfinite(e) & (h < JOIN_SHORT * e)
+    if B < 2 or not short.any():
+        return bbox, list(masks), np.zeros(B, bool)
+    boxes = [tuple(int(v) for v in b) for b in bb]
+    out_masks = list(masks)
+    alive = np.ones(B, bool)
+    joined = np.zeros(B, bool)
+    # upper parts from the top: each joins the nearest blob below it that fits
+    for a in sorted(np.flatnonzero(short).tolist(), key=lambda i: boxes[i][1]):
+        if not alive[a]:
+            continue
+        ax0, ay0, ax1, ay1 = boxes[a]
+        best, best_gap = -1, np.inf
+        for b in range(B):
+            if b == a or not alive[b] or not np.isfinite(e[b]):
+                continue
+            bx0, by0, bx1, by1 = boxes[b]
+            gap = by0 - ay1
+            overlap = min(ax1, bx1) - max(ax0, bx0)
+            if (by1 <= ay1 or gap > gap_px[b] or gap < -0.25 * (ay1 - ay0)
+                    or overlap < JOIN_OVERLAP * min(ax1 - ax0, bx1 - bx0)
+                    or by1 - ay0 > JOIN_TALL * e[b]):
+                continue
+            if gap < best_gap:
+                best, best_gap = b, gap
+        if best < 0:
+            continue
+        bx0, by0, bx1, by1 = boxes[best]
+        nx0, ny0, nx1, ny1 = min(ax0, bx0), min(ay0, by0), max(ax1, bx1), max(ay1, by1)
+        m = np.zeros((ny1 - ny0, nx1 - nx0), np.uint8)
+        for i in (a, best):
+            x0, y0, x1, y1 = boxes[i]
+            np.maximum(m[y0 - ny0:y1 - ny0, x0 - nx0:x1 - nx0], out_masks[i],
+                       out=m[y0 - ny0:y1 - ny0, x0 - nx0:x1 - nx0])
+        boxes[best] = (nx0, ny0, nx1, ny1)
+        out_masks[best] = m
+        alive[a] = False
+        joined[best] = True
+        short[best] = False
+    keep = np.flatnonzero(alive)
+    return (np.asarray([boxes[i] for i in keep], np.int32).reshape(-1, 4),
+            [out_masks[i] for i in keep], joined[keep])
+
+
+def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
+                       width_px: np.ndarray, ratio: float
+                       ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+    """Cut each blob wider than ``ratio`` × ``width_px`` (a person's pixel width at its foot
+    point, (B,)) into round(width / width_px) parts at its column profile's valleys.
+
+    Returns boxes, masks and each output blob's source index (B',).
+    """
+    bb = np.asarray(bbox, np.int64).reshape(-1, 4)
+    B = bb.shape[0]
+    h = bb[:, 3] - bb[:, 1]
+    w = bb[:, 2] - bb[:, 0]
+    with np.errstate(invalid="ignore"):
+        wide = (np.isfinite(width_px) & (width_px > 0) & (w > ratio * width_px)
+                & (h >= SPLIT_MIN_HEIGHT * e))
+    if ratio <= 0 or not wide.any():
+        return bbox, list(masks), np.arange(B)
+    out_box: list[tuple[int, int, int, int]] = []
+    out_mask: list[np.ndarray] = []
+    source: list[int] = []
+    for i in range(B):
+        x0, y0, x1, y1 = (int(v) for v in bb[i])
+        m = masks[i]
+        if not wide[i]:
+            out_box.append((x0, y0, x1, y1))
+            out_mask.append(m)
+            source.append(i)
+            continue
+        n = int(np.clip(round(w[i] / width_px[i]), 2, MAX_SIDE_BY_SIDE))
+        profile = np.convolve((m > 0).sum(axis=0).astype(np.float64), np.ones(3) / 3, "same")
+        reach = max(1, int(SPLIT_SEARCH * width_px[i]))
+        cuts = [0]
+        for k in range(1, n):
+            c = round(k * w[i] / n)
+            lo, hi = max(cuts[-1] + 1, c - reach), min(int(w[i]) - 1, c + reach)
+            if hi <= lo:
+                continue
+            cuts.append(lo + int(np.argmin(profile[lo:hi + 1])))
+        cuts.append(int(w[i]))
+        for c0, c1 in itertools.pairwise(cuts):
+            part = np.zeros_like(m)
+            part[:, c0:c1] = m[:, c0:c1]
+            t = _tight(part, x0, y0)
+            if t is not None:
+                out_box.append(t[0])
+                out_mask.append(t[1])
+                source.append(i)
+    return (np.asarray(out_box, np.int32).reshape(-1, 4), out_mask,
+            np.asarray(source, np.int64))
+
+
+def plausible(bbox: np.ndarray, e: np.ndarray, min_fraction: float,
+              exempt: np.ndarray) -> np.ndarray:
+    """(B,) bool: blobs that can be people: at least ``min_fraction`` × a person's pixel height
+    ``e`` tall and not flatter than ``MIN_ASPECT``; ``exempt`` blobs (hidden or cut foot, e
+    unknown) are kept."""
+    bb = np.asarray(bbox, np.int64).reshape(-1, 4)
+    h = (bb[:, 3] - bb[:, 1]).astype(np.float64)
+    w = (bb[:, 2] - bb[:, 0]).astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        ok = (h >= min_fraction * e) & (h >= MIN_ASPECT * w)
+    return ok | exempt | ~np.isfinite(e)

@@ -92,8 +92,8 @@ cameras:                          # one entry per camera; `darkpath edge --camer
       person_height_m: 1.7        # a standing person's height (0.5-2.5 m): the person model
       person_width_m: 0.5         # a person's width, arms in
       min_height_m: 0.6           # a blob shorter than a person this tall at its foot: dropped
-      join_gap_m: 0.4             # a too-short blob this near above another: one person (split
-                                  # clothing), joined (0: off)
+      join_gap_m: 1.0             # a too-short blob this near above another: one person (split
+                                  # clothing: legs like the floor), joined (0: off)
       split_width_ratio: 1.7      # a full-height blob wider than this many person widths:
                                   # people side by side, cut at the column profile (0: off)
     marker:                       # the guards' marker colour, OpenCV HSV (H 0-179), per camera

@@ -9,10 +9,10 @@ tall standing at ground point g is ``e`` pixels tall in the image (edge/stacked.
   would be taller than the torso is (``h < JOIN_SHORT · e``). Such a part, above another blob
   in the same columns, at most ``join_gap_m`` (at the lower blob's distance) above it and
   together no taller than a person there (``JOIN_TALL``), is joined to it.
-- **side by side, split**: a blob wider than ``split_width_ratio`` person widths and at least
-  ``SPLIT_MIN_HEIGHT`` of a person tall is that many people next to each other; it is cut at
-  the valleys of its column profile (the foreground count per column, where two bodies meet
-  it is lowest), each searched near the even cut.
+- **side by side, split**: a blob wider than ``split_width_ratio`` person widths (the median
+  of its rows' pixel counts) and at least ``SPLIT_MIN_HEIGHT`` of a person tall is that many
+  people next to each other; it is cut at the valleys of its column profile (the foreground
+  count per column, where two bodies meet it is lowest), each searched near the even cut.
 - **not a person, dropped**: a blob shorter than a person ``min_height_m`` tall at its foot
   point (tape, a leaf, noise), or flatter than ``MIN_ASPECT`` (height / width). Blobs whose
   foot is hidden or cut by the image border are kept: their foot point is a guess.
@@ -110,8 +110,13 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
     B = bb.shape[0]
     h = bb[:, 3] - bb[:, 1]
     w = bb[:, 2] - bb[:, 0]
+    # a blob's width is the median of its rows' pixel counts: a person seen off the image's
+    # centre leans (verticals meet at the vertical vanishing point), which widens his box
+    # but not his rows
+    body = np.array([float(np.median(c[c > 0])) if (c := (m > 0).sum(axis=1)).any() else 0.0
+                     for m in masks])
     with np.errstate(invalid="ignore"):
-        wide = (np.isfinite(width_px) & (width_px > 0) & (w > ratio * width_px)
+        wide = (np.isfinite(width_px) & (width_px > 0) & (body > ratio * width_px)
                 & (h >= SPLIT_MIN_HEIGHT * e))
     if ratio <= 0 or not wide.any():
         return bbox, list(masks), np.arange(B)
@@ -126,7 +131,7 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
             out_mask.append(m)
             source.append(i)
             continue
-        n = int(np.clip(round(w[i] / width_px[i]), 2, MAX_SIDE_BY_SIDE))
+        n = int(np.clip(round(body[i] / width_px[i]), 2, MAX_SIDE_BY_SIDE))
         profile = np.convolve((m > 0).sum(axis=0).astype(np.float64), np.ones(3) / 3, "same")
         reach = max(1, int(SPLIT_SEARCH * width_px[i]))
         cuts = [0]

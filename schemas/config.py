@@ -205,7 +205,7 @@ class FootConfig(_Edge):
         0.6, ge=0, description="a blob shorter than a person this tall at its foot point is not a "
         "person (unless its foot is hidden or cut by the border; 0: off)")
     join_gap_m: float = Field(
-        0.4, ge=0, description="a blob too short for a person, above another in the same columns "
+        1.0, ge=0, description="a blob too short for a person, above another in the same columns "
         "and at most this far above it, is the same person (split clothing); 0: off")
     split_width_ratio: float = Field(
         1.7, ge=0, description="a blob wider than this many person widths is people side by side "

@@ -1,0 +1,127 @@
+"""The person model (edge/person.py) and the horizon test in the pipeline, on a camera with
+known pose: rendered upright cylinders standing on the floor."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from darkpath.edge.calibration import CameraIntrinsics
+from darkpath.edge.pipeline import FLAG_JOINED, FLAG_SPLIT, EdgeParams, EdgePipeline
+from darkpath.schemas.config import BackgroundConfig
+from tests.edge.test_foot import K, _cylinder_mask, _homography, _pose
+
+R = _pose()
+H = _homography(R)
+
+
+def _floor() -> np.ndarray:
+    rng = np.random.default_rng(3)
+    base = cv2.resize(rng.normal(0, 1, (60, 80)).astype(np.float32), (640, 480),
+                      interpolation=cv2.INTER_CUBIC)
+    return 130 + 20 * base / np.abs(base).max()
+
+
+FLOOR = _floor()
+
+
+def _frame(rng: np.random.Generator, masks: list[np.ndarray]) -> np.ndarray:
+    f = FLOOR.copy()
+    for m in masks:
+        f[m > 0] = 35.0
+    f += rng.normal(0, 1.5, f.shape).astype(np.float32)
+    return np.clip(np.rint(f), 0, 255).astype(np.uint8)
+
+
+def _person(centre: tuple[float, float], lo: float = 0.0, hi: float = 1.7,
+            radius: float = 0.22) -> np.ndarray:
+    """A person's silhouette between heights lo and hi (a cylinder slice)."""
+    full = _cylinder_mask(R, centre, radius, hi)
+    if lo <= 0:
+        return full
+    below = _cylinder_mask(R, centre, radius, lo)
+    return cv2.subtract(full, below)
+
+
+@pytest.fixture()
+def pipe() -> EdgePipeline:
+    p = EdgePipeline(EdgeParams(background=BackgroundConfig(train_frames=12, train_stride=1),
+                                intrinsics=CameraIntrinsics(K, np.zeros(5)), homography=H,
+                                fps=10.0))
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        p.process(_frame(rng, []))
+    assert p.state == "running"
+    return p
+
+
+def test_a_person_split_by_clothing_matching_the_floor_is_joined(pipe: EdgePipeline) -> None:
+    rng = np.random.default_rng(1)
+    torso = _person((3.0, 4.0), 0.85, 1.7)
+    feet = _person((3.0, 4.0), 0.0, 0.12)
+    blobs = pipe.process(_frame(rng, [torso, cv2.subtract(feet, torso)]))
+    assert len(blobs) == 1, blobs.bbox
+    assert np.linalg.norm(blobs.ground_xy[0] - [3.0, 4.0]) < 0.3
+    assert pipe.last_flags[0] & FLAG_JOINED
+    assert pipe.counts["joined"] == 1
+
+
+def test_two_people_side_by_side_are_split(pipe: EdgePipeline) -> None:
+    rng = np.random.default_rng(2)
+    # side by side as seen from the camera: along the image's horizontal at the same range
+    left, right = (2.75, 4.06), (3.25, 3.84)
+    a, b = _person(left, radius=0.26), _person(right, radius=0.26)
+    both = cv2.bitwise_or(a, b)
+    n, _ = cv2.connectedComponents(both)
+    assert n == 2  # they touch: one blob before the person model
+    blobs = pipe.process(_frame(rng, [both]))
+    assert len(blobs) == 2, blobs.bbox
+    for truth in (left, right):
+        assert np.linalg.norm(blobs.ground_xy - truth, axis=1).min() < 0.35
+    assert np.all(pipe.last_flags & FLAG_SPLIT)
+
+
+def test_one_person_is_not_split_or_dropped(pipe: EdgePipeline) -> None:
+    rng = np.random.default_rng(3)
+    for centre in ((3.0, 4.0), (1.0, 6.5), (4.5, 2.5)):
+        blobs = pipe.process(_frame(rng, [_person(centre)]))
+        assert len(blobs) == 1
+        assert np.linalg.norm(blobs.ground_xy[0] - centre) < 0.25
+        assert pipe.last_flags[0] == 0
+
+
+def test_blobs_too_small_for_a_person_there_are_dropped(pipe: EdgePipeline) -> None:
+    rng = np.random.default_rng(4)
+    tape = _cylinder_mask(R, (2.0, 5.0), 0.3, 0.3)  # a 0.3 m tall thing, 0.6 m wide
+    assert cv2.countNonZero(tape) > 200  # the pixel-size floor alone keeps it
+    blobs = pipe.process(_frame(rng, [tape, _person((4.0, 3.5))]))
+    assert len(blobs) == 1
+    assert np.linalg.norm(blobs.ground_xy[0] - [4.0, 3.5]) < 0.25
+    assert pipe.counts["not_a_person"] == 1
+
+
+def test_a_blob_above_the_horizon_is_dropped_and_counted(pipe: EdgePipeline) -> None:
+    rng = np.random.default_rng(5)
+    # the camera looks 35 degrees down with a 77 degree field: the horizon is near row 30
+    sky = np.zeros((480, 640), np.uint8)
+    sky[2:24, 300:330] = 255
+    blobs = pipe.process(_frame(rng, [sky, _person((3.0, 4.0))]))
+    assert len(blobs) == 1
+    assert np.all(np.isfinite(blobs.ground_xy))
+    assert pipe.counts["above_horizon"] == 1
+
+
+def test_ignore_polygons_remove_their_foreground() -> None:
+    poly = [(250.0, 100.0), (420.0, 100.0), (420.0, 479.0), (250.0, 479.0)]
+    p = EdgePipeline(EdgeParams(background=BackgroundConfig(train_frames=12, train_stride=1),
+                                intrinsics=CameraIntrinsics(K, np.zeros(5)), homography=H,
+                                fps=10.0, ignore=[poly]))
+    rng = np.random.default_rng(6)
+    for _ in range(12):
+        p.process(_frame(rng, []))
+    m = _person((3.0, 4.0))
+    x, _, w, _ = cv2.boundingRect(m)
+    assert x >= 250 and x + w <= 420  # the person is inside the ignored region
+    assert len(p.process(_frame(rng, [m]))) == 0
+    assert len(p.process(_frame(rng, [_person((0.5, 6.0))]))) == 1

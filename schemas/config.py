@@ -271,16 +271,16 @@ def polygon_problem(poly: Polygon, size: tuple[int, int]) -> str | None:
         if not (0 <= u <= w and 0 <= v <= h):
             return f"point ({u:g}, {v:g}) is outside the {w}x{h} image"
     n = len(poly)
-    area2 = sum(poly[i][0] * poly[(i + 1) % n][1] - poly[(i + 1) % n][0] * poly[i][1]
-                for i in range(n))
-    if abs(area2) < 1e-9:
-        return "has no area"
     for i in range(n):
         for j in range(i + 1, n):
             if j == i + 1 or (i == 0 and j == n - 1):
                 continue  # neighbours share a vertex
             if _segments_cross(poly[i], poly[(i + 1) % n], poly[j], poly[(j + 1) % n]):
                 return f"is self-intersecting (edges {i} and {j} cross)"
+    area2 = sum(poly[i][0] * poly[(i + 1) % n][1] - poly[(i + 1) % n][0] * poly[i][1]
+                for i in range(n))
+    if abs(area2) < 1e-9:
+        return "has no area"
     return None
 
 
@@ -452,6 +452,8 @@ def _describe(err: dict[str, Any]) -> str:
     if kind == "missing":
         return f"{loc}: required field is missing"
     got = err.get("input")
+    if isinstance(got, dict):  # a section-wide check: the message names the field
+        return f"{loc}: {msg}"
     got_s = repr(got)
     if len(got_s) > 60:
         got_s = got_s[:57] + "..."

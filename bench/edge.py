@@ -31,6 +31,7 @@ sys.path.insert(0, str(ROOT))
 
 from darkpath.edge.background import BackgroundModel  # noqa: E402
 from darkpath.edge.calibration import CameraIntrinsics  # noqa: E402
+from darkpath.edge.occluders import Occluders  # noqa: E402
 from darkpath.edge.pipeline import BlobArrays, EdgeParams, EdgePipeline  # noqa: E402
 from darkpath.schemas.config import BackgroundConfig  # noqa: E402
 
@@ -62,15 +63,32 @@ def encode(b: BlobArrays) -> bytes:
                           for k, v in b.as_dict().items()})
 
 
+def bench_occluders() -> Occluders:
+    """A 20 × 20 m map with a few 1.5 m obstacles in the bench camera's view."""
+    occ = np.zeros((400, 400), bool)
+    for r0, c0 in ((220, 150), (260, 230), (300, 180)):
+        occ[r0:r0 + 20, c0:c0 + 40] = True
+    return Occluders(occ, 0.05, (-10.0, -5.0), 1.5)
+
+
+# a timestamp overlay and a tree: the ignore polygons of the measured step
+IGNORE = [[(0.0, 0.0), (260.0, 0.0), (260.0, 24.0), (0.0, 24.0)],
+          [(560.0, 40.0), (639.0, 40.0), (639.0, 200.0), (600.0, 220.0), (560.0, 160.0)]]
+
+
 def bench_speed(n: int, colour: bool) -> tuple[float, float, dict[str, float], float]:
+    """The measured step has the ignore polygons, the person model (H and K given), the
+    stacked-blob cut and the hidden-foot test against the map's obstacles."""
     params = EdgeParams(background=BackgroundConfig(color=colour), intrinsics=K_BENCH,
-                        homography=H_BENCH, fps=25.0)
+                        homography=H_BENCH, fps=25.0, occluders=bench_occluders(),
+                        ignore=IGNORE)
     pipe = EdgePipeline(params)
     mog = cv2.createBackgroundSubtractorMOG2()
     t_ours = t_mog = 0.0
     stage = dict.fromkeys(EdgePipeline.STAGES, 0.0)
     timed = 0
     blobs_total = 0
+    was_running = False  # the frame that completes training is not timed either
     for f in frames(n):
         img = f if colour else cv2.cvtColor(f, cv2.COLOR_BGR2GRAY)
         t0 = time.perf_counter()
@@ -79,7 +97,8 @@ def bench_speed(n: int, colour: bool) -> tuple[float, float, dict[str, float], f
         b = pipe.process(img)
         payload = encode(b)
         t2 = time.perf_counter()
-        if pipe.state != "running" or pipe.frames <= params.background.train_frames + 1:
+        if pipe.state != "running" or not was_running:
+            was_running = pipe.state == "running"
             continue  # our training frames are excluded; MOG2 has no training phase
         timed += 1
         t_mog += t1 - t0

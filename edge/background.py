@@ -38,12 +38,15 @@ frames, from the pixels classified background only:
   narrows and one trained too narrow widens; the rule I < N − kD or I > M + kD is unchanged;
 - ghosts: edge/ghosts.py finds foreground that is the background's own object gone (its outline
   has the background's edges, not the frame's); ``absorb`` makes it background at once;
-- absorption: a pixel foreground for ``absorb_after_s`` without a break takes the current
-  value as its background (an object that stopped and stays becomes background);
+- absorption: a pixel foreground for ``absorb_after_s`` without a break (sampled at the upkeep
+  frames) takes the current value as its background (an object that stopped and stays
+  becomes background);
 - exposure (gain) compensation: cameras with automatic gain brighten or darken the whole frame
   when a large object enters; the frame's gain against the background, the median of
   I/I_b over a sparse grid of pixels, is divided out (a 256-entry lookup table)
-  before the band rule, so a gain step does not turn the frame into foreground;
+  before the band rule, so a gain step does not turn the frame into foreground (within
+  ``GAIN_TOLERANCE`` of unity the frame is left as is: 2 % is 2.5 grey levels at mid-grey,
+  well inside the band's floor of ±4·d_floor);
 - global retrain: when more than ``retrain_fraction`` of the frame is foreground for
   ``retrain_after_frames`` frames in a row (lights switched), the model retrains from the
   next N frames; meanwhile its state is "calibrating".
@@ -94,6 +97,7 @@ def in_range_all(img: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.nd
     return cv2.threshold(both, 254, 255, cv2.THRESH_BINARY)[1]
 
 
+GAIN_TOLERANCE = 0.02
 MAD_SIGMA = 1.4826  # σ of a normal distribution per median absolute deviation
 MIN_SPREAD = 2.0  # grey levels: a sample this near the median is always used (coding, rounding)
 
@@ -245,7 +249,9 @@ class BackgroundModel:
     def _refresh(self) -> None:
         self.lower = cv2.add(self.mean, self._lo_off, dtype=cv2.CV_8U)
         self.upper = cv2.add(self.mean, self._hi_off, dtype=cv2.CV_8U)
-        self._ref_grid = self.mean[self._grid].reshape(-1).copy()
+        ref = self.mean[self._grid].reshape(-1)
+        self._ref_ok = np.flatnonzero(ref > 8.0)
+        self._ref_inv = (1.0 / ref[self._ref_ok]).astype(np.float32)
         self.version += 1
 
     def start_retrain(self) -> None:
@@ -287,14 +293,16 @@ class BackgroundModel:
         """The frame with the camera's global gain against the background divided out.
 
         One gain for all channels (automatic gain control scales them alike): the median of
-        I/I_b over a sparse pixel grid where I_b > 8. Left as is when within 1 % of unity.
+        I/I_b over a sparse pixel grid where I_b > 8. Left as is near unity.
         """
-        ref = self._ref_grid
-        samp = frame[self._grid].reshape(-1)
-        ok = ref > 8.0
-        g = float(np.median(samp[ok] / ref[ok])) if np.count_nonzero(ok) > 16 else 1.0
-        self.gain = g
-        if abs(g - 1.0) < 0.01:
+        n = self._ref_ok.size
+        if n <= 16:
+            self.gain = g = 1.0
+        else:
+            r = frame[self._grid].reshape(-1)[self._ref_ok] * self._ref_inv
+            g = float(np.partition(r, n // 2)[n // 2])
+            self.gain = g
+        if abs(g - 1.0) < GAIN_TOLERANCE:
             return frame
         lut = np.clip(np.rint(np.arange(256, dtype=np.float32) / g), 0, 255).astype(np.uint8)
         return cv2.LUT(frame, lut)
@@ -320,6 +328,21 @@ class BackgroundModel:
         """N and M follow the ``band_quantile`` quantiles of the background pixels."""
         p = self.params
         q, step = np.float32(p.band_quantile), np.float32(p.band_step)
+        if frame.ndim == 2:
+            f = frame.astype(np.float32)
+            low = cv2.compare(f, cv2.add(self.mean, self._n_off), cv2.CMP_LT)
+            high = cv2.compare(f, cv2.add(self.mean, self._m_off), cv2.CMP_GT)
+            cv2.bitwise_and(low, bg, dst=low)
+            cv2.bitwise_and(high, bg, dst=high)
+            # N: +step·q on background pixels, −step where below; M the mirror image
+            cv2.add(self._n_off, float(step * q), dst=self._n_off, mask=bg)
+            cv2.subtract(self._n_off, float(step), dst=self._n_off, mask=low)
+            cv2.subtract(self._m_off, float(step * q), dst=self._m_off, mask=bg)
+            cv2.add(self._m_off, float(step), dst=self._m_off, mask=high)
+            cv2.min(self._n_off, 0.0, dst=self._n_off)
+            cv2.max(self._m_off, 0.0, dst=self._m_off)
+            self._offsets()
+            return
         f = frame.astype(np.float32) - self.mean
         on = bg > 0
         if f.ndim == 3:
@@ -348,11 +371,12 @@ class BackgroundModel:
                 return True
         else:
             self._big_run = 0
-        run = self._fg_run
-        cv2.add(run, 1, dst=run, mask=fg)
-        cv2.subtract(run, run, dst=run, mask=bg)
         if self._frame_no % p.update_every:
             return False
+        # how long each pixel has been foreground, sampled at the upkeep frames
+        run = self._fg_run
+        cv2.add(run, p.update_every, dst=run, mask=fg)
+        cv2.subtract(run, run, dst=run, mask=bg)
         changed = False
         if p.update_rate > 0:
             a = 1.0 - (1.0 - p.update_rate) ** p.update_every

@@ -144,6 +144,9 @@ def camera_sees(cam: Camera, xy: np.ndarray, boxes: list[Box], margin: float = 5
 # ----------------------------------------------------------------------------- office
 
 
+MIN_ROOM_W = 3.6  # metres along the corridor
+
+
 def office(seed: int = 0, resolution: float = 0.1, size: tuple[float, float] = (40.0, 25.0),
            max_cameras: int = 8) -> Site:
     """A seeded office floor: a corridor along x, rooms above and below it with doors,
@@ -161,7 +164,14 @@ def office(seed: int = 0, resolution: float = 0.1, size: tuple[float, float] = (
         n = int(rng.integers(2, 4))
         cuts = np.sort(rng.uniform(0.2, 0.8, n - 1)) * W if n > 1 else np.array([])
         cuts = np.round(cuts, 1)
-        xs = [0.0, *cuts.tolist(), W]
+        # a room needs MIN_ROOM_W for its 1.2 m door 1.2 m from one wall and 1.2 m from the
+        # other (a narrower one broke the door's draw: seed 41); such a cut is left out
+        xs = [0.0]
+        for cx in cuts.tolist():
+            if cx - xs[-1] >= MIN_ROOM_W and W - cx >= MIN_ROOM_W:
+                xs.append(cx)
+        cuts = np.array(xs[1:])
+        xs.append(W)
         for a, b in itertools.pairwise(xs):
             rooms.append((a, b, lo, hi))
             dx = float(rng.uniform(a + 1.2, b - 2.4))

@@ -97,8 +97,9 @@ def bench_speed(n: int, colour: bool) -> tuple[float, float, dict[str, float], f
         b = pipe.process(img)
         payload = encode(b)
         t2 = time.perf_counter()
-        if pipe.state != "running" or not was_running:
-            was_running = pipe.state == "running"
+        settled = pipe.state == "running" and not pipe.model.refining
+        if not (settled and was_running):
+            was_running = settled
             continue  # our training frames are excluded; MOG2 has no training phase
         timed += 1
         t_mog += t1 - t0

@@ -40,8 +40,10 @@ cameras:                          # one entry per camera; `darkpath edge --camer
       - {pixel: [130, 105], ground: [1.0, 7.0]}
     background:
       model: w4                   # w4 (the paper's band rule), mog2 or knn (OpenCV's)
-      train_frames: 40            # training samples per pixel (people may walk and stand meanwhile)
-      train_stride: 3             # every 3rd frame is a sample: the window outlasts a passer-by
+      train_frames: 40            # training samples per pixel (people may walk and stand meanwhile):
+                                  # a first model from the first 40 frames, then ...
+      train_stride: 3             # ... fitted again from every 3rd of the first 120 frames, a
+                                  # window that outlasts a passer-by (1: no second fit)
       k: 4.0                      # band width in units of D (PAPER.md §1)
       d_mode: pixel               # pixel (per-pixel D, measured better) or global (median of D(x))
       color: false                # segment in colour (all channels) instead of gray

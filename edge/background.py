@@ -6,8 +6,10 @@ sample counts only where it lies near the pixel's median, so something moving th
 while the model trains does not widen the band. W4 measures "near" in standard deviations, which
 people walking through inflate (a pixel covered a third of the time has a σ of tens of grey
 levels); here it is ``reject_sigma`` robust sigmas, 1.4826 × the median absolute deviation,
-which stays the sensor's noise while the background is seen in more than half the samples. The
-samples are every ``train_stride``-th frame, so the window outlasts a passer-by.
+which stays the sensor's noise while the background is seen in more than half the samples. A
+first model comes from the first ``train_frames`` frames, so detection starts early; the
+model is then fitted again from every ``train_stride``-th frame of a window ``train_stride``
+times as long, which outlasts a passer-by.
 
 Foreground (the band form adopted in PAPER.md; eq. 1 as printed is inverted):
 
@@ -167,6 +169,8 @@ class BackgroundModel:
         self._stack: np.ndarray | None = None
         self._n_train = 0
         self._n_seen = 0
+        self._n_wide = 0
+        self._wide: np.ndarray | None = None
         self._shape: tuple[int, ...] | None = None
         self.mean: np.ndarray | None = None
         self.lower: np.ndarray | None = None
@@ -200,26 +204,44 @@ class BackgroundModel:
         return frame
 
     def train_step(self, frame: np.ndarray) -> bool:
-        """Offer one frame (every ``train_stride``-th is a sample); True when training ended."""
+        """Offer one frame; True when it completed a (re)fit.
+
+        The first ``train_frames`` frames give a first model at once; meanwhile every
+        ``train_stride``-th frame is kept too, and when ``train_frames`` of those are in, the
+        model is fitted again from them (the window then outlasts a passer-by).
+        """
         frame = self._check(frame)
-        self._n_seen += 1
-        if (self._n_seen - 1) % self.params.train_stride:
-            return False
-        T = self.params.train_frames
-        if self._stack is None or self._stack.shape[1:] != frame.shape:
-            self._stack = np.empty((T, *frame.shape), np.uint8)
+        T, stride = self.params.train_frames, self.params.train_stride
+        if self._shape is None:
             self._shape = frame.shape
-        self._stack[self._n_train] = frame
-        self._n_train += 1
-        if self.progress is not None:
-            self.progress(self._n_train, T)
-        if self._n_train < T:
-            return False
-        self.fit(self._stack)
-        self._stack = None
-        self._n_train = 0
-        self._n_seen = 0
-        return True
+        self._n_seen += 1
+        fitted = False
+        if stride > 1 and self._n_wide < T and (self._n_seen - 1) % stride == 0:
+            if self._wide is None:
+                self._wide = np.empty((T, *frame.shape), np.uint8)
+            self._wide[self._n_wide] = frame
+            self._n_wide += 1
+            if self._n_wide == T:
+                self.fit(self._wide)
+                self._wide = None
+                fitted = True
+        if self.state != "running":
+            if self._stack is None:
+                self._stack = np.empty((T, *frame.shape), np.uint8)
+            self._stack[self._n_train] = frame
+            self._n_train += 1
+            if self.progress is not None:
+                self.progress(self._n_train, T)
+            if self._n_train == T:
+                self.fit(self._stack)
+                self._stack = None
+                fitted = True
+        return fitted
+
+    @property
+    def refining(self) -> bool:
+        """Running on the first model while the strided samples are still coming in."""
+        return self.state == "running" and self._wide is not None
 
     def fit(self, stack: np.ndarray) -> None:
         """Train at once from a (T, H, W[, C]) stack; the model is then running."""
@@ -260,7 +282,9 @@ class BackgroundModel:
         self.retrain_count += 1
         self._n_train = 0
         self._n_seen = 0
+        self._n_wide = 0
         self._stack = None
+        self._wide = None
 
     # ------------------------------------------------------------------ per frame
     def in_band(self, frame: np.ndarray) -> np.ndarray:
@@ -280,6 +304,7 @@ class BackgroundModel:
         if self.state != "running":
             self.train_step(frame)
             return None
+        raw = frame
         if self.params.gain_compensation:
             frame = self.compensate_gain(frame)
         self.last_input = frame
@@ -287,6 +312,8 @@ class BackgroundModel:
         fg = cv2.bitwise_not(bg)
         if self.maintain(frame, fg, bg):
             return None
+        if self._wide is not None:
+            self.train_step(raw)
         return fg
 
     def compensate_gain(self, frame: np.ndarray) -> np.ndarray:
@@ -443,6 +470,8 @@ class OpenCVBackground:
     @property
     def upkeep_now(self) -> bool:
         return self.state == "running" and self._frame_no % self.params.update_every == 0
+
+    refining = False
 
     def absorb(self, region: np.ndarray) -> None:
         """The OpenCV models keep their own upkeep; nothing to do."""

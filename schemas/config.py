@@ -126,8 +126,8 @@ class BackgroundConfig(_Edge):
         "w4", description="w4: the paper's band rule (edge/background.py); mog2 / knn: OpenCV's")
     train_frames: int = Field(40, ge=2, description="training samples per pixel")
     train_stride: int = Field(
-        3, ge=1, description="take every n-th frame for training, so the window outlasts a "
-        "passer-by (train_frames x train_stride frames in all)")
+        3, ge=1, description="after a first model from the first train_frames frames, fit again "
+        "from every n-th frame of the first train_frames x n, a window that outlasts a passer-by")
     k: float = Field(4.0, gt=0, description="band width in units of D (PAPER.md, eq. 1)")
     d_mode: Literal["global", "pixel"] = Field("pixel", description="per-pixel D measured better")
     color: bool = False

@@ -53,11 +53,12 @@ def test_walkers_and_a_standing_person_through_training() -> None:
     base = floor(1)
     bg = BackgroundConfig(train_frames=30, train_stride=2)
     p = EdgePipeline(EdgeParams(background=bg, fps=10.0))
-    i = 0
-    while p.state != "running":
-        assert len(p.process(_frame(base, rng, [*_walkers(i), STANDING]))) == 0
-        i += 1
-    assert i == 2 * 30 - 1  # samples are frames 1, 3, ..., 59
+    for i in range(60):
+        p.process(_frame(base, rng, [*_walkers(i), STANDING]))
+        # a first model from frames 1-30, fitted again from frames 1, 3, ..., 59
+        assert p.state == ("running" if i >= 29 else "training")
+        assert p.model.refining == (29 <= i < 58)
+    i = 60
     # the standing person leaves: a ghost where he stood, removed within a few upkeeps
     x0, y0, x1, y1 = STANDING
     at_ghost = []

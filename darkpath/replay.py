@@ -3,7 +3,8 @@
 Deterministic: frames of every camera are merged in capture-time order (from the video's frame
 rate, or the site's ``fps`` override), each goes through its camera's EdgePipeline, the
 tracker cycles every ``1 / fusion.cycle_hz`` of capture time, and the online scorer sees every
-cycle's confirmed tracks, exactly as the services do over Zenoh.
+cycle's track set through the scorer service's own path (scorer.feed: rate limit, fresh
+confirmed tracks, robot match), exactly as the services do over Zenoh.
 """
 
 from __future__ import annotations
@@ -23,11 +24,12 @@ from darkpath.edge.configure import edge_params
 from darkpath.edge.pipeline import EdgePipeline
 from darkpath.edge.sources import Frame, open_source
 from darkpath.fusion.configure import tracker_from_site
-from darkpath.fusion.tracker import CONFIRMED, TrackTable
+from darkpath.fusion.service import track_set
+from darkpath.fusion.tracker import TrackTable
 from darkpath.schemas.config import SiteConfig
 from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
+from darkpath.scorer.feed import FRESH_TRACK_S, TrackFeed
 from darkpath.scorer.online import AlertEvent, OnlineScorer
-from darkpath.scorer.service import FRESH_TRACK_S
 
 Progress = Callable[[float, str], None]
 
@@ -75,6 +77,7 @@ class SiteReplay:
         vis_progress = (lambda f: progress(f, "visibility map")) if progress else None
         grid, vis = site_grid_and_visibility(site, vis_progress)
         self.scorer = online_scorer(site, grid, vis)
+        self.feed = TrackFeed(self.scorer, site.scorer.update_hz)
         self.last_frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.final: dict[int, dict] = {}
 
@@ -88,8 +91,6 @@ class SiteReplay:
         merged = heapq.merge(*(_frames(n, iter(s)) for n, s in sources.items()), key=lambda x: (x[0], x[1]))
         period = 1.0 / site.fusion.cycle_hz
         intercept_period = 1.0 / site.scorer.publish_hz
-        score_period = 1.0 / site.scorer.update_hz
-        next_score = -np.inf
         seqs = dict.fromkeys(sources, 0)
         next_cycle: float | None = None
         next_intercept = -np.inf
@@ -102,17 +103,13 @@ class SiteReplay:
             writer.writerow(["t", "track_id", "x", "y", "role"])
 
             def cycle(now: float) -> None:
-                nonlocal cycles, next_intercept, next_score
+                nonlocal cycles, next_intercept
                 table = self.tracker.cycle(now)
                 cycles += 1
-                self.scorer.add_past(table.past)
-                if now < next_score - 1e-9:  # the scorer service scores at update_hz too
+                events = self.feed.push(track_set(site.site, cycles, table))  # as the service
+                if events is None:
                     write_rows(now, table)
                     return
-                next_score = now + score_period
-                conf = (table.status == CONFIRMED) & (now - table.last_update <= FRESH_TRACK_S)
-                events = self.scorer.update(now, table.ids[conf], table.mean[conf], table.velocity[conf],
-                                            None, table.friendly[conf])
                 for row in self.scorer.state():
                     self.final[row["track_id"]] = row
                 for ev in events:

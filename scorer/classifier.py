@@ -35,7 +35,7 @@ __all__ = [
 ]
 
 PAPER_FEATURES = ("mean_sentry_proximity", "mean_general_visibility")
-DEFAULT_FEATURES = (*PAPER_FEATURES, "median_speed")
+DEFAULT_FEATURES = (*PAPER_FEATURES, "mean_speed")
 
 
 class CalibrationError(ValueError):

@@ -7,11 +7,11 @@ at or above ``guard_evidence_threshold`` -> guard; where ``second_entry_is_intru
 the paper's rule: the first entity to enter is the guard, the second the intruder. Guards and
 the robot are friendlies; everyone else is scored.
 
-Running metrics (bounded memory per track): time-weighted sums for mean sentry proximity, time
-in view and general visibility (weights: the time since the track's previous update, capped at
-``max_dt_s``), speed sums and a bounded window for the median, and a decimated path (for the
-dark-path conformity, computed on demand). Sentry metrics count only the time some guard was
-on site, and stay missing (NaN / None) when none was.
+Running metrics: the one implementation in scorer.metrics, fed one sample per track per
+update (its running sums, the samples of the last lag for speeds and guard headings, and the
+decimated path); fed a track sample by sample they equal the offline metrics of that track.
+Sentry and gaze metrics count only the time some guard was on site, and stay missing (NaN /
+None) when none was. The dark-path conformity is computed on demand (:meth:`conformity`).
 
 A track's past (the samples from before the tracker reported it, :meth:`OnlineScorer.add_past`)
 is prepended to its decimated path and moves its start time back; the time-weighted metrics
@@ -28,10 +28,23 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from darkpath.scorer.classifier import Calibration
-from darkpath.scorer.dark_path import dark_path, path_conformity
-from darkpath.scorer.grid import MapError, OccupancyGrid, free_components, snap_to_free
-from darkpath.scorer.metrics import MetricParams
-from darkpath.scorer.visibility import sentry_proximity_pairs
+from darkpath.scorer.grid import OccupancyGrid, free_components
+from darkpath.scorer.metrics import (
+    GuardView,
+    MetricParams,
+    Sums,
+    TrackMetrics,
+    _hold_heading,
+    append_path,
+    clamp_near_map,
+    finish,
+    free_point,
+    guard_view,
+    lagged_velocity,
+    map_context,
+    path_metrics,
+    sample_terms,
+)
 
 __all__ = ["ROLES", "AlertEvent", "OnlineParams", "OnlineScorer", "TrackState"]
 
@@ -46,11 +59,7 @@ class OnlineParams:
     guard_evidence_threshold: float = 0.5
     second_entry_is_intruder: bool = False
     intercept_horizon_s: float = 3.0
-    max_dt_s: float = 1.0
     track_timeout_s: float = 10.0
-    speed_window: int = 300
-    path_spacing_m: float = 0.3
-    path_max_points: int = 400
 
 
 @dataclass
@@ -62,10 +71,14 @@ class AlertEvent:
     metrics: dict
     intercept: tuple[float, float] | None = None
     reason: str = ""
+    contributions: dict = field(default_factory=dict)
 
 
 @dataclass
 class TrackState:
+    """A track's running state: the metric sums (scorer.metrics), the samples of the last
+    lag (for its speed and, for a guard, its heading), its decimated path."""
+
     track_id: int
     first_t: float
     last_t: float
@@ -75,36 +88,28 @@ class TrackState:
     heading: float = math.nan
     alerted: bool = False
     score: float = math.nan
-    w_total: float = 0.0
-    w_guard: float = 0.0
-    s_prox: float = 0.0
-    s_seen: float = 0.0
-    s_vis: float = 0.0
-    s_speed: float = 0.0
-    s_slow: float = 0.0
-    s_stopped: float = 0.0
-    speeds: deque = field(default_factory=deque)
+    sums: Sums = field(default_factory=Sums)
+    hist: deque = field(default_factory=deque)
     path: list = field(default_factory=list)
+    route: tuple = (None, math.nan)  # (path end the route exposure was computed for, value)
+    current: dict = field(default_factory=dict)
+    off_map: int = 0
 
     @property
     def duration_s(self) -> float:
         return self.last_t - self.first_t
 
     def metrics(self) -> dict:
-        def ratio(a: float, b: float) -> float | None:
-            return a / b if b > 0 else None
+        """The running metrics (scorer.metrics, JSON-ready; dark-path conformity on demand)."""
+        return dict(self.current)
 
-        return {
-            "duration_s": self.duration_s,
-            "mean_sentry_proximity": ratio(self.s_prox, self.w_guard),
-            "time_in_view_fraction": ratio(self.s_seen, self.w_guard),
-            "time_in_view_s": self.s_seen if self.w_guard > 0 else None,
-            "mean_general_visibility": ratio(self.s_vis, self.w_total),
-            "mean_speed": ratio(self.s_speed, self.w_total),
-            "median_speed": float(np.median(self.speeds)) if self.speeds else None,
-            "slow_fraction": ratio(self.s_slow, self.w_total),
-            "stopped_fraction": ratio(self.s_stopped, self.w_total),
-        }
+    def push_history(self, t: float, xy: np.ndarray, keep_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Add a sample; drop those no longer needed to look keep_s back. (t, xy) history."""
+        self.hist.append((t, float(xy[0]), float(xy[1])))
+        while len(self.hist) >= 2 and self.hist[1][0] <= t - keep_s:
+            self.hist.popleft()
+        h = np.array(self.hist)
+        return h[:, 0], h[:, 1:3]
 
 
 class OnlineScorer:
@@ -115,14 +120,11 @@ class OnlineScorer:
         calibration: Calibration | None = None,
         params: OnlineParams | None = None,
     ) -> None:
-        if not grid.free.any():
-            raise MapError("the map has no free cells")
         self.grid = grid
-        self.vhat = None if vhat is None else np.asarray(vhat, dtype=float)
-        if self.vhat is not None and self.vhat.shape != grid.shape:
-            raise ValueError(f"vhat has shape {self.vhat.shape}, the map {grid.shape}")
         self.calibration = calibration or Calibration.default()
         self.params = params or OnlineParams()
+        self.ctx = map_context(grid, vhat, self.params.metric)
+        self.vhat = self.ctx.vhat
         self.tracks: dict[int, TrackState] = {}
         self.overrides: dict[int, str] = {}
         self.entry_order: list[int] = []
@@ -130,8 +132,6 @@ class OnlineScorer:
         self._labels = free_components(grid)
         self._snap_cache: dict[int, np.ndarray] = {}
         self._pending_past: dict[int, np.ndarray] = {}
-        m = self.params.metric
-        self._d_max = m.d_max or float(np.hypot(*grid.shape) * grid.resolution)
 
     # ---- roles ------------------------------------------------------------------------------
     def set_role(self, track_id: int, role: str | None) -> None:
@@ -178,8 +178,11 @@ class OnlineScorer:
             if r not in ROLES:
                 raise ValueError(f"role must be one of {ROLES}, got {r!r}")
         ok = np.all(np.isfinite(xy), axis=1) & np.all(np.isfinite(vel), axis=1)
-        ok &= self.grid.in_bounds(self.grid.world_to_cell(np.where(ok[:, None], xy, 0.0)))
+        xy = clamp_near_map(self.grid, np.where(ok[:, None], xy, 0.0))
+        ok &= self.grid.in_bounds(self.grid.world_to_cell(xy))
         self.dropped_outside += int((~ok).sum())
+        m = self.params.metric
+        keep_s = max(m.speed_lag_s, m.heading_smooth_s)
 
         live = []
         for k in np.flatnonzero(ok):
@@ -187,27 +190,35 @@ class OnlineScorer:
             st = self.tracks.get(tid)
             if st is None:
                 st = TrackState(tid, t, t, xy[k].copy(), vel[k].copy())
-                st.speeds = deque(maxlen=self.params.speed_window)
                 self.tracks[tid] = st
                 pending = self._pending_past.pop(tid, None)
                 if pending is not None:
                     self._prepend(st, pending)
                 if tid not in self.entry_order:
                     self.entry_order.append(tid)
+            elif t <= st.last_t:
+                continue  # not later than the track's last sample: out of order, ignored
             st.role = self._role(tid, roles[k], float(friendly[k]))
             live.append((k, st))
 
+        first = {st.track_id: not st.hist for _, st in live}
+        hist = {st.track_id: st.push_history(t, xy[k], keep_s) for k, st in live}
         guards = [(k, st) for k, st in live if st.role == "guard"]
         for k, st in guards:
-            speed = float(np.hypot(*vel[k]))
-            if speed >= self.params.metric.heading_min_speed:
-                st.heading = math.atan2(vel[k, 1], vel[k, 0])
-        gpos = np.array([self._free_xy(xy[k]) for k, _ in guards]).reshape(-1, 2)
-        ghead = np.array([st.heading for _, st in guards])
+            ht, hxy = hist[st.track_id]
+            v = lagged_velocity(np.array([t]), xy[k][None], ht, hxy, m.heading_smooth_s)
+            st.heading = float(_hold_heading(v, m.heading_min_speed, st.heading)[0])
+            st.last_t, st.xy = t, xy[k].copy()
+        # a guard is on site while his latest sample is at most guard_time_tolerance s old
+        on_site = [g for g in self.tracks.values()
+                   if g.role == "guard" and t - g.last_t <= m.guard_time_tolerance]
+        gv, _ = guard_view(self.ctx, np.array([g.xy for g in on_site]).reshape(-1, 1, 2),
+                           np.array([g.heading for g in on_site]).reshape(-1, 1),
+                           np.ones((len(on_site), 1), bool))
 
         scored = [(k, st) for k, st in live if st.role not in ("guard", "robot")]
         for k, st in scored:
-            self._accumulate(st, t, xy[k], vel[k], gpos, ghead)
+            self._accumulate(st, t, xy[k], hist[st.track_id], gv, first[st.track_id])
         for k, st in live:
             st.last_t = max(st.last_t, t)
             st.xy = xy[k].copy()
@@ -255,47 +266,30 @@ class OnlineScorer:
             return
         st.first_t = float(rows[0, 0])
         head: list[np.ndarray] = []
-        for p in rows[:, 2:4]:
-            pf = self._free_xy(p)
-            if not head or np.hypot(*(pf - head[-1])) >= self.params.path_spacing_m:
-                head.append(pf.copy())
+        for pf in free_point(g, rows[:, 2:4]):
+            head = append_path(head, pf, self.params.metric)
         path = head + st.path
-        while len(path) > self.params.path_max_points:
+        while len(path) > self.params.metric.path_max_points:
             path = path[::2] + ([path[-1]] if len(path) % 2 == 0 else [])
         st.path = path
 
     def _free_xy(self, p: np.ndarray) -> np.ndarray:
-        rc = self.grid.world_to_cell(p)
-        if self.grid.occupied[rc[0], rc[1]]:
-            return self.grid.cell_to_world(snap_to_free(self.grid, rc)[0])
-        return p
+        return free_point(self.grid, np.asarray(p, float).reshape(1, 2))[0]
 
-    def _accumulate(self, st, t, p, v, gpos, ghead) -> None:
-        dt = min(max(t - st.last_t, 0.0), self.params.max_dt_s)
+    def _accumulate(self, st: TrackState, t: float, p: np.ndarray,
+                    hist: tuple[np.ndarray, np.ndarray], guards: GuardView, first: bool) -> None:
         m = self.params.metric
-        pf = self._free_xy(p)
-        if dt > 0:
-            speed = float(np.hypot(*v))
-            st.w_total += dt
-            st.s_speed += dt * speed
-            st.s_slow += dt * (speed < m.slow_speed)
-            st.s_stopped += dt * (speed < m.stopped_speed)
-            st.speeds.append(speed)
-            if self.vhat is not None:
-                rc = self.grid.world_to_cell(pf)
-                st.s_vis += dt * float(np.nan_to_num(self.vhat[rc[0], rc[1]]))
-            if len(gpos):
-                pts = np.repeat(pf[None, :], len(gpos), 0)
-                vis, prox = sentry_proximity_pairs(
-                    self.grid, gpos, ghead, pts, m.fov, m.max_range, self._d_max
-                )
-                st.w_guard += dt
-                st.s_prox += dt * float(prox.max())
-                st.s_seen += dt * float(vis.any())
-        if not st.path or np.hypot(*(pf - st.path[-1])) >= self.params.path_spacing_m:
-            st.path.append(pf.copy())
-            if len(st.path) > self.params.path_max_points:
-                st.path = st.path[::2] + ([st.path[-1]] if len(st.path) % 2 == 0 else [])
+        ht, hxy = hist
+        w = np.array([0.0 if first else min(t - st.last_t, m.max_dt_s)])
+        v = np.hypot(*lagged_velocity(np.array([t]), p[None], ht, hxy, m.speed_lag_s).T)
+        step = np.array([0.0 if first else float(np.hypot(*(p - st.xy)))])
+        st.sums.add(sample_terms(self.ctx, m, p[None], w, v, step, guards), m)
+        st.path = append_path(st.path, self._free_xy(p), m)
+        end = st.path[-1]
+        if st.route[0] is None or not np.array_equal(st.route[0], end) or len(st.path) < 2:
+            st.route = (end, path_metrics(self.ctx, m, st.path, conformity=False)[0])
+        tm = st.sums.fill(TrackMetrics(st.sums.n, t - st.first_t), m)
+        st.current = finish(tm, st.route[1], math.nan).to_dict()
 
     def _verdict(self, st: TrackState, t: float) -> AlertEvent | None:
         cal = self.calibration
@@ -324,15 +318,7 @@ class OnlineScorer:
     def conformity(self, track_id: int) -> float:
         """Dark-path conformity of the decimated path so far (NaN when not computable)."""
         st = self.tracks[int(track_id)]
-        if self.vhat is None or len(st.path) < 2:
-            return math.nan
-        pts = np.array(st.path)
-        try:
-            dark = dark_path(self.grid, pts[0], pts[-1], self.vhat, self.params.metric.alpha)
-            short = dark_path(self.grid, pts[0], pts[-1], None, 0.0)
-        except MapError:
-            return math.nan
-        return path_conformity(pts, dark.xy, short.xy, self.params.metric.min_path_separation)
+        return path_metrics(self.ctx, self.params.metric, st.path)[1]
 
     def intercept_target(self, track_id: int) -> tuple[float, float] | None:
         """Where the track is predicted ``intercept_horizon_s`` ahead at constant velocity,

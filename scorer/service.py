@@ -31,23 +31,10 @@ from darkpath.schemas.models import (
     VisibilityPointReply,
 )
 from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
+from darkpath.scorer.feed import FRESH_TRACK_S, TrackFeed
 from darkpath.scorer.online import AlertEvent, OnlineScorer
 
-ROBOT_MATCH_M = 1.0
 ROBOT_POSE_FRESH_S = 2.0
-FRESH_TRACK_S = 0.5  # tracks unseen for longer are coasting: not scored, no intercept targets
-
-
-def match_robot(ids: np.ndarray, mean: np.ndarray, robot_xy: np.ndarray | None,
-                previous: int | None) -> int | None:
-    """The robot's track: the one nearest a fresh robot pose (within ROBOT_MATCH_M); without
-    a fresh pose, the previously matched track while it lives."""
-    if robot_xy is not None and len(mean):
-        d = np.linalg.norm(mean - robot_xy, axis=1)
-        i = int(np.argmin(d))
-        if d[i] <= ROBOT_MATCH_M:
-            return int(ids[i])
-    return previous if previous is not None and previous in ids else None
 
 
 def score_set(site: str, seq: int, t: float, scorer: OnlineScorer) -> ScoreSet:
@@ -86,7 +73,7 @@ class ScorerService(Service):
         self.state = "running"
         self.robot: RobotPose | None = None
         self.robot_seen = -np.inf
-        self.robot_track: int | None = None
+        self.feed = TrackFeed(self.scorer, self.site.scorer.update_hz)
         self.t = -np.inf
         self.seq = 0
         self.alerts_out = 0
@@ -104,23 +91,16 @@ class ScorerService(Service):
             ts = self.decode_sample(s, TrackSet)
             if ts is None:
                 continue
-            if len(ts.past):  # once per track, even in a set skipped below
-                self.scorer.add_past(ts.past)
-            if ts.t < self.t + 1.0 / self.site.scorer.update_hz - 1e-9 and ts.t >= self.t:
+            robot_xy = None
+            if self.robot is not None and time.monotonic() - self.robot_seen < ROBOT_POSE_FRESH_S:
+                robot_xy = np.array([self.robot.x, self.robot.y])
+            events = self.feed.push(ts, robot_xy)
+            if events is None:
                 self.count("track_sets_skipped")
                 continue
-            self.update(ts.select(ts.observed(FRESH_TRACK_S)))
-
-    def update(self, ts: TrackSet) -> None:
-        self.t = ts.t
-        robot_xy = None
-        if self.robot is not None and time.monotonic() - self.robot_seen < ROBOT_POSE_FRESH_S:
-            robot_xy = np.array([self.robot.x, self.robot.y])
-        self.robot_track = match_robot(ts.ids, ts.mean, robot_xy, self.robot_track)
-        roles = ["robot" if tid == self.robot_track else "unknown" for tid in ts.ids.tolist()]
-        events = self.scorer.update(ts.t, ts.ids, ts.mean, ts.velocity, roles, ts.friendly)
-        for ev in events:
-            self.publish_event(ev)
+            self.t = self.feed.t
+            for ev in events:
+                self.publish_event(ev)
 
     def publish_event(self, ev: AlertEvent) -> None:
         st = self.scorer.tracks.get(ev.track_id)

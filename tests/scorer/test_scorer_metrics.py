@@ -83,7 +83,8 @@ def test_guard_heading_from_motion_held_when_stopped():
     x = np.where(t < 6, 0.0, 0.0)
     y = np.where(t < 6, t, 6.0)  # walks +y, then stops
     h = headings_from_track(t, np.stack([x, y], 1))
-    assert np.allclose(h[t < 5], np.pi / 2) and np.allclose(h[t > 8], np.pi / 2)
+    assert np.isnan(h[0])  # causal: before the first motion the facing is unknown
+    assert np.allclose(h[(t > 0) & (t < 5)], np.pi / 2) and np.allclose(h[t > 8], np.pi / 2)
     t2 = np.arange(0, 5.0, 0.5)
     assert np.isnan(headings_from_track(t2, np.zeros((len(t2), 2)))).all()
 

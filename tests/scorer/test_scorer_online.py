@@ -9,6 +9,7 @@ import pytest
 
 from darkpath.scorer.classifier import Calibration
 from darkpath.scorer.grid import MapError, OccupancyGrid, free_components
+from darkpath.scorer.metrics import MetricParams
 from darkpath.scorer.online import OnlineParams, OnlineScorer
 from tests.scorer.scorer_fixtures import hall_vhat, hall_with_corridor
 
@@ -122,7 +123,7 @@ def test_past_is_prepended_to_the_route(hall):
     """A track's past (rows from before the tracker reported it) moves its start back and
     opens its path, whether it comes before the track's first update or after."""
     grid, vhat = hall
-    sc = OnlineScorer(grid, vhat, CAL, OnlineParams(path_spacing_m=0.3))
+    sc = OnlineScorer(grid, vhat, CAL, OnlineParams(metric=MetricParams(path_spacing_m=0.3)))
     past7 = np.array([[0.0, 7, 1.0, 3.0], [0.2, 7, 1.2, 3.0], [0.4, 7, 1.4, 3.0]])
     sc.add_past(past7)  # before the first update: kept for the track
     assert 7 not in sc.tracks
@@ -140,3 +141,40 @@ def test_past_is_prepended_to_the_route(hall):
     assert st8.first_t == 0.3  # the row not earlier than its start is not past
     np.testing.assert_allclose(np.array(st8.path)[:2], [[6.0, 2.4], [6.0, 2.7]], atol=0.06)
     assert sc.tracks[7].first_t == 0.0
+
+
+def test_online_fed_sample_by_sample_equals_offline(hall):
+    """One metric implementation: a track fed to the online scorer one update at a time ends
+    with the offline metrics of the same track, to 1e-9, with a guard, stops and a detour."""
+    from darkpath.scorer.dark_path import dark_path
+    from darkpath.scorer.metrics import GuardTrack, track_metrics
+    from tests.scorer.scorer_fixtures import GOAL, START, walk
+
+    grid, vhat = hall
+    t, xy = walk(dark_path(grid, START, GOAL, vhat, 6.0).xy, 0.8, 0.2)
+    stop = (t > 5.0) & (t < 9.0)  # stands for 4 s, then walks on
+    k0 = int(np.argmax(stop))
+    xy = np.where(stop[:, None], xy[k0], xy)
+    xy = xy + np.random.default_rng(3).normal(0.0, 0.02, xy.shape)
+    xy[:, 0] = np.clip(xy[:, 0], 0.05, None)
+    gt = t[: len(t) - 10]  # the guard leaves before the track ends
+    gxy = np.stack([7.5 + 6.0 * np.cos(2 * np.pi * gt / 40.0), np.full_like(gt, 2.0)], 1)
+    off = track_metrics(grid, t, xy, [GuardTrack(gt, gxy)], vhat).to_dict()
+    sc = OnlineScorer(grid, vhat, CAL)
+    for k in range(len(t)):
+        ids = [1, 2] if k < len(gt) else [2]
+        pos = np.vstack([gxy[k], xy[k]]) if k < len(gt) else xy[k][None]
+        sc.update(float(t[k]), ids, pos, np.zeros((len(ids), 2)),
+                  roles=["guard", "unknown"][: len(ids)] if k < len(gt) else ["unknown"])
+    on = sc.tracks[2].metrics()
+    compared = 0
+    for key, v in off.items():
+        if key in ("missing", "dark_path_conformity", "off_map_samples", "guard_samples_off_map"):
+            continue
+        assert (on[key] is None) == (v is None), key
+        if v is not None:
+            assert on[key] == pytest.approx(v, abs=1e-9, rel=0), key
+            compared += 1
+    assert compared >= 18
+    assert off["stops_per_min"] > 0 and off["gaze_contingency"] is not None
+    assert sc.conformity(2) == pytest.approx(off["dark_path_conformity"], abs=1e-9)

@@ -20,14 +20,18 @@ import yaml
 from darkpath.scorer.grid import save_map
 from darkpath.sim.actors import Actor, guard_actor, overt_intruder, robot_actor, standing_guard, walker
 from darkpath.sim.covert import CovertParams, covert_intruder
+from darkpath.sim.dash import dash_intruder, stroller
 from darkpath.sim.exposure import exposure
 from darkpath.sim.planning import inflate, nearest_free
 from darkpath.sim.render import CameraRenderer, floor_texture
 from darkpath.sim.sites import GUARD_HSV_LOWER, GUARD_HSV_UPPER, Site, camera_sees, site_by_name
 
-__all__ = ["LABELS", "Scenario", "make_experiment", "make_run", "simulate", "site_yaml"]
+__all__ = ["FAMILIES", "LABELS", "Scenario", "make_experiment", "make_run", "simulate", "site_yaml"]
 
 LABELS = ("covert", "overt")
+# behaviour families: "plan" (sim.covert's planner, sim.actors' steady walkers) and "dash"
+# (sim.dash: wait behind cover for the guard to look away, then dash; strollers)
+FAMILIES = ("plan", "dash")
 MAX_DURATION_S = 90.0
 MAX_DURATION_S_LARGE = 180.0  # generated offices: longer routes
 _renderers: dict[tuple[str, str], tuple[Site, list[CameraRenderer]]] = {}
@@ -151,13 +155,15 @@ class Scenario:
 
 
 def simulate(site: Site, *, label: str, seed: int, duration_s: float | None = None,
-             fps: float = 15.0, walkers: int = 0, standing_guards: int = 0, robots: int = 0
-             ) -> Scenario:
+             fps: float = 15.0, walkers: int = 0, standing_guards: int = 0, robots: int = 0,
+             family: str = "plan") -> Scenario:
     """The actors of one run (no rendering): a guard who walks in after ~3 s (the first
     frames are empty, for background training) and patrols; then the intruder (the second
     entity to enter) from START to GOAL; optional others."""
     if label not in LABELS:
         raise ExperimentError(f"label must be one of {LABELS}, got {label!r}")
+    if family not in FAMILIES:
+        raise ExperimentError(f"family must be one of {FAMILIES}, got {family!r}")
     if not (fps > 0):
         raise ExperimentError(f"fps must be > 0, got {fps}")
     if duration_s is not None and not (5.0 <= duration_s <= 600.0):
@@ -172,7 +178,11 @@ def simulate(site: Site, *, label: str, seed: int, duration_s: float | None = No
                         extent=st.extent)
     # the paper's protocol: the guard is already patrolling his beat when the intruder enters
     t_int = min(guard.info["t_join"], n_max / fps) + float(rng.uniform(2.0, 6.0))
-    if label == "covert":
+    if family == "dash":
+        maker = dash_intruder if label == "covert" else stroller
+        args = (guard,) if label == "covert" else ()
+        intruder = maker(2, seed * 10 + 2, st.grid, n_max, fps, start, goal, t_int, *args)
+    elif label == "covert":
         params = CovertParams(horizon_s=max(n_max / fps - t_int, 60.0))
         intruder = covert_intruder(2, seed * 10 + 2, st.grid, n_max, fps, start, goal, t_int,
                                    guard, params)
@@ -199,7 +209,8 @@ def simulate(site: Site, *, label: str, seed: int, duration_s: float | None = No
 def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
              duration_s: float | None = None, fps: float = 15.0, site_seed: int = 0,
              walkers: int = 0, standing_guards: int = 0, robots: int = 0,
-             progress: Callable[[float], None] | None = None, render: bool = True) -> Path:
+             progress: Callable[[float], None] | None = None, render: bool = True,
+             family: str = "plan") -> Path:
     """Write one run folder: a patrolling guard and a ``label`` (covert | overt) intruder (the
     second entity to enter), optionally walkers, standing guards and robots. ``duration_s``
     None: the run ends 2.5 s after the intruder reaches the goal. ``render`` False writes the
@@ -211,7 +222,7 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
     out.mkdir(parents=True, exist_ok=True)
     st, renderers = _site_and_renderers(site, site_seed)
     sc = simulate(st, label=label, seed=seed, duration_s=duration_s, fps=fps, walkers=walkers,
-                  standing_guards=standing_guards, robots=robots)
+                  standing_guards=standing_guards, robots=robots, family=family)
     actors, n, rng = sc.actors, sc.n_frames, sc.rng
     guard, intruder, start, goal = sc.guard, sc.intruder, sc.start, sc.goal
     gains = _lighting(rng, n, fps, len(renderers))
@@ -273,7 +284,7 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
         "label": label, "intruder_id": intruder.id,
         "guard_ids": [a.id for a in actors if a.role == "guard"],
         "seed": int(seed), "start": [float(v) for v in start], "goal": [float(v) for v in goal],
-        "fps": float(fps), "duration_s": n / fps, "site": st.name,
+        "fps": float(fps), "duration_s": n / fps, "site": st.name, "family": family,
     }
     (out / "run.json").write_text(json.dumps(run, indent=2) + "\n")
     ex = exposure(st.grid, actors, n)
@@ -284,26 +295,28 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
 
 
 def _one(args: tuple) -> str:
-    out, site, label, seed, duration_s, site_seed, render = args
+    out, site, label, seed, duration_s, site_seed, render, family = args
     make_run(Path(out), site=site, label=label, seed=seed, duration_s=duration_s,
-             site_seed=site_seed, render=render)
+             site_seed=site_seed, render=render, family=family)
     return str(out)
 
 
 def make_experiment(out_dir: Path, runs: int = 16, site: str = "arena", seed: int = 0,
                     duration_s: float | None = None,
                     progress: Callable[[int, int, str], None] | None = None,
-                    workers: int | None = None, render: bool = True) -> list[Path]:
+                    workers: int | None = None, render: bool = True, family: str = "plan"
+                    ) -> list[Path]:
     """``runs`` run folders run01, run02, ... alternating covert/overt labels (covert first).
     Run i has seed ``seed * 1000 + i``, so another ``seed`` gives a held-out set (other
     start/goal pairs, guard beats and appearances); the site layout (office) comes from
-    ``seed``. ``workers`` processes render in parallel (default: up to 2)."""
+    ``seed``. ``workers`` processes render in parallel (default: up to 2). ``family``: the
+    behaviour family (FAMILIES)."""
     if runs < 1:
         raise ExperimentError(f"runs must be >= 1, got {runs}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(str(out / f"run{i + 1:02d}"), site, LABELS[i % 2], seed * 1000 + i + 1,
-             duration_s, seed, render) for i in range(runs)]
+             duration_s, seed, render, family) for i in range(runs)]
     n_workers = workers if workers is not None else min(2, os.cpu_count() or 1, runs)
     paths = []
     if n_workers <= 1:

@@ -28,6 +28,8 @@ COMMANDS = [
     "calibrate",
     "sim",
     "evaluate",
+    "console",
+    "events",
 ]
 
 

@@ -257,6 +257,34 @@ class RobotConfig(_Section):
     pose_type: Literal["PoseStamped", "Odometry"] = "PoseStamped"
 
 
+class ConsoleUser(_Section):
+    """A web login of the operator's console (console/accounts.py writes these)."""
+
+    role: Literal["operator", "viewer"] = Field(description="operator: may set roles; viewer: looks only")
+    password_scrypt: str = Field(description="scrypt$n$r$p$salt$hash, from `darkpath console --add-user`")
+
+
+class ConsoleConfig(_Section):
+    """`darkpath console`: the web page's listener, logins, event history and push rate."""
+
+    listen: str = Field("127.0.0.1", description="address the web server binds (0.0.0.0 for a LAN)")
+    port: int = Field(8420, ge=0, le=65535, description="0: any free port (printed)")
+    users: dict[str, ConsoleUser] = Field(default_factory=dict)
+    events_db: Path | None = Field(None, description="SQLite event history (default next to the site file)")
+    retention_days: float = Field(30.0, gt=0, description="events older than this are deleted")
+    push_hz: float = Field(15.0, gt=0, description="track updates per second to each browser (at most the "
+                           "fusion rate)")
+    max_message_bytes: int = Field(4096, ge=256, description="larger WebSocket messages are refused")
+    session_hours: float = Field(12.0, gt=0, description="a login lasts this long")
+
+    @field_validator("users")
+    @classmethod
+    def _users(cls, v: dict[str, ConsoleUser]) -> dict[str, ConsoleUser]:
+        for name in v:
+            check_name(name, "console user")
+        return v
+
+
 class SiteConfig(_Section):
     site: str
     zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
@@ -265,6 +293,7 @@ class SiteConfig(_Section):
     fusion: FusionConfig = Field(default_factory=FusionConfig)
     scorer: ScorerConfig = Field(default_factory=ScorerConfig)
     robot: RobotConfig = Field(default_factory=RobotConfig)
+    console: ConsoleConfig = Field(default_factory=ConsoleConfig)
     source_file: Path | None = Field(None, exclude=True)
 
     @field_validator("site")
@@ -343,6 +372,7 @@ def _resolve_paths(cfg: SiteConfig, base: Path) -> list[str]:
     cfg.scorer.visibility_cache = _resolve(base, cfg.scorer.visibility_cache) or (
         base / ".darkpath-cache"
     )
+    cfg.console.events_db = _resolve(base, cfg.console.events_db) or (base / f"{cfg.site}.events.sqlite")
     return problems
 
 

@@ -128,6 +128,7 @@ class SiteView:
                 self.notice(service, f"{service}/{instance} is back")
         elif not alive and s.alive:
             self.notice(service, f"{service}/{instance} went away")
+            s.status = None  # its last status no longer says anything
         s.alive = alive
 
     def _service(self, service: str, instance: str) -> ServiceState:

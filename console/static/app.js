@@ -270,7 +270,7 @@ function clickMap(ev) {
   if (best !== null) select(best);
 }
 
-const COLORS = { guard: "#58a6ff", intruder: "#ff7b72", robot: "#d2a8ff", unknown: "#e6e6e6" };
+const COLORS = { guard: "#1f6feb", intruder: "#da3633", robot: "#8250df", unknown: "#bf5b04" };
 
 function draw() {
   requestAnimationFrame(draw);

@@ -361,7 +361,8 @@ class ConsoleService(Service):
 
     async def get_metrics(self, request: web.Request) -> web.StreamResponse:
         own = (self.name, self.instance)
-        rows = [(s.status, s.alive) for k, s in self.view.services.items() if s.status is not None and k != own]
+        rows = [(s.status, s.alive) for k, s in self.view.services.items()
+                if s.status is not None and k != own]
         rows.append((self.status_message(), True))
         return web.Response(text=prometheus_text(rows), content_type="text/plain", charset="utf-8",
                             headers={"X-Prometheus-Format": "0.0.4"})

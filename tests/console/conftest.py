@@ -61,7 +61,8 @@ def track_sets(tracks_csv: Path, site: str, loops: int = 1000) -> Iterator[tuple
     rows: dict[float, list[tuple[int, float, float, str]]] = {}
     with tracks_csv.open() as fh:
         for r in csv.DictReader(fh):
-            rows.setdefault(float(r["t"]), []).append((int(r["track_id"]), float(r["x"]), float(r["y"]), r["role"]))
+            row = (int(r["track_id"]), float(r["x"]), float(r["y"]), r["role"])
+            rows.setdefault(float(r["t"]), []).append(row)
     times = sorted(rows)
     span = times[-1] - times[0] + 1.0
     first: dict[int, float] = {}

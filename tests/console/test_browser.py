@@ -140,7 +140,8 @@ def test_console_in_a_browser(replayed_run: ReplayedRun, driver) -> None:  # typ
         _until(lambda: "went away" in d.find_element(By.ID, "notices").text, what="the scorer going away")
         procs["scorer/main"] = Proc(["darkpath", "scorer", "--site", sf, "--id", "main"])
         assert wait_for(lambda: "scorer/main" in live_names(replayed_run.site_file), 120.0, 0.5)
-        _until(lambda: "scorer/main is back" in d.find_element(By.ID, "notices").text, what="the restart notice")
+        _until(lambda: "scorer/main is back" in d.find_element(By.ID, "notices").text,
+               what="the restart notice")
         d.save_screenshot(str(SHOTS / "5_service_restart.png"))
         # and the history holds it all
         from darkpath.console.events import EventStore

@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import shutil
 import sys
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
@@ -34,16 +36,45 @@ def say(msg: str) -> None:
     print(f"[demo] {msg}", flush=True)
 
 
-def prepare_site(run_dir: Path, calibration: Path | None, speed: float, port: int | None) -> Path:
-    """A copy of the run's site file for the demo: calibration, playback speed, free port."""
+@dataclass(frozen=True)
+class DemoConsole:
+    """`darkpath demo --console`: one web console (fixed port, one login, one history) over
+    every run the demo plays."""
+
+    port: int
+    password: str
+    events_db: Path
+    user: str = "demo"
+
+    @classmethod
+    def create(cls, out: Path, port: int | None) -> DemoConsole:
+        return cls(port or free_port(), secrets.token_urlsafe(9), out / "console.events.sqlite")
+
+    def section(self) -> dict:
+        from darkpath.console.accounts import hash_password
+
+        return {"port": self.port, "events_db": str(self.events_db),
+                "users": {self.user: {"role": "operator", "password_scrypt": hash_password(self.password)}}}
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}/"
+
+
+def prepare_site(run_dir: Path, calibration: Path | None, speed: float, port: int | None,
+                 console: DemoConsole | None = None, loop: bool = False) -> Path:
+    """A copy of the run's site file for the demo: calibration, playback speed, free port,
+    and the console's section when it serves."""
     data = yaml.safe_load((run_dir / "site.yaml").read_text())
+    if console is not None:
+        data["console"] = console.section()
     if calibration is not None:
         data.setdefault("scorer", {})["calibration"] = str(calibration)
     if port is not None:
         ep = f"tcp/127.0.0.1:{port}"
         data.setdefault("zenoh", {}).update(connect=[ep], router_listen=[ep])
     for cam in data.get("cameras", {}).values():
-        cam.update(pace=True, speed=speed, loop=False)
+        cam.update(pace=True, speed=speed, loop=loop)
     out = run_dir / "site.demo.yaml"
     out.write_text(yaml.safe_dump(data, sort_keys=False))
     return out
@@ -145,7 +176,8 @@ def _replay_one(args: tuple[str, str]) -> tuple[str, float, int]:
 
 
 def run_demo(out: Path, runs: int = 8, live: int = 2, speed: float = 2.0, seed: int = 0,
-             duration_s: float | None = None, workers: int | None = None) -> int:
+             duration_s: float | None = None, workers: int | None = None, console: bool = False,
+             console_port: int | None = None) -> int:
     from darkpath.scorer.classifier import Calibration
     from darkpath.scorer.experiment import run_experiment
     from darkpath.sim.experiment import make_experiment
@@ -163,9 +195,12 @@ def run_demo(out: Path, runs: int = 8, live: int = 2, speed: float = 2.0, seed: 
     calibration = DEMO_CALIBRATION if DEMO_CALIBRATION.is_file() else None
     say("  calibration: " + (str(calibration) if calibration else "none (leave-one-out on these runs)"))
     live_dirs = _pick_live(paths, live)
+    web = DemoConsole.create(out, console_port) if console else None
+    if web is not None:
+        say(f"  console: {web.url}  (user {web.user}, password {web.password})")
     summaries = []
     for i, run_dir in enumerate(live_dirs, 1):
-        site_path = prepare_site(run_dir, calibration, speed, free_port())
+        site_path = prepare_site(run_dir, calibration, speed, free_port(), web)
         say(f"2/4 live over Zenoh ({i}/{len(live_dirs)}): {run_dir.name} at {speed:g}x real time")
         summaries.append(live_run(run_dir, site_path, figures, budget_s=150.0)[0])
         say(f"  {run_dir.name}: alerted tracks {summaries[-1]['alerted_tracks'] or 'none'}, "
@@ -182,6 +217,30 @@ def run_demo(out: Path, runs: int = 8, live: int = 2, speed: float = 2.0, seed: 
     print_table(res)
     (figures / "live_runs.json").write_text(json.dumps(summaries, indent=2))
     say(f"done in {time.monotonic() - t_start:.0f} s; figures and tables in {figures}")
+    if web is None:
+        say("to watch the runs in a browser: `darkpath demo --console` (or, on a site of your own, "
+            "`darkpath console --site S --add-user NAME --role operator` then `darkpath up --site S`)")
+        return 0
+    return serve_looping(live_dirs[0] if live_dirs else paths[0], calibration, web, out)
+
+
+def serve_looping(run_dir: Path, calibration: Path | None, web: DemoConsole, out: Path) -> int:
+    """The console on one run played by the live services, looping, until Ctrl-C."""
+    site_path = prepare_site(run_dir, calibration, 1.0, free_port(), web, loop=True)
+    site = load_site(site_path)
+    specs, missing = site_children(site, site_path)
+    if missing:
+        raise RuntimeError(f"services not built: {missing}")
+    log_path = out / "figures" / "console_loop.services.log"
+    with log_path.open("w") as log:
+        cams = [s.name for s in specs if s.name.startswith("edge:")]
+        want = {f"{s.name}/main" for s in specs if not s.name.startswith("edge:")}
+        launcher = Launcher(specs, out=log, held=cams, ready=lambda: _wait_live(site, want, 0.1))
+        say(f"console: {web.url}  user {web.user}  password {web.password}")
+        say(f"  serving {run_dir.name} through the live services, looping; Ctrl-C to stop "
+            f"(services log: {log_path})")
+        launcher.run()
+    say("console stopped")
     return 0
 
 

@@ -30,6 +30,7 @@ SERVICE_MODULES = {
     "fusion": "darkpath.fusion.service",
     "scorer": "darkpath.scorer.service",
     "bridge": "darkpath.bridge.service",
+    "console": "darkpath.console.service",
 }
 
 
@@ -80,6 +81,8 @@ def site_children(site: SiteConfig, site_path: Path, router: bool = True,
                ("scorer", ["scorer", "--site", sp, "--id", "main"])]
     if site.robot.enabled:
         wanted.append(("bridge", ["bridge", "--site", sp, "--id", "main"]))
+    if site.console.users:  # the web console serves once a login exists
+        wanted.append(("console", ["console", "--site", sp, "--id", "main"]))
     for name, args in wanted:
         service = name.split(":")[0]
         if not built(service):

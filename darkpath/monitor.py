@@ -18,6 +18,7 @@ from darkpath.schemas import keys
 from darkpath.schemas.codec import DecodeError, decode
 from darkpath.schemas.config import SiteConfig
 from darkpath.schemas.models import TRACK_CONFIRMED, Alert, InterceptTarget, ScoreSet, TrackSet
+from darkpath.trackscsv import HEADER, FrameRows
 
 COAST_S = 0.5  # a confirmed track unseen for longer is coasting, not written to the CSV
 
@@ -36,7 +37,7 @@ class SiteMonitor:
     invalid: int = 0
     track_sets: int = 0
     rows: int = 0
-    _written_t: float = float("-inf")
+    _frame_rows: FrameRows = field(default_factory=FrameRows)
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _subs: list[zenoh.Subscriber] = field(default_factory=list)
     _fh: IO[str] | None = None
@@ -48,7 +49,7 @@ class SiteMonitor:
             self.tracks_csv.parent.mkdir(parents=True, exist_ok=True)
             self._fh = self.tracks_csv.open("w", newline="")
             self._writer = csv.writer(self._fh)
-            self._writer.writerow(["t", "track_id", "x", "y", "role"])
+            self._writer.writerow(HEADER)
         r = self.site.robot
         goal_key = keys.ros2dds_topic(r.namespace, r.goal_topic)
         self._subs = [
@@ -92,15 +93,10 @@ class SiteMonitor:
             tid = int(tid_f)
             self._writer.writerow([f"{t:.3f}", tid, f"{x:.3f}", f"{y:.3f}", roles.get(tid, "unknown")])
             self.rows += 1
-        if ts.t <= self._written_t:  # a cycle with no newer batch repeats the last set
-            return
-        self._written_t = ts.t
-        for i in range(len(ts)):
-            if ts.status[i] == TRACK_CONFIRMED and ts.t - ts.last_update[i] <= COAST_S:
-                tid = int(ts.ids[i])
-                self._writer.writerow([f"{ts.t:.3f}", tid, f"{ts.mean[i, 0]:.3f}", f"{ts.mean[i, 1]:.3f}",
-                                       roles.get(tid, "unknown")])
-                self.rows += 1
+        seen = (ts.status == TRACK_CONFIRMED) & (ts.t - ts.last_update <= COAST_S)
+        for t, tid, x, y in self._frame_rows.rows(ts.ids, ts.mean, ts.last_update, seen):
+            self._writer.writerow([f"{t:.3f}", tid, f"{x:.3f}", f"{y:.3f}", roles.get(tid, "unknown")])
+            self.rows += 1
 
     def _scores(self, sc: ScoreSet) -> None:
         self.scores = sc

@@ -28,6 +28,7 @@ from darkpath.schemas.config import SiteConfig
 from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
 from darkpath.scorer.online import AlertEvent, OnlineScorer
 from darkpath.scorer.service import FRESH_TRACK_S
+from darkpath.trackscsv import HEADER, FrameRows
 
 Progress = Callable[[float, str], None]
 
@@ -99,7 +100,8 @@ class SiteReplay:
         intercepts: list[dict] = []
         with (out_dir / "tracks.csv").open("w", newline="") as fh:
             writer = csv.writer(fh)
-            writer.writerow(["t", "track_id", "x", "y", "role"])
+            writer.writerow(HEADER)
+            frame_rows = FrameRows()
 
             def cycle(now: float) -> None:
                 nonlocal cycles, next_intercept, next_score
@@ -135,10 +137,10 @@ class SiteReplay:
                     st = self.scorer.tracks.get(int(tid_f))
                     writer.writerow([f"{t:.3f}", int(tid_f), f"{x:.3f}", f"{y:.3f}",
                                      st.role if st is not None else "unknown"])
-                for i in np.flatnonzero(table.reported()):
-                    tid = int(table.ids[i])
+                for t, tid, x, y in frame_rows.rows(table.ids, table.mean, table.last_update,
+                                                    table.reported()):
                     st = self.scorer.tracks.get(tid)
-                    writer.writerow([f"{now:.3f}", tid, f"{table.mean[i, 0]:.3f}", f"{table.mean[i, 1]:.3f}",
+                    writer.writerow([f"{t:.3f}", tid, f"{x:.3f}", f"{y:.3f}",
                                      st.role if st is not None else "unknown"])
 
             for t, name, frame in merged:

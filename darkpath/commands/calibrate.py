@@ -1,10 +1,11 @@
 """`darkpath calibrate intrinsics|ground`: calibrate a camera and write its site-YAML section.
 
 intrinsics IMAGES... : chessboard views → K, distortion, RMS reprojection error (px).
-ground POINTS.csv    : marked pairs (columns u,v,x,y: raw pixel, ground metres) → H by the
-                       paper's DLT (RANSAC beyond four pairs), reprojection error in metres.
+ground POINTS.csv    : marked pairs (columns u,v,x,y in any case: raw pixel, ground metres) →
+                       H by the paper's DLT (RANSAC beyond four pairs), reprojection error in m.
 
-The site file is read and written with PyYAML: other sections are kept, comments are lost.
+Only the camera's keys are rewritten (darkpath/siteedit.py, a ruamel.yaml round trip): the rest
+of the site file keeps its comments and layout.
 """
 
 from __future__ import annotations
@@ -105,10 +106,32 @@ def _camera_section(site: dict[str, Any], camera: str, path: Path) -> dict[str, 
     return cams[camera]
 
 
-def _save_site(path: Path, site: dict[str, Any]) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(yaml.safe_dump(site, sort_keys=False, default_flow_style=None))
-    tmp.replace(path)
+def _flow(value: Any) -> Any:
+    """Lists of numbers and small mappings written inline, as the example site writes them."""
+    from ruamel.yaml.comments import CommentedMap, CommentedSeq
+
+    if isinstance(value, dict):
+        m = CommentedMap((k, _flow(v)) for k, v in value.items())
+        m.fa.set_flow_style()
+        return m
+    if isinstance(value, (list, tuple)):
+        s = CommentedSeq(_flow(v) for v in value)
+        if all(not isinstance(v, (dict, list, tuple)) for v in value):
+            s.fa.set_flow_style()
+        return s
+    return value
+
+
+def _save_camera(path: Path, camera: str, values: dict[str, Any]) -> None:
+    """Set ``cameras.<camera>.<key>`` for each of ``values``, keeping the rest of the file."""
+    from darkpath.siteedit import edit_site, section
+
+    def change(data: Any) -> None:
+        cam = section(data, "cameras", camera)
+        for k, v in values.items():
+            cam[k] = _flow(v)
+
+    edit_site(path, change)
 
 
 def _intrinsics(args: argparse.Namespace) -> int:
@@ -146,27 +169,28 @@ def _intrinsics(args: argparse.Namespace) -> int:
     print(f"RMS reprojection error = {fit.rms_px:.4f} px")
     if site is not None:
         cam = _camera_section(site, args.camera, Path(args.site))
-        cam["intrinsics"] = fit.intrinsics.to_mapping()
-        cam.setdefault("image_size", list(fit.image_size))
-        _save_site(Path(args.site), site)
+        values: dict[str, Any] = {"intrinsics": fit.intrinsics.to_mapping()}
+        if "image_size" not in cam:
+            values["image_size"] = list(fit.image_size)
+        _save_camera(Path(args.site), args.camera, values)
         print(f"wrote cameras.{args.camera}.intrinsics to {args.site}")
     return 0
 
 
 def read_points_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 2) raw pixels and (N, 2) ground metres from a CSV with header u,v,x,y."""
+    """(N, 2) raw pixels and (N, 2) ground metres from a CSV with header u,v,x,y (any case)."""
     if not path.is_file():
         raise CalibrateInputError(f"points file {path} does not exist")
     with path.open(newline="") as fh:
         reader = csv.DictReader(fh)
-        cols = [c.strip() for c in (reader.fieldnames or [])]
+        cols = [c.strip().lower() for c in (reader.fieldnames or [])]
         missing = [c for c in ("u", "v", "x", "y") if c not in cols]
         if missing:
             raise CalibrateInputError(f"{path}: missing column(s) {', '.join(missing)}; "
                                       "the header must name u,v,x,y")
         px, gr = [], []
         for i, row in enumerate(reader, start=2):
-            row = {k.strip(): v for k, v in row.items() if k is not None}
+            row = {k.strip().lower(): v for k, v in row.items() if k is not None}
             try:
                 px.append((float(row["u"]), float(row["v"])))
                 gr.append((float(row["x"]), float(row["y"])))
@@ -190,9 +214,8 @@ def _ground(args: argparse.Namespace) -> int:
     for (u, v), (x, y), e, ok in zip(px, gr, fit.errors_m, fit.inliers, strict=True):
         print(f"{u:8.1f} {v:8.1f} {x:8.3f} {y:8.3f} {e:9.4f}{'' if ok else '  outlier'}")
     print(f"RMS reprojection error = {fit.rms_m:.4f} m (inliers)")
-    cam["homography"] = fit.H.tolist()
-    cam["ground_points"] = [{"pixel": [float(u), float(v)], "ground": [float(x), float(y)]}
-                            for (u, v), (x, y) in zip(px, gr, strict=True)]
-    _save_site(site_path, site)
+    points = [{"pixel": [float(u), float(v)], "ground": [float(x), float(y)]}
+              for (u, v), (x, y) in zip(px, gr, strict=True)]
+    _save_camera(site_path, args.camera, {"homography": fit.H.tolist(), "ground_points": points})
     print(f"wrote cameras.{args.camera}.homography and ground_points to {site_path}")
     return 0

@@ -14,6 +14,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--speed", type=float, default=2.0, help="playback speed of the live runs")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--duration", type=float, default=None, help="cap each run's length, seconds")
+    p.add_argument("--console", action="store_true",
+                   help="serve the web console during the live runs, then on one run looping until Ctrl-C")
+    p.add_argument("--console-port", type=int, default=None, help="the console's port (default: a free one)")
     p.set_defaults(func=run)
 
 
@@ -21,4 +24,4 @@ def run(args: argparse.Namespace) -> int:
     from darkpath.demo import run_demo
 
     return run_demo(args.out, runs=args.runs, live=args.live, speed=args.speed, seed=args.seed,
-                    duration_s=args.duration)
+                    duration_s=args.duration, console=args.console, console_port=args.console_port)

@@ -13,6 +13,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="analyse a site's video files as fast as possible (deterministic)")
     add_site_argument(p)
     p.add_argument("--out", type=Path, required=True, help="folder for tracks.csv, scores, alerts")
+    p.add_argument("--all-scores", action="store_true",
+                   help="print covert scores even when no guard was ever seen (they then mean little)")
     p.set_defaults(func=run)
 
 
@@ -34,7 +36,11 @@ def run(args: argparse.Namespace) -> int:
     print(file=sys.stderr)
     print(f"{r.frames} frames, {r.duration_s:.1f} s of video in {r.wall_s:.1f} s "
           f"({r.duration_s / max(r.wall_s, 1e-9):.1f}x real time), {r.cycles} tracker cycles")
-    for row in r.scores:
+    guarded = any(row["role"] == "guard" for row in r.scores)
+    if not guarded and not args.all_scores:
+        print(f"  {len(r.scores)} tracks, no guard ever seen: covert scores skipped (they measure how a "
+              "person kept out of a guard's view; --all-scores prints them; scores.json has them)")
+    for row in r.scores if guarded or args.all_scores else []:
         score = "-" if row["score"] is None else f"{row['score']:.2f}"
         print(f"  track {row['track_id']:4d} {row['role']:9s} score {score:>5s} {row['verdict']}"
               + ("  ALERT" if row["alerted"] else ""))

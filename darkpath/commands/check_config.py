@@ -1,17 +1,70 @@
-"""`darkpath check-config SITE`: validate a site file and summarise it."""
+"""`darkpath check-config SITE`: validate a site file, summarise it, and list every setting
+that differs from its default."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel
 
 from darkpath.schemas.config import ConfigError, load_site, summary
+
+HIDDEN = ("password", "password_scrypt", "private_key")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("check-config", help="validate a site YAML and print a summary")
     p.add_argument("site", type=Path)
     p.set_defaults(func=run)
+
+
+def _default(model: BaseModel, name: str) -> Any:
+    field = type(model).model_fields[name]
+    if field.default_factory is not None:
+        return field.default_factory()  # type: ignore[call-arg]
+    return field.default
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, BaseModel):
+        return {k: _plain(getattr(v, k)) for k in type(v).model_fields}
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    return v
+
+
+def non_defaults(model: BaseModel, raw: dict[str, Any], prefix: str = "") -> list[tuple[str, Any, Any]]:
+    """(dotted path, value, default) of every leaf setting the file (``raw``, its YAML
+    mapping) sets to something other than its default, per-camera settings included; a
+    required setting (no default) has default None. Values are shown as loaded (paths resolved)."""
+    out: list[tuple[str, Any, Any]] = []
+    for name, field in type(model).model_fields.items():
+        if field.exclude or name not in raw:
+            continue
+        value, given = getattr(model, name), raw[name]
+        path = f"{prefix}{name}"
+        if isinstance(value, BaseModel) and isinstance(given, dict):
+            out += non_defaults(value, given, path + ".")
+        elif isinstance(value, dict) and isinstance(given, dict) and value \
+                and all(isinstance(v, BaseModel) for v in value.values()):
+            for key, sub in value.items():
+                out += non_defaults(sub, given.get(key) or {}, f"{path}.{key}.")
+        else:
+            default = None if field.is_required() else _default(model, name)
+            if _plain(value) != _plain(default) and given != _plain(default):
+                out.append((path, value, default))
+    return out
+
+
+def _show(path: str, v: Any) -> str:
+    if any(path.endswith(h) for h in HIDDEN):
+        return "(hidden)"
+    s = str(_plain(v))
+    return s if len(s) <= 70 else s[:67] + "..."
 
 
 def run(args: argparse.Namespace) -> int:
@@ -22,5 +75,12 @@ def run(args: argparse.Namespace) -> int:
         print(str(exc))
         return 2
     print(summary(cfg))
+    import yaml
+
+    changed = non_defaults(cfg, yaml.safe_load(args.site.read_text()))
+    print(f"  settings not at their default ({len(changed)}):")
+    for path, value, default in changed:
+        was = "" if default is None else f"  (default {_show(path, default)})"
+        print(f"    {path} = {_show(path, value)}{was}")
     print("ok")
     return 0

@@ -30,6 +30,7 @@ COMMANDS = [
     "evaluate",
     "console",
     "events",
+    "map",
 ]
 
 

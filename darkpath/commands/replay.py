@@ -36,14 +36,22 @@ def run(args: argparse.Namespace) -> int:
     print(file=sys.stderr)
     print(f"{r.frames} frames, {r.duration_s:.1f} s of video in {r.wall_s:.1f} s "
           f"({r.duration_s / max(r.wall_s, 1e-9):.1f}x real time), {r.cycles} tracker cycles")
-    guarded = any(row["role"] == "guard" for row in r.scores)
-    if not guarded and not args.all_scores:
-        print(f"  {len(r.scores)} tracks, no guard ever seen: covert scores skipped (they measure how a "
-              "person kept out of a guard's view; --all-scores prints them; scores.json has them)")
-    for row in r.scores if guarded or args.all_scores else []:
-        score = "-" if row["score"] is None else f"{row['score']:.2f}"
-        print(f"  track {row['track_id']:4d} {row['role']:9s} score {score:>5s} {row['verdict']}"
-              + ("  ALERT" if row["alerted"] else ""))
+    for line in score_lines(r.scores, args.all_scores):
+        print(line)
     print(f"{len(r.alerts)} alert events, {len(r.intercepts)} intercept targets; wrote {args.out}/"
           "tracks.csv, scores.json, alerts.jsonl, intercepts.jsonl")
     return 0
+
+
+def score_lines(scores: list[dict], all_scores: bool = False) -> list[str]:
+    """The summary's per-track lines; without a guard ever seen, one line saying why the
+    covert scores are skipped (unless ``all_scores``)."""
+    if not all_scores and not any(row["role"] == "guard" for row in scores):
+        return [f"  {len(scores)} tracks, no guard ever seen: covert scores skipped (they measure how a "
+                "person kept out of a guard's view; --all-scores prints them; scores.json has them)"]
+    lines = []
+    for row in scores:
+        score = "-" if row["score"] is None else f"{row['score']:.2f}"
+        lines.append(f"  track {row['track_id']:4d} {row['role']:9s} score {score:>5s} {row['verdict']}"
+                     + ("  ALERT" if row["alerted"] else ""))
+    return lines

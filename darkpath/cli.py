@@ -29,6 +29,9 @@ COMMANDS = [
     "calibrate",
     "sim",
     "evaluate",
+    "console",
+    "events",
+    "map",
 ]
 
 

@@ -24,7 +24,9 @@ from darkpath.schemas.models import (
     TrackSet,
 )
 
-TRAIL_POINTS = 600  # per track, sent once on connect; the page extends them from each frame
+TRAIL_POINTS = 1200  # per track, sent once on connect; the page extends them from each frame
+TRAIL_STEP_M = 0.1  # a trail point is kept when the track moved this far (or TRAIL_STEP_S passed)
+TRAIL_STEP_S = 1.0
 MAX_ALERTS = 200
 MAX_NOTICES = 50
 SERVICE_STALE_S = 5.0  # no status for this long: the page says the service is silent
@@ -79,8 +81,11 @@ class SiteView:
             self._trail(int(tid_f)).append((round(t, 2), round(x, 3), round(y, 3)))
         for i in np.flatnonzero(ts.status == TRACK_CONFIRMED):
             trail = self._trail(int(ts.ids[i]))
-            if not trail or trail[-1][0] < ts.t:
-                trail.append((round(ts.t, 2), round(float(ts.mean[i, 0]), 3), round(float(ts.mean[i, 1]), 3)))
+            x, y = float(ts.mean[i, 0]), float(ts.mean[i, 1])
+            last = trail[-1] if trail else None
+            if last is None or (ts.t > last[0] and (ts.t - last[0] >= TRAIL_STEP_S
+                                                    or np.hypot(x - last[1], y - last[2]) >= TRAIL_STEP_M)):
+                trail.append((round(ts.t, 2), round(x, 3), round(y, 3)))
         live = set(ts.ids.tolist())
         for tid in [k for k in self.trails if k not in live]:
             del self.trails[tid]

@@ -4,8 +4,12 @@
 const S = {
   site: null, frame: null, trails: new Map(), alerts: [], metrics: {}, selected: null,
   role: "viewer", mapImg: null, heatImg: null, dirty: true, replay: null, ws: null, retry: 500,
+  frames: 0, draws: 0,
 };
-const TRAIL_MAX = 600;
+const TRAIL_MAX = 1200;
+const TRAIL_STEP_M = 0.1, TRAIL_STEP_S = 1.0;  // as console/view.py keeps them
+const TRAIL_DRAWN = 200;  // the last points of a trail drawn live (a replay draws it whole)
+const LIST_PERIOD_MS = 500;  // the track list is rewritten twice a second; the map every frame
 const $ = (id) => document.getElementById(id);
 
 function say(text, error) {
@@ -87,18 +91,26 @@ function onSnapshot(m) {
 
 function onFrame(m) {
   S.frame = m;
+  S.frames++;
   const live = new Set();
   for (const t of m.tracks) {
     live.add(t.id);
     let tr = S.trails.get(t.id);
     if (!tr) { tr = []; S.trails.set(t.id, tr); }
     const last = tr[tr.length - 1];
-    if (!last || last[0] < m.t) { tr.push([m.t, t.x, t.y]); if (tr.length > TRAIL_MAX) tr.shift(); }
+    if (!last || (last[0] < m.t && (m.t - last[0] >= TRAIL_STEP_S || Math.hypot(t.x - last[1], t.y - last[2]) >= TRAIL_STEP_M))) {
+      tr.push([m.t, t.x, t.y]);
+      if (tr.length > TRAIL_MAX) tr.shift();
+    }
   }
   for (const id of S.trails.keys()) if (!live.has(id)) S.trails.delete(id);
   $("clock").textContent = m.t === null ? "" : "t " + fmt(m.t, 1) + " s";
-  renderTracks(m.tracks);
-  renderServices(m.services);
+  const now = performance.now();
+  if (m.type === "snapshot" || !S.listed || now - S.listed > LIST_PERIOD_MS) {
+    S.listed = now;
+    renderTracks(m.tracks);
+    renderServices(m.services);
+  }
   S.dirty = true;
 }
 
@@ -117,7 +129,8 @@ function renderTracks(tracks) {
     }
     const text = "#" + t.id + " " + t.role + " · covert " + fmt(t.score) + (t.coasting ? " · coasting" : "");
     if (li.textContent !== text) li.textContent = text;
-    li.className = "role-" + t.role + (S.selected === t.id ? " selected" : "");
+    const cls = "role-" + t.role + (S.selected === t.id ? " selected" : "");
+    if (li.className !== cls) li.className = cls;
     li.dataset.trackId = t.id; li.dataset.role = t.role; li.dataset.x = t.x; li.dataset.y = t.y;
   }
   for (const [id, li] of trackItems) if (!seen.has(id)) { li.remove(); trackItems.delete(id); }
@@ -276,32 +289,16 @@ function draw() {
   requestAnimationFrame(draw);
   if (!S.dirty && !S.replay) return;
   S.dirty = false;
+  S.draws++;
   const c = $("map");
   const w = c.clientWidth, h = c.clientHeight;
   if (c.width !== w || c.height !== h) { c.width = w; c.height = h; }
   const ctx = c.getContext("2d");
-  ctx.fillStyle = "#0d1014";
-  ctx.fillRect(0, 0, c.width, c.height);
   if (!S.mapImg) return;
   const g = geometry(c);
-  const m = S.site.map;
-  ctx.imageSmoothingEnabled = false;
-  ctx.drawImage(S.mapImg, g.ox, g.oy, m.cols * g.s, m.rows * g.s);
-  if ($("heat").checked && S.heatImg) ctx.drawImage(S.heatImg, g.ox, g.oy, m.cols * g.s, m.rows * g.s);
+  ctx.drawImage(trailLayer(c, g), 0, 0);
   const f = S.frame;
   if (!f) return;
-  if ($("show-trails").checked) {
-    ctx.lineWidth = 1.5;
-    for (const t of f.tracks) {
-      const tr = S.trails.get(t.id);
-      if (!tr || tr.length < 2) continue;
-      ctx.strokeStyle = COLORS[t.role] + "88";
-      ctx.beginPath();
-      ctx.moveTo(g.px(tr[0][1]), g.py(tr[0][2]));
-      for (let i = 1; i < tr.length; i++) ctx.lineTo(g.px(tr[i][1]), g.py(tr[i][2]));
-      ctx.stroke();
-    }
-  }
   const fov = S.site.fov_deg * Math.PI / 180, range = S.site.fov_range_m * g.k;
   for (const t of f.tracks) {
     const x = g.px(t.x), y = g.py(t.y), col = COLORS[t.role] || COLORS.unknown;
@@ -327,6 +324,71 @@ function draw() {
     ctx.beginPath(); ctx.moveTo(x - 7, y - 7); ctx.lineTo(x + 7, y + 7); ctx.moveTo(x + 7, y - 7); ctx.lineTo(x - 7, y + 7); ctx.stroke();
   }
   if (S.replay) drawReplay(ctx, g);
+}
+
+// the map (and heat map) scaled once per canvas size or toggle, then copied 1:1 each frame
+let bg = null, bgKey = "";
+function background(c, g) {
+  const heat = $("heat").checked && S.heatImg;
+  const key = c.width + "x" + c.height + (heat ? "h" : "");
+  if (bg && key === bgKey) return bg;
+  bg = document.createElement("canvas");
+  bg.width = c.width; bg.height = c.height;
+  const b = bg.getContext("2d"), m = S.site.map;
+  b.fillStyle = "#0d1014";
+  b.fillRect(0, 0, bg.width, bg.height);
+  b.imageSmoothingEnabled = false;
+  b.drawImage(S.mapImg, g.ox, g.oy, m.cols * g.s, m.rows * g.s);
+  if (heat) b.drawImage(S.heatImg, g.ox, g.oy, m.cols * g.s, m.rows * g.s);
+  bgKey = key;
+  return bg;
+}
+
+// the background with the trails on it: new trail segments are added each frame; the layer
+// is redrawn whole every TRAIL_REDRAW_MS (trails of tracks gone, older points dropped) or on a change
+const TRAIL_REDRAW_MS = 2000;
+let layer = null, layerKey = "", layerAt = 0;
+const drawnUpTo = new Map();
+function trailLayer(c, g) {
+  const f = S.frame, show = $("show-trails").checked;
+  const roles = f ? f.tracks.map((t) => t.role).join() : "";
+  const key = bgKey + (show ? "t" : "") + roles;
+  const now = performance.now();
+  const back = background(c, g);
+  if (!layer || layer.width !== c.width || layer.height !== c.height) {
+    layer = document.createElement("canvas");
+    layer.width = c.width; layer.height = c.height;
+  }
+  const l = layer.getContext("2d");
+  const whole = key !== layerKey || now - layerAt > TRAIL_REDRAW_MS;
+  if (whole) {
+    l.drawImage(back, 0, 0);
+    drawnUpTo.clear();
+    layerKey = key; layerAt = now;
+  }
+  if (!show || !f) return layer;
+  l.lineWidth = 1.5;
+  for (const role of Object.keys(COLORS)) {  // one path per colour: a few strokes, not one per track
+    l.strokeStyle = COLORS[role] + "88";
+    l.beginPath();
+    for (const t of f.tracks) {
+      const tr = S.trails.get(t.id);
+      if ((COLORS[t.role] ? t.role : "unknown") !== role || !tr || tr.length < 2) continue;
+      let i0 = Math.max(tr.length - TRAIL_DRAWN, 0);
+      if (drawnUpTo.has(t.id)) {  // from the last point drawn (by time: the trail may have shifted)
+        const tLast = drawnUpTo.get(t.id);
+        let i = tr.length - 1;
+        while (i > i0 && tr[i][0] > tLast) i--;
+        i0 = i;
+      }
+      if (i0 >= tr.length - 1) continue;
+      l.moveTo(g.px(tr[i0][1]), g.py(tr[i0][2]));
+      for (let i = i0 + 1; i < tr.length; i++) l.lineTo(g.px(tr[i][1]), g.py(tr[i][2]));
+      drawnUpTo.set(t.id, tr[tr.length - 1][0]);
+    }
+    l.stroke();
+  }
+  return layer;
 }
 
 function ellipse(ctx, g, t, col) {

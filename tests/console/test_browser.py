@@ -143,6 +143,12 @@ def test_console_in_a_browser(replayed_run: ReplayedRun, driver) -> None:  # typ
         _until(lambda: "scorer/main is back" in d.find_element(By.ID, "notices").text,
                what="the restart notice")
         d.save_screenshot(str(SHOTS / "5_service_restart.png"))
+        # a phone-sized screen: the map on top, the lists below it, nothing wider than the screen
+        d.set_window_size(390, 844)
+        time.sleep(1.0)
+        assert d.execute_script("return document.documentElement.scrollWidth") <= 400
+        assert d.find_element(By.ID, "map").size["width"] >= 300
+        d.save_screenshot(str(SHOTS / "6_phone.png"))
         # and the history holds it all
         from darkpath.console.events import EventStore
         from darkpath.schemas.config import load_site

@@ -81,6 +81,7 @@ class ConsoleService(Service):
         self._vis_png: bytes | None = None
         self._runner: web.AppRunner | None = None
         self._sends: set[asyncio.Future[None]] = set()
+        self._figure_busy = False
         assert self.cfg.events_db is not None
         self.events = EventStore(self.cfg.events_db, self.cfg.retention_days * 86400.0)
 
@@ -120,7 +121,10 @@ class ConsoleService(Service):
                 a = self.decode_sample(sample, Alert)
                 if a is not None:
                     row = self.view.on_alert(a)
-                    self.record(f"alert_{a.state}", row, a.track_id, snapshot=self.view.snapshot())
+                    row["event_id"] = self.record(f"alert_{a.state}", row, a.track_id,
+                                                  snapshot=self.view.snapshot())
+                    if a.state == "raised" and row["event_id"] is not None:
+                        self.figure_3(row["event_id"])
                     self.broadcast({"type": "alert", "alert": row})
             elif kind == "intercept":
                 it = self.decode_sample(sample, InterceptTarget)
@@ -165,13 +169,59 @@ class ConsoleService(Service):
                                         "score": s.covert_score, "role": s.role}, s.track_id)
 
     def record(self, kind: str, body: dict[str, Any], track_id: int | None = None,
-               snapshot: dict[str, Any] | None = None) -> None:
+               snapshot: dict[str, Any] | None = None) -> int | None:
         try:
-            self.events.add(self.site.site, kind, body, track_id, snapshot)
+            event_id = self.events.add(self.site.site, kind, body, track_id, snapshot)
             self.count("events_written")
+            return event_id
         except Exception as exc:  # the history must never take the page down
             self.count("events_failed")
             self.log.warning("event history write failed: %s", exc)
+            return None
+
+    def figure_path(self, event_id: int) -> Path:
+        assert self.cfg.events_db is not None
+        return self.cfg.events_db.parent / f"{self.cfg.events_db.stem}.figures" / f"{int(event_id)}.png"
+
+    def figure_3(self, event_id: int) -> None:
+        """The paper's figure 3 of the moment (darkpath snapshot), drawn off the loop, one at a time."""
+        if self._figure_busy or self.session is None:
+            self.count("figures_skipped")
+            return
+        self._figure_busy = True
+        out = self.figure_path(event_id)
+        session, site, keep_s = self.session, self.site, self.cfg.retention_days * 86400.0
+        seen, grid = self.view.track_view(), self.grid
+        when = self.view.tracks.t if self.view.tracks is not None else None
+
+        def draw() -> None:
+            from darkpath.commands.snapshot import gather
+            from darkpath.snapshot import render_snapshot
+
+            out.parent.mkdir(parents=True, exist_ok=True)
+            for old in out.parent.glob("*.png"):  # the figures follow the history's retention
+                if time.time() - old.stat().st_mtime > keep_s:
+                    old.unlink(missing_ok=True)
+            got = gather(session, site, timeout=2.0, scores_wait=0.6)
+            # the tracks fusion answers with (particles included), else those the console saw
+            tracks = got.tracks if "tracks" in got.answered else seen
+            title = f"site {site.site}" + (f"  tracks t={when:.2f}s" if when is not None else "") \
+                + f"  ({time.strftime('%Y-%m-%d %H:%M:%S')})"
+            render_snapshot(out, got.frames, grid, tracks, fov_deg=site.scorer.fov_deg,
+                            max_range=site.scorer.max_range_m, title=title)
+
+        def done(fut: asyncio.Future[None]) -> None:
+            self._figure_busy = False
+            if fut.exception() is not None:
+                self.count("figures_failed")
+                self.log.warning("figure 3 for event %d failed: %s", event_id, fut.exception())
+            else:
+                self.count("figures")
+
+        task = asyncio.ensure_future(asyncio.to_thread(draw))
+        self._sends.add(task)
+        task.add_done_callback(self._sends.discard)
+        task.add_done_callback(done)
 
     def set_role(self, login: Login, msg: protocol.SetRole) -> str:
         """Put the RoleAssignment on the bus, or raise ProtocolError saying why not."""
@@ -263,6 +313,7 @@ class ConsoleService(Service):
         app.router.add_get("/api/camera/{camera}.jpg", self.get_camera)
         app.router.add_get("/api/events", self.get_events)
         app.router.add_get("/api/events/{id}/snapshot", self.get_event_snapshot)
+        app.router.add_get("/api/events/{id}/figure.png", self.get_event_figure)
         app.router.add_static("/static", STATIC, show_index=False)
         return app
 
@@ -326,7 +377,7 @@ class ConsoleService(Service):
         if cam not in self.site.cameras:
             raise web.HTTPNotFound(text=f"no camera {cam!r} on this site")
         try:
-            frame = await self.query_one(keys.edge_frame(self.site.site, cam), EdgeFrame)
+            frame = await self.query_one(keys.edge_frame(self.site.site, cam) + "?mask=1", EdgeFrame)
         except DecodeError as exc:
             raise web.HTTPBadGateway(text=f"camera {cam}: invalid frame: {exc}") from None
         if frame is None:
@@ -358,6 +409,15 @@ class ConsoleService(Service):
         if snap is None:
             raise web.HTTPNotFound(text=f"event {event_id} has no snapshot")
         return web.json_response(snap)
+
+    async def get_event_figure(self, request: web.Request) -> web.StreamResponse:
+        try:
+            path = self.figure_path(int(request.match_info["id"]))
+        except ValueError:
+            raise web.HTTPBadRequest(text="event id must be an integer") from None
+        if not path.is_file():
+            raise web.HTTPNotFound(text="no figure for that event (only raised alerts have one)")
+        return web.FileResponse(path)
 
     async def get_metrics(self, request: web.Request) -> web.StreamResponse:
         own = (self.name, self.instance)

@@ -23,6 +23,7 @@ from darkpath.schemas.models import (
     ServiceStatus,
     TrackSet,
 )
+from darkpath.snapshot import TrackView
 
 TRAIL_POINTS = 1200  # per track, sent once on connect; the page extends them from each frame
 TRAIL_STEP_M = 0.1  # a trail point is kept when the track moved this far (or TRAIL_STEP_S passed)
@@ -170,6 +171,17 @@ class SiteView:
                 "verdict": sc.get("verdict", "unknown"),
             })
         return rows
+
+    def track_view(self) -> TrackView:
+        """The confirmed tracks with their roles and scores, for figure 3 (darkpath/snapshot.py)."""
+        ts = self.tracks
+        if ts is None:
+            return TrackView.empty()
+        keep = np.flatnonzero(ts.status == TRACK_CONFIRMED)
+        ids = ts.ids[keep]
+        return TrackView(ids, ts.mean[keep], ts.cov[keep], ts.velocity[keep],
+                         [self.scores.get(int(i), {}).get("role", "unknown") for i in ids],
+                         [self.scores.get(int(i), {}).get("score") for i in ids])
 
     def frame(self, now: float | None = None) -> dict[str, Any]:
         """The per-update message: tracks, robot, goal, services (trails grow on the page)."""

@@ -197,6 +197,14 @@ function openAlert(a) {
   b.id = "replay";
   b.addEventListener("click", () => { S.replay = { trail: a.trail, i: 0, started: performance.now() }; S.dirty = true; });
   d.appendChild(b);
+  if (a.event_id !== undefined && a.event_id !== null && a.state === "raised") {
+    const link = document.createElement("a");
+    link.href = "/api/events/" + a.event_id + "/figure.png";
+    link.target = "_blank";
+    link.id = "figure-link";
+    link.textContent = " figure 3 of the moment";
+    d.appendChild(link);
+  }
 }
 
 function renderServices(rows) {
@@ -249,6 +257,13 @@ function showEvents(rows) {
     const li = document.createElement("li");
     li.textContent = new Date(e.wall * 1000).toLocaleString() + " " + e.kind
       + (e.track_id !== null ? " #" + e.track_id : "") + " " + JSON.stringify(e.body).slice(0, 120);
+    if (e.kind === "alert_raised") {
+      const link = document.createElement("a");
+      link.href = "/api/events/" + e.id + "/figure.png";
+      link.target = "_blank";
+      link.textContent = " [figure 3]";
+      li.appendChild(link);
+    }
     ul.appendChild(li);
   }
   if (!rows.length) ul.textContent = "no events in that time";

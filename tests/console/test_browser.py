@@ -124,9 +124,16 @@ def test_console_in_a_browser(replayed_run: ReplayedRun, driver) -> None:  # typ
         alert.click()
         rows = d.find_elements(By.CSS_SELECTOR, "#evidence tr")
         assert any("sentry" in r.text for r in rows), [r.text for r in rows]
+        figure = d.find_element(By.ID, "figure-link").get_attribute("href")
         d.find_element(By.ID, "replay").click()
         time.sleep(1.0)
         d.save_screenshot(str(SHOTS / "3_alert_evidence_replay.png"))
+        d.get(figure)  # figure 3 of the alert's moment, kept with the event
+        _until(lambda: d.execute_script("return document.images.length && document.images[0].naturalWidth")
+               or d.refresh(), 30.0, "the alert's figure 3")
+        d.save_screenshot(str(SHOTS / "3b_alert_figure3.png"))
+        d.back()
+        _until(lambda: d.find_element(By.ID, "connection").text == "live", what="the WebSocket again")
         # set a role: the scorer takes it (the role comes back in its scores)
         tid, (_, _, role) = next(iter(_tracks(d).items()))
         want = "intruder" if role != "intruder" else "guard"

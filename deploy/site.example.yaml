@@ -117,3 +117,14 @@ robot:
   domain_id: 0
   pose_key: null                  # Zenoh key of the robot's pose (CDR), e.g. bot1/amcl_pose
   pose_type: PoseStamped          # PoseStamped or Odometry
+
+console:                          # `darkpath console` (and `darkpath up` once a user exists)
+  listen: 127.0.0.1               # 0.0.0.0 to serve the LAN (put TLS in front: a reverse proxy)
+  port: 8420                      # 0: any free port (printed)
+  users: {}                       # `darkpath console --site S --add-user NAME --role operator|viewer`
+                                  # writes NAME: {role: ..., password_scrypt: scrypt$...}
+  events_db: null                 # SQLite event history (default <site>.events.sqlite here)
+  retention_days: 30.0            # events (and their figure-3 PNGs) older than this are deleted
+  push_hz: 15.0                   # track updates per second to each page
+  max_message_bytes: 4096         # a larger WebSocket message is refused
+  session_hours: 12.0             # a login lasts this long

@@ -89,8 +89,7 @@ class SiteMonitor:
             return
         roles = self.roles()
         # the past of tracks reported for the first time: earlier than their rows below
-        for t, tid_f, x, y in ts.past.tolist():
-            tid = int(tid_f)
+        for t, tid, x, y in self._frame_rows.past(ts.past):
             self._writer.writerow([f"{t:.3f}", tid, f"{x:.3f}", f"{y:.3f}", roles.get(tid, "unknown")])
             self.rows += 1
         seen = (ts.status == TRACK_CONFIRMED) & (ts.t - ts.last_update <= COAST_S)

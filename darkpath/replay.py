@@ -133,9 +133,9 @@ class SiteReplay:
                     on_cycle(now, table)
 
             def write_rows(now: float, table: TrackTable) -> None:
-                for t, tid_f, x, y in table.past.tolist():  # before the track's first row
-                    st = self.scorer.tracks.get(int(tid_f))
-                    writer.writerow([f"{t:.3f}", int(tid_f), f"{x:.3f}", f"{y:.3f}",
+                for t, tid, x, y in frame_rows.past(table.past):  # before the track's first row
+                    st = self.scorer.tracks.get(tid)
+                    writer.writerow([f"{t:.3f}", tid, f"{x:.3f}", f"{y:.3f}",
                                      st.role if st is not None else "unknown"])
                 for t, tid, x, y in frame_rows.rows(table.ids, table.mean, table.last_update,
                                                     table.reported()):

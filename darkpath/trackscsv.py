@@ -18,6 +18,16 @@ class FrameRows:
     def __init__(self) -> None:
         self.written: dict[int, float] = {}
 
+    def past(self, past: np.ndarray) -> list[tuple[float, int, float, float]]:
+        """(t, track_id, x, y) of a track set's past rows (TrackSet.past), each written once:
+        a track's frame rows then start after its last past sample."""
+        out = []
+        for t, tid_f, x, y in past.tolist():
+            tid = int(tid_f)
+            self.written[tid] = max(self.written.get(tid, -np.inf), t)
+            out.append((t, tid, x, y))
+        return out
+
     def rows(self, ids: np.ndarray, mean: np.ndarray, last_update: np.ndarray,
              mask: np.ndarray) -> list[tuple[float, int, float, float]]:
         """(t, track_id, x, y) of the tracks in ``mask`` updated by a frame since their last row."""

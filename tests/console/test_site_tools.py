@@ -141,6 +141,11 @@ def test_frame_rows_one_per_track_per_frame() -> None:
     assert [r[:2] for r in fr.rows(ids, mean, np.array([0.1, 0.1]), both)] == [(0.1, 1), (0.1, 2)]
     assert fr.rows(ids, mean, np.array([0.1, 0.1]), both) == []  # a cycle with no new frame
     assert [r[:2] for r in fr.rows(ids, mean, np.array([0.1667, 0.1]), both)] == [(0.1667, 1)]
+    past = np.array([[0.2, 3, 5.0, 5.0], [0.3, 3, 5.1, 5.0]])
+    assert [r[:2] for r in fr.past(past)] == [(0.2, 3), (0.3, 3)]
+    ids3 = np.array([3])
+    assert fr.rows(ids3, mean[:1], np.array([0.3]), np.ones(1, bool)) == []  # its past ends there
+    assert len(fr.rows(ids3, mean[:1], np.array([0.4]), np.ones(1, bool))) == 1
 
 
 def test_replay_writes_rows_at_frame_times(replayed_run: ReplayedRun) -> None:

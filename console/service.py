@@ -15,6 +15,7 @@ from __future__ import annotations
 import asyncio
 import base64
 import contextlib
+import functools
 import json
 import secrets
 import time
@@ -54,6 +55,8 @@ QUERY_TIMEOUT_S = 2.0
 GOAL_EVENT_EVERY_S = 10.0
 MAX_CLIENTS = 64
 WS_HARD_LIMIT = 1 << 20
+LOGIN_ATTEMPTS = 10  # wrong logins from one address within LOGIN_WINDOW_S before it must wait
+LOGIN_WINDOW_S = 60.0
 
 
 @dataclass
@@ -82,6 +85,8 @@ class ConsoleService(Service):
         self._runner: web.AppRunner | None = None
         self._sends: set[asyncio.Future[None]] = set()
         self._figure_busy = False
+        self._busy: set[web.WebSocketResponse] = set()
+        self._failed_logins: dict[str, list[float]] = {}
         assert self.cfg.events_db is not None
         self.events = EventStore(self.cfg.events_db, self.cfg.retention_days * 86400.0)
 
@@ -321,10 +326,18 @@ class ConsoleService(Service):
         return web.FileResponse(STATIC / "login.html")
 
     async def post_login(self, request: web.Request) -> web.StreamResponse:
+        peer = request.remote or "?"
+        now = time.time()
+        recent = [t for t in self._failed_logins.get(peer, []) if now - t < LOGIN_WINDOW_S]
+        self._failed_logins[peer] = recent
+        if len(recent) >= LOGIN_ATTEMPTS:
+            self.count("logins_throttled")
+            raise web.HTTPTooManyRequests(text=f"{len(recent)} wrong logins from {peer}: wait a minute")
         form = await request.post()
         user, password = str(form.get("user", ""))[:64], str(form.get("password", ""))[:256]
         account = await asyncio.to_thread(authenticate, self.cfg.users, user, password)
         if account is None:
+            self._failed_logins[peer].append(now)
             self.count("logins_refused")
             self.record("refused", {"what": "login", "user": user, "peer": request.remote})
             page = (STATIC / "login.html").read_text().replace(
@@ -453,6 +466,7 @@ class ConsoleService(Service):
         return ws
 
     async def answer(self, ws: web.WebSocketResponse, login: Login, raw: str | bytes) -> None:
+        reply: dict[str, Any]
         try:
             msg = protocol.parse(raw, self.cfg.max_message_bytes)
             if isinstance(msg, protocol.SetRole):
@@ -465,15 +479,26 @@ class ConsoleService(Service):
             reply = {"type": "error", "text": str(exc)}
         await ws.send_str(json.dumps(reply))
 
-    def broadcast(self, message: dict[str, Any]) -> None:
+    def broadcast(self, message: dict[str, Any], skippable: bool = False) -> None:
+        """Send to every page; a ``skippable`` message (a frame) skips a page still busy with its
+        previous one, so a slow phone gets fewer frames instead of a growing queue."""
         if not self.clients:
             return
         text = json.dumps(message)
         for ws in list(self.clients):
-            if not ws.closed:
-                task = asyncio.ensure_future(_send(ws, text))
-                self._sends.add(task)
-                task.add_done_callback(self._sends.discard)
+            if ws.closed:
+                continue
+            if skippable and ws in self._busy:
+                self.count("frames_skipped")
+                continue
+            self._busy.add(ws)
+            task = asyncio.ensure_future(_send(ws, text))
+            self._sends.add(task)
+            task.add_done_callback(self._sends.discard)
+            task.add_done_callback(functools.partial(self._sent, ws))
+
+    def _sent(self, ws: web.WebSocketResponse, _task: asyncio.Future[None]) -> None:
+        self._busy.discard(ws)
 
     async def push_loop(self) -> None:
         assert self.stopping is not None
@@ -487,7 +512,7 @@ class ConsoleService(Service):
             if seq == self._pushed_seq and now - last_services < 1.0:
                 continue
             self._pushed_seq, last_services = seq, now
-            self.broadcast(self.view.frame())
+            self.broadcast(self.view.frame(), skippable=True)
 
     async def main(self) -> None:
         assert self.stopping is not None

@@ -125,6 +125,10 @@ def test_bad_input_is_refused_and_nothing_reaches_the_bus(console_site: tuple[Pa
             out["valid"] = (await _ask(ws, json.dumps({"type": "set_role", "track_id": 8,
                                                        "role": "intruder"})))["text"]
             out["events"] = (await _ask(vws, json.dumps({"type": "events", "since": None})))["events"]
+            async with aiohttp.ClientSession() as guesser:
+                codes = [(await guesser.post(base + "login", data={"user": "op", "password": f"guess{i}"},
+                                             allow_redirects=False)).status for i in range(11)]
+            out["guesses"] = codes
             for s in (op, vw):
                 await s.close()
             return out
@@ -146,6 +150,7 @@ def test_bad_input_is_refused_and_nothing_reaches_the_bus(console_site: tuple[Pa
     assert out["still_open"] and out["huge_closes"]
     assert "viewers can only look" in out["viewer"]
     assert out["bad_since"] == 400
+    assert out["guesses"] == [401] * 10 + [429]  # wrong logins from one address are throttled
     assert out["none_on_bus"] == 0
     assert out["valid"] == "track 8 set to intruder"
     assert got[0].track_id == 8 and got[0].role == "intruder" and got[0].site == site.site

@@ -250,13 +250,20 @@ function loadEvents() {
   S.ws.send(JSON.stringify({ type: "events", since, until: null, limit: 200 }));
 }
 
+function describe(body) {
+  if (body.text) return body.text;
+  return Object.entries(body)
+    .filter(([k, v]) => !["trail", "evidence", "event_id", "track_id"].includes(k) && v !== null && typeof v !== "object")
+    .map(([k, v]) => k + " " + (typeof v === "number" ? fmt(v) : v)).join(", ");
+}
+
 function showEvents(rows) {
   const ul = $("events");
   ul.textContent = "";
   for (const e of rows) {
     const li = document.createElement("li");
     li.textContent = new Date(e.wall * 1000).toLocaleString() + " " + e.kind
-      + (e.track_id !== null ? " #" + e.track_id : "") + " " + JSON.stringify(e.body).slice(0, 120);
+      + (e.track_id !== null ? " #" + e.track_id : "") + " " + describe(e.body);
     if (e.kind === "alert_raised") {
       const link = document.createElement("a");
       link.href = "/api/events/" + e.id + "/figure.png";

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import ROOT
-from tests.console.conftest import OPERATOR, Feed, ReplayedRun
+from tests.console.conftest import OPERATOR, VIEWER, Feed, ReplayedRun
 from tests.services.procs import Proc, live_names, services, wait_for
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -150,6 +150,20 @@ def test_console_in_a_browser(replayed_run: ReplayedRun, driver) -> None:  # typ
         _until(lambda: "scorer/main is back" in d.find_element(By.ID, "notices").text,
                what="the restart notice")
         d.save_screenshot(str(SHOTS / "5_service_restart.png"))
+        # the history on the page, by time: everything since a minute before the test
+        d.execute_script("document.getElementById('events').closest('details').open = true")
+        since = time.strftime("%Y-%m-%dT%H:%M", time.localtime(time.time() - 3600))
+        d.execute_script(f"document.getElementById('events-since').value = '{since}'")
+        d.find_element(By.ID, "events-load").click()
+        history = _until(lambda: d.find_element(By.ID, "events").text, what="the event history")
+        assert "alert_raised" in history and "role" in history and "[figure 3]" in history
+        d.save_screenshot(str(SHOTS / "5b_history.png"))
+        # a viewer sees the site but cannot set roles
+        d.find_element(By.ID, "logout").click()
+        _login(d, url + "login", *VIEWER)
+        _until(lambda: d.find_element(By.ID, "connection").text == "live", what="the viewer's page")
+        assert "(viewer)" in d.find_element(By.ID, "who").text
+        assert all(not b.is_enabled() for b in d.find_elements(By.CSS_SELECTOR, "#role-buttons button"))
         # a phone-sized screen: the map on top, the lists below it, nothing wider than the screen
         d.set_window_size(390, 844)
         time.sleep(1.0)

@@ -129,3 +129,34 @@ def test_view_keeps_trails_and_reports_restarts() -> None:
     assert "fusion restarted" in v.notices[0]["text"] and v.trails[1] and len(v.trails[1]) == 1
     row = v.frame(now=100.0)["services"][0]
     assert row["restarts"] == 2 and row["state"] == "silent"
+
+
+def test_images_for_the_page() -> None:
+    import cv2
+
+    from darkpath.console.render import frame_jpeg, map_png, visibility_png
+    from darkpath.schemas.models import EdgeFrame
+    from darkpath.scorer.grid import OccupancyGrid
+
+    occ = np.zeros((30, 40), bool)
+    occ[0, :] = True  # the bottom row (y = 0) is a wall
+    raw = map_png(OccupancyGrid(occ, 0.1, (0.0, 0.0)))
+    png = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert png.shape == (30, 40) and png[-1, 0] < 100 and png[0, 0] > 200  # north up
+    vis = np.arange(30 * 40).reshape(30, 40).astype(np.int32)
+    vis[0, 0] = -1
+    heat = cv2.imdecode(np.frombuffer(visibility_png(vis, int(vis.max())), np.uint8), cv2.IMREAD_UNCHANGED)
+    assert heat.shape == (30, 40, 4) and heat[-1, 0, 3] == 0 and heat[0, 0, 3] > 0
+    img = np.full((48, 64, 3), 90, np.uint8)
+    mask = np.zeros((48, 64), np.uint8)
+    mask[10:20, 10:20] = 255
+    frame = EdgeFrame(site="s", camera="c", seq=1, t=0.0, jpeg=cv2.imencode(".jpg", img)[1].tobytes(),
+                      mask_png=cv2.imencode(".png", mask)[1].tobytes(), bbox=np.array([[30.0, 5, 60, 40]]),
+                      ground_xy=np.array([[1.0, 2.0]]))
+    out = cv2.imdecode(np.frombuffer(frame_jpeg(frame), np.uint8), cv2.IMREAD_COLOR)
+    assert out.shape == img.shape
+    assert out[15, 15, 2] > out[30, 5, 2] + 40  # the mask tinted
+    assert out[20, 30, 1] > 180  # the blob's box
+    frame.jpeg = b"not a jpeg"
+    with pytest.raises(ValueError, match="not a JPEG"):
+        frame_jpeg(frame)

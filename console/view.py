@@ -23,8 +23,11 @@ from darkpath.schemas.models import (
     ServiceStatus,
     TrackSet,
 )
+from darkpath.snapshot import TrackView
 
-TRAIL_POINTS = 600  # per track, sent once on connect; the page extends them from each frame
+TRAIL_POINTS = 1200  # per track, sent once on connect; the page extends them from each frame
+TRAIL_STEP_M = 0.1  # a trail point is kept when the track moved this far (or TRAIL_STEP_S passed)
+TRAIL_STEP_S = 1.0
 MAX_ALERTS = 200
 MAX_NOTICES = 50
 SERVICE_STALE_S = 5.0  # no status for this long: the page says the service is silent
@@ -79,8 +82,11 @@ class SiteView:
             self._trail(int(tid_f)).append((round(t, 2), round(x, 3), round(y, 3)))
         for i in np.flatnonzero(ts.status == TRACK_CONFIRMED):
             trail = self._trail(int(ts.ids[i]))
-            if not trail or trail[-1][0] < ts.t:
-                trail.append((round(ts.t, 2), round(float(ts.mean[i, 0]), 3), round(float(ts.mean[i, 1]), 3)))
+            x, y = float(ts.mean[i, 0]), float(ts.mean[i, 1])
+            last = trail[-1] if trail else None
+            if last is None or (ts.t > last[0] and (ts.t - last[0] >= TRAIL_STEP_S
+                                                    or np.hypot(x - last[1], y - last[2]) >= TRAIL_STEP_M)):
+                trail.append((round(ts.t, 2), round(x, 3), round(y, 3)))
         live = set(ts.ids.tolist())
         for tid in [k for k in self.trails if k not in live]:
             del self.trails[tid]
@@ -165,6 +171,17 @@ class SiteView:
                 "verdict": sc.get("verdict", "unknown"),
             })
         return rows
+
+    def track_view(self) -> TrackView:
+        """The confirmed tracks with their roles and scores, for figure 3 (darkpath/snapshot.py)."""
+        ts = self.tracks
+        if ts is None:
+            return TrackView.empty()
+        keep = np.flatnonzero(ts.status == TRACK_CONFIRMED)
+        ids = ts.ids[keep]
+        return TrackView(ids, ts.mean[keep], ts.cov[keep], ts.velocity[keep],
+                         [self.scores.get(int(i), {}).get("role", "unknown") for i in ids],
+                         [self.scores.get(int(i), {}).get("score") for i in ids])
 
     def frame(self, now: float | None = None) -> dict[str, Any]:
         """The per-update message: tracks, robot, goal, services (trails grow on the page)."""

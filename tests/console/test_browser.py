@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import ROOT
-from tests.console.conftest import OPERATOR, Feed, ReplayedRun
+from tests.console.conftest import OPERATOR, VIEWER, Feed, ReplayedRun
 from tests.services.procs import Proc, live_names, services, wait_for
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -124,9 +124,16 @@ def test_console_in_a_browser(replayed_run: ReplayedRun, driver) -> None:  # typ
         alert.click()
         rows = d.find_elements(By.CSS_SELECTOR, "#evidence tr")
         assert any("sentry" in r.text for r in rows), [r.text for r in rows]
+        figure = d.find_element(By.ID, "figure-link").get_attribute("href")
         d.find_element(By.ID, "replay").click()
         time.sleep(1.0)
         d.save_screenshot(str(SHOTS / "3_alert_evidence_replay.png"))
+        d.get(figure)  # figure 3 of the alert's moment, kept with the event
+        _until(lambda: d.execute_script("return document.images.length && document.images[0].naturalWidth")
+               or d.refresh(), 30.0, "the alert's figure 3")
+        d.save_screenshot(str(SHOTS / "3b_alert_figure3.png"))
+        d.back()
+        _until(lambda: d.find_element(By.ID, "connection").text == "live", what="the WebSocket again")
         # set a role: the scorer takes it (the role comes back in its scores)
         tid, (_, _, role) = next(iter(_tracks(d).items()))
         want = "intruder" if role != "intruder" else "guard"
@@ -143,6 +150,26 @@ def test_console_in_a_browser(replayed_run: ReplayedRun, driver) -> None:  # typ
         _until(lambda: "scorer/main is back" in d.find_element(By.ID, "notices").text,
                what="the restart notice")
         d.save_screenshot(str(SHOTS / "5_service_restart.png"))
+        # the history on the page, by time: everything since a minute before the test
+        d.execute_script("document.getElementById('events').closest('details').open = true")
+        since = time.strftime("%Y-%m-%dT%H:%M", time.localtime(time.time() - 3600))
+        d.execute_script(f"document.getElementById('events-since').value = '{since}'")
+        d.find_element(By.ID, "events-load").click()
+        history = _until(lambda: d.find_element(By.ID, "events").text, what="the event history")
+        assert "alert_raised" in history and "role" in history and "[figure 3]" in history
+        d.save_screenshot(str(SHOTS / "5b_history.png"))
+        # a viewer sees the site but cannot set roles
+        d.find_element(By.ID, "logout").click()
+        _login(d, url + "login", *VIEWER)
+        _until(lambda: d.find_element(By.ID, "connection").text == "live", what="the viewer's page")
+        assert "(viewer)" in d.find_element(By.ID, "who").text
+        assert all(not b.is_enabled() for b in d.find_elements(By.CSS_SELECTOR, "#role-buttons button"))
+        # a phone-sized screen: the map on top, the lists below it, nothing wider than the screen
+        d.set_window_size(390, 844)
+        time.sleep(1.0)
+        assert d.execute_script("return document.documentElement.scrollWidth") <= 400
+        assert d.find_element(By.ID, "map").size["width"] >= 300
+        d.save_screenshot(str(SHOTS / "6_phone.png"))
         # and the history holds it all
         from darkpath.console.events import EventStore
         from darkpath.schemas.config import load_site

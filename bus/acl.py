@@ -17,7 +17,10 @@ from darkpath.schemas.config import SiteConfig
 READ_IN = ["declare_subscriber", "query", "declare_liveliness_subscriber", "liveliness_query"]
 READ_OUT = ["put", "delete", "reply", "liveliness_token", "declare_queryable"]
 WRITE_IN = ["put", "delete", "declare_queryable", "reply", "liveliness_token"]
-WRITE_OUT = ["query", "liveliness_query", "declare_liveliness_subscriber", "declare_subscriber"]
+WRITE_OUT = ["query", "liveliness_query", "declare_liveliness_subscriber"]
+# a publisher sends only where it has heard of a matching subscriber: every identity may hear
+# of every declaration (it learns that someone listens, never what is said)
+INTEREST_OUT = ["declare_subscriber", "declare_queryable", "declare_liveliness_subscriber"]
 
 
 def _service_keys(site: str, service: str) -> list[str]:
@@ -77,9 +80,12 @@ def access_control(grants_by_identity: Grants) -> dict[str, Any]:
                 rules.append({"id": rid, "messages": messages, "flows": [flow],
                               "permission": "allow", "key_exprs": g[what]})
                 ids.append(rid)
+        rid = f"{ident}-interest"
+        rules.append({"id": rid, "messages": INTEREST_OUT, "flows": ["egress"], "permission": "allow",
+                      "key_exprs": ["**"]})
+        ids.append(rid)
         subjects.append({"id": ident, "cert_common_names": [ident]})
-        if ids:
-            policies.append({"rules": ids, "subjects": [ident]})
+        policies.append({"rules": ids, "subjects": [ident]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
 

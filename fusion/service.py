@@ -19,6 +19,7 @@ import numpy as np
 import zenoh
 
 from darkpath.bus.bounds import site_bounds
+from darkpath.bus.rate import RateGate
 from darkpath.bus.service import Service
 from darkpath.fusion.configure import tracker_from_site
 from darkpath.fusion.ids import IdReservation
@@ -49,6 +50,10 @@ class FusionService(Service):
     async def setup(self) -> None:
         self.tracker = tracker_from_site(self.site)
         self.bounds = site_bounds(self.site)
+        hz = self.site.fusion.max_camera_hz
+        self.rate = RateGate(hz, burst=hz)
+        # a file played as fast as it decodes is meant to: its camera is not held to the rate
+        self.unpaced = {n for n, c in self.site.cameras.items() if c.is_file_source and not c.pace}
         assert self.site.fusion.state_dir is not None
         self.ids = IdReservation(self.site.fusion.state_dir / f"fusion-{self.instance}.ids.json")
         self.tracker.resume_ids(self.ids.start())
@@ -86,6 +91,8 @@ class FusionService(Service):
             return "camera_not_its_key"
         if len(batch) and not self.bounds.inside(batch.ground_xy).all():
             return "outside_map"
+        if batch.camera not in self.unpaced and not self.rate.admit(batch.camera, time.monotonic()):
+            return "over_rate"
         return None
 
     def now(self) -> float:

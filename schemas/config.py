@@ -238,6 +238,9 @@ class FusionConfig(_Section):
         None, ge=0, description="metres of association cost per nat of marker disagreement: an "
         "unmarked blob offered to a track believed a guard (0: the marker is not used)")
     seed: int = 0
+    max_camera_hz: float = Field(
+        60.0, gt=0, description="batches a second one camera may send; more are dropped and counted "
+        "(a camera flooding its key must not drown the others' evidence)")
     state_dir: Path | None = Field(
         None, description="where fusion keeps the track ids it reserved, so a restart never reuses "
         "one (default .darkpath-state beside the site file)")

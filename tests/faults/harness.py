@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import itertools
 import threading
 import time
 from collections import defaultdict
@@ -87,7 +89,7 @@ class Watch:
         with self.lock:
             ts = [t for t in self.arrivals[name] if since <= t <= until]
         edges = [since, *ts, until]
-        return max(b - a for a, b in zip(edges, edges[1:], strict=False))
+        return max(b - a for a, b in itertools.pairwise(edges))
 
     def count(self, name: str, since: float = 0.0) -> int:
         with self.lock:
@@ -102,13 +104,17 @@ def walker(site: str, cam: str, stop: threading.Event, session: zenoh.Session, f
     k = 0
     t0 = time.time()
     rng = np.random.default_rng(7)
-    while not stop.is_set():
+    while not stop.is_set():  # the session may close under it at the end of a test
         t = time.time()
         phase = ((t - t0) * 0.3) % 4.0
         x = 0.5 + (phase if phase < 2.0 else 4.0 - phase)
         xy = np.array([[x, 2.0]]) + rng.normal(0, 0.05, (1, 2))
-        pub.put(encode(blob_batch(site, cam, k, t, xy)))
+        try:
+            pub.put(encode(blob_batch(site, cam, k, t, xy)))
+        except zenoh.ZError:
+            break
         k += 1
         stop.wait(max(0.0, t0 + k / fps - time.time()))
-    pub.undeclare()
+    with contextlib.suppress(zenoh.ZError):
+        pub.undeclare()
     return k

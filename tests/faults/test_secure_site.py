@@ -92,7 +92,7 @@ def test_router_refuses_strangers_and_wrong_roles(tmp_path: Path) -> None:
                     s.put("goal_pose", b"probe")
                     time.sleep(0.4)
                     seen[(ident, key)] = key in probes
-                    assert ("goal_pose" in probes) == (ident == "bridge"), f"goals: only the bridge, not {ident}"
+                    assert ("goal_pose" in probes) == (ident == "bridge"), f"goals from {ident}"
             sub.undeclare()
             goal.undeclare()
         assert seen == {(i, k): ok for i, k, ok in attempts}

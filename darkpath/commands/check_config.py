@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from darkpath.checks import site_problems
 from darkpath.schemas.config import ConfigError, load_site, summary
 
 
@@ -22,5 +23,13 @@ def run(args: argparse.Namespace) -> int:
         print(str(exc))
         return 2
     print(summary(cfg))
+    problems, notes = site_problems(cfg)
+    for n in notes:
+        print(f"  {n}")
+    if problems:
+        print(f"{args.site}: invalid ({len(problems)} problem(s))")
+        for p in problems:
+            print(f"{args.site}: {p}")
+        return 2
     print("ok")
     return 0

@@ -129,9 +129,11 @@ class VideoFileSource(FrameSource):
 
     def __init__(self, path: str | os.PathLike[str], camera: str = "camera", *,
                  loop: bool = False, max_bad_run: int = 30, opener: Opener = cv2.VideoCapture,
-                 **kw: Any) -> None:
+                 backoff_initial_s: float = 0.5, backoff_max_s: float = 10.0, **kw: Any) -> None:
         super().__init__(camera, **kw)
         self.path = str(path)
+        self.backoff_initial_s = backoff_initial_s
+        self.backoff_max_s = backoff_max_s
         if not Path(self.path).is_file():
             raise SourceError(f"{camera}: video file {self.path} does not exist")
         self.loop = loop
@@ -145,11 +147,21 @@ class VideoFileSource(FrameSource):
         self.stats.fps = self.fps_override or (header if 0 < header < 1000 else DEFAULT_FPS)
 
     def _frames(self) -> Iterator[tuple[int, float, np.ndarray]]:
+        """A looped file that vanishes or empties is retried with backoff ("stalled": no
+        frames) until it is back; only a file played once ends."""
         index = 0
         shape: tuple[int, ...] | None = None
         fps = self.stats.fps
+        backoff = self.backoff_initial_s
+        last_frame = time.monotonic()
         while True:
             cap = self.opener(self.path)
+            if not cap.isOpened():
+                cap.release()
+                if not self.loop or self._closed:
+                    return
+                backoff = self._stall(backoff, last_frame)
+                continue
             self.stats.state = "running"
             n_total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
             pos, bad_run, got_any = 0, 0, False
@@ -167,13 +179,28 @@ class VideoFileSource(FrameSource):
                     bad_run = 0
                     got_any = True
                     shape = img.shape
+                    last_frame = time.monotonic()
                     yield index, self.start_time + index / fps, img
                     index += 1
             finally:
                 cap.release()
-            if not self.loop or self._closed or not got_any:
+            if not self.loop or self._closed:
                 return
-            self.stats.reopen_count += 1
+            if got_any:
+                backoff = self.backoff_initial_s
+                self.stats.reopen_count += 1
+            else:
+                backoff = self._stall(backoff, last_frame)
+
+    def _stall(self, backoff: float, last_frame: float) -> float:
+        """Wait ``backoff`` seconds as "stalled"; returns the next wait."""
+        self.stats.state = "stalled"
+        self.stats.stalled_s = time.monotonic() - last_frame
+        self.stats.reopen_count += 1
+        log.warning("%s: no frames from %s for %.0f s; retrying in %.1f s", self.camera, self.path,
+                    self.stats.stalled_s, backoff)
+        self.sleep(backoff)
+        return min(backoff * 2.0, self.backoff_max_s)
 
 
 class ImageFolderSource(FrameSource):

@@ -149,3 +149,38 @@ def test_open_source_errors() -> None:
     assert isinstance(open_source("rtsp://x/y", "cam"), LiveSource)
     with pytest.raises(SourceError, match="fps must be > 0"):
         open_source("rtsp://x/y", "cam", fps=0)
+
+
+def test_vanished_looped_file_is_retried_until_it_is_back(tmp_path: Path) -> None:
+    """A looped file that disappears is "stalled" (no frames), retried with backoff, and plays
+    again once it is back; it never ends."""
+    path = tmp_path / "cam.avi"
+    _write_video(path, n=5)
+    backup = path.read_bytes()
+    waits: list[float] = []
+    src = VideoFileSource(path, "cam", loop=True, fps=50.0, backoff_initial_s=0.01)
+
+    def sleep(s: float) -> None:
+        waits.append(s)
+        assert src.stats.state == "stalled"
+        if len(waits) == 4:
+            path.write_bytes(backup)  # the file is back
+
+    src.sleep = sleep
+    got = []
+    for f in src:
+        got.append(f)
+        if len(got) == 5:
+            path.unlink()
+        if len(got) == 8:
+            src.close()
+    assert [f.index for f in got] == list(range(8)) and _levels(got) == [0, 1, 2, 3, 4, 0, 1, 2]
+    assert waits == [0.01, 0.02, 0.04, 0.08], "exponential backoff while the file is gone"
+    assert src.stats.state == "closed"
+
+
+def test_file_played_once_ends(tmp_path: Path) -> None:
+    path = tmp_path / "cam.avi"
+    _write_video(path, n=3)
+    src = VideoFileSource(path, "cam", loop=False)
+    assert len(list(src)) == 3 and src.stats.state == "ended"

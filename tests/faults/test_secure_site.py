@@ -96,3 +96,26 @@ def test_router_refuses_strangers_and_wrong_roles(tmp_path: Path) -> None:
             sub.undeclare()
             goal.undeclare()
         assert seen == {(i, k): ok for i, k, ok in attempts}
+
+
+def test_up_secures_a_site_by_default(tmp_path: Path) -> None:
+    """`darkpath up` on a site without credentials makes them; its services run under the ACL
+    (no crash loop), and a client without a certificate cannot connect."""
+    from tests.conftest import free_port, write_minimal_site
+    from tests.services.procs import Proc, live_names, wait_for
+
+    site_file = write_minimal_site(tmp_path / "site", free_port())
+    up = Proc(["darkpath", "up", "--site", str(site_file)])
+    try:
+        assert wait_for(lambda: (tmp_path / "site" / "secure" / "ca.pem").is_file(), 30), up.output
+        assert wait_for(lambda: {"router/main", "fusion/main", "scorer/main"} <= live_names(site_file),
+                        150, 0.5), up.output
+        site = load_site(site_file)
+        assert site.zenoh.secured
+        with pytest.raises(zenoh.ZError):
+            zenoh.open(bare_client(site.zenoh.connect))
+        time.sleep(2.0)
+        assert "exited with code" not in up.output, up.output
+    finally:
+        up.stop(15)
+    assert "all stopped" in up.output

@@ -15,9 +15,15 @@ zenoh:
   connect_timeout_ms: -1          # -1: services wait for the router forever
   tls: null                       # {root_ca_certificate, certificate, private_key, enable_mtls}
   auth: null                      # {user, password} (router: dictionary_file of user:password)
+  security:                       # credentials of `darkpath secure init` (README: Security)
+    dir: secure                   # site CA, <identity>.pem / -key.pem, zenoh-router.json5
+    enabled: null                 # null: on when dir holds ca.pem; false: plain tcp (development only)
+    identity: null                # commands' identity on this host (default operator; viewer: read-only)
+  reconnect_ms: 250               # clients retry the router this often (back this soon after it returns)
 
 map:
   path: maps/example.yaml         # ROS map_server YAML + PGM; shared with the robot's Nav2
+  margin_m: 2.0                   # coordinates further outside the map are invalid input
 
 cameras:                          # one entry per camera; `darkpath edge --camera <name>`
   cam0:
@@ -90,6 +96,8 @@ fusion:                           # null = the tracker's tuned default (fusion/t
   marker_weight_m: null           # association cost of an unmarked blob for a track believed a
                                   # guard, metres per nat (default 1.0, 0: marker not used)
   seed: 0
+  max_camera_hz: 60.0             # batches/s one camera may send (files with pace: false exempt)
+  state_dir: null                 # reserved track ids (default .darkpath-state beside the site file)
 
 scorer:
   fov_deg: 180.0                  # guard field of view (±90° about its heading)

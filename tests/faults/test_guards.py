@@ -1,0 +1,86 @@
+"""The pure guards: role overrides, reserved track ids, per-key rates, site bounds, validation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import msgpack
+import numpy as np
+import pytest
+
+from darkpath.bus.bounds import SiteBounds
+from darkpath.bus.rate import RateGate
+from darkpath.fusion.ids import IdReservation
+from darkpath.schemas.arrays import array_to_wire
+from darkpath.schemas.codec import DecodeError, decode
+from darkpath.schemas.models import SCHEMA_VERSION, BlobBatch, InterceptTarget, RobotPose, TrackSet
+from darkpath.scorer.roles import RoleOverrides
+
+
+def test_role_overrides_are_bounded_expire_and_persist(tmp_path: Path) -> None:
+    path = tmp_path / "roles.json"
+    ro = RoleOverrides(ttl_s=10.0, path=path, max_overrides=3)
+    assert not ro.set(7, "guard", known=False, t=0.0), "a track the scorer does not know"
+    assert all(ro.set(i, "guard", known=True, t=0.0) for i in (1, 2, 3))
+    assert not ro.set(4, "guard", known=True, t=0.0) and ro.refused == 2
+    assert ro.set(2, "intruder", known=True, t=0.0), "changing a held override is not growth"
+    assert RoleOverrides(ttl_s=10.0, path=path).roles == {1: "guard", 2: "intruder", 3: "guard"}
+    assert ro.expire({1, 2}, 5.0) == []
+    assert ro.expire({1}, 11.0) == [3] and ro.expire({1}, 16.0) == [2]
+    assert ro.roles == {1: "guard"} and ro.expired == 2
+    assert RoleOverrides(ttl_s=10.0, path=path).roles == {1: "guard"}
+
+
+def test_track_ids_are_reserved_across_restarts(tmp_path: Path) -> None:
+    path = tmp_path / "ids.json"
+    first = IdReservation(path, block=100)
+    assert first.start() == 1
+    first.ensure(95)  # near the end of the block: the next one is reserved
+    assert first.reserved == 195
+    # killed here: the next run starts above anything the first could have handed out
+    assert IdReservation(path, block=100).start() == 195
+    path.write_text("{corrupt")
+    assert IdReservation(path).start() == 1
+
+
+def test_rate_gate_holds_each_key_to_its_rate() -> None:
+    gate = RateGate(rate_hz=10.0, burst=5.0)
+    t = np.arange(0, 2.0, 0.001)  # 1000 messages/s for 2 s on one key, 1 Hz on another
+    flood = sum(gate.admit("flood", float(x)) for x in t)
+    quiet = sum(gate.admit("quiet", float(x)) for x in t[::1000])
+    assert 20 <= flood <= 26 and quiet == 2
+
+
+def test_site_bounds() -> None:
+    b = SiteBounds(-2, -2, 7, 6)
+    assert b.inside(np.array([[0, 0], [7, 6], [7.1, 0], [np.nan, 0]])).tolist() == [True, True, False, False]
+
+
+def _blobs(xy: list[list[float]], t: float = 1.0) -> bytes:
+    arr = np.array(xy, dtype=np.float64)
+    n = len(arr)
+    data = {"site": "s", "camera": "c", "seq": 0, "t": t, "image_size": [640, 480],
+            "ground_xy": array_to_wire(arr), "bbox": array_to_wire(np.zeros((n, 4))),
+            "foot_px": array_to_wire(np.zeros((n, 2))), "area_px": array_to_wire(np.ones(n)),
+            "area_m2": array_to_wire(np.ones(n)), "marker": array_to_wire(np.zeros(n))}
+    return msgpack.packb({"v": SCHEMA_VERSION, "kind": "blobs", "data": data}, use_bin_type=True)
+
+
+@pytest.mark.parametrize("xy,t", [([[1e39, 0.0]], 1.0), ([[np.nan, 0.0]], 1.0), ([[np.inf, 0.0]], 1.0),
+                                  ([[0.0, 0.0]], float("nan")), ([[0.0, 0.0]], 1e39)])
+def test_blob_batches_beyond_float32_or_not_finite_are_invalid(xy: list[list[float]], t: float) -> None:
+    with pytest.raises(DecodeError):
+        decode(_blobs(xy, t), BlobBatch)
+    assert len(decode(_blobs([[1.0, 2.0]]), BlobBatch)) == 1
+
+
+def test_scalar_fields_are_finite() -> None:
+    for bad in (float("nan"), float("inf"), 1e39):
+        with pytest.raises(ValueError):
+            InterceptTarget(site="s", t=0, t_target=1, track_id=1, x=bad, y=0, covert_score=1)
+        with pytest.raises(ValueError):
+            RobotPose(site="s", t=0, x=0, y=0, yaw=bad)
+        with pytest.raises(ValueError):
+            TrackSet(site="s", seq=0, t=bad)
+    with pytest.raises(ValueError):
+        InterceptTarget(site="s", t=0, t_target=1, track_id=2**60, x=0, y=0, covert_score=1)

@@ -1,9 +1,12 @@
-"""Operator role overrides: bounded, kept only while their track lives, kept across restarts.
+"""Operator role overrides: bounded, kept only while their person is tracked, kept across restarts.
 
 Track ids are unique within a site's run (fusion reserves them across restarts, fusion/ids.py),
-so an override keyed by id cannot land on another person. An override for a track the scorer
-does not know is refused; one whose track has been gone for ``ttl_s`` expires. The overrides
-are saved to a small JSON file on every change, so a scorer restart keeps them.
+so an override keyed by id cannot land on another person by id reuse. When its track is lost
+(a fusion restart renumbers everyone) the override follows the person: it moves to a newer
+track born after the loss, within REATTACH_S and REATTACH_M of where the old one was last
+seen, the nearest if several. An override for a track the scorer does not know is refused;
+one whose track has been gone for ``ttl_s`` without a successor expires. The overrides are
+saved to a small JSON file on every change, so a scorer restart keeps them.
 """
 
 from __future__ import annotations
@@ -14,7 +17,15 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 MAX_OVERRIDES = 256
+LOST_S = 1.0  # a track unseen this long is lost: its override may move to a successor
+REATTACH_S = 5.0
+REATTACH_M = 1.5
+
+# track id -> (first seen, last seen, (2,) position), as the scorer knows its tracks
+Tracks = dict[int, tuple[float, float, np.ndarray]]
 
 
 @dataclass
@@ -47,6 +58,29 @@ class RoleOverrides:
         self.last_seen[track_id] = t
         self._save()
         return True
+
+    def follow(self, tracks: Tracks, t: float) -> list[tuple[int, int]]:
+        """Move the overrides of lost tracks to their successors; returns (old, new) ids."""
+        moves = []
+        for tid in list(self.roles):
+            if tid not in tracks or t - tracks[tid][1] <= LOST_S:
+                continue
+            lost_at, where = tracks[tid][1], tracks[tid][2]
+            best, best_d = None, REATTACH_M
+            for j, (first, _last, xy) in tracks.items():
+                if j <= tid or j in self.roles or not lost_at - 0.5 <= first <= lost_at + REATTACH_S:
+                    continue
+                d = float(np.hypot(*(np.asarray(xy) - where)))
+                if d <= best_d:
+                    best, best_d = j, d
+            if best is not None:
+                self.roles[best] = self.roles.pop(tid)
+                self.last_seen.pop(tid, None)
+                self.last_seen[best] = t
+                moves.append((tid, best))
+        if moves:
+            self._save()
+        return moves
 
     def expire(self, live: set[int], t: float) -> list[int]:
         """Forget overrides whose track has not been live for ``ttl_s``; returns their ids."""

@@ -127,6 +127,11 @@ class ScorerService(Service):
         events = self.scorer.update(ts.t, ts.ids, ts.mean, ts.velocity, roles, ts.friendly)
         for ev in events:
             self.publish_event(ev)
+        tracks = {tid: (st.first_t, st.last_t, st.xy) for tid, st in self.scorer.tracks.items()}
+        for old, new in self.overrides.follow(tracks, ts.t):
+            self.scorer.set_role(new, self.overrides.roles[new])
+            self.scorer.set_role(old, None)
+            self.log.info("operator's role for track %d follows it to track %d", old, new)
         for tid in self.overrides.expire(set(self.scorer.tracks), ts.t):
             self.scorer.set_role(tid, None)
 

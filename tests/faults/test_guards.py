@@ -84,3 +84,17 @@ def test_scalar_fields_are_finite() -> None:
             TrackSet(site="s", seq=0, t=bad)
     with pytest.raises(ValueError):
         InterceptTarget(site="s", t=0, t_target=1, track_id=2**60, x=0, y=0, covert_score=1)
+
+
+def test_role_override_follows_its_person_to_a_successor_track() -> None:
+    """A fusion restart renumbers everyone: the guard's override moves to the new track born
+    where the guard was lost, not to the other person nearby later, and never to an older id."""
+    ro = RoleOverrides(ttl_s=10.0)
+    assert ro.set(5, "guard", known=True, t=0.0)
+    xy = np.array
+    tracks = {5: (0.0, 10.0, xy([1.0, 1.0])), 6: (0.0, 12.0, xy([1.2, 1.0])),
+              1001: (10.4, 12.0, xy([1.6, 1.2])), 1002: (10.4, 12.0, xy([4.0, 4.0])),
+              1003: (20.0, 21.0, xy([1.0, 1.0]))}
+    assert ro.follow(tracks, 10.5) == [], "not lost yet"
+    assert ro.follow(tracks, 12.0) == [(5, 1001)]
+    assert ro.roles == {1001: "guard"}

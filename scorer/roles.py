@@ -44,7 +44,7 @@ class RoleOverrides:
                 saved = json.loads(self.path.read_text())
                 self.roles = {int(k): str(v) for k, v in saved.items()}
 
-    def set(self, track_id: int, role: str | None, known: bool, t: float) -> bool:
+    def assign(self, track_id: int, role: str | None, known: bool, t: float) -> bool:
         """Set (or clear, role None) an override; refused for an unknown track or when full."""
         if role is None:
             if self.roles.pop(track_id, None) is not None:

@@ -175,7 +175,7 @@ class ScorerService(Service):
                 continue
             role = None if msg.role == "unknown" else msg.role
             known = msg.site == self.site.site and msg.track_id in self.scorer.tracks
-            if self.overrides.set(msg.track_id, role, known, self.t):
+            if self.overrides.assign(msg.track_id, role, known, self.t):
                 self.scorer.set_role(msg.track_id, role)
                 self.log.info("operator set track %d to %s", msg.track_id, msg.role)
             else:

@@ -20,10 +20,10 @@ from darkpath.scorer.roles import RoleOverrides
 def test_role_overrides_are_bounded_expire_and_persist(tmp_path: Path) -> None:
     path = tmp_path / "roles.json"
     ro = RoleOverrides(ttl_s=10.0, path=path, max_overrides=3)
-    assert not ro.set(7, "guard", known=False, t=0.0), "a track the scorer does not know"
-    assert all(ro.set(i, "guard", known=True, t=0.0) for i in (1, 2, 3))
-    assert not ro.set(4, "guard", known=True, t=0.0) and ro.refused == 2
-    assert ro.set(2, "intruder", known=True, t=0.0), "changing a held override is not growth"
+    assert not ro.assign(7, "guard", known=False, t=0.0), "a track the scorer does not know"
+    assert all(ro.assign(i, "guard", known=True, t=0.0) for i in (1, 2, 3))
+    assert not ro.assign(4, "guard", known=True, t=0.0) and ro.refused == 2
+    assert ro.assign(2, "intruder", known=True, t=0.0), "changing a held override is not growth"
     assert RoleOverrides(ttl_s=10.0, path=path).roles == {1: "guard", 2: "intruder", 3: "guard"}
     assert ro.expire({1, 2}, 5.0) == []
     assert ro.expire({1}, 11.0) == [3] and ro.expire({1}, 16.0) == [2]
@@ -90,7 +90,7 @@ def test_role_override_follows_its_person_to_a_successor_track() -> None:
     """A fusion restart renumbers everyone: the guard's override moves to the new track born
     where the guard was lost, not to the other person nearby later, and never to an older id."""
     ro = RoleOverrides(ttl_s=10.0)
-    assert ro.set(5, "guard", known=True, t=0.0)
+    assert ro.assign(5, "guard", known=True, t=0.0)
     xy = np.array
     tracks = {5: (0.0, 10.0, xy([1.0, 1.0])), 6: (0.0, 12.0, xy([1.2, 1.0])),
               1001: (10.4, 12.0, xy([1.6, 1.2])), 1002: (10.4, 12.0, xy([4.0, 4.0])),

@@ -424,7 +424,9 @@ def summary(cfg: SiteConfig) -> str:
     lines = [f"site {cfg.site}  ({cfg.source_file})"]
     z = cfg.zenoh
     sec = []
-    if z.tls:
+    if z.secured:
+        sec.append(f"site credentials in {z.security.dir} (tcp endpoints served as tls)")
+    elif z.tls:
         sec.append("TLS" + (" (mTLS)" if z.tls.enable_mtls else ""))
     if z.auth:
         sec.append("user/password")

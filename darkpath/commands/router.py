@@ -15,6 +15,9 @@ class RouterService(Service):
     name = "router"
 
     def session_overrides(self) -> dict[str, object]:
+        if not self.site.zenoh.secured:
+            self.log.warning("INSECURE: no site credentials; anyone who reaches %s may publish "
+                             "(`darkpath secure init --site SITE`)", ", ".join(self.site.zenoh.router_listen))
         acl = site_access_control(self.site) if self.site.zenoh.secured else None
         return {"mode": "router", "connect": [], "listen": list(self.site.zenoh.router_listen),
                 "access_control": acl}

@@ -9,8 +9,11 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import os
 from pathlib import Path
+
+log = logging.getLogger(__name__)
 
 BLOCK = 1000
 
@@ -19,6 +22,7 @@ class IdReservation:
     def __init__(self, path: Path, block: int = BLOCK) -> None:
         self.path = path
         self.block = block
+        self.failed = False
         self.reserved = self._read()
 
     def _read(self) -> int:
@@ -29,10 +33,17 @@ class IdReservation:
         return 1
 
     def _write(self, reserved: int) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"reserved": reserved}))
-        os.replace(tmp, self.path)
+        """Persist the reservation; an unwritable folder is logged once, never fatal (ids then
+        stay unique within this run only)."""
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = self.path.with_suffix(".tmp")
+            tmp.write_text(json.dumps({"reserved": reserved}))
+            os.replace(tmp, self.path)
+        except OSError as exc:
+            if not self.failed:
+                log.warning("cannot keep track ids in %s (%s): a restart may reuse ids", self.path, exc)
+            self.failed = True
         self.reserved = reserved
 
     def start(self) -> int:

@@ -98,3 +98,12 @@ def test_role_override_follows_its_person_to_a_successor_track() -> None:
     assert ro.follow(tracks, 10.5) == [], "not lost yet"
     assert ro.follow(tracks, 12.0) == [(5, 1001)]
     assert ro.roles == {1001: "guard"}
+
+
+def test_unwritable_id_folder_is_not_fatal(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    ids = IdReservation(blocker / "ids.json", block=10)  # a folder under a file: cannot exist
+    assert ids.start() == 1 and ids.failed
+    ids.ensure(10)
+    assert ids.reserved == 20

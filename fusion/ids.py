@@ -26,7 +26,7 @@ class IdReservation:
         self.reserved = self._read()
 
     def _read(self) -> int:
-        with contextlib.suppress(FileNotFoundError, ValueError, TypeError, KeyError):
+        with contextlib.suppress(OSError, ValueError, TypeError, KeyError):
             value = int(json.loads(self.path.read_text())["reserved"])
             if value >= 1:
                 return value

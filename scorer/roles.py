@@ -37,10 +37,11 @@ class RoleOverrides:
     last_seen: dict[int, float] = field(default_factory=dict)
     refused: int = 0
     expired: int = 0
+    save_failures: int = 0
 
     def __post_init__(self) -> None:
         if self.path is not None:
-            with contextlib.suppress(FileNotFoundError, ValueError, TypeError, AttributeError):
+            with contextlib.suppress(OSError, ValueError, TypeError, AttributeError):
                 saved = json.loads(self.path.read_text())
                 self.roles = {int(k): str(v) for k, v in saved.items()}
 
@@ -101,7 +102,10 @@ class RoleOverrides:
     def _save(self) -> None:
         if self.path is None:
             return
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_suffix(".tmp")
-        tmp.write_text(json.dumps({str(k): v for k, v in self.roles.items()}))
-        os.replace(tmp, self.path)
+        try:  # an unwritable folder costs the restart, never the override
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = self.path.with_suffix(".tmp")
+            tmp.write_text(json.dumps({str(k): v for k, v in self.roles.items()}))
+            os.replace(tmp, self.path)
+        except OSError:
+            self.save_failures += 1

@@ -15,7 +15,7 @@ from darkpath.schemas import keys
 from darkpath.schemas.config import SiteConfig
 
 READ_IN = ["declare_subscriber", "query", "declare_liveliness_subscriber", "liveliness_query"]
-READ_OUT = ["put", "delete", "reply", "liveliness_token", "declare_queryable"]
+READ_OUT = ["put", "delete", "reply", "liveliness_token"]
 WRITE_IN = ["put", "delete", "declare_queryable", "reply", "liveliness_token"]
 WRITE_OUT = ["query", "liveliness_query", "declare_liveliness_subscriber"]
 # a publisher sends only where it has heard of a matching subscriber: every identity may hear
@@ -36,7 +36,8 @@ def grants(site: str, cameras: list[str], goal_keys: list[str], pose_key: str | 
     root = keys.site_root(site)
     everything = [f"{root}/**"]
     viewable = [keys.tracks(site), keys.tracks_query(site), keys.scores(site), keys.alerts(site),
-                keys.visibility_map(site), keys.robot_pose(site), *keys_status_alive(site)]
+                keys.visibility_map(site), keys.robot_pose(site), keys.all_status(site),
+                keys.all_alive(site)]
     core_out = [keys.tracks(site), keys.tracks_query(site), keys.scores(site), keys.alerts(site),
                 keys.intercept(site), keys.visibility_map(site),
                 *_service_keys(site, "fusion"), *_service_keys(site, "scorer")]
@@ -59,10 +60,6 @@ def grants(site: str, cameras: list[str], goal_keys: list[str], pose_key: str | 
                       keys.status(site, "edge", cam), keys.alive(site, "edge", cam)],
         }
     return g
-
-
-def keys_status_alive(site: str) -> list[str]:
-    return [keys.all_status(site), keys.all_alive(site)]
 
 
 def access_control(grants_by_identity: Grants) -> dict[str, Any]:

@@ -38,6 +38,8 @@ def test_secure_init_makes_matching_credentials(tmp_path: Path) -> None:
     for name in ("router", "core", "bridge", "robot", "operator", "viewer", "camera-c0", "camera-c1"):
         assert check_identity(folder, name) == [], name
     assert (folder / "ca-key.pem").stat().st_mode & 0o077 == 0, "keys are private to their owner"
+    zenohd = zenoh.Config.from_file(str(folder / "zenoh-router.json5"))  # what zenohd would read
+    assert json.loads(zenohd.get_json("access_control"))["default_permission"] == "deny"
     # a key swapped between identities is caught
     identity(folder, "core").private_key.write_bytes(identity(folder, "viewer").private_key.read_bytes())
     assert any("is not the key" in p for p in check_identity(folder, "core"))

@@ -15,9 +15,12 @@ from darkpath.schemas import keys
 from darkpath.schemas.config import SiteConfig
 
 READ_IN = ["declare_subscriber", "query", "declare_liveliness_subscriber", "liveliness_query"]
-READ_OUT = ["put", "delete", "reply", "liveliness_token", "declare_queryable"]
+READ_OUT = ["put", "delete", "reply", "liveliness_token"]
 WRITE_IN = ["put", "delete", "declare_queryable", "reply", "liveliness_token"]
-WRITE_OUT = ["query", "liveliness_query", "declare_liveliness_subscriber", "declare_subscriber"]
+WRITE_OUT = ["query", "liveliness_query", "declare_liveliness_subscriber"]
+# a publisher sends only where it has heard of a matching subscriber: every identity may hear
+# of every declaration (it learns that someone listens, never what is said)
+INTEREST_OUT = ["declare_subscriber", "declare_queryable", "declare_liveliness_subscriber"]
 
 
 def _service_keys(site: str, service: str) -> list[str]:
@@ -33,7 +36,8 @@ def grants(site: str, cameras: list[str], goal_keys: list[str], pose_key: str | 
     root = keys.site_root(site)
     everything = [f"{root}/**"]
     viewable = [keys.tracks(site), keys.tracks_query(site), keys.scores(site), keys.alerts(site),
-                keys.visibility_map(site), keys.robot_pose(site), *keys_status_alive(site)]
+                keys.visibility_map(site), keys.robot_pose(site), keys.all_status(site),
+                keys.all_alive(site)]
     core_out = [keys.tracks(site), keys.tracks_query(site), keys.scores(site), keys.alerts(site),
                 keys.intercept(site), keys.visibility_map(site),
                 *_service_keys(site, "fusion"), *_service_keys(site, "scorer")]
@@ -58,10 +62,6 @@ def grants(site: str, cameras: list[str], goal_keys: list[str], pose_key: str | 
     return g
 
 
-def keys_status_alive(site: str) -> list[str]:
-    return [keys.all_status(site), keys.all_alive(site)]
-
-
 def access_control(grants_by_identity: Grants) -> dict[str, Any]:
     """Zenoh's ``access_control`` section: deny by default, each identity its own rules."""
     rules: list[dict[str, Any]] = []
@@ -77,9 +77,12 @@ def access_control(grants_by_identity: Grants) -> dict[str, Any]:
                 rules.append({"id": rid, "messages": messages, "flows": [flow],
                               "permission": "allow", "key_exprs": g[what]})
                 ids.append(rid)
+        rid = f"{ident}-interest"
+        rules.append({"id": rid, "messages": INTEREST_OUT, "flows": ["egress"], "permission": "allow",
+                      "key_exprs": ["**"]})
+        ids.append(rid)
         subjects.append({"id": ident, "cert_common_names": [ident]})
-        if ids:
-            policies.append({"rules": ids, "subjects": [ident]})
+        policies.append({"rules": ids, "subjects": [ident]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
 

@@ -15,9 +15,15 @@ zenoh:
   connect_timeout_ms: -1          # -1: services wait for the router forever
   tls: null                       # {root_ca_certificate, certificate, private_key, enable_mtls}
   auth: null                      # {user, password} (router: dictionary_file of user:password)
+  security:                       # credentials of `darkpath secure init` (README: Security)
+    dir: secure                   # site CA, <identity>.pem / -key.pem, zenoh-router.json5
+    enabled: null                 # null: on when dir holds ca.pem; false: plain tcp (development only)
+    identity: null                # commands' identity on this host (default operator; viewer: read-only)
+  reconnect_ms: 250               # clients retry the router this often (back this soon after it returns)
 
 map:
   path: maps/example.yaml         # ROS map_server YAML + PGM; shared with the robot's Nav2
+  margin_m: 2.0                   # coordinates further outside the map are invalid input
 
 cameras:                          # one entry per camera; `darkpath edge --camera <name>`
   cam0:
@@ -133,7 +139,11 @@ fusion:                           # the tracker's settings (fusion/params.py); o
     max_future_s: 1.0             # a camera's batches this far ahead of the site clock are dropped
     max_wait_s: 0.1               # a frame waits for a late camera at most this long (each
                                   # camera's own wait is learned from its lateness)
+    max_camera_hz: 60.0           # batches/s one camera may send (files with pace: false exempt)
   history_length: 256             # positions kept per track (bounded memory)
+
+state_dir: null                   # what survives a restart: fusion's reserved track ids, the
+                                  # scorer's role overrides (default .darkpath-state beside this file)
 
 scorer:
   fov_deg: 180.0                  # guard field of view (±90° about its heading)

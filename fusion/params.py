@@ -181,9 +181,12 @@ class FeederParams:
     max_wait_s: float = 0.1
     silent_s: float = 1.0  # a camera silent this long is no longer waited for
     max_pending: int = 10000
+    # batches a second one camera may send; more are dropped and counted (a camera flooding its
+    # key must not drown the others' evidence; the service's intake, fusion/service.py)
+    max_camera_hz: float = 60.0
 
     def __post_init__(self) -> None:
-        _positive(self, "max_batch_age_s", "max_future_s", "silent_s")
+        _positive(self, "max_batch_age_s", "max_future_s", "silent_s", "max_camera_hz")
         _non_negative(self, "max_wait_s")
         _need(self, self.max_pending >= 1, "max_pending", ">= 1")
 

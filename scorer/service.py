@@ -108,6 +108,11 @@ class ScorerService(Service):
             self.t = self.feed.t
             for ev in events:
                 self.publish_event(ev)
+            tracks = {tid: (st.first_t, st.last_t, st.xy) for tid, st in self.scorer.tracks.items()}
+            for old, new in self.overrides.follow(tracks, ts.t):
+                self.scorer.set_role(new, self.overrides.roles[new])
+                self.scorer.set_role(old, None)
+                self.log.info("operator's role for track %d follows it to track %d", old, new)
             for tid in self.overrides.expire(set(self.scorer.tracks), ts.t):
                 self.scorer.set_role(tid, None)
 
@@ -151,7 +156,7 @@ class ScorerService(Service):
                 continue
             role = None if msg.role == "unknown" else msg.role
             known = msg.site == self.site.site and msg.track_id in self.scorer.tracks
-            if self.overrides.set(msg.track_id, role, known, self.t):
+            if self.overrides.assign(msg.track_id, role, known, self.t):
                 self.scorer.set_role(msg.track_id, role)
                 self.log.info("operator set track %d to %s", msg.track_id, msg.role)
             else:

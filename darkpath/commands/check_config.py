@@ -10,8 +10,10 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+import yaml
 from pydantic import BaseModel
 
+from darkpath.checks import site_problems
 from darkpath.schemas.config import ConfigError, SiteConfig, load_site, summary
 
 HIDDEN = ("password", "password_scrypt", "private_key")
@@ -97,8 +99,14 @@ def run(args: argparse.Namespace) -> int:
         print(str(exc))
         return 2
     print(summary(cfg))
-    import yaml
-
+    problems, notes = site_problems(cfg)
+    for n in notes:
+        print(f"  {n}")
+    if problems:
+        print(f"{args.site}: invalid ({len(problems)} problem(s))")
+        for p in problems:
+            print(f"{args.site}: {p}")
+        return 2
     changed = non_defaults(cfg, yaml.safe_load(args.site.read_text()))
     print(f"  settings not at their default ({len(changed)}):")
     for path, value, default in changed:

@@ -18,6 +18,8 @@ MIN_DET = 1e-12
 def map_problems(site: SiteConfig) -> list[str]:
     from darkpath.scorer.grid import MapError, load_map
 
+    if site.map is None:  # a camera host's file: the core checks the map
+        return []
     try:
         grid = load_map(site.map.path)
     except MapError as exc:

@@ -1,6 +1,9 @@
 # darkpath site configuration — every field, documented.
 # Validate with:  darkpath check-config deploy/site.example.yaml
 # Relative paths are relative to this file's folder.
+# Several hosts: each host may hold only what it runs (deploy/site.camera.example.yaml,
+# deploy/site.core.example.yaml), or all hosts share this one file: a host checks only the
+# sources of the cameras it runs (`check-config --camera NAME` / `--core`).
 
 # Site name: one Zenoh key chunk (letters, digits, _ and -). Keys are darkpath/<site>/...
 site: example
@@ -9,15 +12,22 @@ zenoh:
   mode: client                    # client (services), peer, or router
   connect: ["tcp/127.0.0.1:7447"] # router endpoint(s) the services connect to
   listen: []                      # extra endpoints this process listens on (peers)
-  router_listen: ["tcp/127.0.0.1:7447"]  # where `darkpath router` / `darkpath up` listen
+  router_listen: []               # where `darkpath router` / `darkpath up` listen; empty: the
+                                  # listen endpoints of config_file, else tcp/127.0.0.1:7447
+                                  # (several hosts: e.g. ["tcp/0.0.0.0:7447"])
   config_file: null               # a Zenoh JSON5 file applied first (e.g. zenoh-client.json5)
   multicast_scouting: false       # keep off unless every host is on one trusted LAN
   connect_timeout_ms: -1          # -1: services wait for the router forever
   tls: null                       # {root_ca_certificate, certificate, private_key, enable_mtls}
   auth: null                      # {user, password} (router: dictionary_file of user:password)
 
-map:
+map:                              # needed where the scorer runs; a camera host may leave it out
   path: maps/example.yaml         # ROS map_server YAML + PGM; shared with the robot's Nav2
+
+start_at: null                    # wall-clock time (Unix seconds or ISO 8601 with a zone, e.g.
+                                  # 2026-12-16T23:00:00Z) at which every paced file source plays
+                                  # its first frame: recordings replay in step on several hosts;
+                                  # a late or restarted edge skips to the frame due (edge --start-at)
 
 cameras:                          # one entry per camera; `darkpath edge --camera <name>`
   cam0:
@@ -69,6 +79,10 @@ cameras:                          # one entry per camera; `darkpath edge --camer
       hsv_lower: [5, 150, 120]
       hsv_upper: [22, 255, 255]
       min_score: 0.1              # fraction of blob pixels in range to count as evidence
+    backlog:                      # batches held while no fusion can receive them (router down,
+                                  # core not up yet); sent on return, right after the live one
+      max_bytes: 4000000          # at most this many encoded bytes (the oldest go first)
+      max_age_s: 30.0             # a held batch older than this is let go (counted in the status)
 
 fusion:                           # null = the tracker's tuned default (fusion/tracker.py)
   cycle_hz: 50.0                  # tracker cycle (publishes the track set every cycle)

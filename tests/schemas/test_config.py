@@ -160,3 +160,24 @@ def test_shared_start_time(tmp_path: Path) -> None:
     assert "start_at" in problems(write(tmp_path, lambda d: d.update(start_at="2026-12-16T23:00:00")))
     with pytest.raises(ValueError, match="--start-at"):
         parse_start_at("tomorrow")
+
+
+def test_per_host_examples_pass_check_config() -> None:
+    assert check_config(str(ROOT / "deploy" / "site.camera.example.yaml"))[0] == 0
+    assert check_config("--core", str(ROOT / "deploy" / "site.core.example.yaml"))[0] == 0
+    code, out = check_config("--core", str(ROOT / "deploy" / "site.camera.example.yaml"))
+    assert code == 2 and "map" in out, "a camera host's file is not a core's"
+
+
+def test_systemd_units_run_commands_that_parse() -> None:
+    """Every darkpath command line of deploy/systemd parses (%i and ${DARKPATH_SITE} filled)."""
+    from darkpath.cli import build_parser
+
+    units = sorted((ROOT / "deploy" / "systemd").glob("*.service"))
+    assert units
+    for unit in units:
+        for line in unit.read_text().splitlines():
+            if line.startswith(("ExecStart=", "ExecStartPre=")) and "bin/darkpath " in line:
+                argv = line.split("bin/darkpath ", 1)[1].replace("%i", "cam0")
+                argv = argv.replace("${DARKPATH_SITE}", "/etc/darkpath/site.yaml").split()
+                build_parser().parse_args(argv)

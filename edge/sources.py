@@ -5,7 +5,7 @@ Every source iterates ``Frame(index, capture_time, image)``. Capture time is
 else 15) and the wall clock for live sources. Paced files play frame ``index`` at
 ``index / fps / speed`` after their first; with a shared ``start_at`` (a wall-clock time) after
 ``start_at`` on every host, so several hosts replay a recording in step, and an edge that starts
-late (or restarts) skips the frames already due and joins in step. Corrupt or empty frames are
+late (or restarts) skips the frames due more than half a second ago and joins in step. Corrupt or empty frames are
 skipped and counted. A live source that stops delivering is reopened with exponential backoff and logged as
 "no frames from <camera> for N s"; ``stats`` exposes the counters and state for the service.
 """
@@ -27,6 +27,7 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 DEFAULT_FPS = 15.0
+BEHIND_SKIP_S = 0.5  # in step with a shared start: frames due longer ago than this are skipped
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp")
 SourceState = Literal["opening", "running", "stalled", "ended", "closed"]
 
@@ -124,13 +125,14 @@ class FrameSource:
 
     def _in_step(self, t: float) -> bool:
         """Wait for the wall-clock moment the frame of capture time ``t`` is due after the
-        shared ``start_at``; False (skip it) when it was due more than a frame ago."""
+        shared ``start_at``; False (skip it) when it was due more than BEHIND_SKIP_S ago (a
+        shorter lag, e.g. a loaded moment, is caught up by not waiting)."""
         assert self.start_at is not None
         delay = self.start_at + (t - self.start_time) / self.speed - self.clock()
         if delay > 0:
             self.sleep(delay)
             return True
-        if -delay > 1.0 / (self.stats.fps * self.speed):
+        if -delay > BEHIND_SKIP_S:
             self.stats.behind_skipped += 1
             return False
         return True

@@ -62,5 +62,15 @@ def test_a_late_or_restarted_host_joins_in_step(tmp_path: Path) -> None:
     d = folder(tmp_path)
     start = 1_800_000_000.0
     late = play(d, created_at=start + 0.95, start_at=start)
-    assert late[0][0] == 9  # frames 0..8 were due more than a frame ago
-    assert all(abs(w - (start + i / FPS)) < 0.11 for i, _, w in late)
+    assert late[0][0] == 5  # frames 0..4 were due more than BEHIND_SKIP_S (0.5 s) ago
+    caught_up = [(i, w) for i, _, w in late if w > start + 0.95 + 1e-9]
+    assert caught_up[0][0] == 10  # 5..9 at once (catching up), then each when due
+    assert all(abs(w - (start + i / FPS)) < 1e-6 for i, w in caught_up)
+
+
+def test_a_slow_moment_is_caught_up_not_skipped(tmp_path: Path) -> None:
+    d = folder(tmp_path)
+    start = 1_800_000_000.0
+    slow = play(d, created_at=start, start_at=start, work_s=0.3)  # 3 frames of work per frame
+    assert len(slow) < 20 and slow[-1][0] == 19
+    assert all(w - (start + i / FPS) <= 0.5 + 0.3 + 1e-6 for i, _, w in slow)

@@ -5,7 +5,7 @@
 RUN_DIR is a simulator run (`darkpath sim experiment`: site.yaml, cam*.avi, truth.csv). Per
 repeat (as root; tests/multihost/netns.py): a core namespace runs `darkpath router`, `darkpath
 fusion` and `darkpath record`; camera host i runs `darkpath edge` on camera i from a site file
-naming only that camera; every edge gets the same `--start-at` a few seconds ahead, started
+naming only that camera; every edge gets the same `--start-at` a few seconds ahead (and `--speed`), started
 camera 1 first and camera 0 a second later (start order must not matter). The recorded tracks
 and `darkpath replay`'s are scored against truth.csv with `darkpath evaluate` (MOTA, IDF1).
 """
@@ -35,7 +35,7 @@ PORT = 7447
 CORE_READY_S = 25.0  # router + fusion up (numba kernels load) before the shared start
 
 
-def host_files(run: Path, net: Hosts, out: Path) -> tuple[Path, list[Path]]:
+def host_files(run: Path, net: Hosts, out: Path, speed: float) -> tuple[Path, list[Path]]:
     """The core's site file (no camera) and each camera host's (its camera only)."""
     data = yaml.safe_load((run / "site.yaml").read_text())
     ep = f"tcp/{net.core_ip}:{PORT}"
@@ -47,7 +47,8 @@ def host_files(run: Path, net: Hosts, out: Path) -> tuple[Path, list[Path]]:
     (out / "core.yaml").write_text(yaml.safe_dump(core, sort_keys=False))
     files = []
     for name, cam in cams.items():
-        cam = dict(cam, source=str((run / cam["source"]).resolve()), pace=True, loop=False)
+        cam = dict(cam, source=str((run / cam["source"]).resolve()), pace=True, loop=False,
+                   speed=speed)
         f = out / f"{name}.yaml"
         f.write_text(yaml.safe_dump({"site": data["site"], "zenoh": {"connect": [ep]},
                                      "cameras": {name: cam}}, sort_keys=False))
@@ -60,8 +61,12 @@ def evaluate(truth: Path, tracks: Path) -> dict[str, float]:
     return {"mota": float(got["mota"]), "idf1": float(got["idf1"])}
 
 
-def live(run: Path, net: Hosts, out: Path, duration: float) -> Path:
-    core, cams = host_files(run, net, out)
+def live(run: Path, net: Hosts, out: Path, duration: float, speed: float,
+         one_host: bool = False) -> Path:
+    """One live run (``one_host``: the edges in the core namespace too); returns the recorded
+    tracks CSV."""
+    core, cams = host_files(run, net, out, speed)
+    duration /= speed
     procs: list[subprocess.Popen[bytes]] = []
     tracks = out / "tracks_live.csv"
     try:
@@ -74,9 +79,9 @@ def live(run: Path, net: Hosts, out: Path, duration: float) -> Path:
                                           "--duration", str(CORE_READY_S + duration + 3.0)],
                                out / "record.log"))
         for i in reversed(range(len(cams))):
-            procs.append(net.popen(net.cams[i], [*PY, "edge", "--site", str(cams[i]), "--camera",
-                                                 f"cam{i}", "--exit-at-end", "--start-at",
-                                                 str(start_at)], out / f"cam{i}.log"))
+            argv = [*PY, "edge", "--site", str(cams[i]), "--camera", f"cam{i}", "--exit-at-end",
+                    "--start-at", str(start_at)]
+            procs.append(net.popen(net.core if one_host else net.cams[i], argv, out / f"cam{i}.log"))
             time.sleep(1.0)
         procs[2].wait(CORE_READY_S + duration + 60)
         return tracks
@@ -94,6 +99,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("run", type=Path)
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--one-host", action="store_true",
+                    help="also one live run with the edges on the core host (the anchor)")
+    ap.add_argument("--speed", type=float, default=1.0,
+                    help="paced playback speed (0.5: half real time, for a loaded machine)")
     args = ap.parse_args()
     reason = unavailable()
     if reason:
@@ -107,23 +116,35 @@ def main() -> int:
     for k in range(args.repeats):
         net = Hosts(n_cams).up()
         try:
-            tracks = live(run, net, tmp / f"live{k}", duration)
+            tracks = live(run, net, tmp / f"live{k}", duration, args.speed)
         finally:
             net.down()
         rows.append((f"live across hosts #{k + 1}", evaluate(run / "truth.csv", tracks)))
+    if args.one_host:
+        net = Hosts(n_cams).up()
+        try:
+            tracks = live(run, net, tmp / "live_one_host", duration, args.speed, one_host=True)
+        finally:
+            net.down()
+        rows.append(("live, one host", evaluate(run / "truth.csv", tracks)))
     done = subprocess.run([*PY, "replay", "--site", str(run / "site.yaml"), "--out", str(tmp / "replay")],
                           capture_output=True, text=True, timeout=600, cwd=ROOT)
     if done.returncode != 0:
         raise RuntimeError(done.stdout + done.stderr)
     rows.append(("darkpath replay", evaluate(run / "truth.csv", tmp / "replay" / "tracks.csv")))
-    print(f"run {run} ({n_cams} cameras, {duration:g} s); files in {tmp}")
+    skipped = []
+    for log in sorted(tmp.glob("live*/cam*.log")):
+        ended = [ln for ln in log.read_text().splitlines() if "source ended after" in ln]
+        skipped.append(f"{log.parent.name}/{log.stem}: {ended[-1].split('after ')[-1] if ended else '?'}")
+    print(f"run {run} ({n_cams} cameras, {duration:g} s, speed {args.speed:g}); files in {tmp}")
+    print("frames each edge processed (of", int(duration * 15), "):", "; ".join(skipped))
     print("| how | MOTA | IDF1 |")
     print("|---|---|---|")
     for label, m in rows:
         print(f"| {label} | {m['mota']:.3f} | {m['idf1']:.3f} |")
     ref = rows[-1][1]
     spread = max(abs(m[k] - ref[k]) for _, m in rows for k in ("mota", "idf1"))
-    lives = [m for label, m in rows if label.startswith("live")]
+    lives = [m for label, m in rows if label.startswith("live across")]
     between = max(abs(a[k] - b[k]) for a in lives for b in lives for k in ("mota", "idf1"))
     print(f"largest difference: between live runs {between:.3f}, live vs replay {spread:.3f}")
     return 0

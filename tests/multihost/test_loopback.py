@@ -157,3 +157,17 @@ def test_router_restart_is_shown_logged_once_and_absorbed(hosts: tuple[Path, Pat
         if edge is not None:
             edge.stop()
         router.stop()
+
+
+def test_clock_offsets_against_fusion() -> None:
+    """A host's clock offset: its status's send time against the arrival here, minus fusion's."""
+    from darkpath.commands.status import clock_offsets
+
+    fusion, cam0, cam1 = ("fusion", "main"), ("edge", "cam0"), ("edge", "cam1")
+    # this host's clock is 100 s off everyone's; cam0's host is 0.25 s ahead of fusion's
+    sent = {fusion: 1000.0, cam0: 1000.25 + 0.5, cam1: 1000.0 + 0.5}
+    received = {fusion: 1100.002, cam0: 1100.502, cam1: 1100.503}
+    got = clock_offsets(sent, received, fusion)
+    assert got[fusion] == 0.0
+    assert abs(got[cam0] - 0.25) < 1e-9 and abs(got[cam1] + 0.001) < 1e-9
+    assert clock_offsets({cam0: 1.0}, {cam0: 1.0}, fusion) == {}

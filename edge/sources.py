@@ -5,9 +5,10 @@ Every source iterates ``Frame(index, capture_time, image)``. Capture time is
 else 15) and the wall clock for live sources. Paced files play frame ``index`` at
 ``index / fps / speed`` after their first; with a shared ``start_at`` (a wall-clock time) after
 ``start_at`` on every host, so several hosts replay a recording in step, and an edge that starts
-late (or restarts) skips the frames due more than half a second ago and joins in step. Corrupt or empty frames are
-skipped and counted. A live source that stops delivering is reopened with exponential backoff and logged as
-"no frames from <camera> for N s"; ``stats`` exposes the counters and state for the service.
+late (or restarts) skips the frames due more than half a second ago and joins in step. Corrupt
+or empty frames are skipped and counted. A live source that stops delivering is reopened with
+exponential backoff and logged as "no frames from <camera> for N s"; ``stats`` exposes the
+counters and state for the service.
 """
 
 from __future__ import annotations

@@ -103,8 +103,10 @@ def test_edge_started_before_anyone_listens_is_held_then_sent(hosts: tuple[Path,
         epochs = {r[1] for r in rows}
         assert len(epochs) == 1 and next(iter(epochs)) > 0
         seqs = [r[2] for r in rows]
-        assert seqs[0] == 0, "the held batches come first, from the epoch's first"
-        assert seqs == list(range(len(seqs))), "nothing lost, nothing reordered"
+        n = seqs[0]  # the live batch goes first, then the n held ones, oldest first
+        assert n >= 20 and seqs[1:n + 1] == list(range(n)), seqs[:n + 2]
+        assert sorted(seqs) == list(range(len(seqs))), "nothing lost, nothing sent twice"
+        assert seqs[n + 1:] == list(range(n + 1, len(seqs))), "then in order"
         st = status_of(core, "edge", "cam0")
         assert st is not None and st.counters.get("backlog_sent", 0) >= 20
         assert st.connection == "connected" and st.epoch == rows[0][1]

@@ -151,7 +151,11 @@ def site(net: Hosts, tmp_path: Path) -> Iterator[Deployment]:
 def core_up(d: Deployment) -> float:
     t = d.start("router")
     d.start("collect")  # before fusion: it sees the batches the edges held for the core
-    time.sleep(1.0)
+    end = time.time() + 60
+    while not d.rows("ready") and time.time() < end:
+        time.sleep(0.2)
+    assert d.rows("ready"), d.log("collect")
+    time.sleep(0.5)  # its subscription reaches the router
     d.start("fusion")
     return t
 

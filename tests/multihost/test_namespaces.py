@@ -85,7 +85,7 @@ class Deployment:
                 p.wait()
 
     def stop_all(self) -> None:
-        for name in list(self.procs):
+        for name in sorted(self.procs, key=lambda n: n == "router"):  # the router last
             self.stop(name)
 
     def log(self, name: str) -> str:

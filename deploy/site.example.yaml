@@ -22,6 +22,7 @@ zenoh:
   auth: null                      # {user, password} (router: dictionary_file of user:password)
 
 map:                              # needed where the scorer runs; a camera host may leave it out
+                                  # (or lack its file: its edge then runs without the map)
   path: maps/example.yaml         # ROS map_server YAML + PGM; shared with the robot's Nav2
 
 start_at: null                    # wall-clock time (Unix seconds or ISO 8601 with a zone, e.g.

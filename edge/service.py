@@ -52,6 +52,8 @@ class EdgeService(Service):
         self.cam = site.camera(camera)
         self.exit_at_end = exit_at_end
         self.pipeline = EdgePipeline(edge_params(self.cam, site), progress=self._progress)
+        if site.map is not None and not site.map.path.is_file():
+            self.log.warning("map %s is not on this host: no hidden-foot test", site.map.path)
         self.source: FrameSource | None = None
         self._latest: tuple[int, float, np.ndarray, np.ndarray | None, object] | None = None
         self._lock = threading.Lock()

@@ -354,7 +354,8 @@ def _resolve_paths(cfg: SiteConfig, base: Path, cameras: Collection[str] | None)
     problems: list[str] = []
     if cfg.map is not None:
         cfg.map.path = _resolve(base, cfg.map.path)  # type: ignore[assignment]
-        if not cfg.map.path.is_file():
+        # a camera host sharing the core's file may lack the map: its edge runs without it
+        if not cfg.map.path.is_file() and not cameras:
             problems.append(f"map.path: file {cfg.map.path} does not exist")
     z = cfg.zenoh
     z.config_file = _resolve(base, z.config_file)

@@ -149,6 +149,13 @@ def test_one_file_serves_every_host(tmp_path: Path) -> None:
     assert code == 2 and "cameras.cam1.source" in out
     code, out = check_config(str(site), "--camera", "cam9")
     assert code == 2 and "cameras.cam9: no such camera" in out
+    # nor the core's map: a camera host's edge runs without it (the core still needs it)
+    data = yaml.safe_load(site.read_text())
+    data["map"]["path"] = str(tmp_path / "on-the-core-only.yaml")
+    site.write_text(yaml.safe_dump(data))
+    assert check_config(str(site), "--camera", "cam0")[0] == 0
+    code, out = check_config(str(site), "--core")
+    assert code == 2 and "map.path" in out
 
 
 def test_shared_start_time(tmp_path: Path) -> None:

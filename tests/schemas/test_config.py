@@ -172,6 +172,13 @@ def test_one_file_serves_every_host(tmp_path: Path) -> None:
     assert code == 2 and "cameras.cam1.source" in out
     code, out = check_config(str(site), "--camera", "cam9")
     assert code == 2 and "cameras.cam9: no such camera" in out
+    # nor the core's map: a camera host's edge runs without it (the core still needs it)
+    data = yaml.safe_load(site.read_text())
+    data["map"]["path"] = str(tmp_path / "on-the-core-only.yaml")
+    site.write_text(yaml.safe_dump(data))
+    assert check_config(str(site), "--camera", "cam0")[0] == 0
+    code, out = check_config(str(site), "--core")
+    assert code == 2 and "map.path" in out
 
 
 def test_shared_start_time(tmp_path: Path) -> None:
@@ -183,3 +190,24 @@ def test_shared_start_time(tmp_path: Path) -> None:
     assert "start_at" in problems(write(tmp_path, lambda d: d.update(start_at="2026-12-16T23:00:00")))
     with pytest.raises(ValueError, match="--start-at"):
         parse_start_at("tomorrow")
+
+
+def test_per_host_examples_pass_check_config() -> None:
+    assert check_config(str(ROOT / "deploy" / "site.camera.example.yaml"))[0] == 0
+    assert check_config("--core", str(ROOT / "deploy" / "site.core.example.yaml"))[0] == 0
+    code, out = check_config("--core", str(ROOT / "deploy" / "site.camera.example.yaml"))
+    assert code == 2 and "map" in out, "a camera host's file is not a core's"
+
+
+def test_systemd_units_run_commands_that_parse() -> None:
+    """Every darkpath command line of deploy/systemd parses (%i and ${DARKPATH_SITE} filled)."""
+    from darkpath.cli import build_parser
+
+    units = sorted((ROOT / "deploy" / "systemd").glob("*.service"))
+    assert units
+    for unit in units:
+        for line in unit.read_text().splitlines():
+            if line.startswith(("ExecStart=", "ExecStartPre=")) and "bin/darkpath " in line:
+                argv = line.split("bin/darkpath ", 1)[1].replace("%i", "cam0")
+                argv = argv.replace("${DARKPATH_SITE}", "/etc/darkpath/site.yaml").split()
+                build_parser().parse_args(argv)

@@ -36,8 +36,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from darkpath.fusion.evaluation import evaluate
+from darkpath.fusion.params import FilterParams, TrackerParams
 from darkpath.fusion.synthetic import measure, straight_targets
-from darkpath.fusion.tracker import Tracker, TrackerParams
+from darkpath.fusion.tracker import Tracker
 
 SIGMA = 0.15
 RATE = 10.0
@@ -61,7 +62,7 @@ def darkpath_steps(batches: list, params: TrackerParams) -> Iterator[tuple[float
     for b in batches:
         t0 = time.perf_counter()
         tracker.push(b.camera, b.seq, b.t, b.xy, b.marker)
-        table = tracker.cycle(b.t + params.reorder_window_s)
+        table = tracker.cycle(b.t)
         took = time.perf_counter() - t0
         r = table.rows()
         r[:, 0] = b.t
@@ -139,7 +140,7 @@ def head_to_head(steps: int, p_miss: float = 0.0, clutter: float = 0.0) -> dict[
     Blocks rather than single steps: stepping Stone Soup between two darkpath steps evicts
     darkpath's particles from the caches (measured: darkpath 0.58 -> 0.85 ms per step)."""
     truth, batches = scenario(10, steps, seed=1, p_miss=p_miss, clutter=clutter)
-    params = TrackerParams(n_particles=500)
+    params = TrackerParams(filter=FilterParams(particles=500))
     run_darkpath(batches[:20], params)  # warm-up (imports, first allocations)
     d_it, s_it = darkpath_steps(batches, params), stonesoup_steps(batches, 500)
     d_times, s_times = np.empty(len(batches)), np.empty(len(batches))
@@ -185,7 +186,7 @@ def scaling(steps: int) -> None:
         cells = []
         for p in (500, 1000):
             _, batches = scenario(n, steps, seed=2)
-            times, _, _ = run_darkpath(batches, TrackerParams(n_particles=p))
+            times, _, _ = run_darkpath(batches, TrackerParams(filter=FilterParams(particles=p)))
             warm = times[steps // 3:]
             cells.append(f"{np.median(warm) * 1e3:>12.2f} ({np.percentile(warm, 90) * 1e3:.2f})")
         print(f"{n:>8}" + "".join(f"{c:>22}" for c in cells), flush=True)
@@ -201,7 +202,7 @@ def memory(hours: float) -> None:
     print(f"\n== memory: {hours:g} h simulated at 10 Hz, 10 people coming and going, "
           "500 particles")
     rng = np.random.default_rng(3)
-    tracker = Tracker(TrackerParams(n_particles=500))
+    tracker = Tracker(TrackerParams(filter=FilterParams(particles=500)))
     n, size = 10, 20.0
     pos = rng.uniform(1, size - 1, (n, 2))
     vel = rng.normal(0, 0.8, (n, 2))
@@ -237,7 +238,7 @@ def seeds(n: int, steps: int) -> None:
         rec, step = [], []
         for seed in range(1, n + 1):
             truth, batches = scenario(10, steps, seed=seed, p_miss=p_miss, clutter=clutter)
-            _, step_rows, recorded = run_darkpath(batches, TrackerParams(n_particles=500))
+            _, step_rows, recorded = run_darkpath(batches, TrackerParams(filter=FilterParams(particles=500)))
             rec.append(evaluate(truth, recorded))
             step.append(evaluate(truth, step_rows))
         print(f"\n== seeds 1-{n}, {steps} steps, {p_miss:.0%} missed, {clutter:g} clutter/frame")

@@ -1,11 +1,11 @@
 """Benchmark: the fusion service over Zenoh: frame-to-tracks latency and camera capacity.
 
     .venv/bin/python bench/pipeline.py [--quick] [--write] [--profile N] [--steps 8,16,32]
-                                       [--cycle-hz HZ] [--fusion-script SCRIPT]
+                                       [--fusion-script SCRIPT]
 
 In one run, on 127.0.0.1 with multicast scouting off:
 1. starts ``darkpath router`` and the real ``darkpath fusion`` as separate processes
-   (fusion.cycle_hz = 50 unless --cycle-hz says otherwise);
+   (its cycle is event-driven: a frame is processed once every expected camera delivered);
 2. anchor: the raw Zenoh round trip through the same router: this process puts an encoded
    8-blob BlobBatch, an echo process republishes it, the arrival back here is timed;
 3. latency: 2 simulated cameras (this process, one client session shared by all cameras,
@@ -13,7 +13,7 @@ In one run, on 127.0.0.1 with multicast scouting off:
    smooth paths in a 20 m square, sigma 0.1 m noise per camera); a frame's latency is the
    arrival of the first TrackSet with TrackSet.t >= the frame's capture time minus that time
    (capture time = time.time() at the put; same host, same clock). Run at the shipped
-   reorder window (0.05 s), at 0.01 s, and (full runs) at the site's default cycle_hz 10;
+   fusion.feeder.max_wait_s and (full runs) at 0.01 s;
 4. capacity: 1, 2, 4, ... cameras (every camera sees the same 8 walkers, with its own noise;
    cameras are evenly staggered in phase), fusion restarted per step; over each window the
    track-set lag (arrival minus TrackSet.t), its slope, fusion's status counters, and the CPU
@@ -51,7 +51,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from darkpath.fusion.tracker import TrackerParams  # noqa: E402
+from darkpath.fusion.params import FeederParams  # noqa: E402
 from darkpath.schemas import keys  # noqa: E402
 from darkpath.schemas.arrays import array_to_wire  # noqa: E402
 from darkpath.schemas.codec import decode, encode  # noqa: E402
@@ -404,19 +404,17 @@ class Bench:
         self.observer: Observer | None = None
         self.t_start = time.monotonic()
 
-    def site_file(self, reorder_s: float | None, cycle_hz: float | None = None) -> Path:
-        hz = float(cycle_hz or self.args.cycle_hz)
-        if (reorder_s, hz) not in self.sites:
+    def site_file(self, max_wait_s: float | None) -> Path:
+        if max_wait_s not in self.sites:
             folder = self.tmp / f"site-{len(self.sites)}"
             path = write_minimal_site(folder, self.port, site=SITE)
             data = yaml.safe_load(path.read_text())
-            data["fusion"] = {"cycle_hz": hz}
-            if reorder_s is not None:
-                data["fusion"]["reorder_window_s"] = float(reorder_s)
+            if max_wait_s is not None:
+                data["fusion"] = {"feeder": {"max_wait_s": float(max_wait_s)}}
             data["zenoh"]["multicast_scouting"] = False
             path.write_text(yaml.safe_dump(data, sort_keys=False))
-            self.sites[(reorder_s, hz)] = path
-        return self.sites[(reorder_s, hz)]
+            self.sites[max_wait_s] = path
+        return self.sites[max_wait_s]
 
     # -- lifecycle --
     def start_router(self) -> None:
@@ -428,11 +426,10 @@ class Bench:
         self.cam_session = zenoh.open(client_config(self.endpoint))
         self.observer = Observer(self.session)
 
-    def start_fusion(self, reorder_s: float | None, profile: Path | None = None,
-                     cycle_hz: float | None = None) -> int:
+    def start_fusion(self, reorder_s: float | None, profile: Path | None = None) -> int:
         assert self.observer is not None
         self.children.stop("fusion")
-        site = self.site_file(reorder_s, cycle_hz)
+        site = self.site_file(reorder_s)
         head = [self.args.fusion_script] if self.args.fusion_script else ["-m", "darkpath"]
         argv = [*head, "fusion", "--site", str(site), "--id", "main"]
         if profile is not None:
@@ -499,9 +496,9 @@ class Bench:
 
     # -- one window of n cameras --
     def window(self, n_cams: int, reorder_s: float | None, warmup: float, duration: float,
-               profile: Path | None = None, cycle_hz: float | None = None) -> Window:
+               profile: Path | None = None) -> Window:
         assert self.cam_session is not None and self.observer is not None
-        fusion_pid = self.start_fusion(reorder_s, profile, cycle_hz)
+        fusion_pid = self.start_fusion(reorder_s, profile)
         router_pid = self.children.procs["router"].pid
         names = [f"cam{k:02d}" for k in range(n_cams)]
         pubs = [self.cam_session.declare_publisher(keys.blobs(SITE, c), encoding=MSGPACK,
@@ -539,7 +536,6 @@ class Bench:
         pub.process_cpu_s *= frac
         w = self._analyse(n_cams, reorder_s, pub, tracks, status, t_begin, t_end,
                           (f1 - box["f0"]) / span, (r1 - box["r0"]) / span)
-        w.extra["cycle_hz"] = float(cycle_hz or self.args.cycle_hz)
         return w
 
     def _analyse(self, n_cams: int, reorder_s: float | None, pub: Published,
@@ -585,9 +581,8 @@ def latency_row(w: Window, anchor_p50: float, anchor_p99: float) -> dict[str, st
     lat, unmatched = w.latency()
     p50, p99 = pct(lat, 50), pct(lat, 99)
     return {
-        "cycle_hz": f"{w.extra['cycle_hz']:g}",
-        "reorder window": (f"{TrackerParams().reorder_window_s:g} s (default)" if w.reorder_s is None
-                           else f"{w.reorder_s:g} s"),
+        "max wait": (f"{FeederParams().max_wait_s:g} s (default)" if w.reorder_s is None
+                     else f"{w.reorder_s:g} s"),
         "frames": str(lat.size),
         "p50 ms": ms(p50), "p99 ms": ms(p99), "max ms": ms(pct(lat, 100)),
         "p50 / anchor": f"{p50 / anchor_p50:.0f}x" if lat.size else "-",
@@ -683,19 +678,18 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         bench.start_router()
-        say(f"router on {bench.endpoint}; fusion cycle_hz {args.cycle_hz:g}; logs in {bench.tmp}")
+        say(f"router on {bench.endpoint}; logs in {bench.tmp}")
         rtt = bench.anchor(n_ping)
         a50, a99 = pct(rtt, 50), pct(rtt, 99)
         say(f"anchor: raw Zenoh round trip via the router, {rtt.size} x {len(check_encoder())} B: "
             f"p50 {ms(a50)} ms, p99 {ms(a99)} ms")
 
         lat_rows = []
-        configs = ((None, None),) if quick else ((None, None), (0.01, None), (None, 10.0))
-        for rw, hz in configs:
-            w = bench.window(2, rw, lat_warm, lat_dur, cycle_hz=hz)
+        configs = (None,) if quick else (None, 0.01)
+        for rw in configs:
+            w = bench.window(2, rw, lat_warm, lat_dur)
             lat_rows.append(latency_row(w, a50, a99))
-            say(f"latency, 2 cameras, cycle {lat_rows[-1]['cycle_hz']} Hz, reorder "
-                f"{lat_rows[-1]['reorder window']}: "
+            say(f"latency, 2 cameras, max wait {lat_rows[-1]['max wait']}: "
                 f"p50 {lat_rows[-1]['p50 ms']} ms, p99 {lat_rows[-1]['p99 ms']} ms")
 
         cap_rows: list[dict[str, str]] = []
@@ -728,23 +722,22 @@ def run(args: argparse.Namespace) -> int:
             say(prof_text)
 
         lat_ok = bool(lat_rows) and lat_rows[0]["p99 ms"] != "-" and \
-            float(lat_rows[0]["p99 ms"]) < 50.0
+            float(lat_rows[0]["p99 ms"]) < 20.0
         verdict = (
-            f"p99 at 2 cameras (default reorder window) {lat_rows[0]['p99 ms']} ms vs target < 50 ms: "
+            f"p99 at 2 cameras (default max wait) {lat_rows[0]['p99 ms']} ms vs target < 20 ms: "
             f"{'met' if lat_ok else 'NOT met'}; capacity {best} cameras vs target >= 32: "
             f"{'met' if best >= 32 else 'NOT met'}."
         )
         if len(lat_rows) > 1:
-            verdict += (f" With reorder_window_s 0.01 the p99 is {lat_rows[1]['p99 ms']} ms; the "
-                        "default window alone puts 50 ms under every frame.")
+            verdict += f" With max_wait_s 0.01 the p99 is {lat_rows[1]['p99 ms']} ms."
         cmd = " ".join([".venv/bin/python", "bench/pipeline.py", *sys.argv[1:]])
         lines += [
             "## fusion over Zenoh: frame-to-tracks latency and camera capacity (issue 7)",
             "",
-            f"Command: `{cmd}` — 2026-12-13, 2-core machine shared with other agents (load "
-            f"average {load0[0]:.1f} at the start). Router and fusion are separate processes "
-            f"(`python -m darkpath router|fusion`), fusion.cycle_hz = {args.cycle_hz:g} unless a row "
-            "says otherwise; the "
+            f"Command: `{cmd}` — {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, 2-core "
+            f"machine shared with other agents (load average {load0[0]:.1f} at the start). Router "
+            "and fusion are separate processes (`python -m darkpath router|fusion`), fusion's "
+            "cycle event-driven; the "
             "simulated cameras are this process (one client session shared by all cameras, one "
             "publisher each, pre-built wire bytes identical to schemas.codec.encode); 15 fps, 8 "
             "walkers on smooth paths in a 20 m square seen by every camera with its own sigma "
@@ -782,7 +775,6 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="short windows, 3 capacity steps")
     ap.add_argument("--write", action="store_true", help="write RESULTS.md even with --quick")
-    ap.add_argument("--cycle-hz", type=float, default=50.0, help="fusion cycle rate (default 50)")
     ap.add_argument("--profile", type=int, default=0, metavar="N",
                     help="also profile fusion (cProfile) at N cameras")
     ap.add_argument("--steps", type=lambda v: tuple(int(x) for x in v.split(",")), default=None,

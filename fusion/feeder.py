@@ -115,16 +115,20 @@ class Feeder:
         self.pending: list[Batch] = []
         self._offset = math.nan  # site clock minus the caller's time, at the last check
         self._now = -math.inf  # newest site clock given to ready
+        self._clock_wall = math.nan  # the caller's time of the last clock reading
 
     def _active(self, wall: float) -> list[_Camera]:
         s = self.params.silent_s
         return [c for c in self.cameras.values() if wall - c.arrival <= s]
 
     def clock(self, wall: float) -> float:
-        """The site clock (capture time) at the caller's time ``wall``; -inf before any batch."""
-        offsets = sorted(c.newest_t - c.arrival for c in self._active(wall))
-        if offsets:
-            self._offset = offsets[(len(offsets) - 1) // 2]
+        """The site clock (capture time) at the caller's time ``wall``; -inf before any batch.
+        One burst of batches arriving together is judged against one reading."""
+        if wall != self._clock_wall or math.isnan(self._offset):
+            offsets = sorted(c.newest_t - c.arrival for c in self._active(wall))
+            if offsets:
+                self._offset = offsets[(len(offsets) - 1) // 2]
+            self._clock_wall = wall
         return -math.inf if math.isnan(self._offset) else wall + self._offset
 
     def _drop(self, camera: str, reason: str) -> str:

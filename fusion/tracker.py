@@ -94,13 +94,13 @@ class Tracker:
             store = TrackStore(bank, p)
         self.store = store
         self.bank = store.bank
-        self.feeder = feeder or Feeder(p.feeder)
-        self.predictor = predictor or Predictor(f.process_noise, p.time_slot_s)
-        self.associator = associator or Associator(p.gate, p.marker)
-        self.updater = updater or Updater(p.gate.sigma, f.resample_ess_fraction, p.hidden,
-                                          p.deletion.log_lik_threshold)
-        self.deleter = deleter or Deleter(p.deletion)
-        self.initiator = initiator or Initiator(p.initiation, p.gate.sigma)
+        self.feeder = Feeder(p.feeder) if feeder is None else feeder
+        self.predictor = Predictor(f.process_noise, p.time_slot_s) if predictor is None else predictor
+        self.associator = Associator(p.gate, p.marker) if associator is None else associator
+        self.updater = Updater(p.gate.sigma, f.resample_ess_fraction, p.hidden,
+                               p.deletion.log_lik_threshold) if updater is None else updater
+        self.deleter = Deleter(p.deletion) if deleter is None else deleter
+        self.initiator = Initiator(p.initiation, p.gate.sigma) if initiator is None else initiator
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
         self.horizon = -math.inf  # newest capture time processed
         self._frame: _Frame | None = None
@@ -180,7 +180,7 @@ class Tracker:
         """End the open frame once no batch of it can still come, or at every cycle when
         cycles are a frame or more apart."""
         frame_s = self.params.frame_s
-        slow = cutoff - self._last_cutoff >= frame_s - 1e-9
+        slow = math.isfinite(self._last_cutoff) and cutoff - self._last_cutoff >= frame_s - 1e-9
         self._last_cutoff = max(self._last_cutoff, cutoff)
         f = self._frame
         if f is None or not (slow or cutoff >= f.start + frame_s - 1e-9):

@@ -134,9 +134,9 @@ def test_record_writes_confirmed_tracks(site_file: Path, tmp_path: Path) -> None
     assert abs(float(rows[-1]["x"]) - (1.0 + 0.03 * 44)) < 0.5
     assert "rows from" in rec.output
     # the track's past (its initiation cluster) is recorded too: the walker from his first
-    # blob on (a track is first reported init_min_span_s later), each time once
+    # blob on (a track is first reported initiation.min_span_s later), each time once
     t = np.array([float(r["t"]) for r in rows])
-    assert tracker_from_site(site).params.init_min_span_s > 1.5 / 15
+    assert tracker_from_site(site).params.initiation.min_span_s > 1.5 / 15
     assert t.min() < t0 + 0.5 / 15
     assert len(np.unique(np.round(t, 3))) == len(t)
     tracks = read_tracks_csv(out)

@@ -1,0 +1,100 @@
+"""The feeder alone: per-camera order, learned periods and waits, clock jumps, epochs, drops."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from darkpath.fusion.feeder import Batch, Feeder, parse_batch
+from darkpath.fusion.params import FeederParams
+
+PERIOD = 1.0 / 15.0
+
+
+def _batch(camera: str, seq: int, t: float, epoch: int = 0) -> Batch:
+    b = parse_batch(camera, seq, t, np.zeros((1, 2)), None, None, epoch)
+    assert isinstance(b, Batch)
+    return b
+
+
+def _warm(feeder: Feeder, cams: dict[str, float], frames: int, latency: dict[str, float]) -> float:
+    """``frames`` frames per camera (phase ``cams[c]``), each arriving ``latency[c]`` after
+    its capture on the caller's clock; returns the last capture time."""
+    t = 0.0
+    for k in range(frames):
+        for c, phase in sorted(cams.items(), key=lambda kv: kv[1]):
+            t = k * PERIOD + phase
+            assert feeder.push(_batch(c, k, t), c, arrival=t + latency[c]) is None
+        feeder.ready(feeder.clock(t + max(latency.values())))
+    return t
+
+
+def test_staggered_cameras_hold_nobody_up() -> None:
+    """Two cameras half a period apart: each batch is released as soon as it arrives,
+    because the other camera's next frame is not due before it."""
+    f = Feeder(FeederParams())
+    cams = {"a": 0.0, "b": PERIOD / 2}
+    t = _warm(f, cams, 30, {"a": 0.002, "b": 0.002})
+    t_a = t + PERIOD / 2  # camera a's next frame
+    f.push(_batch("a", 30, t_a), "a", arrival=t_a + 0.002)
+    out, _ = f.ready(f.clock(t_a + 0.002))
+    assert [(b.camera, b.seq) for b in out] == [("a", 30)]
+
+
+def test_a_frame_waits_for_a_late_camera_until_its_wait_runs_out() -> None:
+    """Cameras in phase; b usually arrives 10 ms after a. a's frame waits for b's; if b's
+    never comes, it goes on after b's learned lateness, well before max_wait_s."""
+    f = Feeder(FeederParams(max_wait_s=0.1))
+    t = _warm(f, {"a": 0.0, "b": 0.0}, 40, {"a": 0.001, "b": 0.011})
+    t_next = t + PERIOD
+    f.push(_batch("a", 40, t_next), "a", arrival=t_next + 0.001)
+    assert f.ready(f.clock(t_next + 0.002))[0] == []  # b is expected for this capture time
+    due = f.due(f.clock(t_next + 0.002))
+    assert t_next < due < t_next + 0.05  # b's learned wait, not max_wait_s
+    assert [b.camera for b in f.ready(due + 1e-6)[0]] == ["a"]
+    # b delivers: its batch is released at once
+    f.push(_batch("b", 40, t_next), "b", arrival=t_next + 0.011)
+    assert [b.camera for b in f.ready(f.clock(t_next + 0.011))[0]] == ["b"]
+
+
+def test_a_camera_whose_clock_jumps_ahead_is_dropped_alone() -> None:
+    f = Feeder(FeederParams(max_future_s=1.0, max_batch_age_s=2.0))
+    t = _warm(f, {"a": 0.0, "b": 0.0, "c": 0.0}, 10, {"a": 0.001, "b": 0.001, "c": 0.001})
+    for k in range(10, 20):
+        t = k * PERIOD
+        assert f.push(_batch("c", k, t + 5.0), "c", arrival=t + 0.001) == "future"
+        for cam in ("a", "b"):
+            assert f.push(_batch(cam, k, t), cam, arrival=t + 0.001) is None
+        f.ready(f.clock(t + 0.001))
+    assert f.drops["c"]["future"] == 10
+    assert "a" not in f.drops and "b" not in f.drops
+    assert abs(f.clock(t + 0.001) - t) < 0.01  # c never led the site clock
+
+
+def test_duplicates_are_per_camera_and_epoch_and_a_new_epoch_is_taken_at_once() -> None:
+    f = Feeder(FeederParams())
+    assert f.push(_batch("a", 5, 1.0, epoch=1), "a") is None
+    assert f.push(_batch("a", 5, 1.0, epoch=1), "a") == "duplicate"
+    assert f.push(_batch("b", 5, 1.0, epoch=1), "b") is None  # another camera
+    assert f.push(_batch("a", 5, 1.1, epoch=2), "a") is None  # restarted: seq starts over
+    assert f.push(_batch("a", 0, 1.2, epoch=2), "a") is None
+    assert f.drops["a"]["duplicate"] == 1 and "b" not in f.drops
+    assert f.push(None, "a") == "malformed"
+    assert f.drops["a"]["malformed"] == 1
+
+
+def test_late_and_overflow_are_counted_per_camera() -> None:
+    f = Feeder(FeederParams(max_batch_age_s=1.0, max_pending=3))
+    f.ready(10.0)
+    assert f.push(_batch("a", 0, 8.5), "a") == "late"
+    for k in range(3):
+        assert f.push(_batch("b", k, 10.0 + 0.1 * k), "b") is None
+    assert f.push(_batch("b", 3, 10.5), "b") == "overflow"
+    assert dict(f.drops["a"]) == {"late": 1} and dict(f.drops["b"]) == {"overflow": 1}
+
+
+def test_a_silent_camera_is_no_longer_waited_for() -> None:
+    f = Feeder(FeederParams(silent_s=0.5))
+    _warm(f, {"a": 0.0, "b": 0.0}, 10, {"a": 0.0, "b": 0.0})
+    t = 2.0  # b has been silent for more than silent_s
+    f.push(_batch("a", 100, t), "a", arrival=t)
+    assert [b.seq for b in f.ready(f.clock(t))[0]] == [100]

@@ -12,6 +12,7 @@ person's track took (a split person: dy, x overlap of the two boxes).
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import json
 import sys
@@ -23,14 +24,17 @@ from scipy.optimize import linear_sum_assignment
 
 sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-import darkpath.fusion.tracker as ft  # noqa: E402
+from darkpath.fusion.association import Associator  # noqa: E402
 from darkpath.fusion.evaluation import evaluate  # noqa: E402
+from darkpath.fusion.params import TrackerParams  # noqa: E402
+from darkpath.fusion.tracker import Tracker  # noqa: E402
+from darkpath.schemas.config import fusion_params  # noqa: E402
 
 COLS = ("ground_xy", "bbox", "foot_px", "area_px", "area_m2", "marker", "foot_hidden")
 
 
 def edge_blobs(run: Path, tag: str) -> dict[str, np.ndarray]:
-    out = run / f"blobs_{tag}.npz"
+    out = run / f"blobs_{tag}_f.npz"  # "_f": the fusion section stored nested (fusion/params.py)
     if out.exists():
         return dict(np.load(out))
     import cv2
@@ -73,71 +77,54 @@ def edge_blobs(run: Path, tag: str) -> dict[str, np.ndarray]:
     z = {k: np.asarray(v) for k, v in head.items()}
     z.update({k: np.concatenate(v) for k, v in body.items()})
     z["cams"] = np.array(cams)
-    z["cycle_hz"] = np.array(site.fusion.cycle_hz)
-    z["overrides"] = np.array(json.dumps(site.fusion.tracker_overrides()))
+    z["fusion"] = np.array(json.dumps(dataclasses.asdict(site.fusion)))
     np.savez(out, **z)
     return z
+
+
+class SpyAssociator(Associator):
+    """The tracker's own associator, writing down which track each measurement went to."""
+
+    def __init__(self, params: TrackerParams, assoc: np.ndarray, where: dict[int, int]) -> None:
+        super().__init__(params.gate, params.marker)
+        self.assoc, self.where = assoc, where
+        self.tracker: Tracker | None = None
+
+    def __call__(self, z, marker, mean, vel, cov, lag, belief):  # type: ignore[no-untyped-def]
+        a = super().__call__(z, marker, mean, vel, cov, lag, belief)
+        k = self.where.get(id(z))
+        if k is not None and self.tracker is not None:
+            ids = self.tracker.store.rows.ids[self.tracker.bank.slots()]
+            self.assoc[k:k + a.shape[0]] = np.where(a >= 0, ids[np.maximum(a, 0)], -1)
+        return a
 
 
 def track(z: dict[str, np.ndarray], over: dict) -> tuple[np.ndarray, np.ndarray]:
     """Reported rows (t, id, x, y) and, per measurement, the id it was associated with (-1:
     left over)."""
-    base = json.loads(str(z["overrides"]))
-    base.update(over)
-    tracker = ft.Tracker(ft.TrackerParams(**base))
+    params = fusion_params(json.loads(str(z["fusion"])), over)
     off = np.concatenate([[0], np.cumsum(z["n"])])
     assoc = np.full(off[-1], -1, np.int64)
-    where: dict[int, int] = {}  # id(xy array) -> offset of its batch
-    real = ft.associate
-
-    def spy(xy, mean, cov, gate):
-        a = real(xy, mean, cov, gate)
-        k = where.get(id(xy))
-        if k is not None:
-            ids = tracker.ids[tracker.bank.slots()]
-            assoc[k:k + a.shape[0]] = np.where(a >= 0, ids[np.maximum(a, 0)], -1)
-        return a
-
-    ft.associate = spy
-    push = tracker.push
-    batches = []
-
-    def push_spy(camera, seq, t, xy, marker=None, hidden=None):
-        ok = push(camera, seq, t, xy, marker, hidden)
-        if ok:
-            batches.append(tracker._pending[-1])
-        return ok
-
-    period = 1.0 / float(z["cycle_hz"])
+    where: dict[int, int] = {}  # id(xy array of a buffered batch) -> offset of its batch
+    spy = SpyAssociator(params, assoc, where)
+    tracker = spy.tracker = Tracker(params, associator=spy)
     cams = [str(c) for c in z["cams"]]
     rows = []
-    nxt = None
-    t_last = 0.0
 
-    def cyc(now):
+    def cyc(now: float) -> None:
         tab = tracker.cycle(now)
         for i in np.flatnonzero(tab.reported()):
             rows.append((now, tab.ids[i], tab.mean[i, 0], tab.mean[i, 1]))
 
-    try:
-        for k in range(z["t"].shape[0]):
-            t = float(z["t"][k])
-            if nxt is None:
-                nxt = t + period
-            while t >= nxt:
-                cyc(nxt)
-                nxt += period
-            sl = slice(off[k], off[k + 1])
-            if push_spy(cams[z["cam"][k]], int(z["seq"][k]), t, z["ground_xy"][sl], z["marker"][sl],
+    t = 0.0
+    for k in range(z["t"].shape[0]):
+        t = float(z["t"][k])
+        sl = slice(off[k], off[k + 1])
+        if tracker.push(cams[z["cam"][k]], int(z["seq"][k]), t, z["ground_xy"][sl], z["marker"][sl],
                         z["foot_hidden"][sl]):
-                where[id(batches[-1].xy)] = int(off[k])
-            t_last = t
-        end = t_last + 2 * period + tracker.params.reorder_window_s
-        while nxt <= end:
-            cyc(nxt)
-            nxt += period
-    finally:
-        ft.associate = real
+            where[id(tracker.feeder.pending[-1].xy)] = int(off[k])
+        cyc(t)
+    cyc(t + 2 * params.frame_s + params.feeder.max_wait_s)
     return np.array(rows, float).reshape(-1, 4), assoc
 
 
@@ -240,7 +227,8 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="+", type=Path)
     ap.add_argument("--tag", default="full")
-    ap.add_argument("--set", action="append", default=[], help="name=json TrackerParams override")
+    ap.add_argument("--set", action="append", default=[],
+                    help="dotted.name=json fusion setting, e.g. gate.sigma=0.2")
     ap.add_argument("--brief", action="store_true", help="totals only")
     a = ap.parse_args()
     over = {k: json.loads(v) for k, v in (s.split("=", 1) for s in a.set)}

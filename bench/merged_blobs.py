@@ -23,7 +23,9 @@ sys.path.insert(1, str(Path(__file__).resolve().parent))
 
 from occlusion import cache_batches, drive  # noqa: E402
 
-from darkpath.fusion.tracker import CONFIRMED, Tracker, TrackerParams  # noqa: E402
+from darkpath.fusion.tracker import Tracker  # noqa: E402
+from darkpath.schemas.config import fusion_params  # noqa: E402
+from darkpath.schemas.tracks import TRACK_CONFIRMED  # noqa: E402
 
 
 def truth_tables(run: Path):
@@ -42,12 +44,10 @@ def truth_tables(run: Path):
 def all_rows(run: Path, over: dict) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray, int]]:
     """Per cycle: (now, ids, mean, reported, frame) of every track (coasting ones too)."""
     z = np.load(cache_batches(run))
-    base = json.loads(str(z["overrides"]))
-    base.update(over)
-    tracker = Tracker(TrackerParams(**base))
+    tracker = Tracker(fusion_params(json.loads(str(z["fusion"])), over))
     out = []
     drive(tracker, z, lambda now, tab: out.append(
-        (now, tab.ids, tab.mean, tab.reported(), tab.status == CONFIRMED)))
+        (now, tab.ids, tab.mean, tab.reported(), tab.status == TRACK_CONFIRMED)))
     return out
 
 
@@ -130,7 +130,8 @@ if __name__ == "__main__":
 
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="+", type=Path)
-    ap.add_argument("--set", action="append", default=[], help="name=value TrackerParams override")
+    ap.add_argument("--set", action="append", default=[],
+                    help="dotted.name=json fusion setting, e.g. gate.sigma=0.2")
     a = ap.parse_args()
     over = {k: json.loads(v) for k, v in (s.split("=") for s in a.set)}
     for run in a.runs:

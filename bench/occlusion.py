@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import sys
 import time
@@ -23,7 +24,8 @@ import numpy as np
 sys.path[0] = str(Path(__file__).resolve().parents[1])
 
 from darkpath.fusion.evaluation import evaluate  # noqa: E402
-from darkpath.fusion.tracker import Tracker, TrackerParams  # noqa: E402
+from darkpath.fusion.tracker import Tracker  # noqa: E402
+from darkpath.schemas.config import fusion_params  # noqa: E402
 
 EDGE = "occl"
 IGNORE_HIDDEN = False
@@ -32,8 +34,9 @@ FOOT: dict = {}
 
 def cache_batches(run: Path) -> Path:
     tag = "".join(f"_{k}{v}" for k, v in sorted(FOOT.items()))
-    # "_st": the edge that splits stacked blobs (edge/stacked.py); older caches lack it
-    out = run / f"batches_{EDGE}_st{tag}.npz"
+    # "_st": the edge that splits stacked blobs (edge/stacked.py); "_f": the site's fusion
+    # section stored nested (fusion/params.py); older caches lack them
+    out = run / f"batches_{EDGE}_st_f{tag}.npz"
     if out.exists():
         return out
     from darkpath.replay import SiteReplay
@@ -67,44 +70,32 @@ def cache_batches(run: Path) -> Path:
              xy=np.concatenate([r[3].reshape(-1, 2) for r in rows]),
              mk=np.concatenate([r[4].reshape(-1) for r in rows]),
              hid=np.concatenate([r[5].reshape(-1) for r in rows]),
-             cycle_hz=np.array(site.fusion.cycle_hz),
-             overrides=np.array(json.dumps(site.fusion.tracker_overrides())))
+             fusion=np.array(json.dumps(dataclasses.asdict(site.fusion))))
     return out
 
 
 def drive(tracker: Tracker, z, on_cycle, hidden: bool = True, push=None) -> None:  # type: ignore[no-untyped-def]
-    """Feed a run's cached batches ``z`` to ``tracker`` in capture order, cycling at the site's
-    fusion rate as the service does; ``on_cycle(now, table)`` after every cycle. ``push``
-    replaces tracker.push (to watch what goes in)."""
+    """Feed a run's cached batches ``z`` to ``tracker`` in capture order, cycling after each
+    at its capture time as the service does on arrival; ``on_cycle(now, table)`` after every
+    cycle. ``push`` replaces tracker.push (to watch what goes in)."""
     push = push or tracker.push
-    period = 1.0 / float(z["cycle_hz"])
     cams = [str(c) for c in z["cams"]]
     off = np.concatenate([[0], np.cumsum(z["n"])])
-    nxt = None
-    t_last = 0.0
+    t = 0.0
     for k in range(z["t"].shape[0]):
         t = float(z["t"][k])
-        if nxt is None:
-            nxt = t + period
-        while t >= nxt:
-            on_cycle(nxt, tracker.cycle(nxt))
-            nxt += period
         sl = slice(off[k], off[k + 1])
         push(cams[z["cam"][k]], int(z["seq"][k]), t, z["xy"][sl], z["mk"][sl],
              z["hid"][sl] if hidden else None)
-        t_last = t
-    end = t_last + 2 * period + tracker.params.reorder_window_s
-    while nxt is not None and nxt <= end:
-        on_cycle(nxt, tracker.cycle(nxt))
-        nxt += period
+        on_cycle(t, tracker.cycle(t))
+    end = t + 2 * tracker.params.frame_s + tracker.params.feeder.max_wait_s
+    on_cycle(end, tracker.cycle(end))
 
 
 def track(run: Path, tracker: Tracker | None = None, **over) -> np.ndarray:
     z = np.load(cache_batches(run))
     if tracker is None:
-        base = json.loads(str(z["overrides"]))
-        base.update(over)
-        tracker = Tracker(TrackerParams(**base))
+        tracker = Tracker(fusion_params(json.loads(str(z["fusion"])), over))
     rows = []
 
     def cyc(now, tab):  # type: ignore[no-untyped-def]
@@ -206,7 +197,8 @@ if __name__ == "__main__":
 
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="+", type=Path)
-    ap.add_argument("--set", action="append", default=[], help="name=value TrackerParams override")
+    ap.add_argument("--set", action="append", default=[],
+                    help="dotted.name=json fusion setting, e.g. gate.sigma=0.2")
     ap.add_argument("--brief", action="store_true")
     ap.add_argument("--edge", choices=("occl", "base"), default="occl")
     ap.add_argument("--ignore-hidden", action="store_true")

@@ -7,6 +7,7 @@ expected.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from pathlib import Path
 from typing import Any, Literal
@@ -258,6 +259,22 @@ class SiteConfig(_Section):
         return self.cameras[name]
 
 
+def fusion_params(section: dict[str, Any], sets: dict[str, Any] | None = None) -> TrackerParams:
+    """A ``fusion:`` section (as in a site file, or ``dataclasses.asdict`` of one) with dotted
+    ``sets`` applied (``{"gate.sigma": 0.2}``), validated as the site file's is."""
+    data = copy.deepcopy(section)
+    for name, value in (sets or {}).items():
+        *path, leaf = name.split(".")
+        node = data
+        for part in path:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    try:
+        return SiteConfig.model_validate({"site": "x", "map": {"path": "-"}, "fusion": data}).fusion
+    except ValidationError as exc:
+        raise ConfigError("<fusion settings>", [_describe(dict(e)) for e in exc.errors()]) from None
+
+
 def _fmt_loc(loc: tuple[Any, ...]) -> str:
     return ".".join(str(p) for p in loc) or "<top>"
 
@@ -325,7 +342,7 @@ def parse_site(data: Any, path: str | Path = "<site>", check_files: bool = True)
     try:
         cfg = SiteConfig.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(path, [_describe(e) for e in exc.errors()]) from None
+        raise ConfigError(path, [_describe(dict(e)) for e in exc.errors()]) from None
     cfg.source_file = path.resolve() if path.exists() else path
     problems = _resolve_paths(cfg, path.resolve().parent)
     if problems and check_files:

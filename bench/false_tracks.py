@@ -90,7 +90,7 @@ class SpyAssociator(Associator):
         self.assoc, self.where = assoc, where
         self.tracker: Tracker | None = None
 
-    def __call__(self, z, marker, mean, vel, cov, lag, belief):  # type: ignore[no-untyped-def]
+    def __call__(self, z, marker, mean, vel, cov, lag, belief):
         a = super().__call__(z, marker, mean, vel, cov, lag, belief)
         k = self.where.get(id(z))
         if k is not None and self.tracker is not None:

@@ -74,7 +74,7 @@ def cache_batches(run: Path) -> Path:
     return out
 
 
-def drive(tracker: Tracker, z, on_cycle, hidden: bool = True, push=None) -> None:  # type: ignore[no-untyped-def]
+def drive(tracker: Tracker, z, on_cycle, hidden: bool = True, push=None) -> None:
     """Feed a run's cached batches ``z`` to ``tracker`` in capture order, cycling after each
     at its capture time as the service does on arrival; ``on_cycle(now, table)`` after every
     cycle. ``push`` replaces tracker.push (to watch what goes in)."""
@@ -98,7 +98,7 @@ def track(run: Path, tracker: Tracker | None = None, **over) -> np.ndarray:
         tracker = Tracker(fusion_params(json.loads(str(z["fusion"])), over))
     rows = []
 
-    def cyc(now, tab):  # type: ignore[no-untyped-def]
+    def cyc(now, tab):
         for i in np.flatnonzero(tab.reported()):
             rows.append((now, tab.ids[i], tab.mean[i, 0], tab.mean[i, 1]))
 

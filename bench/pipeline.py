@@ -396,7 +396,7 @@ class Bench:
         self.port = free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.children = Children(self.tmp)
-        self.sites: dict[tuple[float | None, float], Path] = {}
+        self.sites: dict[float | None, Path] = {}
         self.rng = np.random.default_rng(11)
         self.walkers = Walkers()
         self.session: zenoh.Session | None = None
@@ -437,8 +437,8 @@ class Bench:
         self.observer.clear()
         t0 = time.time()
         p = self.children.start("fusion", argv)
-        ok = wait_for(lambda: any(a > t0 for a, _ in self.observer.status) or p.poll() is not None,
-                      40)
+        observer = self.observer
+        ok = wait_for(lambda: any(a > t0 for a, _ in observer.status) or p.poll() is not None, 40)
         if not ok or p.poll() is not None:
             raise RuntimeError(f"fusion did not come up:\n{self.children.tail('fusion')}")
         return p.pid

@@ -106,7 +106,7 @@ def _header_and_pose(r: _Reader) -> tuple[float, str, float, float, float]:
 def _pose(r: _Reader) -> tuple[float, float, float]:
     px, py, _pz = r.unpack("ddd")
     qx, qy, qz, qw = r.unpack("dddd")
-    return float(px), float(py), quaternion_to_yaw(qx, qy, qz, qw)  # type: ignore[arg-type]
+    return float(px), float(py), quaternion_to_yaw(qx, qy, qz, qw)
 
 
 def decode_pose_stamped(data: bytes) -> Pose2D:

@@ -116,7 +116,7 @@ class Service:
                 self.log.warning("dropping invalid message from %s: %s", key, exc)
             return None
         self.count(f"in.{expect.kind}")
-        return msg  # type: ignore[return-value]
+        return msg
 
     def subscribe(
         self, key: str, on_batch: Callable[[list[zenoh.Sample]], Awaitable[None] | None],

@@ -52,7 +52,7 @@ def prepare_site(run_dir: Path, calibration: Path | None, speed: float, port: in
 SERVICES_READY_S = 120.0
 
 
-def _wait_live(site, want: set[str], timeout: float) -> bool:  # type: ignore[no-untyped-def]
+def _wait_live(site, want: set[str], timeout: float) -> bool:
     from darkpath.commands.status import live_services
 
     end = time.monotonic() + timeout
@@ -198,7 +198,7 @@ def _pick_live(paths: list[Path], live: int) -> list[Path]:
     return picked
 
 
-def print_table(res) -> None:  # type: ignore[no-untyped-def]
+def print_table(res) -> None:
     print(f"{'run':8} {'label':7} {'sentry vis':>10} {'general vis':>11} {'score':>6}  verdict", flush=True)
     for r, s, p in zip(res.results, res.scores, res.predicted_covert, strict=True):
         sv = r.metrics.get("mean_sentry_proximity")

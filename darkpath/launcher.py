@@ -97,7 +97,7 @@ class Launcher:
     ``held`` children start only once ``ready()`` is true (checked about twice a second), or
     after ``hold_max_s`` anyway: cameras wait for the services that listen to them."""
 
-    def __init__(self, specs: list[ChildSpec], out=None,  # type: ignore[no-untyped-def]
+    def __init__(self, specs: list[ChildSpec], out=None,
                  held: Collection[str] = (), ready: Callable[[], bool] | None = None,
                  hold_max_s: float = 120.0) -> None:
         self.children = [Child(s) for s in specs]
@@ -113,7 +113,7 @@ class Launcher:
         with self._lock:
             print(f"[{name}] {line}", file=self.out, flush=True)
 
-    def _reader(self, child: Child, stream) -> None:  # type: ignore[no-untyped-def]
+    def _reader(self, child: Child, stream) -> None:
         for line in iter(stream.readline, ""):
             self.say(child.spec.name, line.rstrip())
         stream.close()

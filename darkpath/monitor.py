@@ -68,7 +68,7 @@ class SiteMonitor:
                 self._fh.close()
                 self._fh = None
 
-    def _on(self, cls, handler):  # type: ignore[no-untyped-def]
+    def _on(self, cls, handler):
         def callback(sample: zenoh.Sample) -> None:
             try:
                 msg = decode(sample.payload.to_bytes(), cls)

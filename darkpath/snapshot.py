@@ -191,7 +191,7 @@ def _fit_image(img: np.ndarray, max_px: tuple[int, int]) -> np.ndarray:
     return img[..., ::-1] if img.ndim == 3 else img
 
 
-def _draw_camera(ax, name: str, view: CameraView, labels: list[str],  # type: ignore[no-untyped-def]
+def _draw_camera(ax, name: str, view: CameraView, labels: list[str],
                  max_px: tuple[int, int]) -> None:
     from matplotlib.patches import Rectangle
 
@@ -215,7 +215,7 @@ def _draw_camera(ax, name: str, view: CameraView, labels: list[str],  # type: ig
     ax.set_yticks([])
 
 
-def _draw_map(ax, grid: OccupancyGrid, tracks: TrackView, fov_deg: float,  # type: ignore[no-untyped-def]
+def _draw_map(ax, grid: OccupancyGrid, tracks: TrackView, fov_deg: float,
               max_range: float | None) -> None:
     from matplotlib.patches import Ellipse
 

@@ -26,7 +26,7 @@ from darkpath.schemas.config import SiteConfig
 from darkpath.schemas.models import BlobBatch, EdgeFrame
 
 
-def blob_batch(site: str, camera: str, seq: int, t: float, size: tuple[int, int], blobs,  # type: ignore[no-untyped-def]
+def blob_batch(site: str, camera: str, seq: int, t: float, size: tuple[int, int], blobs,
                state: str) -> BlobBatch:
     return BlobBatch(
         site=site, camera=camera, seq=seq, t=t, image_size=size,
@@ -151,7 +151,7 @@ class EdgeService(Service):
             info[f"ms.{stage}"] = round(sec * 1e3, 3)
         return info
 
-    def status_message(self):  # type: ignore[no-untyped-def]
+    def status_message(self):
         msg = super().status_message()
         if self.state == "ended":
             return msg

@@ -12,6 +12,7 @@ Compiled on first use and cached on disk (``cache=True``); ``warm_up`` compiles 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -19,9 +20,9 @@ from numba import njit
 from darkpath.fusion import stream
 from darkpath.fusion.stream import FN, KN, WN
 
-_OPTS = {"cache": True, "nogil": True, "boundscheck": False}
+_OPTS: dict[str, Any] = {"cache": True, "nogil": True, "boundscheck": False}
 # reassociation lets the sums and maxima vectorise; no "nnan"/"ninf": -inf and inf are used
-_FAST = {**_OPTS, "fastmath": {"reassoc", "contract", "nsz", "arcp"}}
+_FAST: dict[str, Any] = {**_OPTS, "fastmath": {"reassoc", "contract", "nsz", "arcp"}}
 
 
 @njit(inline="always")

@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Final, Literal
 
 from darkpath.fusion.errors import FusionInputError
 
-RANDOM_WALK = "random_walk"
-CONSTANT_VELOCITY = "constant_velocity"
+RANDOM_WALK: Final = "random_walk"
+CONSTANT_VELOCITY: Final = "constant_velocity"
 MOTION_MODELS = (RANDOM_WALK, CONSTANT_VELOCITY)
 ASSIGNMENTS = ("optimal", "greedy")
 

@@ -26,7 +26,7 @@ from darkpath.fusion.configure import tracker_from_site
 from darkpath.fusion.tracker import TrackTable, UnknownTrackError
 from darkpath.schemas import keys
 from darkpath.schemas.codec import encode
-from darkpath.schemas.models import BlobBatch, TrackQueryReply, TrackSet
+from darkpath.schemas.models import BlobBatch, ServiceStatus, TrackQueryReply, TrackSet
 from darkpath.schemas.tracks import TRACK_CONFIRMED
 
 MAX_HISTORY_QUERY = 10_000
@@ -107,12 +107,12 @@ class FusionService(Service):
                 self.run_cycle()
 
     def answer(self, query: zenoh.Query) -> None:
-        params = dict(query.parameters)
+        params = query.parameters
         track_id = keys.track_id_of_key(str(query.key_expr))
-        n_hist = int(params.get("history", 0) or 0)
+        n_hist = int(params.get("history") or 0)
         if n_hist < 0 or n_hist > MAX_HISTORY_QUERY:
             raise ValueError(f"history must be in 0..{MAX_HISTORY_QUERY}")
-        want_particles = str(params.get("particles", "0")).lower() in ("1", "true", "yes")
+        want_particles = str(params.get("particles") or "0").lower() in ("1", "true", "yes")
         ts = self.last_set
         if track_id is not None:
             idx = np.flatnonzero(ts.ids == track_id)
@@ -143,7 +143,7 @@ class FusionService(Service):
             "pending": self.tracker.n_pending,
         }
 
-    def status_message(self):  # type: ignore[no-untyped-def]
+    def status_message(self) -> ServiceStatus:
         msg = super().status_message()
         msg.counters.update({f"tracker.{k}": int(v) for k, v in self.tracker.counters.items()})
         for cam, drops in self.tracker.feeder.drops.items():

@@ -18,11 +18,12 @@ Uniforms: the top 53 bits of a draw, in [0, 1).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit, uint64
 
-_OPTS = {"cache": True, "nogil": True, "boundscheck": False}
+_OPTS: dict[str, Any] = {"cache": True, "nogil": True, "boundscheck": False}
 
 ZIGGURAT_R = 3.442619855899
 _V = 9.91256303526217e-3
@@ -74,8 +75,8 @@ def bits(s0: int, s1: int, s2: int, s3: int) -> tuple[int, int, int, int, int]:
     s3 ^= s1
     s1 ^= s2
     s0 ^= s3
-    s2 ^= t
-    s3 = (s3 << uint64(45)) | (s3 >> uint64(19))
+    s2 ^= t  # type: ignore[assignment]  # numba uint64 words; numpy scalars to mypy
+    s3 = (s3 << uint64(45)) | (s3 >> uint64(19))  # type: ignore[assignment]
     return out, s0, s1, s2, s3
 
 
@@ -91,7 +92,7 @@ def _draw(s0: int, s1: int, s2: int, s3: int) -> tuple[int, int, int, int, int, 
     """A ziggurat draw: (signed 32-bit value hz, its layer iz, new state words)."""
     b, s0, s1, s2, s3 = bits(s0, s1, s2, s3)
     hz = np.int64(np.int32(np.uint32(b >> uint64(32))))
-    return hz, hz & (_LAYERS - 1), s0, s1, s2, s3
+    return hz, hz & (_LAYERS - 1), s0, s1, s2, s3  # type: ignore[return-value]
 
 
 @njit(inline="always")

@@ -120,7 +120,7 @@ def measure(
     out: list[MeasuredBatch] = []
     for k, rows in enumerate(parts):
         for name, offset in cameras.items():
-            seen = rng.random(rows.shape[0]) >= p_miss
+            seen = np.greater_equal(rng.random(rows.shape[0]), p_miss)
             xy = rows[seen, 2:4] + rng.normal(0.0, sigma, (int(seen.sum()), 2))
             is_friend = np.isin(rows[seen, 1], friendly)
             mk = np.where(is_friend, 1.0 - rng.uniform(0, 0.3, xy.shape[0]),

@@ -9,7 +9,7 @@ an unknown kind, a field that fails validation — and nothing else.
 
 from __future__ import annotations
 
-from typing import Any, TypeVar
+from typing import Any, TypeVar, overload
 
 import msgpack
 import numpy as np
@@ -39,6 +39,10 @@ def encode(message: Message) -> bytes:
     return msgpack.packb(body, default=_default, use_bin_type=True)
 
 
+@overload
+def decode(payload: bytes | bytearray | memoryview, expect: type[M]) -> M: ...
+@overload
+def decode(payload: bytes | bytearray | memoryview, expect: None = None) -> Message: ...
 def decode(payload: bytes | bytearray | memoryview, expect: type[M] | None = None) -> M | Message:
     """Parse and validate a payload; ``expect`` restricts the accepted message type."""
     try:

@@ -294,11 +294,13 @@ def _describe(err: dict[str, Any]) -> str:
     return f"{loc}: {msg} (got {got_s})"
 
 
-def _resolve(base: Path, p: Path | None) -> Path | None:
-    if p is None:
-        return None
+def _resolve_path(base: Path, p: Path) -> Path:
     p = Path(p).expanduser()
     return p if p.is_absolute() else (base / p).resolve()
+
+
+def _resolve(base: Path, p: Path | None) -> Path | None:
+    return None if p is None else _resolve_path(base, p)
 
 
 def _resolve_paths(cfg: SiteConfig, base: Path) -> list[str]:
@@ -321,7 +323,7 @@ def _resolve_paths(cfg: SiteConfig, base: Path) -> list[str]:
         z.auth.dictionary_file = _resolve(base, z.auth.dictionary_file)
     for name, cam in cfg.cameras.items():
         if cam.is_file_source:
-            src = _resolve(base, Path(cam.source))
+            src = _resolve_path(base, Path(cam.source))
             cam.source = str(src)
             if not src.exists():
                 problems.append(f"cameras.{name}.source: {src} does not exist")

@@ -130,7 +130,7 @@ class ScorerService(Service):
             site=self.site.site,
             t=ev.t,
             track_id=ev.track_id,
-            state=ev.kind,  # type: ignore[arg-type]
+            state=ev.kind,
             covert_score=float(ev.score),
             position=pos,
             evidence=evidence,

@@ -233,7 +233,7 @@ def _cmp(n1: int, d1: int, n2: int, d2: int) -> int:
 
 
 @njit(cache=True, inline="always")
-def _push_gap(gaps, n, ln, ld, lc, hn, hd, hc):  # type: ignore[no-untyped-def]
+def _push_gap(gaps, n, ln, ld, lc, hn, hd, hc):
     """Append the visible gap (low slope ln/ld, closed lc; high hn/hd, closed hc); n + 1."""
     gaps[n, 0] = ln
     gaps[n, 1] = ld

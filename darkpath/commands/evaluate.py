@@ -126,7 +126,7 @@ def evaluate_files(
     return out
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("evaluate", help="score tracks against ground truth (MOTA, IDF1, HOTA)")
     p.add_argument("--truth", required=True, type=Path, help="truth.csv of a simulator run")
     p.add_argument("--tracks", required=True, type=Path, help="tracks CSV: t,track_id,x,y[,role]")

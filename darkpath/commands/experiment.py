@@ -10,7 +10,7 @@ from pathlib import Path
 from darkpath.common import CommandError, print_json
 
 
-def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
+def add_parser(sub) -> None:
     p = sub.add_parser("experiment", help="score simulator runs; write the paper's figures 4, 5")
     p.add_argument("--runs", type=Path, required=True, help="folder of run folders")
     p.add_argument("--out", type=Path, help="output folder (default: RUNS/experiment)")

@@ -15,7 +15,7 @@ from pathlib import Path
 from darkpath.common import CommandError, print_json
 
 
-def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
+def add_parser(sub) -> None:
     p = sub.add_parser("score", help="score a tracks CSV offline (metrics, covert score, verdict)")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--site", type=Path, help="site YAML (its map, scorer settings, calibration)")

@@ -48,7 +48,7 @@ class Gathered:
         return bool(self.answered)
 
 
-def _replies(handler) -> tuple[list[bytes], list[str]]:  # type: ignore[no-untyped-def]
+def _replies(handler) -> tuple[list[bytes], list[str]]:
     """Collect (ok payloads, error texts) of one pending query."""
     ok, err = [], []
     for reply in handler:

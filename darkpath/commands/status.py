@@ -21,7 +21,7 @@ def live_services(site: SiteConfig, wait_s: float = 1.5) -> list[dict[str, objec
     statuses: dict[tuple[str, str], ServiceStatus] = {}
     lock = threading.Lock()
 
-    def on_status(sample) -> None:  # type: ignore[no-untyped-def]
+    def on_status(sample) -> None:
         try:
             msg = decode(sample.payload.to_bytes(), ServiceStatus)
         except DecodeError:

@@ -11,7 +11,7 @@ from pathlib import Path
 from darkpath.common import CommandError, print_json
 
 
-def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
+def add_parser(sub) -> None:
     p = sub.add_parser("visibility", help="generalized visibility map (build the cache)")
     vsub = p.add_subparsers(dest="visibility_command", required=True)
     b = vsub.add_parser("build", help="compute and cache the generalized visibility map")

@@ -11,7 +11,7 @@ import time
 from darkpath.launcher import ChildSpec, Launcher
 
 
-def _writer(path) -> ChildSpec:  # type: ignore[no-untyped-def]
+def _writer(path) -> ChildSpec:
     """A child that records when it started and then idles."""
     code = f"import time; open({str(path)!r}, 'w').write(repr(time.time())); time.sleep(30)"
     return ChildSpec(path.stem, [sys.executable, "-c", code])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 import pytest
 
@@ -17,7 +19,8 @@ from darkpath.fusion.initiation import Births
 from darkpath.fusion.params import FilterParams, TrackerParams
 from darkpath.fusion.tracker import Tracker
 
-BOTH = ("optimal", "greedy")
+Assignment = Literal["optimal", "greedy"]
+BOTH: tuple[Assignment, ...] = ("optimal", "greedy")
 
 
 def _iso(*spreads: float) -> np.ndarray:
@@ -25,7 +28,7 @@ def _iso(*spreads: float) -> np.ndarray:
 
 
 @pytest.mark.parametrize("assignment", BOTH)
-def test_the_one_and_a_half_sigma_rule(assignment: str) -> None:
+def test_the_one_and_a_half_sigma_rule(assignment: Assignment) -> None:
     # A wide filter: S = (1.0² + 0.15²) I, so 1.5σ is 1.5·sqrt(1.0225) = 1.517 m.
     gp = GateParams(sigma=0.15, sigmas=1.5, floor_m=0.0, assignment=assignment)
     mean = np.zeros((1, 2))
@@ -53,7 +56,7 @@ def test_the_floor_keeps_a_compact_filter_fed() -> None:
 
 
 @pytest.mark.parametrize("assignment", BOTH)
-def test_two_close_filters_one_measurement_feeds_only_the_closer(assignment: str) -> None:
+def test_two_close_filters_one_measurement_feeds_only_the_closer(assignment: Assignment) -> None:
     gp = GateParams(assignment=assignment)
     means = np.array([[0.0, 0.0], [0.3, 0.0]])
     out = associate(np.array([[0.2, 0.05]]), means, _iso(0.2, 0.2), gp)
@@ -61,7 +64,7 @@ def test_two_close_filters_one_measurement_feeds_only_the_closer(assignment: str
 
 
 @pytest.mark.parametrize("assignment", BOTH)
-def test_one_camera_frame_gives_a_filter_at_most_one_measurement(assignment: str) -> None:
+def test_one_camera_frame_gives_a_filter_at_most_one_measurement(assignment: Assignment) -> None:
     gp = GateParams(assignment=assignment)
     z = np.array([[0.1, 0.0], [0.3, 0.0], [5.0, 5.0]])
     out = associate(z, np.zeros((1, 2)), _iso(0.3), gp)

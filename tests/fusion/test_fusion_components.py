@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from darkpath.fusion.association import Associator
+from darkpath.fusion.bank import ParticleBank
 from darkpath.fusion.initiation import _NO_BIRTHS, Births, Initiator
 from darkpath.fusion.params import TrackerParams
 from darkpath.fusion.predictor import Predictor
@@ -34,7 +35,8 @@ class NobodyAssociates(Associator):
         super().__init__(TrackerParams().gate, TrackerParams().marker)
         self.calls = 0
 
-    def __call__(self, z, marker, mean, vel, cov, lag, belief) -> np.ndarray:  # type: ignore[no-untyped-def]
+    def __call__(self, z: np.ndarray, marker: np.ndarray, mean: np.ndarray, vel: np.ndarray,
+                 cov: np.ndarray, lag: np.ndarray, belief: np.ndarray | None) -> np.ndarray:
         self.calls += 1
         return np.full(z.shape[0], -1, dtype=np.int64)
 
@@ -44,7 +46,7 @@ class CountingPredictor(Predictor):
         super().__init__(0.3, TrackerParams().time_slot_s)
         self.times: list[float] = []
 
-    def __call__(self, bank, t):  # type: ignore[no-untyped-def]
+    def __call__(self, bank: ParticleBank, t: float) -> np.ndarray:
         self.times.append(t)
         return super().__call__(bank, t)
 

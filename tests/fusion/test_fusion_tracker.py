@@ -124,7 +124,7 @@ def test_late_duplicate_out_of_order_and_malformed_batches_are_counted() -> None
     assert not _feed_walker(tr, 1e6, 1002, 0.0)
     assert c["batches_future"] == 1
     # malformed: shapes, NaN, inf, markers, camera, seq, time
-    bad = [
+    bad: list[tuple[str, object, object, object, object]] = [
         ("a", 2000, 4.1, np.zeros((3,)), None),
         ("a", 2001, 4.1, np.zeros((2, 3)), None),
         ("a", 2002, 4.1, np.array([[np.nan, 0.0]]), None),
@@ -137,8 +137,8 @@ def test_late_duplicate_out_of_order_and_malformed_batches_are_counted() -> None
         ("a", 2008, "soon", np.zeros((1, 2)), None),
         ("a", 2009, 4.1, "not an array", None),
     ]
-    for cam, seq, t, xy, mk in bad:
-        assert not tr.push(cam, seq, t, xy, mk)  # type: ignore[arg-type]
+    for cam, seq, when, xy, mk in bad:
+        assert not tr.push(cam, seq, when, xy, mk)  # type: ignore[arg-type]
     assert c["batches_malformed"] == len(bad)
     assert c["measurements_dropped"] >= 1 + 1 + 1 + 1 + 2 + 1 + 1 + 1 + 1 + 1
     # empty batches are fine and nothing crashed: the walker is still tracked

@@ -81,7 +81,7 @@ def test_every_message_type_has_an_example() -> None:
 
 
 @pytest.mark.parametrize("message", EXAMPLES, ids=lambda m: m.kind)
-def test_round_trip(message) -> None:  # type: ignore[no-untyped-def]
+def test_round_trip(message) -> None:
     payload = encode(message)
     assert msgpack.unpackb(payload, strict_map_key=False)["v"] == SCHEMA_VERSION
     back = decode(payload, type(message))
@@ -164,7 +164,7 @@ msgpack_values = st.recursive(
     ),
     st.sampled_from([SCHEMA_VERSION, 0, None]),
 )
-def test_random_msgpack_raise_only_decode_error(kind: str, data: dict, version) -> None:  # type: ignore[no-untyped-def]
+def test_random_msgpack_raise_only_decode_error(kind: str, data: dict, version) -> None:
     payload = msgpack.packb({"v": version, "kind": kind, "data": data}, use_bin_type=True)
     with contextlib.suppress(DecodeError):
         decode(payload)

@@ -73,7 +73,9 @@ def test_alert_carries_reachable_free_intercept(hall):
     # in the open, the target is simply the prediction's cell
     sc.tracks[3].xy = np.array([5.0, 3.0])
     sc.tracks[3].vel = np.array([1.0, 0.0])
-    assert np.allclose(sc.intercept_target(3), grid.cell_to_world(grid.world_to_cell([10.0, 3.0])))
+    open_target = sc.intercept_target(3)
+    assert open_target is not None
+    assert np.allclose(open_target, grid.cell_to_world(grid.world_to_cell([10.0, 3.0])))
 
 
 def test_guard_gives_sentry_metrics_and_roles(hall):

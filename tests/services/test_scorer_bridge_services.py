@@ -82,7 +82,7 @@ def test_scorer_roles_alerts_intercepts_and_bridge_goals(tmp_path: Path) -> None
     argv_b = ["bridge", "--site", str(site_file), "--id", "main"]
     with services(site_file, ("scorer/main", argv_s), ("bridge/main", argv_b)) as procs, \
             open_session(site.zenoh) as z:
-        def collect(what: str, cls: type | None):  # type: ignore[no-untyped-def]
+        def collect(what: str, cls: type | None):
             def on(x: zenoh.Sample) -> None:
                 raw = x.payload.to_bytes()
                 got.add(what, raw if cls is None else decode(raw, cls))

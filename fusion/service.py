@@ -27,23 +27,17 @@ from darkpath.fusion.tracker import TrackTable, UnknownTrackError
 from darkpath.schemas import keys
 from darkpath.schemas.codec import encode
 from darkpath.schemas.models import BlobBatch, ServiceStatus, TrackQueryReply, TrackSet
-from darkpath.schemas.tracks import TRACK_CONFIRMED
+from darkpath.schemas.tracks import TRACK_COLUMNS, TRACK_CONFIRMED
 
 MAX_HISTORY_QUERY = 10_000
 IDLE_S = 0.25  # longest time between two track sets
 
 
 def track_set(site: str, seq: int, table: TrackTable) -> TrackSet:
-    """The wire form of a tracker table."""
-    return TrackSet(
-        site=site, seq=seq, t=float(table.time) if np.isfinite(table.time) else 0.0,
-        ids=table.ids.astype(np.int64), status=table.status.astype(np.uint8),
-        mean=table.mean.astype(np.float64), cov=table.cov.astype(np.float64),
-        spread=table.spread.astype(np.float64), velocity=table.velocity.astype(np.float64),
-        age=table.age.astype(np.float64), hits=table.hits.astype(np.int64),
-        last_update=table.last_update.astype(np.float64),
-        friendly=table.friendly.astype(np.float64), past=table.past.astype(np.float64),
-    )
+    """The wire form of a tracker table: the same columns (schemas.tracks.TRACK_COLUMNS)."""
+    t = float(table.time) if np.isfinite(table.time) else 0.0
+    return TrackSet(site=site, seq=seq, t=t, past=table.past,
+                    **{k: getattr(table, k) for k in TRACK_COLUMNS})
 
 
 class FusionService(Service):

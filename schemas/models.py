@@ -12,7 +12,7 @@ import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PlainSerializer, model_validator
 
 from darkpath.schemas.arrays import array_from_wire
-from darkpath.schemas.tracks import TRACK_CONFIRMED, TRACK_FRESH_S
+from darkpath.schemas.tracks import TRACK_COLUMNS, TRACK_CONFIRMED, TRACK_FRESH_S
 
 SCHEMA_VERSION = 1
 
@@ -156,7 +156,7 @@ class TrackSet(Message):
 
     def select(self, index: np.ndarray) -> TrackSet:
         """The tracks at ``index`` (indices or a boolean mask), with their past rows."""
-        arrays = {k: getattr(self, k)[index] for k in _TRACK_COLUMNS}
+        arrays = {k: getattr(self, k)[index] for k in TRACK_COLUMNS}
         past = self.past[np.isin(self.past[:, 1], arrays["ids"])]
         return TrackSet(site=self.site, epoch=self.epoch, seq=self.seq, t=self.t, past=past, **arrays)
 
@@ -181,8 +181,6 @@ class TrackSet(Message):
         ]
 
 
-_TRACK_COLUMNS = ("ids", "status", "mean", "cov", "spread", "velocity", "age", "hits",
-                  "last_update", "friendly")
 
 
 class TrackQueryReply(Message):

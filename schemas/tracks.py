@@ -8,6 +8,10 @@ older than the track set is coasting on prediction alone: the tracker does not r
 
 from __future__ import annotations
 
+# the per-track columns a track set carries (fusion's TrackTable has them under the same names)
+TRACK_COLUMNS = ("ids", "status", "mean", "cov", "spread", "velocity", "age", "hits", "last_update",
+                 "friendly")
+
 TRACK_TENTATIVE = 0
 TRACK_CONFIRMED = 1
 TRACK_FRESH_S = 0.25

@@ -176,7 +176,7 @@ class FeederParams:
     __pydantic_config__ = _STRICT
 
     max_batch_age_s: float = 2.0  # older than the site clock by more: dropped as late
-    max_future_s: float = 1.0  # newer by more: its camera's clock is ahead, dropped
+    max_future_s: float = 10.0  # newer by more: its camera's clock is ahead, dropped
     # a frame waits for a camera at most its learned lateness, and never longer than this
     max_wait_s: float = 0.1
     silent_s: float = 1.0  # a camera silent this long is no longer waited for

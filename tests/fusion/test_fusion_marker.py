@@ -125,7 +125,7 @@ def _majority(ids: np.ndarray) -> int:
 def test_guard_and_intruder_keep_their_ids_when_the_guard_is_unseen_as_they_cross(
     seed: int,
 ) -> None:
-    """Of seeds 0-15 of this crossing, the paper's association (marker_weight_m 0) loses an
+    """Of seeds 0-15 of this crossing, the paper's association (marker.weight_m 0) loses an
     identity on these five (swaps the ids, or gives the guard's to the intruder; measured when
     the test was written) and on no other; with the marker term on none: the guard's track
     waits for the guard instead of taking the intruder's unmarked blobs."""

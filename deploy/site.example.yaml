@@ -98,6 +98,7 @@ fusion:                           # the tracker's settings (fusion/params.py); o
   feeder:
     max_batch_age_s: 2.0          # older blob batches are dropped and counted (per camera)
     max_future_s: 10.0            # a camera's batches this far ahead of the site clock are dropped
+                                  # (less far: held until the site clock reaches them)
     max_wait_s: 0.1               # a frame waits for a late camera at most this long (each
                                   # camera's own wait is learned from its lateness)
   history_length: 256             # positions kept per track (bounded memory)

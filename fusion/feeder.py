@@ -16,10 +16,12 @@ buffered batches that no camera can still precede:
 The site clock (``clock``) maps the caller's arrival times to capture time: per camera its
 newest capture time plus the time since that batch arrived, and of those the low median over
 the cameras heard within ``silent_s``. A camera whose clock jumps ahead therefore never leads
-it: its batches more than ``max_future_s`` ahead are dropped (reason "future") and the other
-cameras' are untouched. Batches older than ``max_batch_age_s`` behind it are "late".
-Duplicates are found per (camera, epoch): a new epoch (the camera restarted, its seq starts
-over) is accepted at once. Every drop is counted per camera and reason (``drops``).
+it: its batches more than ``AHEAD_S`` ahead are held until the site clock reaches them and the
+camera is flagged (``ahead``: its lead, seconds), those more than ``max_future_s`` ahead are
+dropped (reason "future"); the other cameras' batches are untouched either way. Batches
+older than ``max_batch_age_s`` behind it are "late". Duplicates are found per (camera,
+epoch): a new epoch (the camera restarted, its seq starts over) is accepted at once. Every
+drop is counted per camera and reason (``drops``).
 
 Without arrival times (``arrival=None``: offline, replays, tests) a batch arrives at its own
 capture time, so the site clock is the caller's ``now``, and "late" and "future" are judged
@@ -41,6 +43,7 @@ _SEEN = 4096  # seqs remembered per (camera, epoch)
 _EPOCHS = 2  # epochs remembered per camera (a restart may overlap its last batches)
 _RATE = 0.1  # of the period and lateness averages
 _MARGIN_S = 0.002  # a camera's wait beyond its learned lateness
+AHEAD_S = 1.0  # a camera whose batches lead the site clock by more is flagged
 
 
 @dataclass(frozen=True)
@@ -113,6 +116,7 @@ class Feeder:
         self.cameras: dict[str, _Camera] = {}
         self.drops: dict[str, Counter[str]] = {}
         self.pending: list[Batch] = []
+        self.ahead: dict[str, float] = {}  # cameras leading the site clock: by how much, s
         self._offset = math.nan  # site clock minus the caller's time, at the last check
         self._now = -math.inf  # newest site clock given to ready
         self._clock_wall = math.nan  # the caller's time of the last clock reading
@@ -148,7 +152,12 @@ class Feeder:
             wall = float(arrival)
             now = self.clock(wall)
         if math.isfinite(now) and batch.t > now + p.max_future_s:
+            self.ahead[camera] = batch.t - now
             return self._drop(camera, "future")
+        if math.isfinite(now) and batch.t > now + AHEAD_S:
+            self.ahead[camera] = batch.t - now
+        else:
+            self.ahead.pop(camera, None)
         if math.isfinite(now) and batch.t < now - p.max_batch_age_s:
             return self._drop(camera, "late")
         if len(self.pending) >= p.max_pending:

@@ -140,6 +140,8 @@ class FusionService(Service):
     def status_message(self) -> ServiceStatus:
         msg = super().status_message()
         msg.counters.update({f"tracker.{k}": int(v) for k, v in self.tracker.counters.items()})
-        for cam, drops in self.tracker.feeder.drops.items():
+        feeder = self.tracker.feeder
+        for cam, drops in feeder.drops.items():
             msg.counters.update({f"tracker.{cam}.{why}": n for why, n in drops.items()})
+        msg.counters.update({f"tracker.{cam}.ahead_ms": round(1e3 * s) for cam, s in feeder.ahead.items()})
         return msg

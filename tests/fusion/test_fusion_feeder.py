@@ -56,17 +56,23 @@ def test_a_frame_waits_for_a_late_camera_until_its_wait_runs_out() -> None:
     assert [b.camera for b in f.ready(f.clock(t_next + 0.011))[0]] == ["b"]
 
 
-def test_a_camera_whose_clock_jumps_ahead_is_dropped_alone() -> None:
-    f = Feeder(FeederParams(max_future_s=1.0, max_batch_age_s=2.0))
+def test_a_camera_whose_clock_jumps_ahead_is_held_or_dropped_alone() -> None:
+    f = Feeder(FeederParams(max_future_s=10.0, max_batch_age_s=2.0))
     t = _warm(f, {"a": 0.0, "b": 0.0, "c": 0.0}, 10, {"a": 0.001, "b": 0.001, "c": 0.001})
+    released: list[str] = []
     for k in range(10, 20):
         t = k * PERIOD
-        assert f.push(_batch("c", k, t + 5.0), "c", arrival=t + 0.001) == "future"
+        jump = 5.0 if k < 15 else 20.0  # 5 s ahead: held; 20 s: beyond max_future_s
+        why = f.push(_batch("c", k, t + jump), "c", arrival=t + 0.001)
+        assert why == (None if k < 15 else "future")
         for cam in ("a", "b"):
             assert f.push(_batch(cam, k, t), cam, arrival=t + 0.001) is None
-        f.ready(f.clock(t + 0.001))
-    assert f.drops["c"]["future"] == 10
-    assert "a" not in f.drops and "b" not in f.drops
+        released += [b.camera for b in f.ready(f.clock(t + 0.001))[0]]
+    assert released.count("a") == released.count("b") == 10  # nobody waited for c
+    assert "c" not in released  # its batches wait for the site clock to reach them
+    assert f.ahead["c"] > 4.9
+    assert f.drops["c"]["future"] == 5
+    assert "a" not in f.drops and "b" not in f.drops and "a" not in f.ahead
     assert abs(f.clock(t + 0.001) - t) < 0.01  # c never led the site clock
 
 

@@ -36,15 +36,11 @@ def test_mota_and_idf1_on_simulated_people(tmp_path: Path, label: str, seed: int
     batches = measure(truth, rng, cameras={"cam0": 0.0, "cam1": 0.013}, sigma=0.15, p_miss=0.05,
                       clutter_per_frame=0.3, area=(x0, y0, x1, y1))
     tracker = Tracker(TrackerParams(filter=FilterParams(seed=seed)))
-    period = 1.0 / 15
     out = []
-    next_cycle = batches[0].t + period
-    for b in batches:
-        while b.t >= next_cycle:
-            out.append(tracker.cycle(next_cycle).rows())
-            next_cycle += period
+    for b in batches:  # a cycle on every arrival, as the fusion service and replays do
         tracker.push(b.camera, b.seq, b.t, b.xy, b.marker)
-    out.append(tracker.cycle(next_cycle + 1.0).rows())
+        out.append(tracker.cycle(b.t).rows())
+    out.append(tracker.cycle(batches[-1].t + 1.0).rows())
     tracks = np.concatenate(out)
     m = evaluate(truth, tracks, threshold_m=1.0)
     print(f"{label}: MOTA {m['mota']:.3f} IDF1 {m['idf1']:.3f} HOTA {m['hota']:.3f}")

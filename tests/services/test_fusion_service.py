@@ -49,6 +49,9 @@ def test_fusion_tracks_two_walkers_and_answers_queries(site_file: Path) -> None:
                 xy = truth + rng.normal(0, 0.1, truth.shape)
                 session.put(keys.blobs(site.site, cam),
                             encode(batch(site.site, cam, k, t + skew, xy, np.array([0.9, 0.0]))))
+            if k >= 5:  # a camera whose clock jumped 30 s ahead: its batches alone are dropped
+                session.put(keys.blobs(site.site, "cam2"),
+                            encode(batch(site.site, "cam2", k, t + 30.0, truth, np.zeros(2))))
             if k == 10:  # a duplicate, a stale batch and junk: counted, dropped, never fatal
                 session.put(keys.blobs(site.site, "cam0"),
                             encode(batch(site.site, "cam0", 3, t0, truth, np.zeros(2))))
@@ -79,6 +82,8 @@ def test_fusion_tracks_two_walkers_and_answers_queries(site_file: Path) -> None:
     counters = rows[0]["status"].counters
     assert counters["invalid"] >= 1
     assert counters["tracker.batches_duplicate"] >= 1 and counters["tracker.batches_late"] >= 1
+    assert counters["tracker.cam2.future"] >= 60 and counters["tracker.cam2.ahead_ms"] > 29_000
+    assert "tracker.cam0.future" not in counters and "tracker.cam1.future" not in counters
 
 
 def test_query_one_track_and_bad_parameters(site_file: Path) -> None:

@@ -15,7 +15,7 @@ from darkpath.fusion.configure import tracker_from_site
 from darkpath.schemas import keys
 from darkpath.schemas.codec import decode, encode
 from darkpath.schemas.config import load_site
-from darkpath.schemas.models import BlobBatch, TrackQueryReply, TrackSet
+from darkpath.schemas.models import BlobBatch, ServiceStatus, TrackQueryReply, TrackSet
 from darkpath.scorer.offline import read_tracks_csv
 from tests.services.procs import services, wait_for
 
@@ -79,7 +79,9 @@ def test_fusion_tracks_two_walkers_and_answers_queries(site_file: Path) -> None:
         assert reply.particles[tid].ndim == 2 and reply.particles[tid].shape[1] == 2
     with lock:
         assert len(got) > 20 and got[-1].seq > got[0].seq
-    counters = rows[0]["status"].counters
+    status = rows[0]["status"]
+    assert isinstance(status, ServiceStatus)
+    counters = status.counters
     assert counters["invalid"] >= 1
     assert counters["tracker.batches_duplicate"] >= 1 and counters["tracker.batches_late"] >= 1
     assert counters["tracker.cam2.future"] >= 60 and counters["tracker.cam2.ahead_ms"] > 29_000
@@ -101,11 +103,15 @@ def test_query_one_track_and_bad_parameters(site_file: Path) -> None:
         def query(sel: str) -> list[zenoh.Reply]:
             return list(session.get(sel, timeout=3))
 
-        all_ = decode(query(keys.tracks_query(site.site))[0].ok.payload.to_bytes(), TrackQueryReply)
+        def body_of(reply: zenoh.Reply) -> TrackQueryReply:
+            assert reply.ok is not None, reply.err
+            return decode(reply.ok.payload.to_bytes(), TrackQueryReply)
+
+        all_ = body_of(query(keys.tracks_query(site.site))[0])
         assert len(all_.tracks) >= 1
         tid = int(all_.tracks.ids[0])
         one = query(keys.track(site.site, tid) + "?history=5")
-        body = decode(one[0].ok.payload.to_bytes(), TrackQueryReply)
+        body = body_of(one[0])
         assert body.tracks.ids.tolist() == [tid] and len(body.history[tid]) <= 5
         missing = query(keys.track(site.site, 987654))
         assert missing and missing[0].err is not None

@@ -116,15 +116,19 @@ def track(z: dict[str, np.ndarray], over: dict) -> tuple[np.ndarray, np.ndarray]
         for i in np.flatnonzero(tab.reported()):
             rows.append((now, tab.ids[i], tab.mean[i, 0], tab.mean[i, 1]))
 
-    t = 0.0
+    t = -np.inf
     for k in range(z["t"].shape[0]):
-        t = float(z["t"][k])
+        t_next = float(z["t"][k])
+        if k and round(t_next, 3) > round(t, 3):  # one cycle per capture time, as the replay
+            cyc(t)
+        t = t_next
         sl = slice(off[k], off[k + 1])
         if tracker.push(cams[z["cam"][k]], int(z["seq"][k]), t, z["ground_xy"][sl], z["marker"][sl],
                         z["foot_hidden"][sl]):
             where[id(tracker.feeder.pending[-1].xy)] = int(off[k])
+    if np.isfinite(t):
         cyc(t)
-    cyc(t + 2 * params.frame_s + params.feeder.max_wait_s)
+        cyc(t + 2 * params.frame_s + params.feeder.max_wait_s)
     return np.array(rows, float).reshape(-1, 4), assoc
 
 

@@ -75,21 +75,25 @@ def cache_batches(run: Path) -> Path:
 
 
 def drive(tracker: Tracker, z, on_cycle, hidden: bool = True, push=None) -> None:
-    """Feed a run's cached batches ``z`` to ``tracker`` in capture order, cycling after each
-    at its capture time as the service does on arrival; ``on_cycle(now, table)`` after every
+    """Feed a run's cached batches ``z`` to ``tracker`` in capture order, cycling once the
+    batches of a capture time are in, as the replay does; ``on_cycle(now, table)`` after every
     cycle. ``push`` replaces tracker.push (to watch what goes in)."""
     push = push or tracker.push
     cams = [str(c) for c in z["cams"]]
     off = np.concatenate([[0], np.cumsum(z["n"])])
-    t = 0.0
+    t = -np.inf
     for k in range(z["t"].shape[0]):
-        t = float(z["t"][k])
+        t_next = float(z["t"][k])
+        if k and round(t_next, 3) > round(t, 3):
+            on_cycle(t, tracker.cycle(t))
+        t = t_next
         sl = slice(off[k], off[k + 1])
         push(cams[z["cam"][k]], int(z["seq"][k]), t, z["xy"][sl], z["mk"][sl],
              z["hid"][sl] if hidden else None)
+    if np.isfinite(t):
         on_cycle(t, tracker.cycle(t))
-    end = t + 2 * tracker.params.frame_s + tracker.params.feeder.max_wait_s
-    on_cycle(end, tracker.cycle(end))
+        end = t + 2 * tracker.params.frame_s + tracker.params.feeder.max_wait_s
+        on_cycle(end, tracker.cycle(end))
 
 
 def track(run: Path, tracker: Tracker | None = None, **over) -> np.ndarray:

@@ -2,8 +2,8 @@
 
 Deterministic: frames of every camera are merged in capture-time order (from the video's frame
 rate, or the site's ``fps`` override), each goes through its camera's EdgePipeline, the
-tracker cycles after every frame at that frame's capture time (the fusion service cycles on
-every arrival too), and the online scorer sees every cycle's confirmed tracks, exactly as the
+tracker cycles once the frames of a capture time are in, at that time (the fusion service
+cycles on every arrival too), and the online scorer sees every cycle's confirmed tracks, exactly as the
 services do over Zenoh.
 """
 
@@ -143,13 +143,14 @@ class SiteReplay:
             for t, name, frame in merged:
                 if frames == 0:
                     t_first = t
+                elif round(t, 3) > round(t_last, 3):  # one cycle per capture time (as written)
+                    cycle(t_last)
                 cam = site.cameras[name]
                 img = frame.image
                 if (img.shape[1], img.shape[0]) != tuple(cam.image_size):
                     img = cv2.resize(img, tuple(cam.image_size), interpolation=cv2.INTER_AREA)
                 blobs = self.pipelines[name].process(img)
                 self.tracker.push(name, seqs[name], t, blobs.ground_xy, blobs.marker, blobs.foot_hidden)
-                cycle(t)
                 self.last_frames[name] = (img, blobs.bbox)
                 seqs[name] += 1
                 frames += 1
@@ -158,6 +159,7 @@ class SiteReplay:
                     self.progress(frames / total, "frames")
             if frames:
                 p = self.tracker.params
+                cycle(t_last)
                 cycle(t_last + 2 * p.frame_s + p.feeder.max_wait_s)
         for s in sources.values():
             s.close()

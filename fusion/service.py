@@ -29,24 +29,18 @@ from darkpath.fusion.ids import IdReservation
 from darkpath.fusion.tracker import TrackTable, UnknownTrackError
 from darkpath.schemas import keys
 from darkpath.schemas.codec import encode
-from darkpath.schemas.models import BlobBatch, TrackQueryReply, TrackSet
-from darkpath.schemas.tracks import TRACK_CONFIRMED
+from darkpath.schemas.models import BlobBatch, ServiceStatus, TrackQueryReply, TrackSet
+from darkpath.schemas.tracks import TRACK_COLUMNS, TRACK_CONFIRMED
 
 MAX_HISTORY_QUERY = 10_000
 IDLE_S = 0.25  # longest time between two track sets
 
 
 def track_set(site: str, seq: int, table: TrackTable) -> TrackSet:
-    """The wire form of a tracker table."""
-    return TrackSet(
-        site=site, seq=seq, t=float(table.time) if np.isfinite(table.time) else 0.0,
-        ids=table.ids.astype(np.int64), status=table.status.astype(np.uint8),
-        mean=table.mean.astype(np.float64), cov=table.cov.astype(np.float64),
-        spread=table.spread.astype(np.float64), velocity=table.velocity.astype(np.float64),
-        age=table.age.astype(np.float64), hits=table.hits.astype(np.int64),
-        last_update=table.last_update.astype(np.float64),
-        friendly=table.friendly.astype(np.float64), past=table.past.astype(np.float64),
-    )
+    """The wire form of a tracker table: the same columns (schemas.tracks.TRACK_COLUMNS)."""
+    t = float(table.time) if np.isfinite(table.time) else 0.0
+    return TrackSet(site=site, seq=seq, t=t, past=table.past,
+                    **{k: getattr(table, k) for k in TRACK_COLUMNS})
 
 
 class FusionService(Service):
@@ -141,12 +135,12 @@ class FusionService(Service):
                 self.run_cycle()
 
     def answer(self, query: zenoh.Query) -> None:
-        params = dict(query.parameters)
+        params = query.parameters
         track_id = keys.track_id_of_key(str(query.key_expr))
-        n_hist = int(params.get("history", 0) or 0)
+        n_hist = int(params.get("history") or 0)
         if n_hist < 0 or n_hist > MAX_HISTORY_QUERY:
             raise ValueError(f"history must be in 0..{MAX_HISTORY_QUERY}")
-        want_particles = str(params.get("particles", "0")).lower() in ("1", "true", "yes")
+        want_particles = str(params.get("particles") or "0").lower() in ("1", "true", "yes")
         ts = self.last_set
         if track_id is not None:
             idx = np.flatnonzero(ts.ids == track_id)
@@ -177,9 +171,11 @@ class FusionService(Service):
             "pending": self.tracker.n_pending,
         }
 
-    def status_message(self):  # type: ignore[no-untyped-def]
+    def status_message(self) -> ServiceStatus:
         msg = super().status_message()
         msg.counters.update({f"tracker.{k}": int(v) for k, v in self.tracker.counters.items()})
-        for cam, drops in self.tracker.feeder.drops.items():
+        feeder = self.tracker.feeder
+        for cam, drops in feeder.drops.items():
             msg.counters.update({f"tracker.{cam}.{why}": n for why, n in drops.items()})
+        msg.counters.update({f"tracker.{cam}.ahead_ms": round(1e3 * s) for cam, s in feeder.ahead.items()})
         return msg

@@ -12,6 +12,7 @@ of the cameras the host runs (``cameras=()`` on the core).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from collections.abc import Collection
 from datetime import datetime
@@ -504,6 +505,22 @@ class SiteConfig(_Section):
         return self.cameras[name]
 
 
+def fusion_params(section: dict[str, Any], sets: dict[str, Any] | None = None) -> TrackerParams:
+    """A ``fusion:`` section (as in a site file, or ``dataclasses.asdict`` of one) with dotted
+    ``sets`` applied (``{"gate.sigma": 0.2}``), validated as the site file's is."""
+    data = copy.deepcopy(section)
+    for name, value in (sets or {}).items():
+        *path, leaf = name.split(".")
+        node = data
+        for part in path:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    try:
+        return SiteConfig.model_validate({"site": "x", "map": {"path": "-"}, "fusion": data}).fusion
+    except ValidationError as exc:
+        raise ConfigError("<fusion settings>", [_describe(dict(e)) for e in exc.errors()]) from None
+
+
 def _fmt_loc(loc: tuple[Any, ...]) -> str:
     return ".".join(str(p) for p in loc) or "<top>"
 
@@ -525,11 +542,13 @@ def _describe(err: dict[str, Any]) -> str:
     return f"{loc}: {msg} (got {got_s})"
 
 
-def _resolve(base: Path, p: Path | None) -> Path | None:
-    if p is None:
-        return None
+def _resolve_path(base: Path, p: Path) -> Path:
     p = Path(p).expanduser()
     return p if p.is_absolute() else (base / p).resolve()
+
+
+def _resolve(base: Path, p: Path | None) -> Path | None:
+    return None if p is None else _resolve_path(base, p)
 
 
 def _resolve_paths(cfg: SiteConfig, base: Path, cameras: Collection[str] | None) -> list[str]:
@@ -575,7 +594,7 @@ def _resolve_sources(cfg: SiteConfig, base: Path, cameras: Collection[str] | Non
                 for name in (cameras or ()) if name not in cfg.cameras]
     for name, cam in cfg.cameras.items():
         if cam.is_file_source:
-            src = _resolve(base, Path(cam.source))
+            src = _resolve_path(base, Path(cam.source))
             cam.source = str(src)
             if not src.exists() and (cameras is None or name in cameras):
                 problems.append(f"cameras.{name}.source: {src} does not exist")
@@ -613,7 +632,7 @@ def parse_site(data: Any, path: str | Path = "<site>", check_files: bool = True,
     try:
         cfg = SiteConfig.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(path, [_describe(e) for e in exc.errors()]) from None
+        raise ConfigError(path, [_describe(dict(e)) for e in exc.errors()]) from None
     cfg.source_file = path.resolve() if path.exists() else path
     problems = _resolve_paths(cfg, path.resolve().parent, cameras)
     if problems and check_files:

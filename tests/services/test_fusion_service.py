@@ -15,7 +15,7 @@ from darkpath.fusion.configure import tracker_from_site
 from darkpath.schemas import keys
 from darkpath.schemas.codec import decode, encode
 from darkpath.schemas.config import load_site
-from darkpath.schemas.models import BlobBatch, TrackQueryReply, TrackSet
+from darkpath.schemas.models import BlobBatch, ServiceStatus, TrackQueryReply, TrackSet
 from darkpath.scorer.offline import read_tracks_csv
 from tests.services.procs import services, wait_for
 
@@ -49,6 +49,9 @@ def test_fusion_tracks_two_walkers_and_answers_queries(site_file: Path) -> None:
                 xy = truth + rng.normal(0, 0.1, truth.shape)
                 session.put(keys.blobs(site.site, cam),
                             encode(batch(site.site, cam, k, t + skew, xy, np.array([0.9, 0.0]))))
+            if k >= 5:  # a camera whose clock jumped 30 s ahead: its batches alone are dropped
+                session.put(keys.blobs(site.site, "cam2"),
+                            encode(batch(site.site, "cam2", k, t + 30.0, truth, np.zeros(2))))
             if k == 10:  # a duplicate, a stale batch and junk: counted, dropped, never fatal
                 session.put(keys.blobs(site.site, "cam0"),
                             encode(batch(site.site, "cam0", 3, t0, truth, np.zeros(2))))
@@ -76,9 +79,13 @@ def test_fusion_tracks_two_walkers_and_answers_queries(site_file: Path) -> None:
         assert reply.particles[tid].ndim == 2 and reply.particles[tid].shape[1] == 2
     with lock:
         assert len(got) > 20 and got[-1].seq > got[0].seq
-    counters = rows[0]["status"].counters
+    status = rows[0]["status"]
+    assert isinstance(status, ServiceStatus)
+    counters = status.counters
     assert counters["invalid"] >= 1
     assert counters["tracker.batches_duplicate"] >= 1 and counters["tracker.batches_late"] >= 1
+    assert counters["tracker.cam2.future"] >= 60 and counters["tracker.cam2.ahead_ms"] > 29_000
+    assert "tracker.cam0.future" not in counters and "tracker.cam1.future" not in counters
 
 
 def test_query_one_track_and_bad_parameters(site_file: Path) -> None:
@@ -96,11 +103,15 @@ def test_query_one_track_and_bad_parameters(site_file: Path) -> None:
         def query(sel: str) -> list[zenoh.Reply]:
             return list(session.get(sel, timeout=3))
 
-        all_ = decode(query(keys.tracks_query(site.site))[0].ok.payload.to_bytes(), TrackQueryReply)
+        def body_of(reply: zenoh.Reply) -> TrackQueryReply:
+            assert reply.ok is not None, reply.err
+            return decode(reply.ok.payload.to_bytes(), TrackQueryReply)
+
+        all_ = body_of(query(keys.tracks_query(site.site))[0])
         assert len(all_.tracks) >= 1
         tid = int(all_.tracks.ids[0])
         one = query(keys.track(site.site, tid) + "?history=5")
-        body = decode(one[0].ok.payload.to_bytes(), TrackQueryReply)
+        body = body_of(one[0])
         assert body.tracks.ids.tolist() == [tid] and len(body.history[tid]) <= 5
         missing = query(keys.track(site.site, 987654))
         assert missing and missing[0].err is not None
@@ -134,9 +145,9 @@ def test_record_writes_confirmed_tracks(site_file: Path, tmp_path: Path) -> None
     assert abs(float(rows[-1]["x"]) - (1.0 + 0.03 * 44)) < 0.5
     assert "rows from" in rec.output
     # the track's past (its initiation cluster) is recorded too: the walker from his first
-    # blob on (a track is first reported init_min_span_s later), each time once
+    # blob on (a track is first reported initiation.min_span_s later), each time once
     t = np.array([float(r["t"]) for r in rows])
-    assert tracker_from_site(site).params.init_min_span_s > 1.5 / 15
+    assert tracker_from_site(site).params.initiation.min_span_s > 1.5 / 15
     assert t.min() < t0 + 0.5 / 15
     assert len(np.unique(np.round(t, 3))) == len(t)
     tracks = read_tracks_csv(out)

@@ -25,8 +25,8 @@ from darkpath.edge.configure import edge_params
 from darkpath.edge.pipeline import EdgePipeline
 from darkpath.edge.sources import Frame, open_source
 from darkpath.fusion.configure import tracker_from_site
-from darkpath.fusion.service import track_set
 from darkpath.fusion.tracker import TrackTable
+from darkpath.fusion.wire import track_set
 from darkpath.schemas.config import SiteConfig
 from darkpath.schemas.tracks import TRACK_FRESH_S
 from darkpath.scorer.configure import online_scorer, site_grid_and_visibility

@@ -26,21 +26,15 @@ from darkpath.bus.rate import RateGate
 from darkpath.bus.service import Service
 from darkpath.fusion.configure import tracker_from_site
 from darkpath.fusion.ids import IdReservation
-from darkpath.fusion.tracker import TrackTable, UnknownTrackError
+from darkpath.fusion.tracker import UnknownTrackError
+from darkpath.fusion.wire import track_set
 from darkpath.schemas import keys
 from darkpath.schemas.codec import encode
-from darkpath.schemas.models import BlobBatch, ServiceStatus, TrackQueryReply, TrackSet
-from darkpath.schemas.tracks import TRACK_COLUMNS, TRACK_CONFIRMED
+from darkpath.schemas.models import BlobBatch, ServiceStatus, TrackQueryReply
+from darkpath.schemas.tracks import TRACK_CONFIRMED
 
 MAX_HISTORY_QUERY = 10_000
 IDLE_S = 0.25  # longest time between two track sets
-
-
-def track_set(site: str, seq: int, table: TrackTable) -> TrackSet:
-    """The wire form of a tracker table: the same columns (schemas.tracks.TRACK_COLUMNS)."""
-    t = float(table.time) if np.isfinite(table.time) else 0.0
-    return TrackSet(site=site, seq=seq, t=t, past=table.past,
-                    **{k: getattr(table, k) for k in TRACK_COLUMNS})
 
 
 class FusionService(Service):
@@ -61,7 +55,7 @@ class FusionService(Service):
         self.cycle_ms = 0.0
         self._wake = asyncio.Event()
         self._published = time.monotonic()
-        self.last_set = track_set(self.site.site, 0, self.tracker.table())
+        self.last_set = track_set(self.site.site, 0, self.tracker.table(), self.epoch)
         self.tracks_pub = self.publisher(keys.tracks(self.site.site))
         self.subscribe(keys.all_blobs(self.site.site), self.on_blobs)
         self.queryable(keys.tracks_query(self.site.site), self.answer)
@@ -104,7 +98,7 @@ class FusionService(Service):
         t0 = time.perf_counter()
         try:
             table = self.tracker.cycle(now)
-            ts = track_set(self.site.site, self.seq + 1, table)
+            ts = track_set(self.site.site, self.seq + 1, table, self.epoch)
         except Exception:  # one bad cycle must not end the service; the next may be fine
             self.count("cycle_errors")
             if self.counters["cycle_errors"] == 1:

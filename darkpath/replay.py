@@ -29,7 +29,7 @@ from darkpath.fusion.tracker import TrackTable
 from darkpath.schemas.config import SiteConfig
 from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
 from darkpath.scorer.feed import FRESH_TRACK_S, TrackFeed
-from darkpath.scorer.online import AlertEvent, OnlineScorer
+from darkpath.scorer.online import AlertEvent, OnlineScorer, alert_message
 
 Progress = Callable[[float, str], None]
 
@@ -59,7 +59,8 @@ def _event_row(ev: AlertEvent, scorer: OnlineScorer) -> dict:
     st = scorer.tracks.get(ev.track_id)
     return {"t": ev.t, "track_id": ev.track_id, "state": ev.kind, "covert_score": ev.score,
             "position": None if st is None else [float(st.xy[0]), float(st.xy[1])],
-            "reason": ev.reason, "evidence": _clean(ev.metrics)}
+            "reason": ev.reason, "evidence": _clean(ev.metrics), "contributions": ev.contributions,
+            "message": alert_message(ev)}
 
 
 def _clean(metrics: dict) -> dict:

@@ -208,6 +208,8 @@ class TrackScore(Message):
     covert_score: float | None = None
     verdict: Verdict = "unknown"
     metrics: dict[str, float | None] = Field(default_factory=dict)
+    contributions: dict[str, float] = Field(
+        default_factory=dict, description="each feature's push on the score's logit (+: covert)")
 
 
 class ScoreSet(Message):
@@ -228,6 +230,9 @@ class Alert(Message):
     covert_score: float
     position: tuple[float, float]
     evidence: dict[str, float | None] = Field(default_factory=dict)
+    contributions: dict[str, float] = Field(
+        default_factory=dict, description="each feature's push on the score's logit (+: covert)")
+    message: str = ""
 
 
 class InterceptTarget(Message):

@@ -1,17 +1,18 @@
 """Covert score in [0, 1] from a track's metrics, and its calibration on labelled runs.
 
-score = sigmoid(b + Σ w_i · z_i), z_i = (x_i - mean_i) / std_i over the chosen features
-(default: the paper's two, mean sentry-visibility proximity and mean general visibility, both
-lower for covert movers, and the median speed, the cue the paper names as future work:
-people hiding move slowly and stop). Why the third: a person the guard happens never to look
-at has sentry proximity 0 whether hiding or not (5-8 % of simulated overt crossings; the
-paper's runs had none), and a hider who times a predictable guard can cross open floor, so
-the two visibility metrics tie on such runs; speed breaks the tie. On the simulated arena,
-calibrated on one seed and tested on another, the paper's two alone classify 14 of 16 runs,
-the three 16 of 16 (bench/RESULTS.md, scorer). A missing feature has z = 0: it neither
-raises nor lowers the score.
-Calibration fits w, b by L2-regularised logistic regression (Newton steps; few parameters, so
-16 runs do not overfit) and then the threshold on the score that maximises the balanced
+score = sigmoid(b + Σ w_i · z_i), z_i = (x_i - mean_i) / std_i over the chosen features; the
+contribution of feature i is w_i · z_i (positive: it pushed towards covert), shown with every
+score and alert. Default features (scorer.metrics defines each): time stopped in dark cells
+next to cover, the visibility quantile of where the track spends its time, stops per
+minute, exposure against the shortest route between the same end points, and motion
+contingent on the guard's gaze. They were chosen by the cross-family protocol (calibrate on
+one simulated behaviour family, test on the other, both ways, several seeds) and not by any
+within-family figure: the paper's two metrics and speed separate one family and fail, or
+flip, on the other (a hider who dashes between covers is faster than a stroller).
+A missing feature has z = 0: it neither raises nor lowers the score.
+Calibration fits w, b by L2-regularised logistic regression (Newton steps; a strong penalty,
+DEFAULT_L2, chosen by the same protocol), each weight kept to its cue's COVERT_DIRECTION, and
+then the threshold on the score that maximises the balanced
 accuracy on the training runs (the midpoint between neighbouring scores).
 """
 
@@ -35,7 +36,21 @@ __all__ = [
 ]
 
 PAPER_FEATURES = ("mean_sentry_proximity", "mean_general_visibility")
-DEFAULT_FEATURES = (*PAPER_FEATURES, "mean_speed")
+
+# The direction in which each cue points to hiding (+1: higher is more covert, -1: lower);
+# calibration never weights a cue against its direction (a flip fitted on a few runs is
+# noise: it does not carry to other behaviour or sites). Cues not listed are unconstrained.
+COVERT_DIRECTION = {
+    "mean_sentry_proximity": -1, "time_in_view_fraction": -1, "mean_general_visibility": -1,
+    "mean_visibility_quantile": -1, "gaze_contingency": 1, "hidden_stop_fraction": 1,
+    "cover_stop_fraction": 1, "relative_exposure": -1, "dark_path_conformity": 1,
+    "mean_speed": -1, "moving_speed": -1, "slow_fraction": 1, "stopped_fraction": 1,
+    "stops_per_min": 1,
+}
+# chosen by the cross-family protocol (darkpath experiment --cross-family; bench/RESULTS.md)
+DEFAULT_FEATURES = ("cover_stop_fraction", "mean_visibility_quantile", "stops_per_min",
+                    "relative_exposure", "gaze_contingency")
+DEFAULT_L2 = 16.0
 
 
 class CalibrationError(ValueError):
@@ -54,18 +69,33 @@ class Calibration:
 
     @staticmethod
     def default() -> Calibration:
-        """An uncalibrated prior (lower visibility, slower -> more covert) for sites not yet
-        calibrated: sentry proximity about 0.1 ± 0.1, general visibility about 0.5 ± 0.2,
-        median speed about 0.8 ± 0.3 m/s (a walking pace)."""
-        return Calibration(DEFAULT_FEATURES, (0.1, 0.5, 0.8), (0.1, 0.2, 0.3), (-1.5, -1.5, -1.0),
-                           0.0, 0.5)
+        """The prior for a site with no labelled runs: DEFAULT_FEATURES fitted (directed,
+        L2 DEFAULT_L2) on 160 simulated arena runs of both behaviour families (seeds 0-4,
+        16 each: `darkpath experiment --cross-family`), so that it is not fitted to one
+        way of hiding; validated on seeds 5-9 and on the office (bench/RESULTS.md)."""
+        return Calibration(DEFAULT_FEATURES, (0.1554, 0.5101, 4.874, 0.01283, 0.1276),
+                           (0.1920, 0.1482, 3.409, 0.1077, 0.2529),
+                           (0.4956, -0.5522, 0.5882, -0.5921, 0.2448), 0.06574, 0.5110, 160)
+
+    def contributions(self, x: np.ndarray) -> np.ndarray:
+        """(N, F) features -> (N, F) w_i · z_i: how much each feature pushed the score's logit
+        (positive: towards covert; 0 where missing)."""
+        x = np.asarray(x, dtype=float).reshape(-1, len(self.features))
+        z = (x - np.asarray(self.mean)) / np.asarray(self.std)
+        return np.nan_to_num(z, nan=0.0, posinf=0.0, neginf=0.0) * np.asarray(self.weights)
+
+    def logits(self, x: np.ndarray) -> np.ndarray:
+        """(N, F) features -> (N,) b + Σ w_i z_i (ranks like the score, never saturates)."""
+        return self.bias + self.contributions(x).sum(axis=1)
 
     def scores(self, x: np.ndarray) -> np.ndarray:
         """(N, F) features in ``self.features`` order (NaN = missing) -> (N,) scores."""
-        x = np.asarray(x, dtype=float).reshape(-1, len(self.features))
-        z = (x - np.asarray(self.mean)) / np.asarray(self.std)
-        z = np.nan_to_num(z, nan=0.0, posinf=0.0, neginf=0.0)
-        return _sigmoid(self.bias + z @ np.asarray(self.weights))
+        return _sigmoid(self.logits(x))
+
+    def explain(self, metrics: Mapping[str, float | None]) -> dict[str, float]:
+        """Per feature, its contribution w_i · z_i to the logit (module docstring)."""
+        c = self.contributions(feature_matrix([metrics], self.features))[0]
+        return {f: float(v) for f, v in zip(self.features, c, strict=True)}
 
     def score(self, metrics: Mapping[str, float | None]) -> float:
         return float(self.scores(feature_matrix([metrics], self.features))[0])
@@ -134,14 +164,33 @@ def feature_matrix(
     return out
 
 
+def _logistic(z: np.ndarray, y: np.ndarray, l2: float) -> np.ndarray:
+    """[b, w...] of L2-regularised logistic regression by Newton steps (b unpenalised)."""
+    a = np.hstack([np.ones((len(y), 1)), z])
+    beta = np.zeros(a.shape[1])
+    reg = np.full(a.shape[1], l2)
+    reg[0] = 1e-6
+    for _ in range(50):
+        p = _sigmoid(a @ beta)
+        grad = a.T @ (p - y) + reg * beta
+        hess = (a * (p * (1 - p))[:, None]).T @ a + np.diag(reg)
+        step = np.linalg.solve(hess, grad)
+        beta -= step
+        if np.abs(step).max() < 1e-10:
+            break
+    return beta
+
+
 def calibrate(
     features: np.ndarray,
     labels: np.ndarray,
     names: Sequence[str] = DEFAULT_FEATURES,
-    l2: float = 1.0,
+    l2: float = DEFAULT_L2,
+    directed: bool = True,
 ) -> Calibration:
     """Fit a :class:`Calibration` on (N, F) features (NaN = missing) and labels (N,) with
-    True / 1 = covert. Needs at least one covert and one overt run."""
+    True / 1 = covert. Needs at least one covert and one overt run. ``directed``: weights
+    keep each cue's COVERT_DIRECTION (a cue that would be fitted against it gets weight 0)."""
     x = np.asarray(features, dtype=float)
     if x.ndim == 1:
         x = x[:, None]
@@ -163,18 +212,17 @@ def calibrate(
     std = np.nanstd(x, axis=0)
     std = np.where(std > 1e-9, std, 1.0)
     z = np.nan_to_num((x - mean) / std, nan=0.0)
-    a = np.hstack([np.ones((len(y), 1)), z])
-    beta = np.zeros(a.shape[1])
-    reg = np.full(a.shape[1], l2)
-    reg[0] = 1e-6
-    for _ in range(50):
-        p = _sigmoid(a @ beta)
-        grad = a.T @ (p - y) + reg * beta
-        hess = (a * (p * (1 - p))[:, None]).T @ a + np.diag(reg)
-        step = np.linalg.solve(hess, grad)
-        beta -= step
-        if np.abs(step).max() < 1e-10:
+    sign = np.array([COVERT_DIRECTION.get(n, 0) for n in names]) if directed else np.zeros(len(names))
+    active = np.ones(len(names), dtype=bool)
+    while True:  # drop a cue fitted against its direction, refit the rest
+        beta = _logistic(z[:, active], y, l2)
+        w = np.zeros(len(names))
+        w[active] = beta[1:]
+        wrong = active & (sign * w < 0)
+        if not wrong.any():
             break
+        active[np.argmax(np.where(wrong, -sign * w, -np.inf))] = False
+    beta = np.concatenate([[beta[0]], w])
     cal = Calibration(tuple(names), tuple(mean), tuple(std), tuple(beta[1:]), float(beta[0]), 0.5, len(y))
     s = cal.scores(x)
     order = np.unique(s)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from darkpath.scorer.classifier import DEFAULT_FEATURES, Calibration, CalibrationError, calibrate
+from darkpath.scorer.classifier import DEFAULT_FEATURES, DEFAULT_L2, Calibration, CalibrationError, calibrate
 from darkpath.scorer.dark_path import normalised_visibility
 from darkpath.scorer.grid import OccupancyGrid, load_map
 from darkpath.scorer.metrics import MetricParams
@@ -154,18 +154,21 @@ def run_experiment(
     if calibration is not None:
         scores = calibration.scores(x)
         pred = scores >= calibration.threshold
+        ranks = calibration.logits(x)
         source = "given calibration"
     else:
         scores = np.full(len(results), np.nan)
+        ranks = np.full(len(results), np.nan)
         pred = np.zeros(len(results), dtype=bool)
         for i in range(len(results)):
             rest = np.arange(len(results)) != i
             cal = calibrate(x[rest], y[rest], feats)
             scores[i] = cal.scores(x[i : i + 1])[0]
+            ranks[i] = cal.logits(x[i : i + 1])[0]
             pred[i] = scores[i] >= cal.threshold
         source = "leave-one-out calibration"
     accuracy = float((pred == y).mean())
-    auc = roc_auc(scores, y)
+    auc = roc_auc(ranks, y)  # the logit ranks like the score without saturated ties
     feature_auc = {}
     for j, f in enumerate(feats):
         ok = np.isfinite(x[:, j])
@@ -194,3 +197,83 @@ def run_experiment(
             w.writerow([r.name, r.label, r.source, *vals, f"{s:.4f}", verdict, int(p == yi)])
     files.append(table)
     return ExperimentResult(results, scores, pred, accuracy, auc, feature_auc, source, files)
+
+
+# ---- the cross-family protocol ------------------------------------------------------------
+
+
+@dataclass
+class CrossFamilyResult:
+    """ROC AUC of a calibration fitted on one behaviour family and scored on another, per
+    direction ("plan->dash") and seed; summary per direction: mean, std, min."""
+
+    features: tuple[str, ...]
+    auc: dict[str, list[float]]
+    seeds: list[int]
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        return {d: {"mean": float(np.mean(v)), "std": float(np.std(v)), "min": float(np.min(v))}
+                for d, v in self.auc.items()}
+
+    @property
+    def worst_mean(self) -> float:
+        """The protocol's figure of merit: the lower of the directions' mean AUC."""
+        return min(s["mean"] for s in self.summary().values())
+
+
+def cross_family(
+    sets: dict[tuple[str, int], list[RunResult]],
+    features: tuple[str, ...] = DEFAULT_FEATURES,
+    l2: float = DEFAULT_L2,
+) -> CrossFamilyResult:
+    """For every seed and ordered pair of families (train, test): calibrate on the train
+    family's runs of that seed, ROC AUC of the covert score on the test family's runs of the
+    same seed (no run is ever both)."""
+    from darkpath.scorer.classifier import feature_matrix
+
+    families = sorted({f for f, _ in sets})
+    seeds = sorted({s for _, s in sets})
+    auc: dict[str, list[float]] = {}
+    for a in families:
+        for b in families:
+            if a == b:
+                continue
+            key = f"{a}->{b}"
+            for s in seeds:
+                if (a, s) not in sets or (b, s) not in sets:
+                    continue
+                tr, te = sets[(a, s)], sets[(b, s)]
+                cal = calibrate(feature_matrix([r.metrics for r in tr], features), _labels(tr),
+                                features, l2)
+                sc = cal.logits(feature_matrix([r.metrics for r in te], features))
+                auc.setdefault(key, []).append(roc_auc(sc, _labels(te)))
+    if not auc:
+        raise CalibrationError("the cross-family protocol needs two families with a common seed")
+    return CrossFamilyResult(tuple(features), auc, seeds)
+
+
+def select_features(
+    sets: dict[tuple[str, int], list[RunResult]],
+    candidates: tuple[str, ...],
+    start: tuple[str, ...] = (),
+    max_features: int = 5,
+    l2: float = DEFAULT_L2,
+) -> list[CrossFamilyResult]:
+    """Greedy forward selection by the cross-family protocol only: from ``start`` add the
+    candidate that most raises the worse direction's mean cross-family AUC, while it rises.
+    Returns the result of every accepted step (the last is the choice)."""
+    chosen = tuple(start)
+    steps: list[CrossFamilyResult] = []
+    best = cross_family(sets, chosen, l2).worst_mean if chosen else 0.0
+    if chosen:
+        steps.append(cross_family(sets, chosen, l2))
+    while len(chosen) < max_features:
+        trials = [cross_family(sets, (*chosen, f), l2) for f in candidates if f not in chosen]
+        if not trials:
+            break
+        top = max(trials, key=lambda r: r.worst_mean)
+        if top.worst_mean <= best + 1e-3:
+            break
+        chosen, best = top.features, top.worst_mean
+        steps.append(top)
+    return steps

@@ -29,6 +29,8 @@ Metrics (G = the samples with a guard on site; Σ_A w means Σ over samples in A
   while he looks (about 0 for someone who ignores the guard); missing unless both sides
   hold at least min_gaze_s;
 - watched_fraction = Σ_G w·watched / Σ_G w;
+- hidden_stop_fraction = Σ_G w·¬moving·watched·¬seen / Σ_G w: standing still where the guard
+  looks but cannot see (behind cover from him), over the time a guard was on site;
 - cover_stop_fraction = Σ w·¬moving·cover·[q < dark_quantile] / Σ w: time stopped in a dark
   cell next to cover, over the track's time;
 - track_exposure = Σ d·q / Σ d (exposure per metre walked); route_exposure the same along
@@ -166,6 +168,7 @@ class TrackMetrics:
     mean_visibility_quantile: float = math.nan
     gaze_contingency: float = math.nan
     watched_fraction: float = math.nan
+    hidden_stop_fraction: float = math.nan
     cover_stop_fraction: float = math.nan
     track_exposure: float = math.nan
     route_exposure: float = math.nan
@@ -347,6 +350,7 @@ class Sums:
     moving_watched: float = 0.0
     w_away: float = 0.0
     moving_away: float = 0.0
+    hidden_stop: float = 0.0
     was_moving: bool = True
     has_vhat: bool = False
 
@@ -384,6 +388,7 @@ class Sums:
         self.moving_watched += float(np.sum(wa * mv))
         self.w_away += float(np.sum(wb))
         self.moving_away += float(np.sum(wb * mv))
+        self.hidden_stop += float(np.sum(wa * st * (1.0 - terms["seen"])))
 
     def fill(self, m: TrackMetrics, p: MetricParams) -> TrackMetrics:
         def ratio(a: float, b: float) -> float:
@@ -394,6 +399,7 @@ class Sums:
             m.time_in_view_fraction = ratio(self.seen, self.w_guard)
             m.time_in_view_s = self.seen
             m.watched_fraction = ratio(self.w_watched, self.w_guard)
+            m.hidden_stop_fraction = ratio(self.hidden_stop, self.w_guard)
             if self.w_watched >= p.min_gaze_s and self.w_away >= p.min_gaze_s:
                 m.gaze_contingency = (self.moving_away / self.w_away
                                       - self.moving_watched / self.w_watched)

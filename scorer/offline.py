@@ -17,7 +17,7 @@ import numpy as np
 
 from darkpath.scorer.classifier import Calibration
 from darkpath.scorer.grid import MapError, OccupancyGrid
-from darkpath.scorer.metrics import GuardTrack, MetricParams, track_metrics
+from darkpath.scorer.metrics import GuardTrack, MetricParams, map_context, track_metrics
 
 __all__ = [
     "RunResult",
@@ -61,13 +61,29 @@ def _rows(path: Path, required: tuple[str, ...]) -> tuple[list[str], list[list[s
     return header, rows
 
 
-def _group(path: Path, ids, t, xy, roles) -> dict[int, Track]:
+def _group(path: Path, ids, t, xy, roles, in_order: bool = False) -> dict[int, Track]:
+    """Rows grouped by track id, by time. ``in_order``: each track's rows must come in time
+    order in the file (a tracker's output), apart from its recorded past (rows earlier than
+    all before them); a row going back inside the track's span is an error."""
     tracks: dict[int, Track] = {}
     ids = np.asarray(ids, dtype=np.int64)
     t = np.asarray(t, dtype=float)
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
     for tid in np.unique(ids):
         sel = np.flatnonzero(ids == tid)
+        if in_order:
+            ts = t[sel]
+            # a row earlier than all the track's rows so far is its recorded past (written when
+            # the tracker first reports it); a row back inside its span is out of order
+            low = np.minimum.accumulate(ts)
+            back = np.flatnonzero((np.diff(ts) < 0) & (ts[1:] > low[:-1]))
+            if len(back):
+                i, j = sel[back[0]], sel[back[0] + 1]
+                raise TracksError(
+                    f"{path}: track {tid}: time goes backwards from t={t[i]} (line {i + 2}) "
+                    f"to t={t[j]} (line {j + 2}), inside the track's span; a track's rows "
+                    "must be in time order"
+                )
         order = sel[np.argsort(t[sel], kind="stable")]
         tt = t[order]
         dup = np.flatnonzero(np.diff(tt) == 0)
@@ -104,7 +120,7 @@ def read_tracks_csv(path: str | Path) -> dict[int, Track]:
         t.append(tv)
         xy.append((x, y))
         roles.append(row[col["role"]].strip().lower() if "role" in col and len(row) > col["role"] else "")
-    return _group(path, ids, t, xy, roles)
+    return _group(path, ids, t, xy, roles, in_order=True)
 
 
 def read_truth_csv(path: str | Path) -> dict[int, Track]:
@@ -126,6 +142,9 @@ def read_truth_csv(path: str | Path) -> dict[int, Track]:
     return _group(path, ids, t, xy, roles)
 
 
+MIN_SCORED_S = 2.0  # a track shorter than this (or with fewer than 3 rows) is not scored
+
+
 def score_tracks(
     grid: OccupancyGrid,
     tracks: dict[int, Track],
@@ -133,21 +152,38 @@ def score_tracks(
     calibration: Calibration | None = None,
     params: MetricParams | None = None,
     guard_ids: set[int] | None = None,
+    where: str = "tracks",
 ) -> list[dict]:
-    """Per scored track: id, role, metrics (None = missing), covert score and verdict.
-    Guards are the tracks with role ``guard`` (or the ids in ``guard_ids``)."""
+    """Per scored track: id, role, metrics (None = missing), covert score, verdict and each
+    feature's contribution to the score. Guards are the tracks with role ``guard`` (or the
+    ids in ``guard_ids``). A track with fewer than 3 rows or shorter than MIN_SCORED_S gets
+    verdict ``insufficient`` and no score. ``where`` names the source in errors."""
     cal = calibration or Calibration.default()
+    p = params or MetricParams()
     gids = {i for i, tr in tracks.items() if tr.role == "guard"} | set(guard_ids or ())
     guards = [GuardTrack(tracks[i].t, tracks[i].xy) for i in sorted(gids) if i in tracks]
+    scored = [tid for tid in sorted(tracks) if tid not in gids and tracks[tid].role != "robot"]
+    if not scored:
+        raise TracksError(f"{where}: no track to score: every track ({len(tracks)}) is a guard "
+                          "or the robot (role column)")
+    if len(scored) > 1 and all(len(tracks[tid].t) == 1 for tid in scored):
+        raise TracksError(f"{where}: every track has a single row (tracks {scored[0]}, "
+                          f"{scored[1]}, ...): is track_id a row number? Each track needs "
+                          "its rows over time under one id")
+    ctx = map_context(grid, vhat, p)
     out = []
-    for tid in sorted(tracks):
+    for tid in scored:
         tr = tracks[tid]
-        if tid in gids or tr.role == "robot":
-            continue
         try:
-            m = track_metrics(grid, tr.t, tr.xy, guards, vhat, params).to_dict()
+            m = track_metrics(grid, tr.t, tr.xy, guards, vhat, p, context=ctx).to_dict()
         except MapError as exc:
-            raise MapError(f"track {tid}: {exc}") from None
+            raise MapError(f"{where}: track {tid}: {exc}") from None
+        if m["n_samples"] < 3 or m["duration_s"] < MIN_SCORED_S:
+            out.append({"track_id": tid, "role": tr.role, "metrics": m, "covert_score": None,
+                        "verdict": "insufficient", "contributions": {},
+                        "reason": f"{m['n_samples']} row(s) over {m['duration_s']:.1f} s; "
+                                  f"scoring needs 3 rows over {MIN_SCORED_S} s"})
+            continue
         score = cal.score(m)
         out.append(
             {
@@ -156,6 +192,7 @@ def score_tracks(
                 "metrics": m,
                 "covert_score": score,
                 "verdict": cal.verdict(score),
+                "contributions": cal.explain(m),
             }
         )
     return out

@@ -46,7 +46,7 @@ from darkpath.scorer.metrics import (
     sample_terms,
 )
 
-__all__ = ["ROLES", "AlertEvent", "OnlineParams", "OnlineScorer", "TrackState"]
+__all__ = ["ROLES", "AlertEvent", "OnlineParams", "OnlineScorer", "TrackState", "alert_message"]
 
 ROLES = ("guard", "intruder", "robot", "unknown")
 
@@ -72,6 +72,17 @@ class AlertEvent:
     intercept: tuple[float, float] | None = None
     reason: str = ""
     contributions: dict = field(default_factory=dict)
+
+
+def alert_message(ev: AlertEvent) -> str:
+    """One line: the alert, its score and the three cues that pushed it most."""
+    text = f"alert {ev.kind}: track {ev.track_id}, covert score {ev.score:.2f}"
+    top = sorted(ev.contributions.items(), key=lambda kv: -abs(kv[1]))[:3]
+    if top:
+        text += " (" + ", ".join(f"{k} {v:+.2f}" for k, v in top) + ")"
+    if ev.reason:
+        text += f"; {ev.reason}"
+    return text
 
 
 @dataclass
@@ -306,7 +317,8 @@ class OnlineScorer:
 
     def _event(self, kind: str, st: TrackState, t: float, reason: str = "") -> AlertEvent:
         target = self.intercept_target(st.track_id) if kind == "raised" else None
-        return AlertEvent(kind, st.track_id, t, st.score, st.metrics(), target, reason)
+        return AlertEvent(kind, st.track_id, t, st.score, st.metrics(), target, reason,
+                          self.calibration.explain(st.metrics()))
 
     # ---- queries ----------------------------------------------------------------------------
     def verdict(self, track_id: int) -> str:
@@ -348,7 +360,8 @@ class OnlineScorer:
         return float(x), float(y)
 
     def state(self) -> list[dict]:
-        """Every track: id, role, score, verdict, alerted, running metrics, intercept."""
+        """Every track: id, role, score, verdict, alerted, running metrics, each feature's
+        contribution to the score, intercept."""
         out = []
         for tid, st in self.tracks.items():
             out.append(
@@ -359,6 +372,7 @@ class OnlineScorer:
                     "verdict": self.verdict(tid),
                     "alerted": st.alerted,
                     "metrics": st.metrics(),
+                    "contributions": self.calibration.explain(st.metrics()) if st.current else {},
                     "intercept": self.intercept_target(tid) if st.alerted else None,
                 }
             )

@@ -32,7 +32,7 @@ from darkpath.schemas.models import (
 )
 from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
 from darkpath.scorer.feed import FRESH_TRACK_S, TrackFeed
-from darkpath.scorer.online import AlertEvent, OnlineScorer
+from darkpath.scorer.online import AlertEvent, OnlineScorer, alert_message
 
 ROBOT_POSE_FRESH_S = 2.0
 
@@ -51,6 +51,7 @@ def score_set(site: str, seq: int, t: float, scorer: OnlineScorer) -> ScoreSet:
                 covert_score=row["score"],
                 verdict=verdict,
                 metrics=metrics,
+                contributions=row["contributions"],
             )
         )
     return ScoreSet(site=site, seq=seq, t=t, scores=scores)
@@ -114,10 +115,12 @@ class ScorerService(Service):
             covert_score=float(ev.score),
             position=pos,
             evidence=evidence,
+            contributions=ev.contributions,
+            message=alert_message(ev),
         )
         self.put("", alert, self.alerts_pub)
         self.alerts_out += 1
-        self.log.info("alert %s: track %d, covert score %.2f %s", ev.kind, ev.track_id, ev.score, ev.reason)
+        self.log.info("%s", alert.message)
         if ev.kind == "raised" and ev.intercept is not None:
             self.publish_intercept(ev.track_id, ev.t, ev.intercept, float(ev.score))
 

@@ -5,12 +5,13 @@ time-expanded planner and sim.actors' steady walkers): no schedule is planned, n
 crouched, and the two labels' speeds overlap (covert dashes at 1.0-1.6 m/s and stands for
 long, overt strollers walk at 0.45-1.3 m/s and stand for a while too).
 
-Covert rule, per frame: at a cover point the intruder waits until the guard's field of view
-(facing its direction of motion, ±90°, obstacles ignored: he watches where the guard looks)
-has held off both him and the next leg for ``react_s``, then dashes the leg; he never waits
-longer than ``max_wait_s``. Cover points lie along the darkest route (scorer.dark_path, α
-= 6, on the grid inflated by the body radius) wherever it passes within ``cover_m`` of an
-obstacle, at least ``min_leg_m`` apart.
+Covert rule, per frame: at a cover point the intruder waits until the guard (facing his
+direction of motion, ±90°) has for ``react_s`` neither looked towards him or the next leg
+(walls ignored: the hider watches where the guard looks) nor seen any of the leg,
+then dashes the leg; he never waits longer than ``max_wait_s``. Cover points lie along the
+darkest route (scorer.dark_path, α = 6, on the grid inflated by the body radius) wherever it
+passes within ``cover_m`` of an obstacle in the darker 40 % of the site, at least
+``min_leg_m`` apart.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import numpy as np
 
 from darkpath.scorer.dark_path import dark_path
 from darkpath.scorer.grid import MapError, OccupancyGrid
+from darkpath.scorer.visibility import sentry_proximity_pairs
 from darkpath.sim.actors import (
     BODY_RADIUS,
     Actor,
@@ -36,8 +38,9 @@ from darkpath.sim.sites import clearance
 __all__ = ["dash_intruder", "stroller"]
 
 
-def _facing(guard: Actor, k: int, pts: np.ndarray, fov: float = np.pi) -> bool:
-    """Whether any of pts lies inside the guard's field of view at frame k."""
+def _faces(guard: Actor, k: int, pts: np.ndarray, fov: float = np.pi) -> bool:
+    """Whether any of pts lies inside the guard's field of view at frame k, walls ignored
+    (where he looks, as a hider watching him judges it)."""
     tr = guard.track
     if not tr.present[k]:
         return False
@@ -46,12 +49,30 @@ def _facing(guard: Actor, k: int, pts: np.ndarray, fov: float = np.pi) -> bool:
     return bool((off <= fov / 2).any())
 
 
+def _sees(grid: OccupancyGrid, guard: Actor, k: int, pts: np.ndarray) -> bool:
+    """Whether the guard sees any of pts at frame k (the sentry-visibility rule: ±90° about
+    his heading, line of sight)."""
+    tr = guard.track
+    if not tr.present[k]:
+        return False
+    g = np.array([[tr.x[k], tr.y[k]]])
+    if not grid.is_free_world(g)[0]:
+        return True  # in a doorway cell: assume he sees
+    n = len(pts)
+    vis, _ = sentry_proximity_pairs(grid, np.repeat(g, n, 0), np.full(n, tr.heading[k]), pts)
+    return bool(vis.any())
+
+
 def _cover_points(grid: OccupancyGrid, route: np.ndarray, cover_m: float, min_leg_m: float
                   ) -> np.ndarray:
-    """Indices into route (points every 0.05 m) of the cover points, last index included."""
+    """Indices into route (points every 0.05 m) of the cover points (within cover_m of an
+    obstacle, among the darker 40 % of the site by V̂), last index included."""
     clear = clearance(grid)
+    vh = general_visibility_hat(grid)
+    ranked = np.sort(vh[np.isfinite(vh)])
     rc = grid.world_to_cell(route)
-    near = clear[rc[:, 0], rc[:, 1]] <= cover_m
+    q = np.searchsorted(ranked, np.nan_to_num(vh[rc[:, 0], rc[:, 1]], nan=1.0)) / len(ranked)
+    near = (clear[rc[:, 0], rc[:, 1]] <= cover_m) & (q < 0.4)
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(route, axis=0).T))])
     stops = []
     last = 0.0
@@ -69,7 +90,7 @@ def dash_intruder(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, 
     rng = np.random.default_rng(seed)
     speed = float(rng.uniform(1.0, 1.6))
     react_s = float(rng.uniform(0.3, 0.9))
-    max_wait_s = float(rng.uniform(12.0, 25.0))
+    max_wait_s = float(rng.uniform(20.0, 40.0))
     cover_m = float(rng.uniform(0.7, 1.0))
     min_leg_m = float(rng.uniform(1.5, 3.0))
     safe = inflate(grid, BODY_RADIUS + 0.1)
@@ -91,7 +112,7 @@ def dash_intruder(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, 
         waited, clear_for = 0.0, 0.0
         look = leg[:: max(1, len(leg) // 6)]
         while k < n_frames and waited < max_wait_s and here > 0:
-            watched = _facing(guard, k, np.vstack([route[here], look]))
+            watched = _faces(guard, k, np.vstack([route[here], look])) or _sees(grid, guard, k, look)
             clear_for = 0.0 if watched else clear_for + 1 / fps
             if clear_for >= react_s:
                 break

@@ -2,8 +2,13 @@
 
 Scores every track of a tracks CSV (columns ``t,track_id,x,y`` and optionally ``role``; t in
 seconds, x, y in metres in the site frame; role ``guard`` marks a guard, ``robot`` the robot,
-neither is scored) and prints per-track metrics, covert score and verdict as JSON. Missing
-metrics (e.g. sentry visibility with no guard) are null and listed under ``missing``.
+neither is scored) and prints per-track metrics (scorer.metrics: every cue, with its rule),
+covert score, verdict and each feature's contribution to the score as JSON. Missing metrics
+(e.g. sentry visibility with no guard) are null and listed under ``missing``; a track too
+short to score has verdict ``insufficient``. Without a site or --calibration the default
+prior scores (scorer.classifier.Calibration.default). Bad input (a file of one row per
+track, guards only, times going backwards within a track, a map not containing the tracks)
+is a one-line error naming the file and the track.
 """
 
 from __future__ import annotations
@@ -38,19 +43,13 @@ def run(args: argparse.Namespace) -> int:
     cal_path = args.calibration
     cache = args.cache
     if args.site is not None:
-        import math
-
         from darkpath.common import site_or_exit
+        from darkpath.scorer.configure import metric_params
 
         site = site_or_exit(args.site)
         map_path = Path(site.map.path)
         sc = site.scorer
-        params = MetricParams(
-            fov=math.radians(sc.fov_deg),
-            max_range=sc.max_range_m,
-            d_max=sc.proximity_d_max_m,
-            alpha=sc.dark_path_alpha,
-        )
+        params = metric_params(sc)
         cal_path = cal_path or sc.calibration
         cache = cache or sc.visibility_cache
     else:
@@ -63,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
         tracks = read_tracks_csv(args.tracks)
         cal = Calibration.load(cal_path) if cal_path else Calibration.default()
         vis = load_or_build_general_visibility(grid, cache, _progress)
-        results = score_tracks(grid, tracks, normalised_visibility(vis), cal, params)
+        results = score_tracks(grid, tracks, normalised_visibility(vis), cal, params,
+                               where=str(args.tracks))
     except (MapError, TracksError, CalibrationError) as exc:
         raise CommandError(str(exc)) from None
     print_json(
@@ -71,7 +71,9 @@ def run(args: argparse.Namespace) -> int:
             "map": str(map_path),
             "tracks_file": str(args.tracks),
             "calibrated": cal_path is not None,
+            "calibration": str(cal_path) if cal_path else "default prior",
             "threshold": cal.threshold,
+            "features": list(cal.features),
             "tracks": results,
         }
     )

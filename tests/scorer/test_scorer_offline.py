@@ -150,3 +150,58 @@ def test_roc_auc():
     assert roc_auc(np.array([0.9, 0.8, 0.1, 0.2]), np.array([1, 1, 0, 0])) == 1.0
     assert roc_auc(np.array([0.5, 0.5]), np.array([1, 0])) == 0.5
     assert np.isnan(roc_auc(np.array([0.5]), np.array([1])))
+
+
+def _darkpath(*argv: str):
+    import os
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "darkpath", *argv], capture_output=True, text=True,
+                          timeout=300, env=dict(os.environ))
+
+
+def test_score_bad_input_is_one_clear_line_naming_file_and_track(site, tmp_path):
+    """Through the real command line: one row per track, guards only, times going back
+    inside a track, a map that does not hold the tracks: a message naming the file and the
+    track, exit status 2, no traceback."""
+    folder, _ = site
+    mp = str(folder / "map.yaml")
+    cases = {
+        "single.csv": ([[0.0, i, 2.0 + 0.1 * i, 3.0, ""] for i in range(1, 6)], "single row"),
+        "guards.csv": ([[0.0, 1, 2.0, 3.0, "guard"], [1.0, 1, 2.5, 3.0, "guard"]], "no track to score"),
+        "back.csv": ([[0.0, 3, 2.0, 3.0, ""], [1.0, 3, 2.5, 3.0, ""], [2.0, 3, 3.0, 3.0, ""],
+                      [1.5, 3, 3.5, 3.0, ""]], "track 3: time goes backwards"),
+        "away.csv": ([[float(k), 4, 60.0 + k, 3.0, ""] for k in range(5)], "track 4: .*outside the map"),
+    }
+    import re
+
+    for name, (rows, expect) in cases.items():
+        path = write_tracks(tmp_path / name, rows)
+        res = _darkpath("score", "--map", mp, "--tracks", str(path), "--cache", str(tmp_path / "c"))
+        assert res.returncode == 2, (name, res.stdout, res.stderr)
+        assert "Traceback" not in res.stderr, res.stderr
+        assert str(path) in res.stderr and re.search(expect, res.stderr), (name, res.stderr)
+
+
+def test_score_short_track_is_insufficient_and_scores_explain_themselves(site, tmp_path, capsys):
+    folder, grid = site
+    vhat = hall_vhat(grid)
+    t, xy = walk(dark_path(grid, START, GOAL, vhat, 6.0).xy, 0.8, 0.2)
+    rows = [[f"{a:.2f}", 2, f"{p[0]:.3f}", f"{p[1]:.3f}", ""] for a, p in zip(t, xy, strict=True)]
+    rows += [[0.0, 5, 3.0, 3.0, ""], [0.5, 5, 3.2, 3.0, ""]]  # two rows over half a second
+    csv = write_tracks(tmp_path / "tracks.csv", rows)
+    assert cli(score_cmd, ["score", "--map", str(folder / "map.yaml"), "--tracks", str(csv)]) == 0
+    out = {tr["track_id"]: tr for tr in json.loads(capsys.readouterr().out)["tracks"]}
+    assert out[5]["verdict"] == "insufficient" and out[5]["covert_score"] is None
+    c = out[2]["contributions"]
+    assert set(c) == set(json.loads(json.dumps(out[2]["contributions"])))
+    from darkpath.scorer.classifier import DEFAULT_FEATURES, Calibration
+
+    assert set(c) == set(DEFAULT_FEATURES)
+    cal = Calibration.default()
+    logit = cal.bias + sum(c.values())
+    assert out[2]["covert_score"] == pytest.approx(1 / (1 + np.exp(-logit)))
+    for k in ("gaze_contingency", "cover_stop_fraction", "relative_exposure", "stops_per_min",
+              "hidden_stop_fraction", "mean_visibility_quantile", "moving_speed"):
+        assert k in out[2]["metrics"]

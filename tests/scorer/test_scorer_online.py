@@ -178,3 +178,20 @@ def test_online_fed_sample_by_sample_equals_offline(hall):
     assert compared >= 18
     assert off["stops_per_min"] > 0 and off["gaze_contingency"] is not None
     assert sc.conformity(2) == pytest.approx(off["dark_path_conformity"], abs=1e-9)
+
+
+def test_alerts_and_state_carry_each_cues_contribution(hall):
+    from darkpath.scorer.online import alert_message
+
+    grid, vhat = hall
+    sc = OnlineScorer(grid, vhat, CAL, OnlineParams(min_duration_s=1.0))
+    events = []
+    for k in range(20):
+        events += sc.update(k * 0.5, [3], np.array([[1.0 + 0.2 * k, 8.2]]), np.zeros((1, 2)))
+    raised = [e for e in events if e.kind == "raised"]
+    assert raised and set(raised[0].contributions) == {"mean_general_visibility"}
+    assert raised[0].contributions["mean_general_visibility"] > 0  # the dark corridor pushed it
+    assert "mean_general_visibility +" in alert_message(raised[0])
+    row = sc.state()[0]
+    assert row["contributions"]["mean_general_visibility"] == pytest.approx(
+        CAL.explain(row["metrics"])["mean_general_visibility"])

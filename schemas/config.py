@@ -243,6 +243,10 @@ class ScorerConfig(_Section):
     visibility_cache: Path | None = None
     publish_hz: float = Field(2.0, gt=0, description="scores and intercept updates per second")
     update_hz: float = Field(10.0, gt=0, description="track sets scored per second (the rest skipped)")
+    guard_beat: list[tuple[float, float]] | None = Field(
+        None, min_length=3,
+        description="the guards' patrol loop (x, y metres) for `scorer calibrate --simulate`; "
+                    "None: generated on the map")
 
 
 class RobotConfig(_Section):

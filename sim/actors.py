@@ -28,6 +28,7 @@ __all__ = [
     "Actor",
     "Beat",
     "Track",
+    "beat_from_loop",
     "guard_actor",
     "make_beat",
     "overt_intruder",
@@ -261,15 +262,25 @@ def make_beat(grid: OccupancyGrid, rng: np.random.Generator, speed: float,
     return Beat(pts, arc, length, speed)
 
 
+def beat_from_loop(loop: np.ndarray, speed: float) -> Beat:
+    """A beat along a given closed loop of points (K >= 3, metres)."""
+    loop = np.asarray(loop, dtype=float).reshape(-1, 2)
+    if len(loop) < 3:
+        raise ValueError(f"a guard's beat needs at least 3 points, got {len(loop)}")
+    pts, arc = resample(loop, 0.02, closed=True)
+    return Beat(pts, arc, float(arc[-1] + np.linalg.norm(pts[-1] - pts[0])), speed)
+
+
 def guard_actor(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fps: float,
                 door: np.ndarray, t_enter: float, *, extent: tuple | None = None,
-                pause_probability: float = 0.5) -> Actor:
+                pause_probability: float = 0.5, route: np.ndarray | None = None) -> Actor:
     """A guard who walks in from ``door``, joins the beat and patrols it at a nearly constant
     speed, repeating; sometimes stops for a few seconds (the deviation a covert intruder must
-    re-plan for). info: beat, t_join, phase (arc length on the beat per frame, nan before)."""
+    re-plan for). ``route``: the beat's closed loop (K, 2) metres (a site's own), else one is
+    generated. info: beat, t_join, phase (arc length on the beat per frame, nan before)."""
     rng = np.random.default_rng(seed)
     speed = float(rng.uniform(1.0, 1.25))
-    beat = make_beat(grid, rng, speed, extent=extent)
+    beat = make_beat(grid, rng, speed, extent=extent) if route is None else beat_from_loop(route, speed)
     j = int(np.argmin(np.sum((beat.points - door) ** 2, axis=1)))
     entry = _route(grid, np.asarray(door, float), beat.points[j])
     entry_pts, _ = resample(entry, 0.02)

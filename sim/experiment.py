@@ -156,7 +156,7 @@ class Scenario:
 
 def simulate(site: Site, *, label: str, seed: int, duration_s: float | None = None,
              fps: float = 15.0, walkers: int = 0, standing_guards: int = 0, robots: int = 0,
-             family: str = "plan") -> Scenario:
+             family: str = "plan", beat: np.ndarray | None = None) -> Scenario:
     """The actors of one run (no rendering): a guard who walks in after ~3 s (the first
     frames are empty, for background training) and patrols; then the intruder (the second
     entity to enter) from START to GOAL; optional others."""
@@ -175,7 +175,7 @@ def simulate(site: Site, *, label: str, seed: int, duration_s: float | None = No
     n_max = round((duration_s or (MAX_DURATION_S_LARGE if big else MAX_DURATION_S)) * fps)
     t_guard = float(rng.uniform(2.8, 3.6))
     guard = guard_actor(1, seed * 10 + 1, st.grid, n_max, fps, door, t_guard,
-                        extent=st.extent)
+                        extent=st.extent, route=beat)
     # the paper's protocol: the guard is already patrolling his beat when the intruder enters
     t_int = min(guard.info["t_join"], n_max / fps) + float(rng.uniform(2.0, 6.0))
     if family == "dash":

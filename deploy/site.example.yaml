@@ -96,7 +96,9 @@ scorer:
   max_range_m: null               # optional sight range
   proximity_d_max_m: 10.0         # proximity = 1 - d / d_max, clipped to [0, 1]
   dark_path_alpha: 4.0            # covert path transform weight of visibility
-  calibration: null               # JSON from `darkpath scorer calibrate --runs DIR`
+  calibration: null               # JSON from `darkpath scorer calibrate --runs DIR` (labelled
+                                  # runs) or `--simulate N --site S` (simulated on this map);
+                                  # null: the default prior (cross-family validated)
   threshold: 0.5                  # covert-score threshold when no calibration is given
   alert_margin: 0.05              # hysteresis around the threshold
   min_track_s: 8.0                # no verdict on tracks younger than this
@@ -106,6 +108,8 @@ scorer:
   visibility_cache: null          # folder for the generalized map cache (default .darkpath-cache)
   publish_hz: 2.0                 # scores and intercept updates per second
   update_hz: 10.0                 # track sets scored per second (fusion publishes faster)
+  guard_beat: null                # the guards' patrol loop [[x, y], ...] metres (>= 3 points)
+                                  # for `scorer calibrate --simulate`; null: generated on the map
 
 robot:
   enabled: true

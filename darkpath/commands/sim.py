@@ -20,6 +20,9 @@ def add_parser(sub) -> None:
     e.add_argument("--duration", type=float, default=None,
                    help="seconds per run (default: until the intruder reaches the goal)")
     e.add_argument("--workers", type=int, default=None, help="parallel processes (default 2)")
+    e.add_argument("--family", choices=["plan", "dash"], default="plan",
+                   help="behaviour family: plan (planned hiding, steady walkers) or dash "
+                        "(wait behind cover then dash, strollers)")
     r = ssub.add_parser("run", help="write one run folder")
     r.add_argument("--out", type=Path, required=True)
     r.add_argument("--label", choices=["covert", "overt"], required=True)
@@ -31,6 +34,7 @@ def add_parser(sub) -> None:
     r.add_argument("--walkers", type=int, default=0, help="ordinary walkers to add")
     r.add_argument("--standing-guards", type=int, default=0)
     r.add_argument("--robots", type=int, default=0, help="friendly robots to add")
+    r.add_argument("--family", choices=["plan", "dash"], default="plan", help="behaviour family")
     p.set_defaults(func=run)
 
 
@@ -42,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
         if args.sim_command == "experiment":
             paths = make_experiment(args.out, runs=args.runs, site=args.site, seed=args.seed,
                                     duration_s=args.duration, progress=print_progress,
-                                    workers=args.workers)
+                                    workers=args.workers, family=args.family)
         else:
             def show(f: float) -> None:
                 sys.stderr.write(f"\r[{100 * f:5.1f}%] {args.out}")
@@ -51,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
             paths = [make_run(args.out, site=args.site, label=args.label, seed=args.seed,
                               duration_s=args.duration, fps=args.fps, site_seed=args.site_seed,
                               walkers=args.walkers, standing_guards=args.standing_guards,
-                              robots=args.robots, progress=show)]
+                              robots=args.robots, progress=show, family=args.family)]
             sys.stderr.write("\n")
     except (ExperimentError, ValueError) as exc:
         print(f"darkpath sim: {exc}", file=sys.stderr)

@@ -12,6 +12,11 @@ import pytest
 from darkpath.scorer.classifier import PAPER_FEATURES, feature_matrix
 from darkpath.scorer.experiment import calibrate_runs, run_experiment, score_runs
 
+# the paper's two metrics and the speed while moving: on this simulator's family speed
+# separates by construction, so this is the within-family (paper's protocol) feature set; the
+# default features are chosen across families and checked below too
+PROTOCOL_FEATURES = (*PAPER_FEATURES, "moving_speed")
+
 
 @pytest.fixture(scope="module")
 def experiment(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
@@ -27,7 +32,7 @@ def experiment(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 
 def test_classified_with_a_threshold_from_other_runs(experiment: tuple[Path, Path], tmp_path: Path) -> None:
     test, held = experiment
-    cal = calibrate_runs(held)
+    cal = calibrate_runs(held, PROTOCOL_FEATURES)
     res = run_experiment(test, tmp_path / "figures", cal, log=lambda s: None)
     right = int(((np.array([r.label == "covert" for r in res.results])) == res.predicted_covert).sum())
     print(f"{right}/16 right, AUC {res.auc:.3f}")
@@ -37,6 +42,10 @@ def test_classified_with_a_threshold_from_other_runs(experiment: tuple[Path, Pat
     names = {p.name for p in res.files}
     assert {"fig4_sentry_visibility.png", "fig5_general_visibility.png", "runs.csv"} <= names
     assert all(p.stat().st_size > 10_000 for p in res.files if p.suffix == ".png")
+    # the default (cross-family) features on the same protocol: ranked nearly as well
+    res_default = run_experiment(test, tmp_path / "default", calibrate_runs(held), log=lambda s: None)
+    print(f"default features: AUC {res_default.auc:.3f}, accuracy {res_default.accuracy:.3f}")
+    assert res_default.auc >= 0.9
 
 
 def test_covert_runs_stay_out_of_the_guards_view(experiment: tuple[Path, Path]) -> None:

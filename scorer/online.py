@@ -300,7 +300,8 @@ class OnlineScorer:
         if st.route[0] is None or not np.array_equal(st.route[0], end) or len(st.path) < 2:
             st.route = (end, path_metrics(self.ctx, m, st.path, conformity=False)[0])
         tm = st.sums.fill(TrackMetrics(st.sums.n, t - st.first_t), m)
-        st.current = finish(tm, st.route[1], math.nan).to_dict()
+        d = finish(tm, st.route[1], math.nan).to_dict()
+        st.current = {k: v for k, v in d.items() if k != "missing"}  # numbers (None: missing)
 
     def _verdict(self, st: TrackState, t: float) -> AlertEvent | None:
         cal = self.calibration

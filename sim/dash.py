@@ -2,8 +2,8 @@
 the guard to look away and then dashes upright to the next cover, and overt strollers who
 wander at any pace and stop to look at things. Independent of the first family (sim.covert's
 time-expanded planner and sim.actors' steady walkers): no schedule is planned, nothing is
-crouched, and the two labels' speeds overlap (covert dashes at 1.0-1.6 m/s and stands for
-long, overt strollers walk at 0.45-1.3 m/s and stand for a while too).
+crouched, and the two labels' speeds overlap (covert dashes at 0.8-1.5 m/s and stands for
+long, overt strollers walk at 0.5-1.4 m/s and stand for a while too).
 
 Covert rule, per frame: at a cover point the intruder waits until the guard (facing his
 direction of motion, ±90°) has for ``react_s`` neither looked towards him or the next leg
@@ -88,7 +88,7 @@ def dash_intruder(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, 
     """START -> GOAL from cover to cover, dashing while the guard looks away (module
     docstring). info: t_done, waits (seconds per cover point), dash_speed."""
     rng = np.random.default_rng(seed)
-    speed = float(rng.uniform(1.0, 1.6))
+    speed = float(rng.uniform(0.8, 1.5))
     react_s = float(rng.uniform(0.3, 0.9))
     max_wait_s = float(rng.uniform(20.0, 40.0))
     cover_m = float(rng.uniform(0.7, 1.0))
@@ -139,7 +139,7 @@ def stroller(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fps: 
              start: np.ndarray, goal: np.ndarray, t_enter: float, role: str = "intruder"
              ) -> Actor:
     """START -> GOAL by way of 1-3 things to look at (free points anywhere, next to an
-    obstacle or in the open), standing at each for 2-10 s; walks at 0.45-1.3 m/s, with a
+    obstacle or in the open), standing at each for 2-10 s; walks at 0.5-1.4 m/s, with a
     small lateral wander and a pace that drifts by up to ±15 %."""
     rng = np.random.default_rng(seed)
     safe = inflate(grid, BODY_RADIUS + 0.2)
@@ -148,7 +148,7 @@ def stroller(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fps: 
     # visit the sights in the order they lie along START -> GOAL
     direction = np.asarray(goal, float) - np.asarray(start, float)
     sights.sort(key=lambda p: float(np.dot(p - start, direction)))
-    v0 = float(rng.uniform(0.45, 1.3))
+    v0 = float(rng.uniform(0.5, 1.4))
     pos: list[np.ndarray] = []
     points = [np.asarray(start, float), *sights, np.asarray(goal, float)]
     for i in range(len(points) - 1):

@@ -158,3 +158,34 @@ def test_bad_arguments_are_refused(tmp_path):
         make_run(tmp_path, label="overt", seed=1, duration_s=1.0)
     with pytest.raises(ValueError, match="site"):
         make_run(tmp_path, site="moon", label="overt", seed=1)
+
+
+def test_dash_family_hides_differently_and_speeds_overlap():
+    """The second family: covert intruders wait at cover and dash upright; overt strollers
+    stop to look at things. Covert and overt speeds overlap (a dasher moves faster than many
+    strollers), and the covert runs spend more of their time stopped next to cover."""
+    from darkpath.scorer.metrics import GuardTrack, track_metrics
+
+    site = arena()
+    vhat = general_visibility_hat(site.grid)
+    mean = {"covert": [], "overt": []}
+    cover = {"covert": [], "overt": []}
+    drawn = {"covert": [], "overt": []}
+    for i in range(20):
+        label = LABELS[i % 2]
+        sc = simulate(site, label=label, seed=300 + i, family="dash")
+        assert not sc.intruder.track.crouched.any()  # nobody crouches in this family
+
+        def samples(actor, n=sc.n_frames):
+            k = np.flatnonzero(actor.track.present[:n])[::3]
+            return k / 15.0, np.stack([actor.track.x[k], actor.track.y[k]], 1)
+
+        m = track_metrics(site.grid, *samples(sc.intruder), [GuardTrack(*samples(sc.guard))], vhat)
+        mean[label].append(m.mean_speed)
+        drawn[label].append(sc.intruder.info["dash_speed" if label == "covert" else "speed"])
+        cover[label].append(m.cover_stop_fraction)
+    for speed in (drawn, mean):  # the speeds overlap (walking pace drawn; mean over the run)
+        assert max(speed["overt"]) > min(speed["covert"]) and max(speed["covert"]) > min(speed["overt"])
+    assert np.median(cover["covert"]) > np.median(cover["overt"])
+    with pytest.raises(ExperimentError, match="family"):
+        simulate(site, label="covert", seed=1, family="ninja")

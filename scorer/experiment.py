@@ -94,6 +94,13 @@ def calibrate_runs(
     return calibrate(feature_matrix([r.metrics for r in results], features), _labels(results), features)
 
 
+def _margin(cal: Calibration, x: np.ndarray) -> np.ndarray:
+    """Logit minus the threshold's logit: ranks like the score without saturated ties, and is
+    comparable between the calibrations of a leave-one-out."""
+    thr = min(max(cal.threshold, 1e-12), 1 - 1e-12)
+    return cal.logits(x) - np.log(thr / (1 - thr))
+
+
 @dataclass
 class ExperimentResult:
     results: list[RunResult]
@@ -154,7 +161,7 @@ def run_experiment(
     if calibration is not None:
         scores = calibration.scores(x)
         pred = scores >= calibration.threshold
-        ranks = calibration.logits(x)
+        ranks = _margin(calibration, x)
         source = "given calibration"
     else:
         scores = np.full(len(results), np.nan)
@@ -164,11 +171,11 @@ def run_experiment(
             rest = np.arange(len(results)) != i
             cal = calibrate(x[rest], y[rest], feats)
             scores[i] = cal.scores(x[i : i + 1])[0]
-            ranks[i] = cal.logits(x[i : i + 1])[0]
+            ranks[i] = _margin(cal, x[i : i + 1])[0]
             pred[i] = scores[i] >= cal.threshold
         source = "leave-one-out calibration"
     accuracy = float((pred == y).mean())
-    auc = roc_auc(ranks, y)  # the logit ranks like the score without saturated ties
+    auc = roc_auc(ranks, y)
     feature_auc = {}
     for j, f in enumerate(feats):
         ok = np.isfinite(x[:, j])

@@ -1,0 +1,72 @@
+"""The covert score's features, model and default prior, chosen by the cross-family protocol.
+
+1. On the selection seeds: every subset (1-5) of a shortlist of hiding cues and every L2 in a
+   grid, scored by the worse direction's mean cross-family AUC (calibrate on one behaviour
+   family, score the other, per seed); the best is printed.
+2. On held-out seeds: that choice's cross-family AUC (mean ± std, min, per seed).
+3. The prior: the choice fitted on both families of the selection seeds together, its AUC on
+   each family of the held-out seeds (the numbers Calibration.default() carries).
+
+    python bench/cross_family.py --out /tmp/xf --select 0,1,2,3,4 --test 5,6,7,8,9
+
+Runs are simulated (no rendering) under --out when absent and reused when present.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+
+import numpy as np
+
+from darkpath.commands.experiment import family_sets
+from darkpath.scorer.classifier import calibrate, feature_matrix
+from darkpath.scorer.experiment import _labels, cross_family, roc_auc
+
+SHORTLIST = ("cover_stop_fraction", "mean_visibility_quantile", "stops_per_min",
+             "relative_exposure", "gaze_contingency", "time_in_view_fraction",
+             "hidden_stop_fraction", "mean_sentry_proximity")
+L2_GRID = (1.0, 4.0, 16.0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--select", default="0,1,2,3,4")
+    ap.add_argument("--test", default="5,6,7,8,9")
+    ap.add_argument("--n", type=int, default=16)
+    ap.add_argument("--site", default="arena")
+    a = ap.parse_args()
+    sel = tuple(int(s) for s in a.select.split(","))
+    test = tuple(int(s) for s in a.test.split(","))
+    sets = family_sets(a.out, ("plan", "dash"), sel, a.n, a.site)
+    trials = []
+    for k in range(1, 6):
+        for sub in itertools.combinations(SHORTLIST, k):
+            for l2 in L2_GRID:
+                trials.append((cross_family(sets, sub, l2).worst_mean, l2, sub))
+    trials.sort(key=lambda r: -r[0])
+    for worst, l2, sub in trials[:5]:
+        print(f"selection seeds {sel}: worst-direction mean AUC {worst:.3f}  L2 {l2}  {sub}")
+    _, l2, feats = trials[0]
+    held = family_sets(a.out, ("plan", "dash"), test, a.n, a.site)
+    res = cross_family(held, feats, l2)
+    for d, s in res.summary().items():
+        per = " ".join(f"{v:.3f}" for v in res.auc[d])
+        print(f"held-out seeds {test}: {d:<11} AUC {s['mean']:.3f} ± {s['std']:.3f} "
+              f"(min {s['min']:.3f}; {per})")
+    pooled = [r for v in sets.values() for r in v]
+    prior = calibrate(feature_matrix([r.metrics for r in pooled], feats), _labels(pooled), feats, l2)
+    print("prior:", prior.to_json().replace("\n", " "))
+    for fam in ("plan", "dash"):
+        aucs = []
+        for s in test:
+            runs = held[(fam, s)]
+            aucs.append(roc_auc(prior.logits(feature_matrix([r.metrics for r in runs], feats)),
+                                _labels(runs)))
+        print(f"prior on held-out {fam}: AUC {np.mean(aucs):.3f} ± {np.std(aucs):.3f} "
+              f"(min {np.min(aucs):.3f})")
+
+
+if __name__ == "__main__":
+    main()

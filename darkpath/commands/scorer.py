@@ -52,6 +52,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     from darkpath.scorer.classifier import DEFAULT_FEATURES, PAPER_FEATURES
     from darkpath.scorer.experiment import calibrate_runs
 
+    features: tuple[str, ...]
     if args.features is None:
         features = DEFAULT_FEATURES
     elif args.features == "paper":
@@ -75,6 +76,7 @@ def run_calibrate_simulated(args: argparse.Namespace) -> int:
     import sys
     import time
 
+    import numpy as np
     import yaml
 
     from darkpath.scorer.classifier import Calibration, CalibrationError
@@ -106,7 +108,7 @@ def run_calibrate_simulated(args: argparse.Namespace) -> int:
                 cal = cached
                 print(f"map unchanged: using {out} (--force to simulate again)", file=sys.stderr)
         if cal is None:
-            beat = site.scorer.guard_beat
+            beat = None if site.scorer.guard_beat is None else np.asarray(site.scorer.guard_beat)
             cal = simulate_calibration(grid, normalised_visibility(vis), args.simulate,
                                        metric_params(site.scorer), beat=beat, seed=args.seed,
                                        workers=args.workers, progress=run_progress)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+from pathlib import Path
 
 import numpy as np
 
@@ -58,6 +59,7 @@ def main() -> None:
     pooled = [r for v in sets.values() for r in v]
     prior = calibrate(feature_matrix([r.metrics for r in pooled], feats), _labels(pooled), feats, l2)
     print("prior:", prior.to_json().replace("\n", " "))
+    prior.save(Path(a.out) / "prior.json")
     for fam in ("plan", "dash"):
         aucs = []
         for s in test:

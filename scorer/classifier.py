@@ -2,9 +2,10 @@
 
 score = sigmoid(b + Σ w_i · z_i), z_i = (x_i - mean_i) / std_i over the chosen features; the
 contribution of feature i is w_i · z_i (positive: it pushed towards covert), shown with every
-score and alert. Default features (scorer.metrics defines each): the visibility quantile of
-where the track spends its time, stops per minute, and motion contingent on the guard's
-gaze. They were chosen by the cross-family protocol (calibrate on
+score and alert. Default features (scorer.metrics defines each): time stopped in dark cells
+next to cover, the visibility quantile of where the track spends its time, exposure against
+the shortest route between the same end points, and motion contingent on the guard's gaze.
+They were chosen by the cross-family protocol (calibrate on
 one simulated behaviour family, test on the other, both ways, several seeds) and not by any
 within-family figure: the paper's two metrics and speed separate one family and fail, or
 flip, on the other (a hider who dashes between covers is faster than a stroller).
@@ -47,8 +48,9 @@ COVERT_DIRECTION = {
     "stops_per_min": 1,
 }
 # chosen by the cross-family protocol (darkpath experiment --cross-family; bench/RESULTS.md)
-DEFAULT_FEATURES = ("mean_visibility_quantile", "stops_per_min", "gaze_contingency")
-DEFAULT_L2 = 16.0
+DEFAULT_FEATURES = ("cover_stop_fraction", "mean_visibility_quantile", "relative_exposure",
+                    "gaze_contingency")
+DEFAULT_L2 = 4.0
 
 
 class CalibrationError(ValueError):
@@ -71,8 +73,9 @@ class Calibration:
         L2 DEFAULT_L2) on 160 simulated arena runs of both behaviour families (seeds 0-4,
         16 each: `darkpath experiment --cross-family`), so that it is not fitted to one
         way of hiding; validated on seeds 5-9 and on the office (bench/RESULTS.md)."""
-        return Calibration(DEFAULT_FEATURES, (0.5133, 4.896, 0.1103), (0.1480, 3.285, 0.2573),
-                           (-0.8540, 0.6932, 0.3069), 0.007461, 0.5455, 160)
+        return Calibration(DEFAULT_FEATURES, (0.1387, 0.5133, 0.01258, 0.1073),
+                           (0.1751, 0.1480, 0.1077, 0.2476), (0.5616, -0.7081, -1.0788, 0.3710),
+                           0.2135, 0.4377, 160)
 
     def contributions(self, x: np.ndarray) -> np.ndarray:
         """(N, F) features -> (N, F) w_i · z_i: how much each feature pushed the score's logit

@@ -5,7 +5,8 @@ ways of feeding agree to rounding. Per sample:
 
 - w_i = min(t_i - t_{i-1}, max_dt_s), w_0 = 0: the time the sample stands for;
 - v_i = |p_i - p(t_i - speed_lag_s)| / speed_lag_s: the speed over the past lag (causal;
-  clamped at the track's first sample), moving_i = v_i >= stopped_speed;
+  clamped at the track's first sample; 1 s: 5 cm of tracking jitter moves a standing person
+  by about 0.07 m/s), moving_i = v_i >= stopped_speed;
 - d_i = |p_i - p_{i-1}|: the step length;
 - V̂_i the normalised generalized visibility at the cell, q_i its quantile among the map's
   free cells (0 the darkest, 1 the most open: the same meaning on every site);
@@ -103,7 +104,7 @@ class MetricParams:
     guard_time_tolerance: float = 0.5
     heading_smooth_s: float = 1.0
     heading_min_speed: float = 0.2
-    speed_lag_s: float = 0.5
+    speed_lag_s: float = 1.0
     slow_speed: float = 0.5
     stopped_speed: float = 0.15
     max_dt_s: float = 1.0

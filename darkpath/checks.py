@@ -15,10 +15,11 @@ from darkpath.schemas.config import SiteConfig
 MIN_DET = 1e-12
 
 
-def map_problems(site: SiteConfig) -> list[str]:
+def map_problems(site: SiteConfig, map_needed: bool = True) -> list[str]:
+    """``map_needed`` False: a camera host, whose edge runs without the map if it lacks it."""
     from darkpath.scorer.grid import MapError, load_map
 
-    if site.map is None:  # a camera host's file: the core checks the map
+    if site.map is None or (not map_needed and not site.map.path.is_file()):
         return []
     try:
         grid = load_map(site.map.path)
@@ -71,8 +72,8 @@ def credential_problems(site: SiteConfig) -> tuple[list[str], list[str]]:
     return problems, present
 
 
-def site_problems(site: SiteConfig) -> tuple[list[str], list[str]]:
-    """(problems, notes) of a schema-valid site."""
+def site_problems(site: SiteConfig, map_needed: bool = True) -> tuple[list[str], list[str]]:
+    """(problems, notes) of a schema-valid site (``map_needed``: see map_problems)."""
     cred, present = credential_problems(site)
     notes = []
     if site.zenoh.secured:
@@ -80,4 +81,4 @@ def site_problems(site: SiteConfig) -> tuple[list[str], list[str]]:
     else:
         notes.append("security: OFF — anyone who reaches the router may publish "
                      "(`darkpath secure init --site SITE`)")
-    return map_problems(site) + camera_problems(site) + cred, notes
+    return map_problems(site, map_needed) + camera_problems(site) + cred, notes

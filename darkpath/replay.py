@@ -31,7 +31,7 @@ from darkpath.schemas.config import SiteConfig
 from darkpath.schemas.tracks import TRACK_FRESH_S
 from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
 from darkpath.scorer.feed import TrackFeed
-from darkpath.scorer.online import AlertEvent, OnlineScorer
+from darkpath.scorer.online import AlertEvent, OnlineScorer, alert_message
 from darkpath.trackscsv import HEADER, FrameRows
 
 Progress = Callable[[float, str], None]
@@ -62,7 +62,8 @@ def _event_row(ev: AlertEvent, scorer: OnlineScorer) -> dict:
     st = scorer.tracks.get(ev.track_id)
     return {"t": ev.t, "track_id": ev.track_id, "state": ev.kind, "covert_score": ev.score,
             "position": None if st is None else [float(st.xy[0]), float(st.xy[1])],
-            "reason": ev.reason, "evidence": _clean(ev.metrics)}
+            "reason": ev.reason, "evidence": _clean(ev.metrics), "contributions": ev.contributions,
+            "message": alert_message(ev)}
 
 
 def _clean(metrics: dict) -> dict:

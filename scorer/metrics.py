@@ -5,7 +5,8 @@ ways of feeding agree to rounding. Per sample:
 
 - w_i = min(t_i - t_{i-1}, max_dt_s), w_0 = 0: the time the sample stands for;
 - v_i = |p_i - p(t_i - speed_lag_s)| / speed_lag_s: the speed over the past lag (causal;
-  clamped at the track's first sample), moving_i = v_i >= stopped_speed;
+  clamped at the track's first sample; 1 s: 5 cm of tracking jitter moves a standing person
+  by about 0.07 m/s), moving_i = v_i >= stopped_speed;
 - d_i = |p_i - p_{i-1}|: the step length;
 - V̂_i the normalised generalized visibility at the cell, q_i its quantile among the map's
   free cells (0 the darkest, 1 the most open: the same meaning on every site);
@@ -29,6 +30,8 @@ Metrics (G = the samples with a guard on site; Σ_A w means Σ over samples in A
   while he looks (about 0 for someone who ignores the guard); missing unless both sides
   hold at least min_gaze_s;
 - watched_fraction = Σ_G w·watched / Σ_G w;
+- hidden_stop_fraction = Σ_G w·¬moving·watched·¬seen / Σ_G w: standing still where the guard
+  looks but cannot see (behind cover from him), over the time a guard was on site;
 - cover_stop_fraction = Σ w·¬moving·cover·[q < dark_quantile] / Σ w: time stopped in a dark
   cell next to cover, over the track's time;
 - track_exposure = Σ d·q / Σ d (exposure per metre walked); route_exposure the same along
@@ -101,7 +104,7 @@ class MetricParams:
     guard_time_tolerance: float = 0.5
     heading_smooth_s: float = 1.0
     heading_min_speed: float = 0.2
-    speed_lag_s: float = 0.5
+    speed_lag_s: float = 1.0
     slow_speed: float = 0.5
     stopped_speed: float = 0.15
     max_dt_s: float = 1.0
@@ -166,6 +169,7 @@ class TrackMetrics:
     mean_visibility_quantile: float = math.nan
     gaze_contingency: float = math.nan
     watched_fraction: float = math.nan
+    hidden_stop_fraction: float = math.nan
     cover_stop_fraction: float = math.nan
     track_exposure: float = math.nan
     route_exposure: float = math.nan
@@ -347,6 +351,7 @@ class Sums:
     moving_watched: float = 0.0
     w_away: float = 0.0
     moving_away: float = 0.0
+    hidden_stop: float = 0.0
     was_moving: bool = True
     has_vhat: bool = False
 
@@ -384,6 +389,7 @@ class Sums:
         self.moving_watched += float(np.sum(wa * mv))
         self.w_away += float(np.sum(wb))
         self.moving_away += float(np.sum(wb * mv))
+        self.hidden_stop += float(np.sum(wa * st * (1.0 - terms["seen"])))
 
     def fill(self, m: TrackMetrics, p: MetricParams) -> TrackMetrics:
         def ratio(a: float, b: float) -> float:
@@ -394,6 +400,7 @@ class Sums:
             m.time_in_view_fraction = ratio(self.seen, self.w_guard)
             m.time_in_view_s = self.seen
             m.watched_fraction = ratio(self.w_watched, self.w_guard)
+            m.hidden_stop_fraction = ratio(self.hidden_stop, self.w_guard)
             if self.w_watched >= p.min_gaze_s and self.w_away >= p.min_gaze_s:
                 m.gaze_contingency = (self.moving_away / self.w_away
                                       - self.moving_watched / self.w_watched)

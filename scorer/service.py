@@ -33,13 +33,13 @@ from darkpath.schemas.models import (
 from darkpath.schemas.tracks import TRACK_FRESH_S
 from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
 from darkpath.scorer.feed import TrackFeed
-from darkpath.scorer.online import AlertEvent, OnlineScorer
+from darkpath.scorer.online import AlertEvent, OnlineScorer, alert_message
 from darkpath.scorer.roles import RoleOverrides
 
 ROBOT_POSE_FRESH_S = 2.0
 
 
-def score_set(site: str, seq: int, t: float, scorer: OnlineScorer) -> ScoreSet:
+def score_set(site: str, seq: int, t: float, scorer: OnlineScorer, epoch: int = 0) -> ScoreSet:
     scores = []
     for row in scorer.state():
         verdict = row["verdict"] if row["verdict"] in ("covert", "overt") else "unknown"
@@ -53,9 +53,10 @@ def score_set(site: str, seq: int, t: float, scorer: OnlineScorer) -> ScoreSet:
                 covert_score=row["score"],
                 verdict=verdict,
                 metrics=metrics,
+                contributions=row["contributions"],
             )
         )
-    return ScoreSet(site=site, seq=seq, t=t, scores=scores)
+    return ScoreSet(site=site, epoch=epoch, seq=seq, t=t, scores=scores)
 
 
 class ScorerService(Service):
@@ -128,10 +129,12 @@ class ScorerService(Service):
             covert_score=float(ev.score),
             position=pos,
             evidence=evidence,
+            contributions=ev.contributions,
+            message=alert_message(ev),
         )
         self.put("", alert, self.alerts_pub)
         self.alerts_out += 1
-        self.log.info("alert %s: track %d, covert score %.2f %s", ev.kind, ev.track_id, ev.score, ev.reason)
+        self.log.info("%s", alert.message)
         if ev.kind == "raised" and ev.intercept is not None:
             self.publish_intercept(ev.track_id, ev.t, ev.intercept, float(ev.score))
 
@@ -175,7 +178,7 @@ class ScorerService(Service):
             await asyncio.sleep(period)
             self.seq += 1
             t = self.t if np.isfinite(self.t) else 0.0
-            self.put("", score_set(self.site.site, self.seq, t, self.scorer), self.scores_pub)
+            self.put("", score_set(self.site.site, self.seq, t, self.scorer, self.epoch), self.scores_pub)
             for tid, st in list(self.scorer.tracks.items()):
                 # a track unseen for a while has no fresh prediction: the robot keeps its goal
                 if st.alerted and st.last_t >= self.t - TRACK_FRESH_S:

@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         print(str(exc))
         return 2
     print(summary(cfg))
-    problems, notes = site_problems(cfg)
+    problems, notes = site_problems(cfg, map_needed=not args.camera)
     for n in notes:
         print(f"  {n}")
     if problems:

@@ -68,6 +68,7 @@ class Login:
 
 class ConsoleService(Service):
     name = "console"
+    identity = "operator"  # it reads everything and puts the roles its operators set (bus/acl.py)
 
     def __init__(self, site, instance: str | None = None, on_ready=None) -> None:  # type: ignore[no-untyped-def]
         super().__init__(site, instance)

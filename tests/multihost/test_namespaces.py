@@ -47,8 +47,6 @@ class Deployment:
         ep = f"tcp/{net.core_ip}:{PORT}"
         self.core_site = write_site(folder / "core" / "site.yaml", SITE, [ep], with_map=True,
                                     router_listen=[ep])
-        data = (folder / "core" / "site.yaml").read_text() + "fusion: {cycle_hz: 20}\n"
-        self.core_site.write_text(data)
         self.cam_sites = []
         for i in range(len(net.cams)):
             video = write_video(folder / f"cam{i}" / f"cam{i}.avi", seed=i)

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from darkpath.edge.configure import edge_params
-from darkpath.edge.pipeline import EdgePipeline
+from darkpath.edge.pipeline import BlobArrays, EdgePipeline
 from darkpath.edge.sources import Frame, open_source
 from darkpath.fusion.configure import tracker_from_site
 from darkpath.fusion.tracker import CONFIRMED, TrackTable
@@ -30,6 +30,7 @@ from darkpath.scorer.online import AlertEvent, OnlineScorer
 from darkpath.scorer.service import FRESH_TRACK_S
 
 Progress = Callable[[float, str], None]
+FrameHook = Callable[[float, str, np.ndarray, EdgePipeline, BlobArrays], None]
 
 
 @dataclass
@@ -78,7 +79,8 @@ class SiteReplay:
         self.last_frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.final: dict[int, dict] = {}
 
-    def run(self, out_dir: Path, on_cycle: Callable[[float, TrackTable], None] | None = None) -> ReplayResult:
+    def run(self, out_dir: Path, on_cycle: Callable[[float, TrackTable], None] | None = None,
+            on_frame: FrameHook | None = None, max_frames: int | None = None) -> ReplayResult:
         out_dir.mkdir(parents=True, exist_ok=True)
         site = self.site
         t_wall = time.perf_counter()
@@ -154,9 +156,13 @@ class SiteReplay:
                 blobs = self.pipelines[name].process(img)
                 self.tracker.push(name, seqs[name], t, blobs.ground_xy, blobs.marker, blobs.foot_hidden)
                 self.last_frames[name] = (img, blobs.bbox)
+                if on_frame is not None:
+                    on_frame(t, name, img, self.pipelines[name], blobs)
                 seqs[name] += 1
                 frames += 1
                 t_last = t
+                if max_frames is not None and frames >= max_frames:
+                    break
                 if self.progress is not None and frames % 100 == 0:
                     self.progress(frames / total, "frames")
             if next_cycle is not None:
@@ -200,5 +206,7 @@ def _write_outputs(r: ReplayResult) -> None:
             fh.write(json.dumps(i) + "\n")
 
 
-def replay_site(site: SiteConfig, out_dir: Path, progress: Progress | None = None) -> ReplayResult:
-    return SiteReplay(site, progress).run(out_dir)
+def replay_site(site: SiteConfig, out_dir: Path, progress: Progress | None = None,
+                on_cycle: Callable[[float, TrackTable], None] | None = None,
+                on_frame: FrameHook | None = None, max_frames: int | None = None) -> ReplayResult:
+    return SiteReplay(site, progress).run(out_dir, on_cycle, on_frame, max_frames)

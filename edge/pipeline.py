@@ -200,6 +200,11 @@ class EdgePipeline:
     def state(self) -> State:
         return self.model.state
 
+    @property
+    def horizon_sign(self) -> float:
+        """The sign of the homogeneous w (H x) of pixels that see the ground."""
+        return self._w_sign
+
     def keep_mask(self, shape: tuple[int, int]) -> np.ndarray | None:
         """uint8 mask of the pixels not in an ignore polygon (None: no polygons)."""
         if not self.params.ignore:

@@ -13,6 +13,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="analyse a site's video files as fast as possible (deterministic)")
     add_site_argument(p)
     p.add_argument("--out", type=Path, required=True, help="folder for tracks.csv, scores, alerts")
+    p.add_argument("--overlay", type=Path, default=None, metavar="FILE.mp4",
+                   help="write a video of every camera with the foreground mask, ignored "
+                   "zones, blobs, foot points and track ids")
+    p.add_argument("--frames", type=int, default=None, metavar="N",
+                   help="stop after N frames (all cameras together)")
+    p.add_argument("--blobs-csv", type=Path, default=None, metavar="FILE",
+                   help="write every detection: t, camera, u, v, x, y, area, flags")
     p.set_defaults(func=run)
 
 
@@ -30,8 +37,29 @@ def run(args: argparse.Namespace) -> int:
     def progress(f: float, what: str) -> None:
         print(f"\r{what}: {100 * f:5.1f}%", end="", file=sys.stderr, flush=True)
 
-    r = replay_site(site, args.out, progress)
+    if args.frames is not None and args.frames < 1:
+        raise CommandError(f"--frames must be >= 1, got {args.frames}")
+    if args.overlay is not None and args.overlay.suffix.lower() != ".mp4":
+        raise CommandError(f"--overlay {args.overlay}: the overlay is an .mp4 file")
+    diag = None
+    if args.overlay is not None or args.blobs_csv is not None:
+        from darkpath.overlay import ReplayDiagnostics
+
+        fps = max((c.fps or 15.0) for c in site.cameras.values())
+        diag = ReplayDiagnostics(list(site.cameras), fps, args.overlay, args.blobs_csv)
+    try:
+        r = replay_site(site, args.out, progress,
+                        on_cycle=diag.on_cycle if diag else None,
+                        on_frame=diag.on_frame if diag else None, max_frames=args.frames)
+    finally:
+        if diag is not None:
+            diag.close()
     print(file=sys.stderr)
+    if diag is not None:
+        if args.overlay is not None:
+            print(f"overlay: {diag.video_frames} frames in {args.overlay}")
+        if args.blobs_csv is not None:
+            print(f"blobs: {diag.rows} detections in {args.blobs_csv}")
     print(f"{r.frames} frames, {r.duration_s:.1f} s of video in {r.wall_s:.1f} s "
           f"({r.duration_s / max(r.wall_s, 1e-9):.1f}x real time), {r.cycles} tracker cycles")
     for row in r.scores:

@@ -212,6 +212,33 @@ def dmode_real(colour: bool) -> dict[str, tuple[float, float, float]]:
     return {d: _eval(fr[:40], test, gts, d, colour) for d in ("global", "pixel")}
 
 
+def models_real() -> dict[str, tuple[float, float, float]]:
+    """W4 (the defaults), MOG2 and KNN (OpenCV's defaults) on the same pasted objects in
+    video.avi, gray: each learns from frames 0-39 (the OpenCV models by applying them), then
+    segments 40-59 (W4 without upkeep, the OpenCV models still learning, as they run)."""
+    cap = cv2.VideoCapture(str(DATA / "video.avi"))
+    fr = []
+    for _ in range(60):
+        _ok, f = cap.read()
+        fr.append(cv2.cvtColor(cv2.resize(f, SIZE), cv2.COLOR_BGR2GRAY))
+    cap.release()
+    test, gts = _moving(fr[40:], np.random.default_rng(0), False)
+    out = {"w4": _eval(fr[:40], test, gts, "pixel", False)}
+    for name, sub in (("mog2", cv2.createBackgroundSubtractorMOG2()),
+                      ("knn", cv2.createBackgroundSubtractorKNN())):
+        for f in fr[:40]:
+            sub.apply(f)
+        tp = fp = fn = 0
+        for f, g in zip(test, gts, strict=True):
+            fg = sub.apply(f) > 200
+            tp += np.count_nonzero(fg & g)
+            fp += np.count_nonzero(fg & ~g)
+            fn += np.count_nonzero(~fg & g)
+        p, r = tp / max(tp + fp, 1), tp / max(tp + fn, 1)
+        out[name] = (p, r, 2 * p * r / max(p + r, 1e-9))
+    return out
+
+
 def dmode_sim(colour: bool) -> dict[str, tuple[float, float, float]]:
     """A textured floor; noise σ 1.5 (dark) to 4 (bright), a flickering lamp, JPEG coding."""
     rng = np.random.default_rng(1)
@@ -257,6 +284,9 @@ def main() -> None:
         print(f"edge process (colour, 640x480, source+pipeline, 600 frames): peak RSS "
               f"{rss:.0f} MB (limit 200 MB: {'met' if rss < 200 else 'NOT met'})")
     if not args.skip_dmode:
+        res = models_real()
+        print("background.model, pixel-level P / R / F1, video.avi + pasted objects, gray: "
+              + "; ".join(f"{m}: P {p:.3f} R {r:.3f} F1 {f:.3f}" for m, (p, r, f) in res.items()))
         print("d_mode, pixel-level precision / recall / F1 of the band rule (k=4):")
         for label, fn in (("real (video.avi + pasted objects)", dmode_real),
                           ("simulated (varying noise, flicker, JPEG)", dmode_sim)):

@@ -446,6 +446,7 @@ class OpenCVBackground:
         self.params = params
         self.fps = float(fps)
         self.progress = progress
+        self.sub: cv2.BackgroundSubtractor
         if params.model == "mog2":
             m = params.mog2
             self.sub = cv2.createBackgroundSubtractorMOG2(m.history, m.var_threshold,

@@ -113,8 +113,12 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
     # a blob's width is the median of its rows' pixel counts: a person seen off the image's
     # centre leans (verticals meet at the vertical vanishing point), which widens his box
     # but not his rows
-    body = np.array([float(np.median(c[c > 0])) if (c := (m > 0).sum(axis=1)).any() else 0.0
-                     for m in masks])
+    with np.errstate(invalid="ignore"):
+        maybe = np.isfinite(width_px) & (w > ratio * width_px)  # a box narrower has no wide rows
+    body = np.zeros(B)
+    for i in np.flatnonzero(maybe):
+        c = (masks[i] > 0).sum(axis=1)
+        body[i] = float(np.median(c[c > 0])) if c.any() else 0.0
     with np.errstate(invalid="ignore"):
         wide = (np.isfinite(width_px) & (width_px > 0) & (body > ratio * width_px)
                 & (h >= SPLIT_MIN_HEIGHT * e))

@@ -272,11 +272,12 @@ class EdgePipeline:
         if self.params.homography is not None and len(blobs):
             blobs = self._below_horizon(blobs)
         located = self.locator.locate_all(blobs.bbox, blobs.masks, raw_fg, rows)
+        e = None
         if self.locator.geometry is not None and len(blobs):
-            blobs, located, flags = self._person_model(blobs, located, raw_fg, rows)
+            blobs, located, flags, e = self._person_model(blobs, located, raw_fg, rows)
         if self.params.foot.stack_ratio > 0 and self.locator.geometry is not None and len(blobs):
             n0 = len(blobs)
-            blobs, located, _ = self._split_stacked(blobs, located, fg, rows)
+            blobs, located, _ = self._split_stacked(blobs, located, fg, rows, e)
             flags = np.concatenate([flags, np.full(len(blobs) - n0, FLAG_STACKED, np.uint8)])
         foot, ground, hidden = located.foot_px, located.ground, located.hidden
         area_m2 = self.ground_area(foot, blobs.area_px)
@@ -341,9 +342,10 @@ class EdgePipeline:
         return e
 
     def _person_model(self, blobs: Blobs, located: FootResult, raw_fg: np.ndarray | None,
-                      rows: int) -> tuple[Blobs, FootResult, np.ndarray]:
+                      rows: int) -> tuple[Blobs, FootResult, np.ndarray, np.ndarray]:
         """edge/person.py: join split clothing, split people side by side, drop blobs that
-        cannot be a person. Returns the blobs, their foot points and their flags."""
+        cannot be a person. Returns the blobs, their foot points, their flags and a person's
+        pixel height at each."""
         p = self.params.foot
         e = self._pixel_heights(located)
         n0 = len(blobs)
@@ -377,15 +379,17 @@ class EdgePipeline:
                 self.counts["not_a_person"] += int(np.count_nonzero(~ok))
                 blobs = _select(blobs, ok)
                 located = FootResult(located.foot_px[ok], located.ground[ok], located.hidden[ok])
-                flags = flags[ok]
-        return blobs, located, flags
+                flags, e = flags[ok], e[ok]
+        return blobs, located, flags, e
 
-    def _split_stacked(self, blobs: Blobs, located: FootResult, fg: np.ndarray, rows: int
-                       ) -> tuple[Blobs, FootResult, np.ndarray]:
+    def _split_stacked(self, blobs: Blobs, located: FootResult, fg: np.ndarray, rows: int,
+                       e: np.ndarray | None = None) -> tuple[Blobs, FootResult, np.ndarray]:
         """Blobs of two people one behind the other, cut in two (edge/stacked.py), and their
-        foot points located again; also each output blob's source index."""
+        foot points located again; also each output blob's source index. ``e``: a person's
+        pixel height at each blob, when known."""
         p = self.params.foot
-        e = self._pixel_heights(located)
+        if e is None:
+            e = self._pixel_heights(located)
         bbox, masks, source = split_stacked(blobs.bbox, blobs.masks, e, p.stack_ratio)
         if bbox.shape[0] == len(blobs):
             return blobs, located, np.arange(len(blobs))

@@ -41,10 +41,10 @@ def cache_batches(run: Path) -> Path:
 
     site = load_site(run / "site.yaml")
     for cam in site.cameras.values():
-        for k, v in FOOT.items():
-            setattr(cam.foot, k, v)
+        update = dict(FOOT)
         if EDGE == "base":
-            cam.foot.occluder_height_m = 0.0
+            update["occluder_height_m"] = 0.0
+        cam.foot = type(cam.foot).model_validate({**cam.foot.model_dump(), **update})
     rep = SiteReplay(site)
     rows = []
     push = rep.tracker.push

@@ -33,7 +33,7 @@ from darkpath.edge.marker import marker_evidence, marker_scores
 from darkpath.edge.occluders import Occluders
 from darkpath.edge.person import join_split_parts, plausible, split_side_by_side
 from darkpath.edge.shadows import ShadowFilter
-from darkpath.edge.stacked import person_pixel_height, split_stacked
+from darkpath.edge.stacked import person_pixel_height, person_pixel_width, split_stacked
 from darkpath.schemas.config import (
     BackgroundConfig,
     BlobConfig,
@@ -361,8 +361,12 @@ class EdgePipeline:
         flags = np.where(joined, FLAG_JOINED, 0).astype(np.uint8)
         if p.split_width_ratio > 0:
             n1 = len(blobs)
-            bbox, masks, src = split_side_by_side(blobs.bbox, blobs.masks, e,
-                                                  e * p.person_width_m / p.person_height_m,
+            assert self.locator.geometry is not None and self._H_inv is not None
+            width = person_pixel_width(self.locator.geometry, self._H_inv,
+                                       self.params.intrinsics, located.ground,
+                                       p.person_width_m, p.person_height_m)
+            width[located.hidden] = np.nan
+            bbox, masks, src = split_side_by_side(blobs.bbox, blobs.masks, e, width,
                                                   p.split_width_ratio)
             if len(masks) != n1:
                 blobs = _rebuild(bbox, masks)
@@ -372,7 +376,8 @@ class EdgePipeline:
                 flags = flags[src] | np.where(split, FLAG_SPLIT, 0).astype(np.uint8)
                 self.counts["split_side_by_side"] += len(masks) - n1
         if p.min_height_m > 0:
-            cut = blobs.bbox[:, 3] >= rows
+            # cut by the frame's top or bottom border: its height is not the person's
+            cut = (blobs.bbox[:, 3] >= rows) | (blobs.bbox[:, 1] <= 0)
             ok = plausible(blobs.bbox, e, p.min_height_m / p.person_height_m,
                            located.hidden | cut)
             if not ok.all():

@@ -48,6 +48,31 @@ def person_pixel_height(geometry: CameraGeometry, H: np.ndarray,
     return foot_px[:, 1] - head[:, 1]
 
 
+def person_pixel_width(geometry: CameraGeometry, H_inv: np.ndarray,
+                       intrinsics: CameraIntrinsics | None, ground: np.ndarray, width_m: float,
+                       height_m: float) -> np.ndarray:
+    """(B,) raw-pixel width of a ``width_m`` wide person standing at ``ground`` (B, 2): the
+    image length of a ``width_m`` segment across the line of sight, at the feet and at the
+    shoulders (3/4 of ``height_m``), whichever is longer (a camera above sees the shoulders
+    nearer than the feet)."""
+    away = ground - geometry.nadir
+    n = np.linalg.norm(away, axis=1, keepdims=True)
+    across = np.stack([-away[:, 1], away[:, 0]], axis=1) / np.where(n > 0, n, 1.0)
+    ends = np.concatenate([ground - 0.5 * width_m * across, ground + 0.5 * width_m * across])
+    g = np.column_stack([ends, np.ones(ends.shape[0])])
+    base = geometry.scale * (g @ H_inv.T)
+    B = ground.shape[0]
+    widths = []
+    for h in (0.0, 0.75 * height_m):
+        x = base + h * geometry.vertical_vp[None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = x[:, :2] / x[:, 2:3]
+        if intrinsics is not None:
+            x = distort_points(x, intrinsics)
+        widths.append(np.linalg.norm(x[:B] - x[B:], axis=1))
+    return np.maximum(widths[0], widths[1])
+
+
 def split_stacked(bbox: np.ndarray, masks: list[np.ndarray], expected_px: np.ndarray,
                   ratio: float) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
     """Cut each blob taller than ``ratio`` × its person's pixel height ``expected_px`` (B,) at

@@ -5,7 +5,10 @@ gone, the empty floor differs from I_b and the band rule reports the person's sh
 no longer is. A real object's outline is an edge *in the frame* (object against floor); a
 ghost's outline is an edge of the *background image* only (the frame there is the even floor).
 So a blob is a ghost when the frame's gradient along its outline is less than ``ratio`` × the
-background's gradient there, and the background has a clear edge there at all.
+background's gradient there, and the background has a clear edge there at all. A blob that
+touches the image border is never a ghost (someone entering the view is cut there, and the
+border has no gradient to compare), and the pipeline absorbs a ghost only when it was one at
+the previous upkeep too, in the same place (``same_place``).
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ def ghost_blobs(frame: np.ndarray, background: np.ndarray, bbox: np.ndarray,
     Hh, Ww = frame.shape[:2]
     for i, (x0, y0, x1, y1) in enumerate(np.asarray(bbox, np.int64)):
         m = masks[i]
-        if m.shape[0] < 3 or m.shape[1] < 3:
+        if m.shape[0] < 3 or m.shape[1] < 3 or x0 <= 0 or y0 <= 0 or x1 >= Ww or y1 >= Hh:
             continue
         # one pixel of context around the box for the Sobel kernel
         ax0, ay0, ax1, ay1 = max(x0 - 1, 0), max(y0 - 1, 0), min(x1 + 1, Ww), min(y1 + 1, Hh)
@@ -52,3 +55,19 @@ def ghost_blobs(frame: np.ndarray, background: np.ndarray, bbox: np.ndarray,
         eb = float(gb[border].mean())
         out[i] = eb >= MIN_EDGE and float(gf[border].mean()) < ratio * eb
     return out
+
+
+def same_place(bbox: np.ndarray, before: np.ndarray, min_iou: float = 0.5) -> np.ndarray:
+    """(B,) bool: boxes that overlap one of the ``before`` boxes by at least ``min_iou``."""
+    a = np.asarray(bbox, np.float64).reshape(-1, 4)
+    b = np.asarray(before, np.float64).reshape(-1, 4)
+    if a.shape[0] == 0 or b.shape[0] == 0:
+        return np.zeros(a.shape[0], bool)
+    ix = np.clip(np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]),
+                 0, None)
+    iy = np.clip(np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]),
+                 0, None)
+    inter = ix * iy
+    area = lambda r: (r[:, 2] - r[:, 0]) * (r[:, 3] - r[:, 1])  # noqa: E731
+    union = area(a)[:, None] + area(b)[None, :] - inter
+    return (inter / np.maximum(union, 1e-9) >= min_iou).any(axis=1)

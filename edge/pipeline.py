@@ -28,7 +28,7 @@ from darkpath.edge.calibration import (
     undistort_points,
 )
 from darkpath.edge.foot import FootLocator, FootResult, box_bottom_centres
-from darkpath.edge.ghosts import ghost_blobs
+from darkpath.edge.ghosts import ghost_blobs, same_place
 from darkpath.edge.marker import marker_evidence, marker_scores
 from darkpath.edge.occluders import Occluders
 from darkpath.edge.person import join_split_parts, plausible, split_side_by_side
@@ -190,6 +190,7 @@ class EdgePipeline:
         # the homogeneous w of a pixel that sees the ground has λ's sign (edge/foot.py)
         self._w_sign = 1.0 if geo is None else float(np.sign(geo.scale))
         self._keep_mask: np.ndarray | None = None
+        self._ghost_boxes = np.zeros((0, 4), np.int32)  # ghost-like at the last upkeep
         self.timings: dict[str, float] = dict.fromkeys(self.STAGES, 0.0)
         self.counts: dict[str, int] = dict.fromkeys(self.COUNTS, 0)
         self.frames = 0
@@ -308,8 +309,10 @@ class EdgePipeline:
         """Ghost blobs (edge/ghosts.py) become background and are dropped."""
         model = self.model
         assert model.last_input is not None and model.mean is not None
-        ghost = ghost_blobs(model.last_input, model.background, blobs.bbox, blobs.masks,
-                            self.params.background.ghost_edge_ratio)
+        seen = ghost_blobs(model.last_input, model.background, blobs.bbox, blobs.masks,
+                           self.params.background.ghost_edge_ratio)
+        ghost = seen & same_place(blobs.bbox, self._ghost_boxes)
+        self._ghost_boxes = blobs.bbox[seen & ~ghost]
         if not ghost.any():
             return blobs
         region = np.zeros(model.last_input.shape[:2], np.uint8)

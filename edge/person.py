@@ -14,8 +14,10 @@ tall standing at ground point g is ``e`` pixels tall in the image (edge/stacked.
   people next to each other; it is cut at the valleys of its column profile (the foreground
   count per column, where two bodies meet it is lowest), each searched near the even cut.
 - **not a person, dropped**: a blob shorter than a person ``min_height_m`` tall at its foot
-  point (tape, a leaf, noise), or flatter than ``MIN_ASPECT`` (height / width). Blobs whose
-  foot is hidden or cut by the image border are kept: their foot point is a guess.
+  point (tape, a leaf, noise), unless another blob lies just above it in the same columns
+  (the feet of someone whose upper body merged into another blob). Blobs whose foot is
+  hidden or cut by the image border are kept: their foot point is a guess. (No "too flat"
+  test: a camera above sees a crouching person near it wider than tall.)
 """
 
 from __future__ import annotations
@@ -30,7 +32,6 @@ JOIN_OVERLAP = 0.5  # of the narrower part's width, shared columns
 SPLIT_MIN_HEIGHT = 0.6  # of a person's height: only full-height blobs are split sideways
 SPLIT_SEARCH = 0.3  # of a person's width: a cut's valley is searched this far from the even cut
 MAX_SIDE_BY_SIDE = 4
-MIN_ASPECT = 0.5  # height / width of a blob that can be one or more people standing
 
 
 def _tight(part: np.ndarray, x0: int, y0: int) -> tuple[tuple[int, int, int, int], np.ndarray] | None:
@@ -161,11 +162,18 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
 def plausible(bbox: np.ndarray, e: np.ndarray, min_fraction: float,
               exempt: np.ndarray) -> np.ndarray:
     """(B,) bool: blobs that can be people: at least ``min_fraction`` × a person's pixel height
-    ``e`` tall and not flatter than ``MIN_ASPECT``; ``exempt`` blobs (hidden or cut foot, e
-    unknown) are kept."""
+    ``e`` tall; ``exempt`` blobs (hidden or cut foot, e unknown) are kept."""
     bb = np.asarray(bbox, np.int64).reshape(-1, 4)
     h = (bb[:, 3] - bb[:, 1]).astype(np.float64)
-    w = (bb[:, 2] - bb[:, 0]).astype(np.float64)
     with np.errstate(invalid="ignore"):
-        ok = (h >= min_fraction * e) & (h >= MIN_ASPECT * w)
-    return ok | exempt | ~np.isfinite(e)
+        ok = h >= min_fraction * e
+    ok |= exempt | ~np.isfinite(e)
+    # a short part with another blob just above it in the same columns is what is left of a
+    # person whose upper body merged with someone else's blob: its foot point is his
+    for i in np.flatnonzero(~ok):
+        x0, y0, x1, _ = bb[i]
+        over = (np.minimum(bb[:, 2], x1) - np.maximum(bb[:, 0], x0) > 0) & (bb[:, 1] < y0) \
+            & (bb[:, 3] >= y0 - 0.25 * e[i])
+        over[i] = False
+        ok[i] = bool(over.any())
+    return ok

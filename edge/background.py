@@ -206,25 +206,17 @@ class BackgroundModel:
     def train_step(self, frame: np.ndarray) -> bool:
         """Offer one frame; True when it completed a (re)fit.
 
-        The first ``train_frames`` frames give a first model at once; meanwhile every
-        ``train_stride``-th frame is kept too, and when ``train_frames`` of those are in, the
-        model is fitted again from them (the window then outlasts a passer-by).
+        The first ``train_frames`` frames give a first model at once; every
+        ``train_stride``-th frame is a sample of the second fit, which comes when
+        ``train_frames`` of those are in (the window then outlasts a passer-by). One buffer of
+        ``train_frames`` frames serves both: after the first fit, its strided frames are moved
+        to its front and the later samples fill the rest.
         """
         frame = self._check(frame)
         T, stride = self.params.train_frames, self.params.train_stride
         if self._shape is None:
             self._shape = frame.shape
         self._n_seen += 1
-        fitted = False
-        if stride > 1 and self._n_wide < T and (self._n_seen - 1) % stride == 0:
-            if self._wide is None:
-                self._wide = np.empty((T, *frame.shape), np.uint8)
-            self._wide[self._n_wide] = frame
-            self._n_wide += 1
-            if self._n_wide == T:
-                self.fit(self._wide)
-                self._wide = None
-                fitted = True
         if self.state != "running":
             if self._stack is None:
                 self._stack = np.empty((T, *frame.shape), np.uint8)
@@ -232,11 +224,25 @@ class BackgroundModel:
             self._n_train += 1
             if self.progress is not None:
                 self.progress(self._n_train, T)
-            if self._n_train == T:
-                self.fit(self._stack)
-                self._stack = None
-                fitted = True
-        return fitted
+            if self._n_train < T:
+                return False
+            self.fit(self._stack)
+            if stride > 1:
+                keep = range(0, T, stride)
+                for j, i in enumerate(keep):
+                    self._stack[j] = self._stack[i]
+                self._wide, self._n_wide = self._stack, len(keep)
+            self._stack = None
+            return True
+        if self._wide is None or (self._n_seen - 1) % stride:
+            return False
+        self._wide[self._n_wide] = frame
+        self._n_wide += 1
+        if self._n_wide < T:
+            return False
+        wide, self._wide = self._wide, None
+        self.fit(wide)
+        return True
 
     @property
     def refining(self) -> bool:
@@ -354,32 +360,26 @@ class BackgroundModel:
     def _track_band(self, frame: np.ndarray, bg: np.ndarray) -> None:
         """N and M follow the ``band_quantile`` quantiles of the background pixels."""
         p = self.params
-        q, step = np.float32(p.band_quantile), np.float32(p.band_step)
-        if frame.ndim == 2:
-            f = frame.astype(np.float32)
-            low = cv2.compare(f, cv2.add(self.mean, self._n_off), cv2.CMP_LT)
-            high = cv2.compare(f, cv2.add(self.mean, self._m_off), cv2.CMP_GT)
-            cv2.bitwise_and(low, bg, dst=low)
-            cv2.bitwise_and(high, bg, dst=high)
-            # N: +step·q on background pixels, −step where below; M the mirror image
-            cv2.add(self._n_off, float(step * q), dst=self._n_off, mask=bg)
-            cv2.subtract(self._n_off, float(step), dst=self._n_off, mask=low)
-            cv2.subtract(self._m_off, float(step * q), dst=self._m_off, mask=bg)
-            cv2.add(self._m_off, float(step), dst=self._m_off, mask=high)
-            cv2.min(self._n_off, 0.0, dst=self._n_off)
-            cv2.max(self._m_off, 0.0, dst=self._m_off)
-            self._offsets()
-            return
-        f = frame.astype(np.float32) - self.mean
-        on = bg > 0
-        if f.ndim == 3:
-            on = on[..., None]
-        low = (f < self._n_off).astype(np.float32)
-        high = (f > self._m_off).astype(np.float32)
-        self._n_off += np.where(on, step * (q - low), 0.0).astype(np.float32)
-        self._m_off += np.where(on, step * (high - q), 0.0).astype(np.float32)
-        np.minimum(self._n_off, 0.0, out=self._n_off)
-        np.maximum(self._m_off, 0.0, out=self._m_off)
+        q, step = float(p.band_quantile), float(p.band_step)
+        h, w = frame.shape[:2]
+        c = 1 if frame.ndim == 2 else frame.shape[2]
+        # colour planes as one (H, W·C) plane, the mask repeated per channel: no temporaries
+        # beyond two float planes, the offsets updated in place
+        f = frame.reshape(h, w * c).astype(np.float32)
+        mean = self.mean.reshape(h, w * c)
+        n_off, m_off = self._n_off.reshape(h, w * c), self._m_off.reshape(h, w * c)
+        on = bg if c == 1 else cv2.merge([bg] * c).reshape(h, w * c)
+        low = cv2.compare(f, cv2.add(mean, n_off), cv2.CMP_LT)
+        high = cv2.compare(f, cv2.add(mean, m_off), cv2.CMP_GT)
+        cv2.bitwise_and(low, on, dst=low)
+        cv2.bitwise_and(high, on, dst=high)
+        # N: +step·q on background pixels, −step where below; M the mirror image
+        cv2.add(n_off, step * q, dst=n_off, mask=on)
+        cv2.subtract(n_off, step, dst=n_off, mask=low)
+        cv2.subtract(m_off, step * q, dst=m_off, mask=on)
+        cv2.add(m_off, step, dst=m_off, mask=high)
+        cv2.min(n_off, 0.0, dst=n_off)
+        cv2.max(m_off, 0.0, dst=m_off)
         self._offsets()
 
     def maintain(self, frame: np.ndarray, fg: np.ndarray, bg: np.ndarray | None = None) -> bool:

@@ -373,9 +373,17 @@ class EdgePipeline:
                                                   p.split_width_ratio)
             if len(masks) != n1:
                 blobs = _rebuild(bbox, masks)
-                located = self.locator.locate_all(blobs.bbox, blobs.masks, raw_fg, rows)
-                e = self._pixel_heights(located)
                 split = np.bincount(src, minlength=n1)[src] > 1
+                # only the parts are located again; the other blobs keep their foot points
+                idx = np.flatnonzero(split)
+                parts = self.locator.locate_all(blobs.bbox[idx], [blobs.masks[i] for i in idx],
+                                                raw_fg, rows)
+                located = FootResult(*(getattr(located, k)[src] for k in ("foot_px", "ground",
+                                                                          "hidden")))
+                for k in ("foot_px", "ground", "hidden"):
+                    getattr(located, k)[idx] = getattr(parts, k)
+                e = e[src]
+                e[idx] = self._pixel_heights(parts)
                 flags = flags[src] | np.where(split, FLAG_SPLIT, 0).astype(np.uint8)
                 self.counts["split_side_by_side"] += len(masks) - n1
         if p.min_height_m > 0:

@@ -22,7 +22,7 @@ from darkpath.sim.actors import Actor, guard_actor, overt_intruder, robot_actor,
 from darkpath.sim.covert import CovertParams, covert_intruder
 from darkpath.sim.exposure import exposure
 from darkpath.sim.planning import inflate, nearest_free
-from darkpath.sim.render import CameraRenderer, floor_texture
+from darkpath.sim.render import CameraRenderer, Tape, floor_texture
 from darkpath.sim.sites import GUARD_HSV_LOWER, GUARD_HSV_UPPER, Site, camera_sees, site_by_name
 
 __all__ = ["LABELS", "Scenario", "make_experiment", "make_run", "simulate", "site_yaml"]
@@ -199,12 +199,14 @@ def simulate(site: Site, *, label: str, seed: int, duration_s: float | None = No
 def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
              duration_s: float | None = None, fps: float = 15.0, site_seed: int = 0,
              walkers: int = 0, standing_guards: int = 0, robots: int = 0,
-             progress: Callable[[float], None] | None = None, render: bool = True) -> Path:
+             progress: Callable[[float], None] | None = None, render: bool = True,
+             tape: Tape | None = None) -> Path:
     """Write one run folder: a patrolling guard and a ``label`` (covert | overt) intruder (the
     second entity to enter), optionally walkers, standing guards and robots. ``duration_s``
     None: the run ends 2.5 s after the intruder reaches the goal. ``render`` False writes the
     ground truth, map and run.json only (no videos, no truth_camera.csv): enough to score the
-    true trajectories. Returns ``out_dir``."""
+    true trajectories. ``tape``: a fluttering distractor (sim/render.py). Returns
+    ``out_dir``."""
     if label not in LABELS:
         raise ExperimentError(f"label must be one of {LABELS}, got {label!r}")
     out = Path(out_dir)
@@ -254,7 +256,7 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
                                   f"{a.track.y[k]:.4f},{a.track.heading[k]:.4f},{a.posture(k)}")
             for c, (r, vw) in enumerate(zip(renderers, writers, strict=True)):
                 img, tr = r.render(states, [apps[i] for i in here], gain=float(gains[c, k]),
-                                   noise_index=int(noise_idx[c, k]))
+                                   noise_index=int(noise_idx[c, k]), tape=tape, frame=k)
                 vw.write(img)
                 for j, i in enumerate(here):
                     f, b = tr.foot[j], tr.bbox[j]

@@ -28,11 +28,23 @@ from darkpath.sim.body import PART_POINTS, Appearance, body_parts, shadow_outlin
 from darkpath.sim.camera import Camera
 from darkpath.sim.geometry import Box, ray_boxes
 
-__all__ = ["CameraRenderer", "FrameTruth", "floor_texture"]
+__all__ = ["CameraRenderer", "FrameTruth", "Tape", "floor_texture"]
 
 TEX_RES = 0.01  # metres per floor-texture pixel
 VISIBLE_FRACTION = 0.5
 NOISE_OFFSET = 10
+
+
+@dataclass(frozen=True)
+class Tape:
+    """A fluttering distractor: tape hung between posts at ``a`` and ``b`` (world x, y, z)."""
+
+    a: tuple[float, float, float]
+    b: tuple[float, float, float]
+    pieces: int = 14
+    drop_m: float = 0.25  # how far each piece hangs below the line
+    swing_m: float = 0.12  # how far the wind swings it
+    seed: int = 0
 
 
 @dataclass
@@ -147,13 +159,17 @@ class CameraRenderer:
 
     # ----------------------------------------------------------------- per frame
     def render(self, states: np.ndarray, apps: list[Appearance], *, gain: float = 1.0,
-               noise_index: int = 0) -> tuple[np.ndarray, FrameTruth]:
+               noise_index: int = 0, tape: Tape | None = None, frame: int = 0
+               ) -> tuple[np.ndarray, FrameTruth]:
         """states (n, 7): x, y, heading, crouched (0/1), gait phase (rad), stride (m), shadow
-        factor (0.8-1.0). Returns the raw BGR frame and per-actor truth."""
+        factor (0.8-1.0); ``tape``: a fluttering distractor, drawn as at ``frame``. Returns the
+        raw BGR frame and per-actor truth."""
         cam = self.cam
         h, w = self.shape
         n = len(states)
         img = self.bg.copy()
+        if tape is not None:
+            self._tape(img, tape, frame)
         foot = np.zeros((n, 2))
         bbox = np.zeros((n, 4))
         visible = np.zeros(n, bool)
@@ -210,6 +226,34 @@ class CameraRenderer:
         img = cv2.add(img, self.noise[noise_index % len(self.noise)])
         img = cv2.convertScaleAbs(img, alpha=gain, beta=-NOISE_OFFSET * gain)
         return img, FrameTruth(foot, bbox, visible, frac)
+
+    def _tape(self, img: np.ndarray, tape: Tape, frame: int) -> None:
+        """Barrier tape between two posts: short red and white pieces hanging from the line,
+        each swinging in the wind (its own phase), drawn where no box is nearer."""
+        rng = np.random.default_rng(tape.seed * 100003 + frame)
+        p0, p1 = np.asarray(tape.a, float), np.asarray(tape.b, float)
+        k = tape.pieces
+        s = (np.arange(k) + 0.5) / k
+        top = p0[None] + s[:, None] * (p1 - p0)[None]
+        side = (p1 - p0) / max(np.linalg.norm(p1 - p0), 1e-9) * (0.45 / k * np.linalg.norm(p1 - p0))
+        swing = tape.swing_m * np.sin(0.9 * frame + 2.1 * np.arange(k)) + rng.normal(0, 0.02, k)
+        normal = np.cross(p1 - p0, [0.0, 0.0, 1.0])
+        normal = normal / max(np.linalg.norm(normal), 1e-9)
+        bottom = top + np.array([0.0, 0.0, -tape.drop_m]) + swing[:, None] * normal[None]
+        quads = np.stack([top - side, top + side, bottom + side, bottom - side], 1)
+        uv, ok = self.cam.project(quads.reshape(-1, 3))
+        uv, ok = uv.reshape(k, 4, 2), ok.reshape(k, 4).all(1)
+        dist = np.linalg.norm(top - self.cam.position, axis=1)
+        h, w = self.shape
+        for i in np.flatnonzero(ok):
+            poly = np.round(uv[i]).astype(np.int32)
+            if not ((poly[:, 0] >= 0) & (poly[:, 0] < w) & (poly[:, 1] >= 0)
+                    & (poly[:, 1] < h)).all():
+                continue
+            piece = np.zeros((h, w), np.uint8)
+            cv2.fillConvexPoly(piece, poly, 1)
+            show = (piece > 0) & (self.depth > dist[i])
+            img[show] = (40, 40, 210) if i % 2 else (225, 225, 225)
 
     def _shadow(self, img: np.ndarray, outline: np.ndarray, factor: float) -> None:
         h, w = self.shape

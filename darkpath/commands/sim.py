@@ -31,6 +31,8 @@ def add_parser(sub) -> None:
     r.add_argument("--walkers", type=int, default=0, help="ordinary walkers to add")
     r.add_argument("--standing-guards", type=int, default=0)
     r.add_argument("--robots", type=int, default=0, help="friendly robots to add")
+    r.add_argument("--tape", default=None, metavar="X0,Y0,X1,Y1",
+                   help="a fluttering distractor: barrier tape 1.2 m high between two points")
     p.set_defaults(func=run)
 
 
@@ -48,10 +50,19 @@ def run(args: argparse.Namespace) -> int:
                 sys.stderr.write(f"\r[{100 * f:5.1f}%] {args.out}")
                 sys.stderr.flush()
 
+            tape = None
+            if args.tape:
+                from darkpath.sim.render import Tape
+
+                try:
+                    x0, y0, x1, y1 = (float(v) for v in args.tape.split(","))
+                except ValueError:
+                    raise ExperimentError(f"--tape {args.tape!r}: expected X0,Y0,X1,Y1 metres") from None
+                tape = Tape((x0, y0, 1.2), (x1, y1, 1.2), seed=args.seed)
             paths = [make_run(args.out, site=args.site, label=args.label, seed=args.seed,
                               duration_s=args.duration, fps=args.fps, site_seed=args.site_seed,
                               walkers=args.walkers, standing_guards=args.standing_guards,
-                              robots=args.robots, progress=show)]
+                              robots=args.robots, progress=show, tape=tape)]
             sys.stderr.write("\n")
     except (ExperimentError, ValueError) as exc:
         print(f"darkpath sim: {exc}", file=sys.stderr)

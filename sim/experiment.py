@@ -10,7 +10,7 @@ import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -22,7 +22,7 @@ from darkpath.sim.actors import Actor, guard_actor, overt_intruder, robot_actor,
 from darkpath.sim.covert import CovertParams, covert_intruder
 from darkpath.sim.exposure import exposure
 from darkpath.sim.planning import inflate, nearest_free
-from darkpath.sim.render import CameraRenderer, Tape, floor_texture
+from darkpath.sim.render import FLOOR_GREY, CameraRenderer, Tape, floor_texture
 from darkpath.sim.sites import GUARD_HSV_LOWER, GUARD_HSV_UPPER, Site, camera_sees, site_by_name
 
 __all__ = ["LABELS", "Scenario", "make_experiment", "make_run", "simulate", "site_yaml"]
@@ -200,13 +200,14 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
              duration_s: float | None = None, fps: float = 15.0, site_seed: int = 0,
              walkers: int = 0, standing_guards: int = 0, robots: int = 0,
              progress: Callable[[float], None] | None = None, render: bool = True,
-             tape: Tape | None = None) -> Path:
+             tape: Tape | None = None, floor_trousers: bool = False) -> Path:
     """Write one run folder: a patrolling guard and a ``label`` (covert | overt) intruder (the
     second entity to enter), optionally walkers, standing guards and robots. ``duration_s``
     None: the run ends 2.5 s after the intruder reaches the goal. ``render`` False writes the
     ground truth, map and run.json only (no videos, no truth_camera.csv): enough to score the
-    true trajectories. ``tape``: a fluttering distractor (sim/render.py). Returns
-    ``out_dir``."""
+    true trajectories. ``tape``: a fluttering distractor (sim/render.py);
+    ``floor_trousers``: every walker's trousers the floor's grey (a person split in two by the
+    background). Returns ``out_dir``."""
     if label not in LABELS:
         raise ExperimentError(f"label must be one of {LABELS}, got {label!r}")
     out = Path(out_dir)
@@ -240,6 +241,9 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
         vw.set(cv2.VIDEOWRITER_PROP_QUALITY, 85)
         writers.append(vw)
     apps = [a.appearance for a in actors]
+    if floor_trousers:
+        apps = [replace(ap, trousers=FLOOR_GREY) if a.role == "walker" else ap
+                for a, ap in zip(actors, apps, strict=True)]
     truth_rows: list[str] = ["t,frame,actor_id,role,x,y,heading,posture"]
     cam_rows: list[str] = ["t,frame,camera,actor_id,foot_u,foot_v,x0,y0,x1,y1,visible"]
     try:

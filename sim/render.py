@@ -28,9 +28,10 @@ from darkpath.sim.body import PART_POINTS, Appearance, body_parts, shadow_outlin
 from darkpath.sim.camera import Camera
 from darkpath.sim.geometry import Box, ray_boxes
 
-__all__ = ["CameraRenderer", "FrameTruth", "Tape", "floor_texture"]
+__all__ = ["FLOOR_GREY", "CameraRenderer", "FrameTruth", "Tape", "floor_texture"]
 
 TEX_RES = 0.01  # metres per floor-texture pixel
+FLOOR_GREY = (118, 124, 128)  # BGR of clothing that matches the floor as the cameras see it
 VISIBLE_FRACTION = 0.5
 NOISE_OFFSET = 10
 

@@ -33,6 +33,8 @@ def add_parser(sub) -> None:
     r.add_argument("--robots", type=int, default=0, help="friendly robots to add")
     r.add_argument("--tape", default=None, metavar="X0,Y0,X1,Y1",
                    help="a fluttering distractor: barrier tape 1.2 m high between two points")
+    r.add_argument("--floor-trousers", action="store_true",
+                   help="walkers wear trousers of the floor's grey (split by the background)")
     p.set_defaults(func=run)
 
 
@@ -62,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
             paths = [make_run(args.out, site=args.site, label=args.label, seed=args.seed,
                               duration_s=args.duration, fps=args.fps, site_seed=args.site_seed,
                               walkers=args.walkers, standing_guards=args.standing_guards,
-                              robots=args.robots, progress=show, tape=tape)]
+                              robots=args.robots, progress=show, tape=tape,
+                              floor_trousers=args.floor_trousers)]
             sys.stderr.write("\n")
     except (ExperimentError, ValueError) as exc:
         print(f"darkpath sim: {exc}", file=sys.stderr)

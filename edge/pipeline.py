@@ -28,12 +28,12 @@ from darkpath.edge.calibration import (
     undistort_points,
 )
 from darkpath.edge.foot import FootLocator, FootResult, box_bottom_centres
-from darkpath.edge.ghosts import ghost_blobs
+from darkpath.edge.ghosts import ghost_blobs, same_place
 from darkpath.edge.marker import marker_evidence, marker_scores
 from darkpath.edge.occluders import Occluders
 from darkpath.edge.person import join_split_parts, plausible, split_side_by_side
 from darkpath.edge.shadows import ShadowFilter
-from darkpath.edge.stacked import person_pixel_height, split_stacked
+from darkpath.edge.stacked import person_pixel_height, person_pixel_width, split_stacked
 from darkpath.schemas.config import (
     BackgroundConfig,
     BlobConfig,
@@ -190,6 +190,7 @@ class EdgePipeline:
         # the homogeneous w of a pixel that sees the ground has λ's sign (edge/foot.py)
         self._w_sign = 1.0 if geo is None else float(np.sign(geo.scale))
         self._keep_mask: np.ndarray | None = None
+        self._ghost_boxes = np.zeros((0, 4), np.int32)  # ghost-like at the last upkeep
         self.timings: dict[str, float] = dict.fromkeys(self.STAGES, 0.0)
         self.counts: dict[str, int] = dict.fromkeys(self.COUNTS, 0)
         self.frames = 0
@@ -199,6 +200,11 @@ class EdgePipeline:
     @property
     def state(self) -> State:
         return self.model.state
+
+    @property
+    def horizon_sign(self) -> float:
+        """The sign of the homogeneous w (H x) of pixels that see the ground."""
+        return self._w_sign
 
     def keep_mask(self, shape: tuple[int, int]) -> np.ndarray | None:
         """uint8 mask of the pixels not in an ignore polygon (None: no polygons)."""
@@ -267,11 +273,12 @@ class EdgePipeline:
         if self.params.homography is not None and len(blobs):
             blobs = self._below_horizon(blobs)
         located = self.locator.locate_all(blobs.bbox, blobs.masks, raw_fg, rows)
+        e = None
         if self.locator.geometry is not None and len(blobs):
-            blobs, located, flags = self._person_model(blobs, located, raw_fg, rows)
+            blobs, located, flags, e = self._person_model(blobs, located, raw_fg, rows)
         if self.params.foot.stack_ratio > 0 and self.locator.geometry is not None and len(blobs):
             n0 = len(blobs)
-            blobs, located, _ = self._split_stacked(blobs, located, fg, rows)
+            blobs, located, _ = self._split_stacked(blobs, located, fg, rows, e)
             flags = np.concatenate([flags, np.full(len(blobs) - n0, FLAG_STACKED, np.uint8)])
         foot, ground, hidden = located.foot_px, located.ground, located.hidden
         area_m2 = self.ground_area(foot, blobs.area_px)
@@ -302,8 +309,10 @@ class EdgePipeline:
         """Ghost blobs (edge/ghosts.py) become background and are dropped."""
         model = self.model
         assert model.last_input is not None and model.mean is not None
-        ghost = ghost_blobs(model.last_input, model.background, blobs.bbox, blobs.masks,
-                            self.params.background.ghost_edge_ratio)
+        seen = ghost_blobs(model.last_input, model.background, blobs.bbox, blobs.masks,
+                           self.params.background.ghost_edge_ratio)
+        ghost = seen & same_place(blobs.bbox, self._ghost_boxes)
+        self._ghost_boxes = blobs.bbox[seen & ~ghost]
         if not ghost.any():
             return blobs
         region = np.zeros(model.last_input.shape[:2], np.uint8)
@@ -336,9 +345,10 @@ class EdgePipeline:
         return e
 
     def _person_model(self, blobs: Blobs, located: FootResult, raw_fg: np.ndarray | None,
-                      rows: int) -> tuple[Blobs, FootResult, np.ndarray]:
+                      rows: int) -> tuple[Blobs, FootResult, np.ndarray, np.ndarray]:
         """edge/person.py: join split clothing, split people side by side, drop blobs that
-        cannot be a person. Returns the blobs, their foot points and their flags."""
+        cannot be a person. Returns the blobs, their foot points, their flags and a person's
+        pixel height at each."""
         p = self.params.foot
         e = self._pixel_heights(located)
         n0 = len(blobs)
@@ -354,33 +364,48 @@ class EdgePipeline:
         flags = np.where(joined, FLAG_JOINED, 0).astype(np.uint8)
         if p.split_width_ratio > 0:
             n1 = len(blobs)
-            bbox, masks, src = split_side_by_side(blobs.bbox, blobs.masks, e,
-                                                  e * p.person_width_m / p.person_height_m,
+            assert self.locator.geometry is not None and self._H_inv is not None
+            width = person_pixel_width(self.locator.geometry, self._H_inv,
+                                       self.params.intrinsics, located.ground,
+                                       p.person_width_m, p.person_height_m)
+            width[located.hidden] = np.nan
+            bbox, masks, src = split_side_by_side(blobs.bbox, blobs.masks, e, width,
                                                   p.split_width_ratio)
             if len(masks) != n1:
                 blobs = _rebuild(bbox, masks)
-                located = self.locator.locate_all(blobs.bbox, blobs.masks, raw_fg, rows)
-                e = self._pixel_heights(located)
                 split = np.bincount(src, minlength=n1)[src] > 1
+                # only the parts are located again; the other blobs keep their foot points
+                idx = np.flatnonzero(split)
+                parts = self.locator.locate_all(blobs.bbox[idx], [blobs.masks[i] for i in idx],
+                                                raw_fg, rows)
+                located = FootResult(*(getattr(located, k)[src] for k in ("foot_px", "ground",
+                                                                          "hidden")))
+                for k in ("foot_px", "ground", "hidden"):
+                    getattr(located, k)[idx] = getattr(parts, k)
+                e = e[src]
+                e[idx] = self._pixel_heights(parts)
                 flags = flags[src] | np.where(split, FLAG_SPLIT, 0).astype(np.uint8)
                 self.counts["split_side_by_side"] += len(masks) - n1
         if p.min_height_m > 0:
-            cut = blobs.bbox[:, 3] >= rows
+            # cut by the frame's top or bottom border: its height is not the person's
+            cut = (blobs.bbox[:, 3] >= rows) | (blobs.bbox[:, 1] <= 0)
             ok = plausible(blobs.bbox, e, p.min_height_m / p.person_height_m,
                            located.hidden | cut)
             if not ok.all():
                 self.counts["not_a_person"] += int(np.count_nonzero(~ok))
                 blobs = _select(blobs, ok)
                 located = FootResult(located.foot_px[ok], located.ground[ok], located.hidden[ok])
-                flags = flags[ok]
-        return blobs, located, flags
+                flags, e = flags[ok], e[ok]
+        return blobs, located, flags, e
 
-    def _split_stacked(self, blobs: Blobs, located: FootResult, fg: np.ndarray, rows: int
-                       ) -> tuple[Blobs, FootResult, np.ndarray]:
+    def _split_stacked(self, blobs: Blobs, located: FootResult, fg: np.ndarray, rows: int,
+                       e: np.ndarray | None = None) -> tuple[Blobs, FootResult, np.ndarray]:
         """Blobs of two people one behind the other, cut in two (edge/stacked.py), and their
-        foot points located again; also each output blob's source index."""
+        foot points located again; also each output blob's source index. ``e``: a person's
+        pixel height at each blob, when known."""
         p = self.params.foot
-        e = self._pixel_heights(located)
+        if e is None:
+            e = self._pixel_heights(located)
         bbox, masks, source = split_stacked(blobs.bbox, blobs.masks, e, p.stack_ratio)
         if bbox.shape[0] == len(blobs):
             return blobs, located, np.arange(len(blobs))

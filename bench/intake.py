@@ -37,7 +37,12 @@ def keys_for(n: int, flood: bool) -> list[str]:
 def run_anchor(items: list[str]) -> float:
     q: queue.SimpleQueue[str] = queue.SimpleQueue()
     t0 = time.perf_counter()
-    th = threading.Thread(target=lambda: [q.put(k) for k in items])
+
+    def feed() -> None:
+        for k in items:
+            q.put(k)
+
+    th = threading.Thread(target=feed)
     th.start()
     got = 0
     while got < len(items):
@@ -53,7 +58,12 @@ def run_bridge(items: list[str]) -> tuple[float, dict[str, int]]:
         bridge: Bridge[str] = Bridge(loop, maxlen=len(items), key=lambda k: k, size=lambda _k: SIZE,
                                      max_bytes=16 * 2**20)
         t0 = time.perf_counter()
-        th = threading.Thread(target=lambda: [bridge(k) for k in items])
+
+        def feed() -> None:
+            for k in items:
+                bridge(k)
+
+        th = threading.Thread(target=feed)
         th.start()
         got = 0
         while got + bridge.dropped < len(items):
@@ -71,7 +81,9 @@ def main() -> None:
     args = ap.parse_args()
     for flood in (False, True):
         items = keys_for(args.items, flood)
-        anchor, ours, drops = [], [], {}
+        anchor: list[float] = []
+        ours: list[float] = []
+        drops: dict[str, int] = {}
         for _ in range(args.repeats):
             anchor.append(run_anchor(items))
             rate, drops = run_bridge(items)

@@ -33,6 +33,7 @@ class SiteBounds:
 
 def site_bounds(site: SiteConfig) -> SiteBounds:
     """The map's extent grown by ``map.margin_m`` on every side."""
-    x0, x1, y0, y1 = load_map(site.map.path).extent
-    m = site.map.margin_m
+    mp = site.require_map("the site bounds")
+    x0, x1, y0, y1 = load_map(mp.path).extent
+    m = mp.margin_m
     return SiteBounds(x0 - m, y0 - m, x1 + m, y1 + m)

@@ -142,10 +142,12 @@ def test_images_for_the_page() -> None:
     occ[0, :] = True  # the bottom row (y = 0) is a wall
     raw = map_png(OccupancyGrid(occ, 0.1, (0.0, 0.0)))
     png = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert png is not None
     assert png.shape == (30, 40) and png[-1, 0] < 100 and png[0, 0] > 200  # north up
     vis = np.arange(30 * 40).reshape(30, 40).astype(np.int32)
     vis[0, 0] = -1
     heat = cv2.imdecode(np.frombuffer(visibility_png(vis, int(vis.max())), np.uint8), cv2.IMREAD_UNCHANGED)
+    assert heat is not None
     assert heat.shape == (30, 40, 4) and heat[-1, 0, 3] == 0 and heat[0, 0, 3] > 0
     img = np.full((48, 64, 3), 90, np.uint8)
     mask = np.zeros((48, 64), np.uint8)
@@ -154,6 +156,7 @@ def test_images_for_the_page() -> None:
                       mask_png=cv2.imencode(".png", mask)[1].tobytes(), bbox=np.array([[30.0, 5, 60, 40]]),
                       ground_xy=np.array([[1.0, 2.0]]))
     out = cv2.imdecode(np.frombuffer(frame_jpeg(frame), np.uint8), cv2.IMREAD_COLOR)
+    assert out is not None
     assert out.shape == img.shape
     assert out[15, 15, 2] > out[30, 5, 2] + 40  # the mask tinted
     assert out[20, 30, 1] > 180  # the blob's box

@@ -19,7 +19,7 @@ SITE = "t"
 
 
 def write_video(path: Path, n: int = 45, fps: float = 15.0) -> None:
-    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (160, 120))
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"MJPG"), fps, (160, 120))
     assert w.isOpened()
     rng = np.random.default_rng(0)
     for _ in range(n):

@@ -24,7 +24,7 @@ def write_video(path: Path, seed: int = 0) -> Path:
     base = rng.normal(0, 1, (H // 8, W // 8)).astype(np.float32)
     base = cv2.resize(base, (W, H), interpolation=cv2.INTER_CUBIC)
     base = 125 + 30 * base / (np.abs(base).max() + 1e-6)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), FPS, (W, H))
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"MJPG"), FPS, (W, H))
     assert writer.isOpened(), "OpenCV cannot write MJPG here"
     for k in range(EMPTY + 2 * WALK):
         f = base + rng.normal(0, 2.0, base.shape).astype(np.float32)

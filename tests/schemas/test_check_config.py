@@ -26,7 +26,7 @@ def check(site_file: Path) -> tuple[int, str]:
 def edit(site_file: Path, **cams: object) -> None:
     data = yaml.safe_load(site_file.read_text())
     for name, cam in cams.items():
-        data["cameras"][name].update(cam)  # type: ignore[arg-type]
+        data["cameras"][name].update(cam)
     site_file.write_text(yaml.safe_dump(data))
 
 
@@ -40,7 +40,7 @@ def test_a_good_secured_site_is_ok(tmp_path: Path) -> None:
 
 def test_corrupt_or_missing_map_image(tmp_path: Path) -> None:
     site_file = secure_site(tmp_path / "s", cameras=())
-    pgm = load_site(site_file).map.path.parent / "map.pgm"
+    pgm = load_site(site_file).require_map("the test").path.parent / "map.pgm"
     pgm.write_bytes(b"P5\n50 40\n255\n" + b"\x00" * 10)  # truncated
     code, out = check(site_file)
     assert code == 2 and "map.path" in out, out

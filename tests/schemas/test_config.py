@@ -34,6 +34,7 @@ def problems(path: Path) -> str:
 def test_example_is_valid_and_summarised() -> None:
     cfg = load_site(EXAMPLE)
     assert cfg.site == "example" and "cam0" in cfg.cameras
+    assert cfg.map is not None
     assert cfg.map.path.is_absolute() and cfg.map.path.is_file()
     text = summary(cfg)
     assert "cam0" in text and "fusion" in text and "scorer" in text
@@ -104,6 +105,7 @@ def test_bad_site_name_and_yaml(tmp_path: Path) -> None:
 
 def test_relative_paths_resolve_against_the_file(tmp_path: Path) -> None:
     cfg = load_site(EXAMPLE)
+    assert cfg.map is not None
     assert cfg.map.path == (EXAMPLE.parent / "maps" / "example.yaml").resolve()
 
 
@@ -208,6 +210,6 @@ def test_systemd_units_run_commands_that_parse() -> None:
     for unit in units:
         for line in unit.read_text().splitlines():
             if line.startswith(("ExecStart=", "ExecStartPre=")) and "bin/darkpath " in line:
-                argv = line.split("bin/darkpath ", 1)[1].replace("%i", "cam0")
-                argv = argv.replace("${DARKPATH_SITE}", "/etc/darkpath/site.yaml").split()
+                cmd = line.split("bin/darkpath ", 1)[1].replace("%i", "cam0")
+                argv = cmd.replace("${DARKPATH_SITE}", "/etc/darkpath/site.yaml").split()
                 build_parser().parse_args(argv)

@@ -12,7 +12,10 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-ROLE_CHOICES = {"guard": "guard", "intruder": "intruder", "robot": "robot", "clear": "unknown"}
+from darkpath.schemas.models import Role
+
+ROLE_CHOICES: dict[str, Role] = {"guard": "guard", "intruder": "intruder", "robot": "robot",
+                                 "clear": "unknown"}
 
 
 class ProtocolError(ValueError):
@@ -22,7 +25,7 @@ class ProtocolError(ValueError):
 @dataclass(frozen=True)
 class SetRole:
     track_id: int
-    role: str  # a schemas.models.Role: "unknown" clears the override
+    role: Role  # "unknown" clears the override
 
 
 @dataclass(frozen=True)

@@ -19,12 +19,14 @@ import functools
 import json
 import secrets
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import zenoh
 from aiohttp import WSMsgType, web
+from aiohttp.typedefs import Handler
 
 from darkpath.bus.bridge import Bridge
 from darkpath.bus.service import Service
@@ -35,7 +37,8 @@ from darkpath.console.metrics import prometheus_text
 from darkpath.console.render import frame_jpeg, map_png, visibility_png
 from darkpath.console.view import SiteView
 from darkpath.schemas import keys
-from darkpath.schemas.codec import DecodeError, decode
+from darkpath.schemas.codec import DecodeError, M, decode
+from darkpath.schemas.config import SiteConfig
 from darkpath.schemas.models import (
     Alert,
     EdgeFrame,
@@ -69,11 +72,12 @@ class Login:
 class ConsoleService(Service):
     name = "console"
 
-    def __init__(self, site, instance: str | None = None, on_ready=None) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, site: SiteConfig, instance: str | None = None,
+                 on_ready: Callable[[str], object] | None = None) -> None:
         super().__init__(site, instance)
         self.cfg = site.console
         self.view = SiteView(site.site)
-        self.grid = load_map(site.map.path)
+        self.grid = load_map(site.require_map("the console").path)
         self.logins: dict[str, Login] = {}
         self.clients: dict[web.WebSocketResponse, Login] = {}
         self.on_ready = on_ready
@@ -234,18 +238,18 @@ class ConsoleService(Service):
             raise protocol.ProtocolError(f"{login.user} is a viewer: viewers can only look")
         if not self.view.has_track(msg.track_id):
             raise protocol.ProtocolError(f"track {msg.track_id} does not exist (not in the latest track set)")
-        ra = RoleAssignment(site=self.site.site, track_id=msg.track_id, role=msg.role,  # type: ignore[arg-type]
+        ra = RoleAssignment(site=self.site.site, track_id=msg.track_id, role=msg.role,
                             t=self.view.tracks.t if self.view.tracks is not None else 0.0)
         self.put("", ra, self.roles_pub)
         self.record("role", {"track_id": msg.track_id, "role": msg.role, "user": login.user}, msg.track_id)
         self.log.info("%s set track %d to %s", login.user, msg.track_id, msg.role)
         return f"track {msg.track_id} set to {'clear' if msg.role == 'unknown' else msg.role}"
 
-    async def query_one(self, key: str, cls: type) -> Any:
+    async def query_one(self, key: str, cls: type[M]) -> M | None:
         assert self.session is not None
         session = self.session
 
-        def get() -> Any:
+        def get() -> M | None:
             for reply in session.get(key, timeout=QUERY_TIMEOUT_S):
                 if reply.ok is not None:
                     return decode(reply.ok.payload.to_bytes(), cls)
@@ -256,11 +260,13 @@ class ConsoleService(Service):
     # -- web --------------------------------------------------------------------------------
     def login_of(self, request: web.Request) -> Login | None:
         token = request.cookies.get(COOKIE)
-        login = self.logins.get(token) if token else None
+        if not token:
+            return None
+        login = self.logins.get(token)
         if login is None:
             return None
         if login.expires < time.time():
-            self.logins.pop(token, None)  # type: ignore[arg-type]
+            self.logins.pop(token, None)
             return None
         return login
 
@@ -276,7 +282,7 @@ class ConsoleService(Service):
         return None if u is None else Login(user, u.role, time.time() + 60)
 
     @web.middleware
-    async def require_login(self, request: web.Request, handler):  # type: ignore[no-untyped-def]
+    async def require_login(self, request: web.Request, handler: Handler) -> web.StreamResponse:
         if request.path in ("/login", "/static/style.css"):
             return await handler(request)
         login = self.login_of(request)
@@ -294,7 +300,7 @@ class ConsoleService(Service):
 
     @staticmethod
     @web.middleware
-    async def headers(request: web.Request, handler):  # type: ignore[no-untyped-def]
+    async def headers(request: web.Request, handler: Handler) -> web.StreamResponse:
         resp = await handler(request)
         resp.headers.setdefault("X-Frame-Options", "DENY")
         resp.headers.setdefault("X-Content-Type-Options", "nosniff")
@@ -548,4 +554,4 @@ async def _send(ws: web.WebSocketResponse, text: str) -> None:
 
 
 def _opt_float(v: str | None) -> float | None:
-    return None if v in (None, "") else float(v)  # type: ignore[arg-type]
+    return float(v) if v else None  # None or "": no bound

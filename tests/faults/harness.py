@@ -7,6 +7,7 @@ import itertools
 import threading
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ from darkpath.commands.secure import init_site
 from darkpath.schemas import keys
 from darkpath.schemas.codec import DecodeError, decode
 from darkpath.schemas.config import SiteConfig, load_site
-from darkpath.schemas.models import BlobBatch
+from darkpath.schemas.models import BlobBatch, Message
 from tests.conftest import free_port, write_minimal_site
 
 IDENTITY_H = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
@@ -68,10 +69,11 @@ class Watch:
         self.last: dict[str, Any] = {}
         self.raw: dict[str, list[bytes]] = defaultdict(list)
 
-    def on(self, name: str, expect: type | None = None, keep_raw: bool = False):  # type: ignore[no-untyped-def]
+    def on(self, name: str, expect: type[Message] | None = None,
+           keep_raw: bool = False) -> Callable[[zenoh.Sample], None]:
         def callback(sample: zenoh.Sample) -> None:
             data = sample.payload.to_bytes()
-            msg = None
+            msg: Message | None = None
             if expect is not None:
                 try:
                     msg = decode(data, expect)

@@ -10,8 +10,13 @@ from __future__ import annotations
 import argparse
 import getpass
 import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 from darkpath.common import CommandError, add_site_argument, site_or_exit
+
+if TYPE_CHECKING:
+    from ruamel.yaml.comments import CommentedMap
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -26,7 +31,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def add_user(site_path, name: str, role: str, password: str) -> None:  # type: ignore[no-untyped-def]
+def add_user(site_path: Path, name: str, role: str, password: str) -> None:
     from darkpath.console.accounts import hash_password
     from darkpath.schemas.keys import check_name
     from darkpath.siteedit import edit_site, section
@@ -34,7 +39,7 @@ def add_user(site_path, name: str, role: str, password: str) -> None:  # type: i
     check_name(name, "console user")
     hashed = hash_password(password)
 
-    def change(data) -> None:  # type: ignore[no-untyped-def]
+    def change(data: CommentedMap) -> None:
         section(data, "console", "users")[name] = {"role": role, "password_scrypt": hashed}
 
     edit_site(site_path, change)
@@ -49,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         if args.remove_user:
             from darkpath.siteedit import edit_site, section
 
-            def drop(data) -> None:  # type: ignore[no-untyped-def]
+            def drop(data: CommentedMap) -> None:
                 users = section(data, "console", "users")
                 if args.remove_user not in users:
                     raise CommandError(f"{args.site}: no console user {args.remove_user!r}")

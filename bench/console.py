@@ -24,6 +24,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from selenium.webdriver.common.by import By  # noqa: E402
+from selenium.webdriver.remote.webdriver import WebDriver  # noqa: E402
 
 from darkpath.bus.session import open_session  # noqa: E402
 from darkpath.commands.console import add_user  # noqa: E402
@@ -141,7 +143,7 @@ def score_set(n: int, seq: int, t: float) -> ScoreSet:
     )
 
 
-def open_page(url: str):  # type: ignore[no-untyped-def]
+def open_page(url: str) -> tuple[WebDriver, int]:
     os.environ["SE_OFFLINE"] = "true"
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
@@ -164,7 +166,8 @@ def open_page(url: str):  # type: ignore[no-untyped-def]
     return d, service.process.pid
 
 
-def measure(pids: dict[str, list[int]], seconds: float, d, work=None) -> dict[str, float]:  # type: ignore[no-untyped-def]
+def measure(pids: dict[str, list[int]], seconds: float, d: WebDriver,
+            work: Callable[[float], None] | None = None) -> dict[str, float]:
     f0, r0 = d.execute_script("return [S.frames, S.draws]")
     c0 = {k: sum(cpu_s(p) for p in v) for k, v in pids.items()}
     t0 = time.monotonic()
@@ -208,7 +211,8 @@ def main() -> int:
         d = None
         try:
             url = ""
-            for line in console.stdout:  # type: ignore[union-attr]
+            assert console.stdout is not None
+            for line in console.stdout:
                 if line.startswith("console at "):
                     url = line.split()[-1]
                     break

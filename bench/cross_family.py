@@ -62,8 +62,8 @@ def main() -> None:
     prior.save(Path(a.out) / "prior.json")
     for fam in ("plan", "dash"):
         aucs = []
-        for s in test:
-            runs = held[(fam, s)]
+        for seed in test:
+            runs = held[(fam, seed)]
             aucs.append(roc_auc(prior.logits(feature_matrix([r.metrics for r in runs], feats)),
                                 _labels(runs)))
         print(f"prior on held-out {fam}: AUC {np.mean(aucs):.3f} ± {np.std(aucs):.3f} "

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
+
+import zenoh
 
 from darkpath.bus.session import zenoh_config
 from darkpath.schemas.config import ZenohConfig, load_site
@@ -11,7 +14,7 @@ from tests.conftest import ROOT
 from tests.faults.harness import secure_site
 
 
-def get(conf, key: str):  # type: ignore[no-untyped-def]
+def get(conf: zenoh.Config, key: str) -> Any:
     return json.loads(conf.get_json(key))
 
 

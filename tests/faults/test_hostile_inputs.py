@@ -12,10 +12,12 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import msgpack
 import numpy as np
+import zenoh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -80,7 +82,7 @@ def raw_intercept(x: float, y: float, t: float, t_target: float) -> bytes:
                                   "y": y, "covert_score": 0.9, "confirmed": True})
 
 
-def fuzz(session, key: str, n: int) -> int:  # type: ignore[no-untyped-def]
+def fuzz(session: zenoh.Session, key: str, n: int) -> int:
     sent = [0]
 
     @settings(max_examples=n, deadline=None, database=None,
@@ -129,7 +131,7 @@ def test_hostile_inputs_leave_the_site_working(tmp_path: Path) -> None:
         phases: dict[str, tuple[float, float]] = {}
         ids_by_phase: dict[str, set[int]] = {}
 
-        def phase(name: str, run) -> None:  # type: ignore[no-untyped-def]
+        def phase(name: str, run: Callable[[], object]) -> None:
             t0 = time.monotonic()
             RESULTS[name] = run()
             time.sleep(1.5)

@@ -41,6 +41,12 @@ def test_kill9_of_services_and_router(tmp_path: Path) -> None:
     runner = threading.Thread(target=launcher.run, daemon=True)
     runner.start()
     child = {c.spec.name: c for c in launcher.children}
+
+    def pid_of(name: str) -> int:
+        proc = child[name].proc
+        assert proc is not None, f"{name} is started before the services are live"
+        return proc.pid
+
     watch = Watch()
     stop = threading.Event()
     try:
@@ -58,21 +64,21 @@ def test_kill9_of_services_and_router(tmp_path: Path) -> None:
             assert wait_for(lambda: bool(ids_now()), 30)
             ids_before = set(ids_now())
             # fusion: killed, restarted by the launcher, ids continue above the ones it used
-            pid = child["fusion"].proc.pid
+            pid = pid_of("fusion")
             os.kill(pid, signal.SIGKILL)
-            assert wait_for(lambda: child["fusion"].proc.pid != pid, 15)
-            assert wait_for(lambda: bool(ids_now()) and child["fusion"].proc.pid != pid
+            assert wait_for(lambda: pid_of("fusion") != pid, 15)
+            assert wait_for(lambda: bool(ids_now()) and pid_of("fusion") != pid
                             and min(ids_now()) > max(ids_before), 90, 0.2), (ids_before, ids_now())
             ids_after = set(ids_now())
             assert not ids_after & ids_before, "no track id is reused by a restarted fusion"
             # scorer: killed, back live
-            pid = child["scorer"].proc.pid
+            pid = pid_of("scorer")
             os.kill(pid, signal.SIGKILL)
-            assert wait_for(lambda: child["scorer"].proc.pid != pid
+            assert wait_for(lambda: pid_of("scorer") != pid
                             and "scorer/main" in live_names(site_file), 90, 0.5)
             # router: killed; how soon after it listens again do tracks reach us
             endpoint = site.zenoh.router_listen[0]
-            pid = child["router"].proc.pid
+            pid = pid_of("router")
             os.kill(pid, signal.SIGKILL)
             assert wait_for(lambda: not listening(endpoint), 5, 0.01)
             down_at = time.monotonic()

@@ -19,7 +19,7 @@ from tests.services.procs import services
 SITE = "t"
 
 
-def bare_client(endpoints: list[str], tls: dict[str, str] | None = None) -> zenoh.Config:
+def bare_client(endpoints: list[str], tls: dict[str, str | bool] | None = None) -> zenoh.Config:
     c = zenoh.Config()
     c.insert_json5("mode", '"client"')
     c.insert_json5("connect/endpoints", json.dumps(endpoints))

@@ -55,10 +55,12 @@ def test_vanished_video_is_no_frames_then_plays_again(tmp_path: Path) -> None:
         assert wait_for(stalled, 30), status()
         stalled_at = frames()
         time.sleep(2.0)
-        assert frames() == stalled_at and status().state.startswith("no frames")  # type: ignore[union-attr]
+        assert frames() == stalled_at
+        st = status()
+        assert st is not None and st.state.startswith("no frames")
         video.write_bytes(backup)
         assert wait_for(lambda: frames() > stalled_at + 5, 30), status()
         st = status()
-        assert st is not None and not st.state.startswith(("no frames", "ended")), st.state
+        assert st is not None and not st.state.startswith(("no frames", "ended")), st
         assert procs["edge/c0"].p.poll() is None
         sub.undeclare()

@@ -21,7 +21,7 @@ def write_video(path: Path, seed: int = 0) -> Path:
     """EMPTY empty frames, then a dark person walking across and back, at FPS."""
     path.parent.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
-    base = rng.normal(0, 1, (H // 8, W // 8)).astype(np.float32)
+    base: np.ndarray = rng.normal(0, 1, (H // 8, W // 8)).astype(np.float32)
     base = cv2.resize(base, (W, H), interpolation=cv2.INTER_CUBIC)
     base = 125 + 30 * base / (np.abs(base).max() + 1e-6)
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"MJPG"), FPS, (W, H))

@@ -9,12 +9,16 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 import yaml
 
 from darkpath.launcher import free_port
+
+if TYPE_CHECKING:
+    from darkpath.schemas.models import TrackSet
 
 OPERATOR = ("op", "operator-pass-1")
 VIEWER = ("vw", "viewer-pass-1")
@@ -53,7 +57,7 @@ def replayed_run(tmp_path_factory: pytest.TempPathFactory) -> ReplayedRun:
     return ReplayedRun(run, site_file, port)
 
 
-def track_sets(tracks_csv: Path, site: str, loops: int = 1000) -> Iterator[tuple[float, object]]:
+def track_sets(tracks_csv: Path, site: str, loops: int = 1000) -> Iterator[tuple[float, TrackSet]]:
     """(time, TrackSet) of a replay's tracks.csv, looped with time and ids moving on (each loop
     is new people: ids + 1000 * loop)."""
     from darkpath.schemas.models import TrackSet
@@ -110,7 +114,8 @@ class Feed:
 
         with open_session(self.site.zenoh) as session:
             pub = session.declare_publisher(keys.tracks(self.site.site))
-            t0_wall = t0 = None
+            t0: float | None = None
+            t0_wall = 0.0  # set with t0
             for t, ts in track_sets(self.run_dir / "tracks.csv", self.site.site):
                 if self.stop_event.is_set():
                     break

@@ -9,14 +9,21 @@ import os
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING, TypeVar
 
 import pytest
 
 from tests.conftest import ROOT
 from tests.console.conftest import OPERATOR, VIEWER, Feed, ReplayedRun
 from tests.services.procs import Proc, live_names, services, wait_for
+
+if TYPE_CHECKING:
+    from selenium.webdriver.remote.webdriver import WebDriver
+    from selenium.webdriver.remote.webelement import WebElement
+
+T = TypeVar("T")
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")
@@ -34,7 +41,7 @@ def _browser_or_skip() -> None:
 
 
 @pytest.fixture()
-def driver() -> Iterator[object]:
+def driver() -> Iterator[WebDriver]:
     _browser_or_skip()
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
@@ -54,7 +61,7 @@ def driver() -> Iterator[object]:
         d.quit()
 
 
-def _until(pred, timeout: float = WAIT_S, what: str = ""):  # type: ignore[no-untyped-def]
+def _until(pred: Callable[[], T], timeout: float = WAIT_S, what: str = "") -> T:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         try:
@@ -67,7 +74,7 @@ def _until(pred, timeout: float = WAIT_S, what: str = ""):  # type: ignore[no-un
     raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
-def _login(d, url: str, user: str, password: str) -> None:  # type: ignore[no-untyped-def]
+def _login(d: WebDriver, url: str, user: str, password: str) -> None:
     from selenium.webdriver.common.by import By
 
     d.get(url)
@@ -76,18 +83,22 @@ def _login(d, url: str, user: str, password: str) -> None:  # type: ignore[no-un
     d.find_element(By.ID, "login-button").click()
 
 
-def _tracks(d) -> dict[int, tuple[float, float, str]]:  # type: ignore[no-untyped-def]
+def _tracks(d: WebDriver) -> dict[int, tuple[float, float, str]]:
     from selenium.webdriver.common.by import By
+
+    def attr(li: WebElement, name: str) -> str:
+        v = li.get_attribute(name)
+        assert v is not None, f"a track's <li> without {name}"
+        return v
 
     out = {}
     for li in d.find_elements(By.CSS_SELECTOR, "#tracks li"):
-        out[int(li.get_attribute("data-track-id"))] = (float(li.get_attribute("data-x")),
-                                                       float(li.get_attribute("data-y")),
-                                                       li.get_attribute("data-role"))
+        out[int(attr(li, "data-track-id"))] = (float(attr(li, "data-x")), float(attr(li, "data-y")),
+                                               attr(li, "data-role"))
     return out
 
 
-def test_console_in_a_browser(replayed_run: ReplayedRun, driver) -> None:  # type: ignore[no-untyped-def]
+def test_console_in_a_browser(replayed_run: ReplayedRun, driver: WebDriver) -> None:
     from selenium.webdriver.common.by import By
 
     d = driver
@@ -125,12 +136,19 @@ def test_console_in_a_browser(replayed_run: ReplayedRun, driver) -> None:  # typ
         rows = d.find_elements(By.CSS_SELECTOR, "#evidence tr")
         assert any("sentry" in r.text for r in rows), [r.text for r in rows]
         figure = d.find_element(By.ID, "figure-link").get_attribute("href")
+        assert figure is not None
         d.find_element(By.ID, "replay").click()
         time.sleep(1.0)
         d.save_screenshot(str(SHOTS / "3_alert_evidence_replay.png"))
         d.get(figure)  # figure 3 of the alert's moment, kept with the event
-        _until(lambda: d.execute_script("return document.images.length && document.images[0].naturalWidth")
-               or d.refresh(), 30.0, "the alert's figure 3")
+
+        def figure_shown() -> bool:
+            if d.execute_script("return document.images.length && document.images[0].naturalWidth"):
+                return True
+            d.refresh()
+            return False
+
+        _until(figure_shown, 30.0, "the alert's figure 3")
         d.save_screenshot(str(SHOTS / "3b_alert_figure3.png"))
         d.back()
         _until(lambda: d.find_element(By.ID, "connection").text == "live", what="the WebSocket again")
@@ -175,5 +193,6 @@ def test_console_in_a_browser(replayed_run: ReplayedRun, driver) -> None:  # typ
         from darkpath.schemas.config import load_site
 
         db = load_site(replayed_run.site_file).console.events_db
+        assert db is not None
         kinds = {e.kind for e in EventStore(db, 86400, readonly=True).query(limit=1000)}
         assert {"alert_raised", "role", "service", "refused"} <= kinds, kinds

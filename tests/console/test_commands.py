@@ -48,6 +48,7 @@ def test_events_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert main(["events", "--site", str(site)]) == 2
     assert "no event history yet" in capsys.readouterr().err
     db = load_site(site).console.events_db
+    assert db is not None
     store = EventStore(db, 86400)
     store.add("t", "alert_raised", {"score": 0.9}, 4, wall=time.time() - 7200)
     store.add("t", "role", {"role": "guard", "user": "op"}, 4)

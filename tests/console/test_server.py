@@ -8,6 +8,7 @@ import asyncio
 import json
 import threading
 from pathlib import Path
+from typing import Any
 
 import aiohttp
 import numpy as np
@@ -47,7 +48,7 @@ async def _session(base: str, user: str, password: str) -> aiohttp.ClientSession
     return s
 
 
-async def _ask(ws: aiohttp.ClientWebSocketResponse, payload: str | bytes) -> dict:
+async def _ask(ws: aiohttp.ClientWebSocketResponse, payload: str | bytes) -> dict[str, Any]:
     await (ws.send_bytes(payload) if isinstance(payload, bytes) else ws.send_str(payload))
     while True:
         m = json.loads((await ws.receive(timeout=20)).data)
@@ -81,8 +82,8 @@ def test_bad_input_is_refused_and_nothing_reaches_the_bus(console_site: tuple[Pa
         th = threading.Thread(target=feed, daemon=True)
         th.start()
 
-        async def scenario() -> dict[str, object]:
-            out: dict[str, object] = {}
+        async def scenario() -> dict[str, Any]:
+            out: dict[str, Any] = {}
             async with aiohttp.ClientSession() as anon:
                 out["anon_ws"] = (await anon.get(base + "ws")).status
                 out["anon_events"] = (await anon.get(base + "api/events")).status

@@ -158,11 +158,11 @@ def test_replay_writes_rows_at_frame_times(replayed_run: ReplayedRun) -> None:
     for t, tid in rows:
         by_track.setdefault(tid, []).append(t)
     for ts in by_track.values():
-        t = np.array(ts)
-        assert np.all(np.diff(t) > 0)
-        frames = t * fps
+        times = np.array(ts)
+        assert np.all(np.diff(times) > 0)
+        frames = times * fps
         assert np.allclose(frames, np.round(frames), atol=0.02)  # capture times, not 50 Hz cycles
-        assert len(t) <= (t[-1] - t[0]) * 2 * fps + 2  # at most a row per frame of the two cameras
+        assert len(times) <= (times[-1] - times[0]) * 2 * fps + 2  # at most a row per frame of both cameras
 
 
 def test_replay_summary_skips_scores_without_guards() -> None:

@@ -54,7 +54,7 @@ def main() -> None:
 
     tmp = tempfile.mkdtemp()
     writers = [cv2.VideoWriter(os.path.join(tmp, f"{r.cam.name}.avi"),
-                               cv2.VideoWriter_fourcc(*"MJPG"), 15.0, r.cam.image_size)
+                               cv2.VideoWriter.fourcc(*"MJPG"), 15.0, r.cam.image_size)
                for r in rends]
     for w in writers:
         w.set(cv2.VIDEOWRITER_PROP_QUALITY, 85)

@@ -242,7 +242,7 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
         renderers = []
     writers = []
     for r in renderers:
-        vw = cv2.VideoWriter(str(out / f"{r.cam.name}.avi"), cv2.VideoWriter_fourcc(*"MJPG"),
+        vw = cv2.VideoWriter(str(out / f"{r.cam.name}.avi"), cv2.VideoWriter.fourcc(*"MJPG"),
                              fps, r.cam.image_size)
         if not vw.isOpened():
             raise OSError(f"cannot open a video writer for {out / (r.cam.name + '.avi')}")

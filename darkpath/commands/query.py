@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
                         body = {"raw_bytes": len(raw)}
                 replies.append({"key": str(reply.ok.key_expr), "value": body})
             else:
+                assert reply.err is not None  # a reply is either ok or an error
                 replies.append({"error": reply.err.payload.to_bytes().decode("utf-8", "replace")})
     print(json.dumps(replies, indent=2))
     return 0 if replies else 1

@@ -22,6 +22,7 @@ def _run(launcher: Launcher, seconds: float) -> str:
     th.start()
     th.join(seconds + 10)
     assert not th.is_alive()
+    assert isinstance(launcher.out, io.StringIO)
     return launcher.out.getvalue()
 
 

@@ -12,7 +12,7 @@ H, W = 240, 320
 def floor(seed: int = 0, colour: bool = False) -> np.ndarray:
     """A smooth random texture in [70, 180] (float32), gray (H, W) or BGR (H, W, 3)."""
     rng = np.random.default_rng(seed)
-    base = rng.normal(0, 1, (H // 8, W // 8, 3 if colour else 1)).astype(np.float32)
+    base: np.ndarray = rng.normal(0, 1, (H // 8, W // 8, 3 if colour else 1)).astype(np.float32)
     base = cv2.resize(base, (W, H), interpolation=cv2.INTER_CUBIC)
     if base.ndim == 2:
         base = base[..., None]

@@ -85,6 +85,7 @@ def test_pipeline_projects_foot_points_through_undistortion_and_homography() -> 
     # the foot pixel is the footprint's near edge: undistorted then H it lies half_depth_m
     # nearer the camera's nadir than the reported ground point, on the same ray
     edge = image_to_ground(H, undistort_points(foot[None], intr))[0]
+    assert p.locator.geometry is not None
     nadir = p.locator.geometry.nadir
     away = blobs.ground_xy[0] - nadir
     assert np.linalg.norm(away) - np.linalg.norm(edge - nadir) == pytest.approx(

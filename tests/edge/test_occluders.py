@@ -60,6 +60,7 @@ def test_a_person_seen_over_a_box_is_flagged_and_moved_back_toward_him() -> None
     a = (g_plain[0] - CAM[:2]) / np.linalg.norm(g_plain[0] - CAM[:2])
     b = (r.ground[0] - CAM[:2]) / np.linalg.norm(r.ground[0] - CAM[:2])
     assert np.dot(a, b) > 0.9999
+    assert aware.occluders is not None
     assert not aware.occluders.occupied_at(r.ground[:1])[0]
 
 

@@ -21,7 +21,7 @@ from darkpath.edge.sources import (
 
 
 def _write_video(path: Path, n: int = 12, fps: float = 10.0) -> None:
-    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (64, 48))
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"MJPG"), fps, (64, 48))
     assert w.isOpened()
     for i in range(n):
         w.write(np.full((48, 64, 3), 10 + 20 * i, np.uint8))

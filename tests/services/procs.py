@@ -41,7 +41,9 @@ class Proc:
         self.p = subprocess.Popen([sys.executable, "-m", *args], cwd=ROOT, stdout=subprocess.PIPE,
                                   stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
-        self.t = threading.Thread(target=lambda: self.lines.extend(iter(self.p.stdout.readline, "")),
+        stdout = self.p.stdout
+        assert stdout is not None
+        self.t = threading.Thread(target=lambda: self.lines.extend(iter(stdout.readline, "")),
                                   daemon=True)
         self.t.start()
 

@@ -164,8 +164,8 @@ def live_run(run_dir: Path, site_path: Path, out_dir: Path, budget_s: float,
         core.stop()
         th_core.join(15)
         log.close()
-    raised = sorted({a.track_id for a in mon.alerts if a.state == "raised"})
-    summary = {"run": run_dir.name, "label": run_info.get("label"), "alerted_tracks": raised,
+    alerted = sorted({a.track_id for a in mon.alerts if a.state == "raised"})
+    summary = {"run": run_dir.name, "label": run_info.get("label"), "alerted_tracks": alerted,
                "goals_sent": len(mon.goals), "track_sets": mon.track_sets,
                "snapshot": str(snap) if snap.exists() else None}
     return summary, mon

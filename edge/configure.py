@@ -18,7 +18,7 @@ def site_occupancy(site: SiteConfig) -> tuple[np.ndarray, float, tuple[float, fl
     if site.map is None or not Path(site.map.path).exists():
         return None
     grid = load_map(site.map.path)
-    return np.asarray(grid.occupied, bool), float(grid.resolution), tuple(grid.origin)[:2]
+    return np.asarray(grid.occupied, bool), float(grid.resolution), grid.origin
 
 
 def edge_params(cam: CameraConfig, site: SiteConfig | None = None) -> EdgeParams:

@@ -91,7 +91,7 @@ class Occluders:
         n = int(min(max(np.ceil(run / (0.5 * self.resolution)), 1), max_steps))
         s = s0 + (1.0 - s0) * np.arange(1, n + 1) / n  # (n,), ends at the ground point
         q = nadir[:, None, :] + s[None, :, None] * d[:, None, :]
-        return self.occupied_at(q).any(axis=1)
+        return np.asarray(self.occupied_at(q).any(axis=1))  # (n,): numpy types any() as maybe a scalar
 
     def hidden_span(self, nadir: np.ndarray, unit: np.ndarray, r_near: np.ndarray,
                     cam_height: float) -> np.ndarray:

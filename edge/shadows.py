@@ -39,7 +39,7 @@ class ShadowFilter:
 
     def shadow_mask(self, frame: np.ndarray, fg: np.ndarray) -> np.ndarray:
         """uint8 mask (0/255) of foreground pixels that are shadow (or highlight), eq. 2."""
-        if self.lower is None or self._mean is None:
+        if self.lower is None or self.upper is None or self._mean is None:
             raise ShadowError("refresh(mean) must be called before shadow_mask")
         cand = in_range_all(frame, self.lower, self.upper)
         cv2.bitwise_and(cand, fg, dst=cand)

@@ -319,7 +319,7 @@ def standing_guard(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int,
     rng = np.random.default_rng(seed)
     g = inflate(grid, 0.6)
     x0, x1, y0, y1 = grid.extent
-    p = nearest_free(g, [rng.uniform(x0, x1), rng.uniform(y0, y1)])
+    p = nearest_free(g, np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)]))
     head = float(np.arctan2((y0 + y1) / 2 - p[1], (x0 + x1) / 2 - p[0]))
     tr = Track.empty(n_frames)
     k0 = round(t_enter * fps)

@@ -70,7 +70,7 @@ def _camera_view(raw: bytes) -> tuple[CameraView, EdgeFrame]:
 def _track_view(reply: TrackQueryReply, scores: dict[int, TrackScore]) -> TrackView:
     ts = reply.tracks.select(reply.tracks.status == TRACK_CONFIRMED)
     ids = ts.ids.tolist()
-    roles = [scores[i].role if i in scores else "unknown" for i in ids]
+    roles: list[str] = [scores[i].role if i in scores else "unknown" for i in ids]
     covert = [scores[i].covert_score if i in scores else None for i in ids]
     particles = {i: reply.particles[i] for i in ids if i in reply.particles}
     return TrackView(ts.ids, ts.mean, ts.cov, ts.velocity, roles, covert, particles)

@@ -63,7 +63,7 @@ def live_services(site: SiteConfig, wait_s: float = 1.5) -> list[dict[str, objec
         sent = {k: st.t for k, st in statuses.items()}
         fusion = next((k for k in sorted(sent) if k[0] == "fusion"), ("fusion", "main"))
         offsets = clock_offsets(sent, dict(received), fusion)
-    rows = []
+    rows: list[dict[str, object]] = []
     for service, inst in sorted(alive):
         st = statuses.get((service, inst))
         rows.append({"service": service, "id": inst, "status": st,

@@ -36,9 +36,9 @@ def test_traffic_video_runs_and_vehicles_make_blobs(shared_data: Path, name: str
             assert np.all((blobs.marker >= 0) & (blobs.marker <= 1))
     src.close()
     assert "running" in states
-    counts = np.array(counts)
+    per_frame = np.array(counts)
     # vehicles pass in every clip: many frames show a vehicle-sized blob...
-    assert big >= 0.3 * len(counts), f"{big} of {len(counts)} frames with a vehicle blob"
+    assert big >= 0.3 * len(per_frame), f"{big} of {len(per_frame)} frames with a vehicle blob"
     # ...and the model is not drowning in noise: blobs cover a small part of the road view
     assert np.median(fg_frac) < 0.12, f"median blob cover {np.median(fg_frac):.2f}"
-    assert np.median(counts) <= 30, f"median {np.median(counts)} blobs per frame"
+    assert np.median(per_frame) <= 30, f"median {np.median(per_frame)} blobs per frame"

@@ -10,7 +10,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 import zenoh
 
@@ -20,6 +20,9 @@ from darkpath.schemas.config import SiteConfig
 from darkpath.schemas.models import Alert, InterceptTarget, ScoreSet, TrackSet
 from darkpath.schemas.tracks import TRACK_CONFIRMED, TRACK_FRESH_S
 from darkpath.trackscsv import HEADER, FrameRows
+
+if TYPE_CHECKING:
+    import _csv  # the type of a csv.writer (typeshed's name)
 
 
 @dataclass
@@ -40,7 +43,7 @@ class SiteMonitor:
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _subs: list[zenoh.Subscriber] = field(default_factory=list)
     _fh: IO[str] | None = None
-    _writer: csv.writer | None = None  # type: ignore[valid-type]
+    _writer: _csv.Writer | None = None
 
     def start(self, session: zenoh.Session) -> SiteMonitor:
         s = self.site.site

@@ -148,6 +148,7 @@ def test_stopped_object_is_absorbed() -> None:
     counts = [len(p.process(render(base, rng, rect=rect, noise=1.0))) for _ in range(40)]
     assert counts[:15] == [1] * 15
     assert counts[-10:] == [0] * 10
+    assert p.model.mean is not None
     assert np.abs(p.model.mean[90:140, 155:170] - 30.0).max() < 6  # it became background
 
 
@@ -175,7 +176,7 @@ def test_bad_frames_raise() -> None:
     with pytest.raises(BackgroundError, match="differs"):
         m.apply(np.zeros((12, 10), np.uint8))
     with pytest.raises(ValueError, match="d_mode"):
-        BackgroundConfig(d_mode="median")  # type: ignore[arg-type]
+        BackgroundConfig(d_mode="median")
 
 
 def test_foot_points_are_bottom_centres() -> None:

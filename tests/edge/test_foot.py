@@ -79,7 +79,7 @@ def test_upright_cylinder_ground_point_is_its_centre(centre: tuple[float, float]
     assert np.linalg.norm(g_box[0] - centre) > err + 0.1
     # the foot pixel is the near edge of the footprint: on the ray to the nadir
     edge = image_to_ground(H, foot)[0]
-    assert np.linalg.norm(edge - centre) == pytest.approx(radius, abs=0.01 + 1.5 * px)
+    assert np.linalg.norm(edge - centre) == pytest.approx(radius, abs=float(0.01 + 1.5 * px))
 
 
 def test_an_arm_out_to_one_side_barely_moves_the_ground_point() -> None:
@@ -138,6 +138,6 @@ def test_without_intrinsics_the_column_through_the_centroid_is_used() -> None:
 
 def test_bad_foot_parameters_are_named() -> None:
     with pytest.raises(ValueError, match="axis"):
-        FootConfig(axis="middle")  # type: ignore[arg-type]
+        FootConfig(axis="middle")
     with pytest.raises(ValueError, match="half_depth_m"):
         FootConfig(half_depth_m=-0.1)

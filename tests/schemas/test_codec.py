@@ -212,6 +212,7 @@ def test_blob_batch_foot_hidden_is_optional_and_round_trips() -> None:
                 area_px=np.ones(2), area_m2=np.ones(2), marker=np.zeros(2))
     assert decode(encode(BlobBatch(**base)), BlobBatch).foot_hidden is None
     b = decode(encode(BlobBatch(**base, foot_hidden=np.array([True, False]))), BlobBatch)
+    assert b.foot_hidden is not None
     assert b.foot_hidden.dtype == bool and b.foot_hidden.tolist() == [True, False]
     with pytest.raises(ValueError, match="foot_hidden"):
         BlobBatch(**base, foot_hidden=np.array([True]))

@@ -303,7 +303,8 @@ def render_snapshot(
         map_ax = fig.add_axes((0.08, 0.11, 0.84, 0.79))
     _draw_map(map_ax, grid, tracks, fov_deg, max_range)
     handles = [Patch(facecolor=c, label=r) for r, c in ROLE_COLOURS.items()]
-    fov_tint = tuple(1 - FOV_ALPHA + FOV_ALPHA * c for c in ROLE_COLOURS["guard"])
+    tr, tg, tb = (1 - FOV_ALPHA + FOV_ALPHA * c for c in ROLE_COLOURS["guard"])
+    fov_tint = (tr, tg, tb)
     handles.append(Patch(facecolor=fov_tint, label=f"guard FOV ({fov_deg:g}°)"))
     handles.append(Patch(facecolor=(OBSTACLE_GREY,) * 3, label="obstacle"))
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)

@@ -127,7 +127,7 @@ def _figure(results: list[RunResult], key: str, title: str, ylabel: str, path: P
     ax.bar(x, heights, color=colours)
     for xi, v in zip(x, vals, strict=True):
         if v is None:
-            ax.text(xi, 0, "n/a", ha="center", va="bottom", fontsize=7)
+            ax.text(float(xi), 0, "n/a", ha="center", va="bottom", fontsize=7)
     ax.set_xticks(x, [r.name for r in results], rotation=60, ha="right", fontsize=7)
     ax.set_ylabel(ylabel)
     ax.set_title(title)

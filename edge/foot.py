@@ -182,6 +182,7 @@ class FootLocator:
                 self.geometry = CameraGeometry.from_homography(H, intrinsics.camera_matrix)
 
     def _ground(self, raw: np.ndarray) -> np.ndarray:
+        assert self.H is not None  # callers check
         return image_to_ground(self.H, undistort_points(raw, self.intrinsics))
 
     def locate(self, bbox: np.ndarray, masks: list[np.ndarray],
@@ -274,6 +275,7 @@ class FootLocator:
                 f = self.params.hidden_fraction
                 r_centre[hidden] = (1 - f) * start + f * near[hidden] + self.params.half_depth_m
         ground = geo.nadir + r_centre[:, None] * unit
+        assert self._Hinv is not None  # set with H, which a geometry needs
         foot = image_to_ground(self._Hinv, edge)
         if self.intrinsics is not None:
             foot = distort_points(foot, self.intrinsics)

@@ -246,6 +246,8 @@ class EdgePipeline:
         if keep_px is not None:
             fg = cv2.bitwise_and(fg, keep_px)
         if self.params.shadow.enabled:
+            # a model that returns a foreground has its mean and the frame it compared
+            assert self.model.mean is not None and self.model.last_input is not None
             if self._shadow_version != self.model.version:
                 self.shadows.refresh(self.model.mean)
                 self._shadow_version = self.model.version

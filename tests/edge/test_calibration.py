@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -108,7 +109,7 @@ def test_ground_area_scale_matches_finite_differences() -> None:
 
 
 @pytest.mark.parametrize("model", ["standard", "fisheye"])
-def test_undistort_inverts_distortion(model: str) -> None:
+def test_undistort_inverts_distortion(model: Literal["standard", "fisheye"]) -> None:
     K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
     D = [-0.28, 0.09, 0.001, -0.0005, -0.01] if model == "standard" else [0.05, -0.02, 0.01, 0]
     intr = CameraIntrinsics(K, np.array(D), model)
@@ -128,10 +129,16 @@ def _read_cv_yaml(path: Path, key: str) -> np.ndarray:
         fs.release()
 
 
+def _read_gray(path: Path) -> np.ndarray:
+    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    assert img is not None, f"cannot read {path}"
+    return img
+
+
 def test_chessboard_calibration_matches_reference(shared_data: Path) -> None:
     d = shared_data / "opencv_calib"
     files = sorted(d.glob("left*.jpg"))
-    fit = calibrate_intrinsics([cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) for f in files],
+    fit = calibrate_intrinsics([_read_gray(f) for f in files],
                                [f.name for f in files], board=(9, 6), square=0.025)
     assert fit.rejected == [] and len(fit.used) == 13
     assert fit.rms_px < 0.6

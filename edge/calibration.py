@@ -372,8 +372,8 @@ def calibrate_intrinsics(
             f"not found in: {', '.join(rejected) or '(none)'}"
         )
     if fisheye:
-        K = np.eye(3)
-        D = np.zeros((4, 1))
+        K: np.ndarray = np.eye(3)
+        D: np.ndarray = np.zeros((4, 1))
         flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
         crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-7)
         rms, K, D, _, _ = cv2.fisheye.calibrate(

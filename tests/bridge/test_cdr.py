@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.stores.ros2_jazzy import geometry_msgs__msg__PoseStamped as PoseStamped
 
 from darkpath.bridge.cdr import (
     POSE_STAMPED_RIHS01,
@@ -24,6 +25,7 @@ def test_pose_stamped_matches_rosbags() -> None:
     raw = encode_pose_stamped(12.25, 1.5, -2.0, math.pi / 3, "map")
     assert raw[:4] == b"\x00\x01\x00\x00" and len(raw) == 76
     msg = TS.deserialize_cdr(raw, "geometry_msgs/msg/PoseStamped")
+    assert isinstance(msg, PoseStamped)
     assert msg.header.frame_id == "map"
     assert msg.header.stamp.sec == 12 and msg.header.stamp.nanosec == 250_000_000
     assert (msg.pose.position.x, msg.pose.position.y) == (1.5, -2.0)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.stores.ros2_jazzy import geometry_msgs__msg__PoseStamped as PoseStamped
 
 from darkpath.demo import DEMO_CALIBRATION, live_run, prepare_site
 from darkpath.launcher import free_port
@@ -61,6 +62,7 @@ def test_covert_run_alerts_and_sends_the_robot(e2e_runs: dict[str, Path], tmp_pa
     errors = []
     for _, raw in mon.goals:
         msg = TS.deserialize_cdr(raw, "geometry_msgs/msg/PoseStamped")
+        assert isinstance(msg, PoseStamped)
         assert msg.header.frame_id == "map"
         gx, gy = msg.pose.position.x, msg.pose.position.y
         target = min(mon.intercepts, key=lambda it: math.hypot(it.x - gx, it.y - gy))

@@ -21,7 +21,7 @@ from darkpath.commands.status import live_services
 from darkpath.schemas import keys
 from darkpath.schemas.codec import decode, encode
 from darkpath.schemas.config import load_site
-from darkpath.schemas.models import BlobBatch, TrackSet
+from darkpath.schemas.models import BlobBatch, ServiceStatus, TrackSet
 from tests.conftest import ROOT
 from tests.services.procs import live_names, wait_for
 
@@ -90,8 +90,10 @@ def test_two_processes_exchange_messages(site_file: Path, echo: subprocess.Popen
         sub.undeclare()
     assert sorted(got) == list(range(20))
     rows = [r for r in live_services(site, 2.5) if r["service"] == "echo"]
-    assert rows and rows[0]["status"] is not None
-    counters = rows[0]["status"].counters
+    assert rows
+    status = rows[0]["status"]
+    assert isinstance(status, ServiceStatus)
+    counters = status.counters
     assert counters["invalid"] == 3 and counters["in.blobs"] == 20
     assert echo.poll() is None, "malformed messages must not stop the service"
 
@@ -130,7 +132,9 @@ def test_up_restarts_a_killed_child(site_file: Path) -> None:
     p = subprocess.Popen([*PY, "darkpath", "up", "--site", str(site_file)], cwd=ROOT,
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(iter(p.stdout.readline, "")), daemon=True)
+    stdout = p.stdout
+    assert stdout is not None
+    reader = threading.Thread(target=lambda: lines.extend(iter(stdout.readline, "")), daemon=True)
     reader.start()
     try:
         assert wait_for(lambda: "router" in names(site_file), 15)
@@ -150,7 +154,12 @@ def test_bridge_wakes_once_per_burst_and_counts_drops() -> None:
     async def scenario() -> tuple[int, int, int, int]:
         loop = asyncio.get_running_loop()
         bridge: Bridge[int] = Bridge(loop, maxlen=100)
-        t = threading.Thread(target=lambda: [bridge(i) for i in range(150)])
+
+        def feed() -> None:
+            for i in range(150):
+                bridge(i)
+
+        t = threading.Thread(target=feed)
         t.start()
         t.join()
         items = await bridge.get_batch(timeout=1.0)

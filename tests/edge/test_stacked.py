@@ -22,7 +22,7 @@ def _locator(R: np.ndarray) -> FootLocator:
 def test_person_pixel_height_is_the_projected_height() -> None:
     R = _pose()
     loc = _locator(R)
-    assert loc.geometry is not None
+    assert loc.geometry is not None and loc.H is not None
     for centre in ((3.0, 4.0), (0.0, 5.0), (5.5, 2.0)):
         bbox, masks = _blob(_cylinder_mask(R, centre, 0.15, 1.7))
         r = loc.locate_all(bbox, masks)
@@ -33,6 +33,7 @@ def test_person_pixel_height_is_the_projected_height() -> None:
 def test_a_person_behind_another_gets_his_own_ground_point() -> None:
     R = _pose()
     loc = _locator(R)
+    assert loc.geometry is not None and loc.H is not None
     far = NEAR + 2.0 * RAY
     mask = _cylinder_mask(R, tuple(NEAR), 0.15, 1.7) | _cylinder_mask(R, tuple(far), 0.15, 1.7)
     bbox, masks = _blob(mask)
@@ -56,6 +57,7 @@ def test_a_person_behind_another_gets_his_own_ground_point() -> None:
 def test_one_person_is_not_split() -> None:
     R = _pose()
     loc = _locator(R)
+    assert loc.geometry is not None and loc.H is not None
     for centre in ((3.0, 4.0), (0.0, 5.0), (5.5, 2.0), (2.0, 7.5)):
         bbox, masks = _blob(_cylinder_mask(R, centre, 0.15, 1.7))
         r = loc.locate_all(bbox, masks)

@@ -58,7 +58,7 @@ def floor_texture(extent: tuple[float, float, float, float], boxes: list[Box],
     lum = 1 + 0.06 * low + 0.03 * mid + 0.025 * grain
     img = lum[..., None] * base[None, None]
     tile = round(0.6 / tex_res)
-    lines = np.zeros((h, w), np.float32)
+    lines: np.ndarray = np.zeros((h, w), np.float32)
     lines[::tile, :] = 1
     lines[:, ::tile] = 1
     lines = cv2.GaussianBlur(cv2.dilate(lines, np.ones((2, 2))), (0, 0), 1.0)
@@ -187,7 +187,7 @@ class CameraRenderer:
             foot = uv[p * PART_POINTS: p * PART_POINTS + n]
             fval = valid[p * PART_POINTS: p * PART_POINTS + n]
             suv = uv[p * PART_POINTS + n:].reshape(n, 16, 2)
-            sval = valid[p * PART_POINTS + n:].reshape(n, 16).all(1)
+            sval = np.asarray(valid[p * PART_POINTS + n:].reshape(n, 16).all(1))  # (n,) bool
             for i in range(n):
                 if sval[i]:
                     self._shadow(img, suv[i], float(states[i, 6]))

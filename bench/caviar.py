@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -32,7 +33,11 @@ def main() -> None:
     for model in ("w4", "mog2", "knn"):
         p = EdgePipeline(EdgeParams(background=BackgroundConfig(model=model), fps=25.0))
         t0 = time.perf_counter()
-        sc = score_clip(lambda f, p=p: p.process(f).foot_px)
+
+        def foot_px(frame: np.ndarray, p: EdgePipeline = p) -> np.ndarray:
+            return p.process(frame).foot_px
+
+        sc = score_clip(foot_px)
         wall = time.perf_counter() - t0
         print(f"  {model:4s}: recall {sc.recall:.3f} ({sc.found}/{sc.people}), "
               f"{sc.false_per_frame:.2f} false blobs/frame ({sc.false_blobs} in {sc.frames}), "

@@ -17,7 +17,6 @@ The first 2 s of each window (track confirmation) are not measured.
 from __future__ import annotations
 
 import argparse
-import signal
 import subprocess
 import sys
 import tempfile
@@ -39,7 +38,7 @@ from pipeline import SITE, CameraEncoder, Walkers, client_config, publish  # noq
 from darkpath.schemas import keys  # noqa: E402
 from darkpath.schemas.codec import decode  # noqa: E402
 from darkpath.schemas.models import BlobBatch, TrackSet  # noqa: E402
-from tests.multihost.netns import Hosts, unavailable  # noqa: E402
+from tests.multihost.netns import Hosts, stop, unavailable  # noqa: E402
 
 WARMUP_S = 2.0
 PORT = 7447
@@ -152,13 +151,7 @@ def run(seconds: float, rounds: int) -> int:
               f"p99 {p99['across hosts'] / p99['one host']:.2f}")
         return 0
     finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-                try:
-                    p.wait(6)
-                except subprocess.TimeoutExpired:
-                    p.kill()
+        stop(procs)
         net.down()
 
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import subprocess
 import sys
 import tempfile
@@ -28,7 +27,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from darkpath.commands.evaluate import evaluate_files  # noqa: E402
-from tests.multihost.netns import Hosts, unavailable  # noqa: E402
+from tests.multihost.netns import Hosts, stop, unavailable  # noqa: E402
 
 PY = [sys.executable, "-m", "darkpath"]
 PORT = 7447
@@ -86,13 +85,7 @@ def live(run: Path, net: Hosts, out: Path, duration: float, speed: float,
         procs[2].wait(CORE_READY_S + duration + 60)
         return tracks
     finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-                try:
-                    p.wait(6)
-                except subprocess.TimeoutExpired:
-                    p.kill()
+        stop(procs)
 
 
 def main() -> int:

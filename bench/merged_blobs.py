@@ -21,7 +21,7 @@ import numpy as np
 sys.path[0] = str(Path(__file__).resolve().parents[1])
 sys.path.insert(1, str(Path(__file__).resolve().parent))
 
-from occlusion import cache_batches, drive  # noqa: E402
+from occlusion import cache_batches, drive, fusion_settings, runs_parser  # noqa: E402
 
 from darkpath.fusion.tracker import Tracker  # noqa: E402
 from darkpath.schemas.config import fusion_params  # noqa: E402
@@ -126,13 +126,7 @@ def _match(truth: np.ndarray, tracks: np.ndarray) -> np.ndarray:
 
 
 if __name__ == "__main__":
-    import argparse
-
-    ap = argparse.ArgumentParser()
-    ap.add_argument("runs", nargs="+", type=Path)
-    ap.add_argument("--set", action="append", default=[],
-                    help="dotted.name=json fusion setting, e.g. gate.sigma=0.2")
-    a = ap.parse_args()
-    over = {k: json.loads(v) for k, v in (s.split("=") for s in a.set)}
+    a = runs_parser().parse_args()
+    over = fusion_settings(a.set)
     for run in a.runs:
         print(json.dumps(study(run, over)))

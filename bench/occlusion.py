@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import dataclasses
 import json
@@ -196,13 +197,22 @@ def analyse(run: Path, tracks: np.ndarray, label: str = "") -> dict:
     return out
 
 
-if __name__ == "__main__":
-    import argparse
-
+def runs_parser() -> argparse.ArgumentParser:
+    """The arguments every study script takes: run folders and ``--set`` fusion settings."""
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="+", type=Path)
     ap.add_argument("--set", action="append", default=[],
                     help="dotted.name=json fusion setting, e.g. gate.sigma=0.2")
+    return ap
+
+
+def fusion_settings(pairs: list[str]) -> dict[str, object]:
+    """``--set`` values as {dotted name: value}."""
+    return {k: json.loads(v) for k, v in (s.split("=", 1) for s in pairs)}
+
+
+if __name__ == "__main__":
+    ap = runs_parser()
     ap.add_argument("--brief", action="store_true")
     ap.add_argument("--edge", choices=("occl", "base"), default="occl")
     ap.add_argument("--ignore-hidden", action="store_true")
@@ -212,10 +222,7 @@ if __name__ == "__main__":
     EDGE = a.edge
     IGNORE_HIDDEN = a.ignore_hidden
     FOOT = {k: json.loads(v) for k, v in (f.split("=") for f in a.foot)}
-    over = {}
-    for s in a.set:
-        k, v = s.split("=")
-        over[k] = json.loads(v)
+    over = fusion_settings(a.set)
     for run in a.runs:
         if a.edge_errors:
             print(json.dumps({"run": run.name, "edge": EDGE, "errors": edge_errors(run)}))

@@ -20,7 +20,8 @@ import numpy as np
 
 from darkpath.edge.calibration import distort_points, image_to_ground
 from darkpath.edge.pipeline import FLAG_NAMES, BlobArrays, EdgePipeline
-from darkpath.fusion.tracker import CONFIRMED, TrackTable
+from darkpath.fusion.tracker import TrackTable
+from darkpath.schemas.tracks import TRACK_CONFIRMED
 
 TILE_W = 480
 FLAG_COLOURS = {0: (0, 220, 0), 1: (160, 160, 160), 2: (255, 255, 0), 4: (255, 0, 255),
@@ -74,7 +75,7 @@ def draw_tile(name: str, t: float, img: np.ndarray, pipe: EdgePipeline, blobs: B
         if np.isfinite(u) and np.isfinite(v):
             cv2.circle(out, (round(u), round(v)), 3, c, -1)
     if tracks is not None and len(tracks.ids):
-        conf = tracks.status == CONFIRMED
+        conf = tracks.status == TRACK_CONFIRMED
         px = ground_to_pixels(pipe, tracks.mean[conf])
         hgt, wid = out.shape[:2]
         for tid, (u, v) in zip(tracks.ids[conf], px, strict=True):
@@ -147,7 +148,7 @@ class ReplayDiagnostics:
                 sheet[r * h:r * h + tile.shape[0], c * TILE_W:(c + 1) * TILE_W] = tile
         if self._writer is None:
             self.overlay.parent.mkdir(parents=True, exist_ok=True)
-            self._writer = cv2.VideoWriter(str(self.overlay), cv2.VideoWriter_fourcc(*"mp4v"),
+            self._writer = cv2.VideoWriter(str(self.overlay), cv2.VideoWriter.fourcc(*"mp4v"),
                                            self.fps, (sheet.shape[1], sheet.shape[0]))
             if not self._writer.isOpened():
                 raise OSError(f"{self.overlay}: cannot write an mp4 video here")

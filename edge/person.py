@@ -117,9 +117,9 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
     with np.errstate(invalid="ignore"):
         maybe = np.isfinite(width_px) & (w > ratio * width_px)  # a box narrower has no wide rows
     body = np.zeros(B)
-    for i in np.flatnonzero(maybe):
-        c = (masks[i] > 0).sum(axis=1)
-        body[i] = float(np.median(c[c > 0])) if c.any() else 0.0
+    for j in np.flatnonzero(maybe):
+        c = (masks[j] > 0).sum(axis=1)
+        body[j] = float(np.median(c[c > 0])) if c.any() else 0.0
     with np.errstate(invalid="ignore"):
         wide = (np.isfinite(width_px) & (width_px > 0) & (body > ratio * width_px)
                 & (h >= SPLIT_MIN_HEIGHT * e))
@@ -141,7 +141,7 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
         reach = max(1, int(SPLIT_SEARCH * width_px[i]))
         cuts = [0]
         for k in range(1, n):
-            c = round(k * w[i] / n)
+            c = round(k * float(w[i]) / n)
             lo, hi = max(cuts[-1] + 1, c - reach), min(int(w[i]) - 1, c + reach)
             if hi <= lo:
                 continue

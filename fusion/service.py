@@ -71,8 +71,14 @@ class FusionService(Service):
                 self.count(f"rejected.{problem}")
                 self.count(f"rejected_by_camera.{keys.camera_of_blobs_key(str(s.key_expr))}")
                 continue
-            self.tracker.push(batch.camera, batch.seq, batch.t, batch.ground_xy, batch.marker,
-                              batch.foot_hidden, batch.epoch, arrival)
+            xy, marker, hidden = batch.ground_xy, batch.marker, batch.foot_hidden
+            inside = self.bounds.inside(xy)
+            if not inside.all():  # a camera may see past the map: its other blobs still count
+                self.count("rejected.outside_map", int((~inside).sum()))
+                xy, marker = xy[inside], marker[inside]
+                hidden = None if hidden is None else hidden[inside]
+            self.tracker.push(batch.camera, batch.seq, batch.t, xy, marker, hidden, batch.epoch,
+                              arrival)
         self.run_cycle()
 
     def intake_problem(self, batch: BlobBatch, key: str) -> str | None:
@@ -81,8 +87,6 @@ class FusionService(Service):
             return "wrong_site"
         if batch.camera != keys.camera_of_blobs_key(key):
             return "camera_not_its_key"
-        if len(batch) and not self.bounds.inside(batch.ground_xy).all():
-            return "outside_map"
         if batch.camera not in self.unpaced and not self.rate.admit(batch.camera, time.monotonic()):
             return "over_rate"
         return None

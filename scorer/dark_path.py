@@ -43,6 +43,20 @@ def normalised_visibility(general_vis: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def _step(occ, r, c, nr, nc, diagonal):
+    """Length of the move (r, c) -> (nr, nc) in cells; -1 where it leaves the map, enters an
+    obstacle or cuts an obstacle's corner."""
+    rows, cols = occ.shape
+    if nr < 0 or nr >= rows or nc < 0 or nc >= cols or occ[nr, nc]:
+        return -1.0
+    if diagonal:
+        if occ[nr, c] or occ[r, nc]:
+            return -1.0
+        return 1.4142135623730951
+    return 1.0
+
+
+@njit(cache=True)
 def _transform(occ, vhat, alpha, goal_r, goal_c, nbrs):
     rows, cols = occ.shape
     dist = np.full((rows, cols), np.inf)
@@ -59,13 +73,9 @@ def _transform(occ, vhat, alpha, goal_r, goal_c, nbrs):
         for k in range(8):
             nr = r + nbrs[k, 0]
             nc = c + nbrs[k, 1]
-            if nr < 0 or nr >= rows or nc < 0 or nc >= cols or occ[nr, nc] or done[nr, nc]:
+            step = _step(occ, r, c, nr, nc, k >= 4)
+            if step < 0.0 or done[nr, nc]:
                 continue
-            step = 1.0
-            if k >= 4:
-                if occ[nr, c] or occ[r, nc]:
-                    continue
-                step = 1.4142135623730951
             # the cost of leaving (nr, nc) towards (r, c): weighted by V̂ of the cell left
             nd = d + step * (1.0 + alpha * vhat[nr, nc])
             if nd < dist[nr, nc]:
@@ -89,13 +99,9 @@ def _descend(occ, vhat, alpha, dist, r, c, nbrs):
         for k in range(8):
             nr = r + nbrs[k, 0]
             nc = c + nbrs[k, 1]
-            if nr < 0 or nr >= rows or nc < 0 or nc >= cols or occ[nr, nc]:
+            step = _step(occ, r, c, nr, nc, k >= 4)
+            if step < 0.0:
                 continue
-            step = 1.0
-            if k >= 4:
-                if occ[nr, c] or occ[r, nc]:
-                    continue
-                step = 1.4142135623730951
             v = dist[nr, nc] + step * (1.0 + alpha * vhat[r, c])
             if v < best and dist[nr, nc] < dist[r, c]:
                 best = v

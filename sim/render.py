@@ -243,7 +243,7 @@ class CameraRenderer:
         bottom = top + np.array([0.0, 0.0, -tape.drop_m]) + swing[:, None] * normal[None]
         quads = np.stack([top - side, top + side, bottom + side, bottom - side], 1)
         uv, ok = self.cam.project(quads.reshape(-1, 3))
-        uv, ok = uv.reshape(k, 4, 2), ok.reshape(k, 4).all(1)
+        uv, ok = uv.reshape(k, 4, 2), np.asarray(ok.reshape(k, 4).all(1))
         dist = np.linalg.norm(top - self.cam.position, axis=1)
         h, w = self.shape
         for i in np.flatnonzero(ok):

@@ -18,7 +18,7 @@ W, H, FPS = 320, 240, 10.0
 def _video(path: Path, n: int = 80) -> None:
     rng = np.random.default_rng(0)
     base = cv2.resize(rng.normal(0, 1, (30, 40)).astype(np.float32), (W, H)) * 15 + 130
-    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), FPS, (W, H))
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"MJPG"), FPS, (W, H))
     for k in range(n):
         f = base + rng.normal(0, 1.5, base.shape)
         if k >= 45:

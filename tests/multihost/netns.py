@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 from pathlib import Path
 
@@ -81,3 +82,14 @@ class Hosts:
         with open(log, "ab") as out:
             return subprocess.Popen(["ip", "netns", "exec", ns, *argv], stdout=out,
                                     stderr=subprocess.STDOUT, cwd=Path(__file__).resolve().parents[2])
+
+
+def stop(procs: list[subprocess.Popen[bytes]]) -> None:
+    """SIGTERM each process still running, last started first; kill what is not gone in 6 s."""
+    for p in reversed(procs):
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(6)
+            except subprocess.TimeoutExpired:
+                p.kill()

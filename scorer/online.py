@@ -143,6 +143,7 @@ class OnlineScorer:
         self._labels = free_components(grid)
         self._snap_cache: dict[int, np.ndarray] = {}
         self._pending_past: dict[int, np.ndarray] = {}
+        self._restored: set[int] = set()
 
     # ---- roles ------------------------------------------------------------------------------
     def set_role(self, track_id: int, role: str | None) -> None:
@@ -164,6 +165,18 @@ class OnlineScorer:
         if self.params.second_entry_is_intruder and tid in self.entry_order[:2]:
             return "guard" if self.entry_order[0] == tid else "intruder"
         return "unknown"
+
+    def restore_alert(self, track_id: int, restore: bool = True) -> None:
+        """An alert raised before a restart: its track is alerted (now, or when it appears),
+        so it is not raised again and is cleared the usual way. restore False forgets it."""
+        tid = int(track_id)
+        st = self.tracks.get(tid)
+        if not restore:
+            self._restored.discard(tid)
+        elif st is not None:
+            st.alerted = True
+        else:
+            self._restored.add(tid)
 
     # ---- updates ----------------------------------------------------------------------------
     def update(
@@ -201,6 +214,8 @@ class OnlineScorer:
             st = self.tracks.get(tid)
             if st is None:
                 st = TrackState(tid, t, t, xy[k].copy(), vel[k].copy())
+                st.alerted = tid in self._restored
+                self._restored.discard(tid)
                 self.tracks[tid] = st
                 pending = self._pending_past.pop(tid, None)
                 if pending is not None:
@@ -311,7 +326,8 @@ class OnlineScorer:
             if st.duration_s >= self.params.min_duration_s and st.score >= cal.threshold + margin:
                 st.alerted = True
                 return self._event("raised", st, t)
-        elif st.score <= cal.threshold - margin:
+        elif st.score <= cal.threshold - margin and st.duration_s >= self.params.min_duration_s:
+            # (a restored alert's track rebuilds its score first, as a new one does to raise)
             st.alerted = False
             return self._event("cleared", st, t, "score fell below threshold")
         return None

@@ -34,6 +34,7 @@ from darkpath.schemas.tracks import TRACK_FRESH_S
 from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
 from darkpath.scorer.feed import TrackFeed
 from darkpath.scorer.online import AlertEvent, OnlineScorer, alert_message
+from darkpath.scorer.open_alerts import OpenAlerts
 from darkpath.scorer.roles import RoleOverrides
 
 ROBOT_POSE_FRESH_S = 2.0
@@ -78,6 +79,12 @@ class ScorerService(Service):
                                        self.site.state_dir / f"scorer-{self.instance}.roles.json")
         for tid, role in self.overrides.roles.items():
             self.scorer.set_role(tid, role)
+        self.open_alerts = OpenAlerts(self.scorer.params.track_timeout_s,
+                                      self.site.state_dir / f"scorer-{self.instance}.alerts.json")
+        if self.open_alerts.bad_file:
+            self.count("open_alerts_file_bad")
+        for tid in self.open_alerts.alerts:
+            self.scorer.restore_alert(tid)
         self.state = "running"
         self.robot: RobotPose | None = None
         self.robot_seen = -np.inf
@@ -116,10 +123,21 @@ class ScorerService(Service):
                 self.log.info("operator's role for track %d follows it to track %d", old, new)
             for tid in self.overrides.expire(set(self.scorer.tracks), ts.t):
                 self.scorer.set_role(tid, None)
+            for tid, was in self.open_alerts.expire(set(self.scorer.tracks), ts.t):
+                self.scorer.restore_alert(tid, False)
+                self.publish_event(AlertEvent("cleared", tid, ts.t, was.score, {},
+                                              reason="track not seen since the scorer restarted"),
+                                   was.position)
 
-    def publish_event(self, ev: AlertEvent) -> None:
+    def publish_event(self, ev: AlertEvent, where: tuple[float, float] | None = None) -> None:
         st = self.scorer.tracks.get(ev.track_id)
-        pos = (float(st.xy[0]), float(st.xy[1])) if st is not None else (float("nan"),) * 2
+        was = self.open_alerts.alerts.get(ev.track_id)
+        where = where or (was.position if was is not None else (float("nan"),) * 2)
+        pos = (float(st.xy[0]), float(st.xy[1])) if st is not None else where
+        if ev.kind == "raised":  # on disk before it is out: a restart never raises it twice
+            self.open_alerts.raised(ev.track_id, ev.t, float(ev.score), pos)
+        else:
+            self.open_alerts.cleared(ev.track_id)
         evidence = {k: (None if v is None or not np.isfinite(v) else float(v)) for k, v in ev.metrics.items()}
         alert = Alert(
             site=self.site.site,
@@ -225,5 +243,6 @@ class ScorerService(Service):
             "tracks": len(self.scorer.tracks),
             "alerted": sum(st.alerted for st in tracks),
             "alerts_out": self.alerts_out,
+            "open_alerts": len(self.open_alerts.alerts),
             "outside_map": self.scorer.dropped_outside,
         }

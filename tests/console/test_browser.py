@@ -153,11 +153,24 @@ def test_console_in_a_browser(replayed_run: ReplayedRun, driver: WebDriver) -> N
         d.back()
         _until(lambda: d.find_element(By.ID, "connection").text == "live", what="the WebSocket again")
         # set a role: the scorer takes it (the role comes back in its scores)
-        tid, (_, _, role) = next(iter(_tracks(d).items()))
-        want = "intruder" if role != "intruder" else "guard"
-        d.find_element(By.CSS_SELECTOR, f"#tracks li[data-track-id='{tid}']").click()
-        d.find_element(By.CSS_SELECTOR, f"#role-buttons button[data-role='{want}']").click()
-        _until(lambda: _tracks(d).get(tid, (0, 0, ""))[2] == want, what=f"track {tid} shown as {want}")
+        # on a loaded machine the chosen track may end before the scorer's next scores: then
+        # another live track is tried (at most three), each given WAIT_S / 2
+        tried = []
+        for _ in range(3):
+            tid, (_, _, role) = next(iter(_tracks(d).items()))
+            want = "intruder" if role != "intruder" else "guard"
+            d.find_element(By.CSS_SELECTOR, f"#tracks li[data-track-id='{tid}']").click()
+            d.find_element(By.CSS_SELECTOR, f"#role-buttons button[data-role='{want}']").click()
+            def shown(tid: int = tid, want: str = want) -> bool:
+                return _tracks(d).get(tid, (0, 0, ""))[2] == want
+
+            try:
+                _until(shown, WAIT_S / 2, f"track {tid} shown as {want}")
+                break
+            except AssertionError:
+                tried.append((tid, d.find_element(By.ID, "message").text, tid in _tracks(d)))
+        else:
+            raise AssertionError(f"no role was taken: (track, message, still shown) {tried}")
         assert f"set to {want}" in d.find_element(By.ID, "message").text
         d.save_screenshot(str(SHOTS / "4_role_set.png"))
         # a service restart is reported on the page

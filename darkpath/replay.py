@@ -28,7 +28,6 @@ from darkpath.fusion.configure import tracker_from_site
 from darkpath.fusion.tracker import TrackTable
 from darkpath.fusion.wire import track_set
 from darkpath.schemas.config import SiteConfig
-from darkpath.schemas.tracks import TRACK_FRESH_S
 from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
 from darkpath.scorer.feed import TrackFeed
 from darkpath.scorer.online import AlertEvent, OnlineScorer, alert_message
@@ -123,11 +122,8 @@ class SiteReplay:
                         intercepts.append(self._intercept(now, ev.track_id, ev.intercept, ev.score))
                 if now >= next_intercept:
                     next_intercept = now + intercept_period
-                    for tid, st in self.scorer.tracks.items():
-                        fresh = st.alerted and st.last_t >= now - TRACK_FRESH_S
-                        xy = self.scorer.intercept_target(tid) if fresh else None
-                        if xy is not None:
-                            intercepts.append(self._intercept(st.last_t, tid, xy, st.score))
+                    for tid, last_t, xy, score in self.scorer.alerted_targets(now):
+                        intercepts.append(self._intercept(last_t, tid, xy, score))
                 write_rows(now, table)
                 if on_cycle is not None:
                     on_cycle(now, table)

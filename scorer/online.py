@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from darkpath.schemas.tracks import TRACK_FRESH_S
 from darkpath.scorer.classifier import Calibration
 from darkpath.scorer.grid import OccupancyGrid, free_components
 from darkpath.scorer.metrics import (
@@ -348,6 +349,18 @@ class OnlineScorer:
         """Dark-path conformity of the decimated path so far (NaN when not computable)."""
         st = self.tracks[int(track_id)]
         return path_metrics(self.ctx, self.params.metric, st.path)[1]
+
+    def alerted_targets(self, now: float) -> list[tuple[int, float, tuple[float, float], float]]:
+        """(track id, its last time, intercept target, score) of every alerted track seen
+        within TRACK_FRESH_S of ``now``: a stale track has no fresh prediction, the robot keeps
+        its goal."""
+        out = []
+        for tid, st in list(self.tracks.items()):
+            if st.alerted and st.last_t >= now - TRACK_FRESH_S:
+                xy = self.intercept_target(tid)
+                if xy is not None:
+                    out.append((tid, st.last_t, xy, float(st.score)))
+        return out
 
     def intercept_target(self, track_id: int) -> tuple[float, float] | None:
         """Where the track is predicted ``intercept_horizon_s`` ahead at constant velocity,

@@ -30,7 +30,6 @@ from darkpath.schemas.models import (
     VisibilityMapReply,
     VisibilityPointReply,
 )
-from darkpath.schemas.tracks import TRACK_FRESH_S
 from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
 from darkpath.scorer.feed import TrackFeed
 from darkpath.scorer.online import AlertEvent, OnlineScorer, alert_message
@@ -197,12 +196,8 @@ class ScorerService(Service):
             self.seq += 1
             t = self.t if np.isfinite(self.t) else 0.0
             self.put("", score_set(self.site.site, self.seq, t, self.scorer, self.epoch), self.scores_pub)
-            for tid, st in list(self.scorer.tracks.items()):
-                # a track unseen for a while has no fresh prediction: the robot keeps its goal
-                if st.alerted and st.last_t >= self.t - TRACK_FRESH_S:
-                    xy = self.scorer.intercept_target(tid)
-                    if xy is not None:
-                        self.publish_intercept(tid, st.last_t, xy, float(st.score))
+            for tid, last_t, xy, score in self.scorer.alerted_targets(self.t):
+                self.publish_intercept(tid, last_t, xy, score)
 
     def answer_visibility(self, query: zenoh.Query) -> None:
         params = dict(query.parameters)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from darkpath.bus.bounds import SiteBounds
+from darkpath.bus.bounds import SiteBounds, TimeWindow
 from darkpath.schemas.models import InterceptTarget
 
 MAX_LOOKAHEAD_S = 60.0  # an intercept predicted further ahead than this is not a goal
@@ -20,13 +20,15 @@ class Goal:
     track_id: int
 
 
-def target_problem(target: InterceptTarget, bounds: SiteBounds) -> str | None:
-    """Why ``target`` must not become a goal (None: it may). Fields are finite by the schema."""
+def target_problem(target: InterceptTarget, bounds: SiteBounds, window: TimeWindow,
+                   now: float) -> str | None:
+    """Why ``target`` must not become a goal (None: it may), judged at wall-clock ``now``.
+    Fields are finite by the schema."""
     if not bounds.contains(target.x, target.y):
         return "outside_map"
     if not 0.0 <= target.t_target - target.t <= MAX_LOOKAHEAD_S:
         return "bad_time"
-    return None
+    return window.problem(target.t, now)
 
 
 def goal_is_sane(goal: Goal, bounds: SiteBounds) -> bool:

@@ -4,7 +4,9 @@ Publishes geometry_msgs/msg/PoseStamped (CDR) on the key zenoh-bridge-ros2dds ma
 ``/<namespace>/goal_pose`` (and optionally the rmw_zenoh form), only for confirmed targets and
 at most ``robot.rate_limit_hz`` times a second. Reads the robot's pose (PoseStamped or
 Odometry, CDR) from ``robot.pose_key`` and republishes it as a RobotPose so the scorer knows
-the robot is a friendly.
+the robot is a friendly. Targets are judged against this host's clock (``robot.max_target_age_s``
+old at most, ``clock_skew_s`` ahead at most); a pose stamped outside that window (a robot on
+simulated time, or an unsynchronised clock) is stamped with the time it arrived, and counted.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from darkpath.bridge.cdr import (
     rmw_zenoh_attachment,
 )
 from darkpath.bridge.goals import Goal, GoalLimiter, goal_is_sane, target_problem
-from darkpath.bus.bounds import site_bounds
+from darkpath.bus.bounds import TimeWindow, site_bounds
 from darkpath.bus.service import Service
 from darkpath.schemas import keys
 from darkpath.schemas.models import InterceptTarget, RobotPose
@@ -42,6 +44,8 @@ class BridgeService(Service):
         r = self.site.robot
         self.limiter = GoalLimiter(r.rate_limit_hz)
         self.bounds = site_bounds(self.site)
+        self.window = TimeWindow(r.max_target_age_s, self.site.clock_skew_s)
+        self.robot_clock_off = False
         self.robot: RobotPose | None = None
         assert self.session is not None
         self.goal_key = keys.ros2dds_topic(r.namespace, r.goal_topic)
@@ -61,12 +65,13 @@ class BridgeService(Service):
         self.log.info("goals on %s (frame %s, <= %.1f Hz)", self.goal_key, r.frame_id, r.rate_limit_hz)
 
     def on_intercept(self, samples: list[zenoh.Sample]) -> None:
-        now = time.monotonic()
+        now, wall = time.monotonic(), time.time()
         for s in samples:
             target = self.decode_sample(s, InterceptTarget)
             if target is None:
                 continue
-            problem = "wrong_site" if target.site != self.site.site else target_problem(target, self.bounds)
+            problem = ("wrong_site" if target.site != self.site.site
+                       else target_problem(target, self.bounds, self.window, wall))
             if problem is not None:
                 self.count(f"rejected.{problem}")
                 continue
@@ -91,7 +96,15 @@ class BridgeService(Service):
                     and self.bounds.contains(pose.x, pose.y)):
                 self.count("rejected.robot_pose")
                 continue
-            self.robot = RobotPose(site=self.site.site, t=pose.t or time.time(), x=pose.x, y=pose.y,
+            wall = time.time()
+            off = self.window.problem(pose.t, wall) is not None
+            if off:
+                self.count("robot_pose.restamped")
+            if off != self.robot_clock_off:
+                self.robot_clock_off = off
+                self.log.warning("robot pose stamps are %s", "off this host's clock: stamped on arrival"
+                                 if off else "on this host's clock again")
+            self.robot = RobotPose(site=self.site.site, t=wall if off else pose.t, x=pose.x, y=pose.y,
                                    yaw=pose.yaw, frame_id=pose.frame_id)
             self.put("", self.robot, self.pose_pub)
 

@@ -1,7 +1,8 @@
-"""Where a site's coordinates may be: the map's extent plus a margin.
+"""Where and when a site's messages may be: the map's extent plus a margin, a window of now.
 
-A message whose coordinates fall outside is invalid (counted and dropped by the receiving
-service): nothing outside the site drives tracks, scores or the robot.
+A message whose coordinates fall outside the extent, or whose time is too old or too far ahead
+of the receiver's clock, is invalid (counted and dropped by the receiving service): nothing
+outside the site, or replayed from the past, drives tracks, scores or the robot.
 """
 
 from __future__ import annotations
@@ -29,6 +30,23 @@ class SiteBounds:
 
     def contains(self, x: float, y: float) -> bool:
         return bool(self.inside(np.array([[x, y]]))[0])
+
+
+@dataclass(frozen=True)
+class TimeWindow:
+    """The times a receiver accepts: no older than ``max_age_s`` and no more than ``max_ahead_s``
+    (the hosts' clock skew) ahead of its clock."""
+
+    max_age_s: float
+    max_ahead_s: float
+
+    def problem(self, t: float, now: float) -> str | None:
+        """``"future"``, ``"stale"``, or None when ``t`` is inside the window of ``now``."""
+        if t > now + self.max_ahead_s:
+            return "future"
+        if t < now - self.max_age_s:
+            return "stale"
+        return None
 
 
 def site_bounds(site: SiteConfig) -> SiteBounds:

@@ -424,6 +424,8 @@ class RobotConfig(_Section):
     domain_id: int = Field(0, ge=0)
     pose_key: str | None = Field(None, description="Zenoh key of the robot's pose (CDR)")
     pose_type: Literal["PoseStamped", "Odometry"] = "PoseStamped"
+    max_target_age_s: float = Field(5.0, gt=0, description="an intercept target whose track time "
+                                    "is older than this by the bridge's clock is stale: no goal")
 
 
 class ConsoleUser(_Section):
@@ -463,6 +465,9 @@ class SiteConfig(_Section):
     start_at: AwareDatetime | None = Field(
         None, description="wall-clock time (Unix seconds or ISO 8601 with a zone) at which every "
         "paced file source plays its first frame, so cameras on several hosts replay in step")
+    clock_skew_s: float = Field(
+        2.0, ge=0, description="how far the hosts' clocks may disagree: an intercept target, robot "
+        "pose or role stamped further ahead of its receiver's clock is refused as 'future'")
     # the tracker's own settings (fusion/params.py), validated here and used as they are
     fusion: TrackerParams = Field(default_factory=TrackerParams)
     state_dir: Path | None = Field(

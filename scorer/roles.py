@@ -5,7 +5,9 @@ so an override keyed by id cannot land on another person by id reuse. When its t
 (a fusion restart renumbers everyone) the override follows the person: it moves to a newer
 track born after the loss, within REATTACH_S and REATTACH_M of where the old one was last
 seen, the nearest if several. An override for a track the scorer does not know is refused;
-one whose track has been gone for ``ttl_s`` without a successor expires. The overrides are
+one whose track has been gone for ``ttl_s`` without a successor expires. An assignment stamped
+more than ROLE_MAX_AGE_S before the scorer's clock (a replayed message) or ahead of it by more
+than the site's clock skew is refused by the service. The overrides are
 saved to a small JSON file on every change, so a scorer restart keeps them.
 """
 
@@ -23,6 +25,7 @@ MAX_OVERRIDES = 256
 LOST_S = 1.0  # a track unseen this long is lost: its override may move to a successor
 REATTACH_S = 5.0
 REATTACH_M = 1.5
+ROLE_MAX_AGE_S = 30.0  # the console stamps a role with the track set it was chosen on
 
 # track id -> (first seen, last seen, (2,) position), as the scorer knows its tracks
 Tracks = dict[int, tuple[float, float, np.ndarray]]

@@ -16,6 +16,7 @@ import time
 import numpy as np
 import zenoh
 
+from darkpath.bus.bounds import TimeWindow
 from darkpath.bus.service import Service
 from darkpath.schemas import keys
 from darkpath.schemas.codec import encode
@@ -34,7 +35,7 @@ from darkpath.scorer.configure import online_scorer, site_grid_and_visibility
 from darkpath.scorer.feed import TrackFeed
 from darkpath.scorer.online import AlertEvent, OnlineScorer, alert_message
 from darkpath.scorer.open_alerts import OpenAlerts
-from darkpath.scorer.roles import RoleOverrides
+from darkpath.scorer.roles import ROLE_MAX_AGE_S, RoleOverrides
 
 ROBOT_POSE_FRESH_S = 2.0
 
@@ -74,6 +75,7 @@ class ScorerService(Service):
         self.grid, self.general_vis = await asyncio.to_thread(site_grid_and_visibility, self.site, progress)
         self.scorer = online_scorer(self.site, self.grid, self.general_vis)
         assert self.site.state_dir is not None
+        self.role_window = TimeWindow(ROLE_MAX_AGE_S, self.site.clock_skew_s)
         self.overrides = RoleOverrides(self.scorer.params.track_timeout_s,
                                        self.site.state_dir / f"scorer-{self.instance}.roles.json")
         for tid, role in self.overrides.roles.items():
@@ -173,6 +175,10 @@ class ScorerService(Service):
         for s in samples:
             msg = self.decode_sample(s, RoleAssignment)
             if msg is None:
+                continue
+            late = self.role_window.problem(msg.t, self.t) if np.isfinite(self.t) else None
+            if late is not None:
+                self.count(f"roles_refused.{late}")
                 continue
             role = None if msg.role == "unknown" else msg.role
             known = msg.site == self.site.site and msg.track_id in self.scorer.tracks

@@ -8,7 +8,8 @@ import msgpack
 import numpy as np
 import pytest
 
-from darkpath.bus.bounds import SiteBounds
+from darkpath.bridge.goals import target_problem
+from darkpath.bus.bounds import SiteBounds, TimeWindow
 from darkpath.bus.rate import RateGate
 from darkpath.fusion.ids import IdReservation
 from darkpath.schemas.arrays import array_to_wire
@@ -49,6 +50,20 @@ def test_rate_gate_holds_each_key_to_its_rate() -> None:
     flood = sum(gate.admit("flood", float(x)) for x in t)
     quiet = sum(gate.admit("quiet", float(x)) for x in t[::1000])
     assert 20 <= flood <= 26 and quiet == 2
+
+
+def test_time_window_and_the_bridge_judge_times_against_now() -> None:
+    w = TimeWindow(max_age_s=5.0, max_ahead_s=2.0)
+    assert w.problem(100.0, 100.0) is None and w.problem(95.0, 100.0) is None
+    assert w.problem(94.9, 100.0) == "stale" and w.problem(102.1, 100.0) == "future"
+    b = SiteBounds(-2, -2, 7, 6)
+
+    def target(t: float) -> InterceptTarget:
+        return InterceptTarget(site="s", t=t, t_target=t + 3, track_id=1, x=1, y=1, covert_score=1)
+
+    assert target_problem(target(1000.0), b, w, 1001.0) is None
+    assert target_problem(target(1.0), b, w, 1001.0) == "stale"  # a target replayed from the past
+    assert target_problem(target(1004.0), b, w, 1001.0) == "future"
 
 
 def test_site_bounds() -> None:

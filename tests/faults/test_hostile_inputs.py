@@ -10,6 +10,8 @@ what they dropped, and that the walker's track and the robot's goals were not lo
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -31,6 +33,7 @@ from tests.faults.harness import Watch, blob_batch, client, rss_mb, secure_site,
 from tests.services.procs import services
 
 SITE = "t"
+ROOT = Path(__file__).resolve().parents[2]
 MAX_GAP_S = 2.0
 FLOOD_S = 10.0
 RESULTS: dict[str, object] = {}
@@ -152,17 +155,12 @@ def test_hostile_inputs_leave_the_site_working(tmp_path: Path) -> None:
                raw_blobs("c1", now, [[1.0, 1.0]])]  # c1's name on c0's key
         phase("overflow", lambda: [cam0.put(keys.blobs(SITE, "c0"), b) for b in bad] and len(bad))
 
-        # 3. one camera floods its key
+        # 3. one camera floods its key (from its own process: tests/faults/flood.py)
         def flood() -> int:
-            pub = cam0.declare_publisher(keys.blobs(SITE, "c0"))
-            n, end = 0, time.monotonic() + FLOOD_S
-            while time.monotonic() < end:
-                pub.put(encode(blob_batch(SITE, "c0", n, time.time(), np.array([[4.5, 0.5]]))))
-                n += 1
-                if n % 40 == 0:
-                    time.sleep(0.01)
-            pub.undeclare()
-            return n
+            argv = [sys.executable, "-m", "tests.faults.flood", str(site_file), "c0", str(FLOOD_S)]
+            run = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=FLOOD_S + 60,
+                                 check=True)
+            return int(run.stdout.split()[-1])
 
         phase("flood", flood)
         rss_flood = rss_mb(fusion_pid)
@@ -171,7 +169,8 @@ def test_hostile_inputs_leave_the_site_working(tmp_path: Path) -> None:
         now = time.time()
         hostile = [raw_intercept(float("nan"), 1.0, now, now + 3), raw_intercept(1e39, 1.0, now, now + 3),
                    raw_intercept(1e9, 1.0, now, now + 3), raw_intercept(1.0, 1.0, now, now + 1e6),
-                   raw_intercept(1.0, 1.0, now, now - 5)]
+                   raw_intercept(1.0, 1.0, now, now - 5), raw_intercept(1.0, 1.0, now - 3600, now - 3597),
+                   raw_intercept(1.0, 1.0, now + 3600, now + 3603)]
         valid = encode(InterceptTarget(site=SITE, t=now, t_target=now + 3, track_id=1, x=2.5, y=1.5,
                                        covert_score=0.9))
 
@@ -218,6 +217,7 @@ def test_hostile_inputs_leave_the_site_working(tmp_path: Path) -> None:
     assert (2.5, 1.5) in places and (1.0, 1.0) not in places, places
     assert all(-2 <= g.x <= 7 and -2 <= g.y <= 6 for g in goals), "inside the map plus its margin"
     assert bridge_status.get("rejected.bad_time", 0) == 2
+    assert bridge_status.get("rejected.stale", 0) == 1 and bridge_status.get("rejected.future", 0) == 1
     assert bridge_status.get("rejected.outside_map", 0) >= 1
     assert ids0 & ids_flood, "the walker keeps its track id through fuzz, overflow and flood"
     # the 9.5 s jump is judged per camera by fusion's feeder; here: fusion stays up and publishing

@@ -95,7 +95,7 @@ def test_scorer_roles_alerts_intercepts_and_bridge_goals(tmp_path: Path) -> None
         time.sleep(0.3)
         # the robot reports its pose (CDR PoseStamped) next to track 3
         z.put("bot1/amcl_pose", encode_pose_stamped(0.0, 4.5, 3.5, 0.0))
-        t0 = 100.0
+        t0 = time.time()  # the bridge judges targets against its wall clock
         for k in range(40):
             t = t0 + k * 0.1
             guard = [0.5 + 0.1 * k, 0.5]          # walks along the bottom, facing +x, marker on
@@ -113,7 +113,9 @@ def test_scorer_roles_alerts_intercepts_and_bridge_goals(tmp_path: Path) -> None
         vis_all = first_reply(z, keys.visibility_map(s))
         vis_pt = first_reply(z, keys.visibility_map(s) + "?x=0.5;y=0.5")
         outside = list(z.get(keys.visibility_map(s) + "?x=50;y=0.5", timeout=3))
-        z.put(keys.roles(s), encode(RoleAssignment(site=s, track_id=2, role="guard", t=0)))
+        with got.lock:
+            before_role = len(got.items["scores"])
+        z.put(keys.roles(s), encode(RoleAssignment(site=s, track_id=2, role="guard", t=t)))
         time.sleep(0.5)
         z.put(keys.tracks(s), encode(track_set(s, 99, t0 + 5, [1, 2, 3], xy, vel, [0.9, 0.0, 0.0])))
         time.sleep(1.0)
@@ -123,7 +125,7 @@ def test_scorer_roles_alerts_intercepts_and_bridge_goals(tmp_path: Path) -> None
     with got.lock:
         scores, alerts, targets, goals = (list(got.items[k])
                                           for k in ("scores", "alerts", "intercept", "goals"))
-    roles = {sc.track_id: sc.role for sc in scores[len(scores) // 2].scores}
+    roles = {sc.track_id: sc.role for sc in scores[before_role - 1].scores}  # before the operator's
     assert roles[1] == "guard" and roles[3] == "robot" and roles[2] == "unknown"
     raised = [a for a in alerts if a.state == "raised"]
     assert raised and {a.track_id for a in raised} == {2}, "only the hider is alerted, never the guard"

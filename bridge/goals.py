@@ -9,6 +9,7 @@ from darkpath.bus.bounds import SiteBounds, TimeWindow
 from darkpath.schemas.models import InterceptTarget
 
 MAX_LOOKAHEAD_S = 60.0  # an intercept predicted further ahead than this is not a goal
+MAX_RATE = 10.0  # the site's clock runs at most this much faster than real time (file playback)
 
 
 @dataclass(frozen=True)
@@ -20,15 +21,54 @@ class Goal:
     track_id: int
 
 
-def target_problem(target: InterceptTarget, bounds: SiteBounds, window: TimeWindow,
-                   now: float) -> str | None:
-    """Why ``target`` must not become a goal (None: it may), judged at wall-clock ``now``.
-    Fields are finite by the schema."""
+def target_problem(target: InterceptTarget, bounds: SiteBounds) -> str | None:
+    """Why ``target`` must not become a goal (None: it may). Fields are finite by the schema."""
     if not bounds.contains(target.x, target.y):
         return "outside_map"
     if not 0.0 <= target.t_target - target.t <= MAX_LOOKAHEAD_S:
         return "bad_time"
-    return window.problem(target.t, now)
+    return None
+
+
+@dataclass
+class StreamClock:
+    """The site's clock as the bridge learns it from the scorer's targets.
+
+    Site times are capture times: the wall clock for live cameras, the recording's own time for
+    file playback (at any speed), so the bridge cannot judge them by its wall clock. It keeps
+    the newest accepted time instead and carries it forward on its own monotonic clock, at most
+    MAX_RATE times real time (fast playback): a target older than ``window.max_age_s`` behind the
+    newest is stale, one ahead of where the site clock can be by more than
+    ``window.max_ahead_s`` is from the future. When nothing but rejected targets has come for
+    ``window.max_age_s`` (the site's clock was restarted or reset), the next one re-anchors it.
+    """
+
+    window: TimeWindow
+    newest: float = math.nan
+    at: float = math.nan
+    rejecting_since: float = math.nan
+    resets: int = 0
+
+    def judge(self, t: float, now: float) -> str | None:
+        """None (accepted, the clock moves on) or why ``t``, arriving at monotonic ``now``, is not."""
+        problem = None
+        if math.isfinite(self.newest):
+            if t > self.newest + MAX_RATE * max(now - self.at, 0.0) + self.window.max_ahead_s:
+                problem = "future"
+            elif t < self.newest - self.window.max_age_s:
+                problem = "stale"
+        reset = False
+        if problem is not None:
+            if not math.isfinite(self.rejecting_since):
+                self.rejecting_since = now
+            if now - self.rejecting_since < self.window.max_age_s:
+                return problem
+            self.resets += 1
+            reset = True
+        if reset or not t <= self.newest:
+            self.newest, self.at = t, now
+        self.rejecting_since = math.nan
+        return None
 
 
 def goal_is_sane(goal: Goal, bounds: SiteBounds) -> bool:

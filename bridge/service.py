@@ -4,9 +4,9 @@ Publishes geometry_msgs/msg/PoseStamped (CDR) on the key zenoh-bridge-ros2dds ma
 ``/<namespace>/goal_pose`` (and optionally the rmw_zenoh form), only for confirmed targets and
 at most ``robot.rate_limit_hz`` times a second. Reads the robot's pose (PoseStamped or
 Odometry, CDR) from ``robot.pose_key`` and republishes it as a RobotPose so the scorer knows
-the robot is a friendly. Targets are judged against this host's clock (``robot.max_target_age_s``
-old at most, ``clock_skew_s`` ahead at most); a pose stamped outside that window (a robot on
-simulated time, or an unsynchronised clock) is stamped with the time it arrived, and counted.
+the robot is a friendly. Targets must also fit the site's clock as the bridge learns it
+(StreamClock: ``robot.max_target_age_s`` behind the newest at most, never ahead of where the
+site's clock can be by more than ``clock_skew_s``).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from darkpath.bridge.cdr import (
     encode_pose_stamped,
     rmw_zenoh_attachment,
 )
-from darkpath.bridge.goals import Goal, GoalLimiter, goal_is_sane, target_problem
+from darkpath.bridge.goals import Goal, GoalLimiter, StreamClock, goal_is_sane, target_problem
 from darkpath.bus.bounds import TimeWindow, site_bounds
 from darkpath.bus.service import Service
 from darkpath.schemas import keys
@@ -44,8 +44,7 @@ class BridgeService(Service):
         r = self.site.robot
         self.limiter = GoalLimiter(r.rate_limit_hz)
         self.bounds = site_bounds(self.site)
-        self.window = TimeWindow(r.max_target_age_s, self.site.clock_skew_s)
-        self.robot_clock_off = False
+        self.clock = StreamClock(TimeWindow(r.max_target_age_s, self.site.clock_skew_s))
         self.robot: RobotPose | None = None
         assert self.session is not None
         self.goal_key = keys.ros2dds_topic(r.namespace, r.goal_topic)
@@ -65,13 +64,18 @@ class BridgeService(Service):
         self.log.info("goals on %s (frame %s, <= %.1f Hz)", self.goal_key, r.frame_id, r.rate_limit_hz)
 
     def on_intercept(self, samples: list[zenoh.Sample]) -> None:
-        now, wall = time.monotonic(), time.time()
+        now = time.monotonic()
         for s in samples:
             target = self.decode_sample(s, InterceptTarget)
             if target is None:
                 continue
-            problem = ("wrong_site" if target.site != self.site.site
-                       else target_problem(target, self.bounds, self.window, wall))
+            problem = "wrong_site" if target.site != self.site.site else target_problem(target, self.bounds)
+            if problem is None:
+                resets = self.clock.resets
+                problem = self.clock.judge(target.t, now)
+                if self.clock.resets != resets:
+                    self.log.warning("the site's clock moved by more than the target window: "
+                                     "re-anchored on t=%.3f", target.t)
             if problem is not None:
                 self.count(f"rejected.{problem}")
                 continue
@@ -96,15 +100,7 @@ class BridgeService(Service):
                     and self.bounds.contains(pose.x, pose.y)):
                 self.count("rejected.robot_pose")
                 continue
-            wall = time.time()
-            off = self.window.problem(pose.t, wall) is not None
-            if off:
-                self.count("robot_pose.restamped")
-            if off != self.robot_clock_off:
-                self.robot_clock_off = off
-                self.log.warning("robot pose stamps are %s", "off this host's clock: stamped on arrival"
-                                 if off else "on this host's clock again")
-            self.robot = RobotPose(site=self.site.site, t=wall if off else pose.t, x=pose.x, y=pose.y,
+            self.robot = RobotPose(site=self.site.site, t=pose.t or time.time(), x=pose.x, y=pose.y,
                                    yaw=pose.yaw, frame_id=pose.frame_id)
             self.put("", self.robot, self.pose_pub)
 
@@ -130,5 +126,5 @@ class BridgeService(Service):
 
     def status_info(self) -> dict[str, float | int | str | None]:
         return {"goal_key": self.goal_key, "goals_sent": self.limiter.sent,
-                "superseded": self.limiter.superseded,
+                "superseded": self.limiter.superseded, "clock_resets": self.clock.resets,
                 "rejected_unconfirmed": self.limiter.rejected_unconfirmed}

@@ -35,9 +35,8 @@ start_at: null                    # wall-clock time (Unix seconds or ISO 8601 wi
                                   # 2026-12-16T23:00:00Z) at which every paced file source plays
                                   # its first frame: recordings replay in step on several hosts;
                                   # a late or restarted edge skips to the frame due (edge --start-at)
-clock_skew_s: 2.0                 # how far the hosts' clocks may disagree: an intercept target,
-                                  # robot pose or role stamped further ahead of its receiver's
-                                  # clock is refused as "future" (keep the hosts on NTP)
+clock_skew_s: 2.0                 # how far ahead of its receiver's clock a role or intercept
+                                  # target may be stamped; further is refused as "future"
 
 cameras:                          # one entry per camera; `darkpath edge --camera <name>`
   cam0:
@@ -194,7 +193,7 @@ robot:
   domain_id: 0
   pose_key: null                  # Zenoh key of the robot's pose (CDR), e.g. bot1/amcl_pose
   pose_type: PoseStamped          # PoseStamped or Odometry
-  max_target_age_s: 5.0           # an intercept target older than this (bridge's clock) is stale
+  max_target_age_s: 5.0           # a target older than the newest one by more than this is stale
 
 console:                          # `darkpath console` (and `darkpath up` once a user exists)
   listen: 127.0.0.1               # 0.0.0.0 to serve the LAN (put TLS in front: a reverse proxy)

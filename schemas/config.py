@@ -424,8 +424,8 @@ class RobotConfig(_Section):
     domain_id: int = Field(0, ge=0)
     pose_key: str | None = Field(None, description="Zenoh key of the robot's pose (CDR)")
     pose_type: Literal["PoseStamped", "Odometry"] = "PoseStamped"
-    max_target_age_s: float = Field(5.0, gt=0, description="an intercept target whose track time "
-                                    "is older than this by the bridge's clock is stale: no goal")
+    max_target_age_s: float = Field(5.0, gt=0, description="an intercept target older than the "
+                                    "newest one by more than this is stale: no goal")
 
 
 class ConsoleUser(_Section):
@@ -466,8 +466,8 @@ class SiteConfig(_Section):
         None, description="wall-clock time (Unix seconds or ISO 8601 with a zone) at which every "
         "paced file source plays its first frame, so cameras on several hosts replay in step")
     clock_skew_s: float = Field(
-        2.0, ge=0, description="how far the hosts' clocks may disagree: an intercept target, robot "
-        "pose or role stamped further ahead of its receiver's clock is refused as 'future'")
+        2.0, ge=0, description="how far ahead of its receiver's clock a role or intercept target "
+        "may be stamped (the hosts' clocks and the services' lag): further is refused as 'future'")
     # the tracker's own settings (fusion/params.py), validated here and used as they are
     fusion: TrackerParams = Field(default_factory=TrackerParams)
     state_dir: Path | None = Field(

@@ -8,7 +8,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from darkpath.bridge.goals import target_problem
+from darkpath.bridge.goals import StreamClock, target_problem
 from darkpath.bus.bounds import SiteBounds, TimeWindow
 from darkpath.bus.rate import RateGate
 from darkpath.fusion.ids import IdReservation
@@ -52,18 +52,29 @@ def test_rate_gate_holds_each_key_to_its_rate() -> None:
     assert 20 <= flood <= 26 and quiet == 2
 
 
-def test_time_window_and_the_bridge_judge_times_against_now() -> None:
+def test_time_window() -> None:
     w = TimeWindow(max_age_s=5.0, max_ahead_s=2.0)
     assert w.problem(100.0, 100.0) is None and w.problem(95.0, 100.0) is None
     assert w.problem(94.9, 100.0) == "stale" and w.problem(102.1, 100.0) == "future"
+
+
+def test_the_bridge_judges_targets_by_the_site_clock_it_learns() -> None:
+    clock = StreamClock(TimeWindow(max_age_s=5.0, max_ahead_s=2.0))
+    assert clock.judge(50.0, now=1000.0) is None  # the first target anchors (recording time 50 s)
+    assert clock.judge(51.0, now=1000.5) is None
+    assert clock.judge(45.9, now=1000.6) == "stale"  # replayed from more than 5 s before
+    assert clock.judge(3600.0, now=1000.7) == "future"  # beyond 10x real time + 2 s
+    assert clock.judge(70.0, now=1002.5) is None  # fast playback: 19 s of site time in 2 s
+    # a restarted recording: its clock starts again; after 5 s of nothing but "stale", re-anchored
+    assert clock.judge(1.0, now=1003.0) == "stale"
+    assert clock.judge(4.0, now=1006.0) == "stale"
+    assert clock.judge(6.5, now=1008.5) is None and clock.resets == 1
+    assert clock.judge(7.0, now=1009.0) is None
     b = SiteBounds(-2, -2, 7, 6)
-
-    def target(t: float) -> InterceptTarget:
-        return InterceptTarget(site="s", t=t, t_target=t + 3, track_id=1, x=1, y=1, covert_score=1)
-
-    assert target_problem(target(1000.0), b, w, 1001.0) is None
-    assert target_problem(target(1.0), b, w, 1001.0) == "stale"  # a target replayed from the past
-    assert target_problem(target(1004.0), b, w, 1001.0) == "future"
+    ok = InterceptTarget(site="s", t=7.0, t_target=10.0, track_id=1, x=1, y=1, covert_score=1)
+    assert target_problem(ok, b) is None
+    assert target_problem(ok.model_copy(update={"x": 50.0}), b) == "outside_map"
+    assert target_problem(ok.model_copy(update={"t_target": 6.0}), b) == "bad_time"
 
 
 def test_site_bounds() -> None:

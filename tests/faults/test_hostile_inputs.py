@@ -175,6 +175,8 @@ def test_hostile_inputs_leave_the_site_working(tmp_path: Path) -> None:
                                        covert_score=0.9))
 
         def intercepts() -> int:
+            core.put(keys.intercept(SITE), valid)  # the site's clock, as the bridge learns it
+            time.sleep(0.06)
             for b in hostile:
                 core.put(keys.intercept(SITE), b)
                 cam0.put(keys.intercept(SITE), valid)

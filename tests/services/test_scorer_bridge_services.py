@@ -95,7 +95,7 @@ def test_scorer_roles_alerts_intercepts_and_bridge_goals(tmp_path: Path) -> None
         time.sleep(0.3)
         # the robot reports its pose (CDR PoseStamped) next to track 3
         z.put("bot1/amcl_pose", encode_pose_stamped(0.0, 4.5, 3.5, 0.0))
-        t0 = time.time()  # the bridge judges targets against its wall clock
+        t0 = 100.0
         for k in range(40):
             t = t0 + k * 0.1
             guard = [0.5 + 0.1 * k, 0.5]          # walks along the bottom, facing +x, marker on

@@ -1,13 +1,14 @@
 """The covert score's features, model and default prior, chosen by the cross-family protocol.
 
-1. On the selection seeds: every subset (1-5) of a shortlist of hiding cues and every L2 in a
-   grid, scored by the worse direction's mean cross-family AUC (calibrate on one behaviour
-   family, score the other, per seed); the best is printed.
+1. On the selection seeds: every subset (1-4) of a shortlist of hiding cues with the unit model
+   (scorer.classifier: every cue weighted by its covert direction, one scale fitted), scored by
+   the worse direction's mean cross-family AUC (calibrate on one behaviour family, score the
+   other, per seed); the best are printed, the first is the choice.
 2. On held-out seeds: that choice's cross-family AUC (mean ± std, min, per seed).
 3. The prior: the choice fitted on both families of the selection seeds together, its AUC on
    each family of the held-out seeds (the numbers Calibration.default() carries).
 
-    python bench/cross_family.py --out /tmp/xf --select 0,1,2,3,4 --test 5,6,7,8,9
+    python bench/cross_family.py --out /tmp/xf --select 0,1,2,3,4,10,11,12,13,14 --test 5,6,7,8,9
 
 Runs are simulated (no rendering) under --out when absent and reused when present.
 """
@@ -21,13 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from darkpath.commands.experiment import family_sets
-from darkpath.scorer.classifier import calibrate, feature_matrix
+from darkpath.scorer.classifier import DEFAULT_L2, calibrate, feature_matrix
 from darkpath.scorer.experiment import _labels, cross_family, roc_auc
 
-SHORTLIST = ("cover_stop_fraction", "mean_visibility_quantile", "stops_per_min",
-             "relative_exposure", "gaze_contingency", "time_in_view_fraction",
-             "hidden_stop_fraction", "mean_sentry_proximity")
-L2_GRID = (1.0, 4.0, 16.0)
+SHORTLIST = ("cover_stop_fraction", "open_stop_fraction", "cover_fraction",
+             "watched_stop_contrast", "gaze_contingency", "mean_visibility_quantile",
+             "relative_exposure", "stops_per_min", "slow_fraction", "hidden_stop_fraction")
 
 
 def main() -> None:
@@ -42,14 +42,14 @@ def main() -> None:
     test = tuple(int(s) for s in a.test.split(","))
     sets = family_sets(a.out, ("plan", "dash"), sel, a.n, a.site)
     trials = []
-    for k in range(1, 6):
+    l2 = DEFAULT_L2
+    for k in range(1, 5):
         for sub in itertools.combinations(SHORTLIST, k):
-            for l2 in L2_GRID:
-                trials.append((cross_family(sets, sub, l2).worst_mean, l2, sub))
+            trials.append((cross_family(sets, sub, l2).worst_mean, sub))
     trials.sort(key=lambda r: -r[0])
-    for worst, l2, sub in trials[:5]:
-        print(f"selection seeds {sel}: worst-direction mean AUC {worst:.3f}  L2 {l2}  {sub}")
-    _, l2, feats = trials[0]
+    for worst, sub in trials[:8]:
+        print(f"selection seeds {sel}: worst-direction mean AUC {worst:.3f}  {sub}")
+    feats = trials[0][1]
     held = family_sets(a.out, ("plan", "dash"), test, a.n, a.site)
     res = cross_family(held, feats, l2)
     for d, s in res.summary().items():

@@ -28,6 +28,8 @@ import numpy as np
 
 __all__ = [
     "DEFAULT_FEATURES",
+    "DEFAULT_MODEL",
+    "MODELS",
     "PAPER_FEATURES",
     "Calibration",
     "CalibrationError",
@@ -45,12 +47,14 @@ COVERT_DIRECTION = {
     "mean_visibility_quantile": -1, "gaze_contingency": 1, "hidden_stop_fraction": 1,
     "cover_stop_fraction": 1, "relative_exposure": -1, "dark_path_conformity": 1,
     "mean_speed": -1, "moving_speed": -1, "slow_fraction": 1, "stopped_fraction": 1,
-    "stops_per_min": 1,
+    "stops_per_min": 1, "open_stop_fraction": -1, "cover_fraction": 1, "watched_stop_contrast": 1,
 }
 # chosen by the cross-family protocol (darkpath experiment --cross-family; bench/RESULTS.md)
 DEFAULT_FEATURES = ("cover_stop_fraction", "mean_visibility_quantile", "relative_exposure",
                     "gaze_contingency")
 DEFAULT_L2 = 4.0
+MODELS = ("unit", "logistic")
+DEFAULT_MODEL = "unit"
 
 
 class CalibrationError(ValueError):
@@ -187,10 +191,15 @@ def calibrate(
     names: Sequence[str] = DEFAULT_FEATURES,
     l2: float = DEFAULT_L2,
     directed: bool = True,
+    model: str = DEFAULT_MODEL,
 ) -> Calibration:
     """Fit a :class:`Calibration` on (N, F) features (NaN = missing) and labels (N,) with
-    True / 1 = covert. Needs at least one covert and one overt run. ``directed``: weights
-    keep each cue's COVERT_DIRECTION (a cue that would be fitted against it gets weight 0)."""
+    True / 1 = covert. Needs at least one covert and one overt run. ``model`` "unit": every
+    weight is a · COVERT_DIRECTION_i, one scale a >= 0 and the bias fitted (module
+    docstring); "logistic": one weight per cue, ``directed`` keeping each to its cue's
+    COVERT_DIRECTION (a cue that would be fitted against it gets weight 0)."""
+    if model not in MODELS:
+        raise CalibrationError(f"model must be one of {MODELS}, got {model!r}")
     x = np.asarray(features, dtype=float)
     if x.ndim == 1:
         x = x[:, None]
@@ -213,6 +222,13 @@ def calibrate(
     std = np.where(std > 1e-9, std, 1.0)
     z = np.nan_to_num((x - mean) / std, nan=0.0)
     sign = np.array([COVERT_DIRECTION.get(n, 0) for n in names]) if directed else np.zeros(len(names))
+    if model == "unit":
+        if not sign.all():
+            bad = [n for n, d in zip(names, sign, strict=True) if d == 0]
+            raise CalibrationError(f"the unit model needs a covert direction for {bad}")
+        a, b = _logistic((z @ sign)[:, None], y, l2)[[1, 0]]
+        return _with_threshold(Calibration(tuple(names), tuple(mean), tuple(std),
+                                           tuple(max(a, 1e-6) * sign), float(b), 0.5, len(y)), x, y)
     active = np.ones(len(names), dtype=bool)
     while True:  # drop a cue fitted against its direction, refit the rest
         beta = _logistic(z[:, active], y, l2)
@@ -223,7 +239,12 @@ def calibrate(
             break
         active[np.argmax(np.where(wrong, -sign * w, -np.inf))] = False
     beta = np.concatenate([[beta[0]], w])
-    cal = Calibration(tuple(names), tuple(mean), tuple(std), tuple(beta[1:]), float(beta[0]), 0.5, len(y))
+    return _with_threshold(Calibration(tuple(names), tuple(mean), tuple(std), tuple(beta[1:]),
+                                       float(beta[0]), 0.5, len(y)), x, y)
+
+
+def _with_threshold(cal: Calibration, x: np.ndarray, y: np.ndarray) -> Calibration:
+    """cal with the threshold that maximises the balanced accuracy on (x, y)."""
     s = cal.scores(x)
     order = np.unique(s)
     candidates = np.concatenate([[0.5], (order[:-1] + order[1:]) / 2]) if len(order) > 1 else [0.5]

@@ -34,6 +34,16 @@ Metrics (G = the samples with a guard on site; Σ_A w means Σ over samples in A
   looks but cannot see (behind cover from him), over the time a guard was on site;
 - cover_stop_fraction = Σ w·¬moving·cover·[q < dark_quantile] / Σ w: time stopped in a dark
   cell next to cover, over the track's time;
+- open_stop_fraction = Σ w·¬moving·¬(cover·[q < dark_quantile]) / Σ w: time stopped anywhere
+  else (in the open, or in a lit spot); a hider stops where he cannot be seen, a passer-by
+  wherever something holds him (cover_stop_fraction + open_stop_fraction = stopped_fraction);
+- cover_fraction = Σ w·cover·[q < dark_quantile] / Σ w: time in dark cells next to cover,
+  moving or not;
+- watched_stop_contrast = Σ_{G,¬moving} w·watched / Σ_{G,¬moving} w
+  - Σ_{G,moving} w·watched / Σ_{G,moving} w: how much more the guard looks towards him while
+  he stands than while he moves (the other side of gaze_contingency: normalised by his own
+  stopping and moving time, not the guard's looking time); missing unless each side holds
+  at least min_gaze_s;
 - track_exposure = Σ d·q / Σ d (exposure per metre walked); route_exposure the same along
   the shortest route between the track's first and last points; relative_exposure =
   track_exposure - route_exposure (below 0: darker than the direct way; the dark path);
@@ -171,6 +181,9 @@ class TrackMetrics:
     watched_fraction: float = math.nan
     hidden_stop_fraction: float = math.nan
     cover_stop_fraction: float = math.nan
+    open_stop_fraction: float = math.nan
+    cover_fraction: float = math.nan
+    watched_stop_contrast: float = math.nan
     track_exposure: float = math.nan
     route_exposure: float = math.nan
     relative_exposure: float = math.nan
@@ -342,6 +355,7 @@ class Sums:
     speed_moving: float = 0.0
     stops: int = 0
     cover_stop: float = 0.0
+    dark_cover: float = 0.0
     length: float = 0.0
     exposure: float = 0.0
     w_guard: float = 0.0
@@ -350,6 +364,7 @@ class Sums:
     w_watched: float = 0.0
     moving_watched: float = 0.0
     w_away: float = 0.0
+    guard_moving: float = 0.0
     moving_away: float = 0.0
     hidden_stop: float = 0.0
     was_moving: bool = True
@@ -375,7 +390,9 @@ class Sums:
             q = terms["q"]
             self.vhat += float(np.sum(w * terms["vhat"]))
             self.q += float(np.sum(w * q))
-            self.cover_stop += float(np.sum(w * st * terms["cover"] * (q < p.dark_quantile)))
+            dark_cover = terms["cover"] * (q < p.dark_quantile)
+            self.cover_stop += float(np.sum(w * st * dark_cover))
+            self.dark_cover += float(np.sum(w * dark_cover))
             self.length += float(np.sum(terms["step"]))
             self.exposure += float(np.sum(terms["step"] * q))
         g = terms["present"]
@@ -388,6 +405,7 @@ class Sums:
         self.w_watched += float(np.sum(wa))
         self.moving_watched += float(np.sum(wa * mv))
         self.w_away += float(np.sum(wb))
+        self.guard_moving += float(np.sum(wg * mv))
         self.moving_away += float(np.sum(wb * mv))
         self.hidden_stop += float(np.sum(wa * st * (1.0 - terms["seen"])))
 
@@ -404,10 +422,16 @@ class Sums:
             if self.w_watched >= p.min_gaze_s and self.w_away >= p.min_gaze_s:
                 m.gaze_contingency = (self.moving_away / self.w_away
                                       - self.moving_watched / self.w_watched)
+            guard_stopped = self.w_guard - self.guard_moving
+            if guard_stopped >= p.min_gaze_s and self.guard_moving >= p.min_gaze_s:
+                m.watched_stop_contrast = ((self.w_watched - self.moving_watched) / guard_stopped
+                                           - self.moving_watched / self.guard_moving)
         if self.has_vhat:
             m.mean_general_visibility = ratio(self.vhat, self.w)
             m.mean_visibility_quantile = ratio(self.q, self.w)
             m.cover_stop_fraction = ratio(self.cover_stop, self.w)
+            m.open_stop_fraction = ratio(self.stopped - self.cover_stop, self.w)
+            m.cover_fraction = ratio(self.dark_cover, self.w)
             m.track_exposure = ratio(self.exposure, self.length)
         if self.w > 0:
             m.mean_speed = self.speed / self.w

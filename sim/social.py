@@ -17,7 +17,8 @@ dashes along a dark route (sim.dash).
 - an overt walker goes START -> GOAL on the shortest route and sometimes stops where he is
   (0-2 stops, 2-8 s each); he ignores the guard;
 - a covert hider hops from cover to cover (free cells next to an obstacle in the darker 40 %
-  of the site, each 1.5-4 m further on towards GOAL, the darkest and nearest first) and moves
+  of the site, each 1.5-4 m away in a straight line and 1.5 m nearer GOAL on foot, the
+  darkest and nearest first) and moves
   only when the guard looks away: at cover he waits while the guard attends to him (he lies
   within the guard's ±90° and, for a bold hider, in the guard's line of sight; a cautious one
   ignores walls) and for ``react`` s after; caught in the open he freezes or hurries on to
@@ -32,11 +33,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse.csgraph import dijkstra
 
 from darkpath.scorer.grid import OccupancyGrid
-from darkpath.scorer.visibility import sentry_proximity_pairs
+from darkpath.scorer.visibility import line_of_sight, sentry_proximity_pairs
 from darkpath.sim.actors import BODY_RADIUS, _route
-from darkpath.sim.planning import general_visibility_hat, inflate, nearest_free, resample
+from darkpath.sim.planning import _graph, general_visibility_hat, inflate, nearest_free, resample
 from darkpath.sim.sites import clearance
 
 __all__ = ["DT", "SCENARIOS", "SocialRun", "simulate_social"]
@@ -170,17 +172,30 @@ def _attends(floor: _Floor, guard: _Walker, xy: np.ndarray, walls: bool) -> bool
     return bool(vis[0])
 
 
+def _to_goal(floor: _Floor, goal: np.ndarray) -> np.ndarray:
+    """Walking distance (metres) from every cell to GOAL over the body-inflated free cells
+    (inf where unreachable)."""
+    g, idx, cells = _graph(floor.safe)
+    rc = floor.grid.world_to_cell(goal[None])[0]
+    out = np.full(floor.grid.shape, np.inf)
+    out[cells[:, 0], cells[:, 1]] = dijkstra(g, indices=int(idx[rc[0], rc[1]]))
+    return out
+
+
 def _next_cover(floor: _Floor, here: np.ndarray, goal: np.ndarray, cover: np.ndarray,
-                rng: np.random.Generator) -> np.ndarray:
-    """The next cover point: 1.5-4 m away and at least 1.5 m nearer GOAL, the darkest and
-    nearest first (with a little randomness); GOAL when none."""
+                to_goal: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """The next cover point: 1.5-4 m away in a straight line, at least 1.5 m nearer GOAL on
+    foot, the darkest and nearest first (with a little randomness); GOAL when none."""
     d_here = np.hypot(*(cover - here).T)
-    gain = np.hypot(*(here - goal)) - np.hypot(*(cover - goal).T)
+    hc = floor.grid.world_to_cell(here[None])[0]
+    cc = floor.grid.world_to_cell(cover)
+    gain = to_goal[hc[0], hc[1]] - to_goal[cc[:, 0], cc[:, 1]]
     ok = (d_here >= 1.5) & (d_here <= 4.0) & (gain >= 1.5)
+    if ok.any():
+        ok[ok] = line_of_sight(floor.safe, np.repeat(hc[None], ok.sum(), 0), cc[ok])
     if not ok.any():
         return goal
-    cells = floor.grid.world_to_cell(cover[ok])
-    cost = floor.q[cells[:, 0], cells[:, 1]] + 0.1 * d_here[ok] + rng.uniform(0, 0.15, ok.sum())
+    cost = floor.q[cc[ok, 0], cc[ok, 1]] + 0.1 * d_here[ok] + rng.uniform(0, 0.15, ok.sum())
     return cover[ok][int(np.argmin(cost))]
 
 
@@ -215,7 +230,8 @@ def simulate_social(grid: OccupancyGrid, label: str, scenario: str, seed: int,
     walls = bool(rng.random() < 0.5)
     freeze = bool(rng.random() < 0.5)
     react = float(rng.uniform(0.5, 1.5))
-    target = _next_cover(floor, start, goal, cover, rng) if label == "covert" else goal
+    to_goal = _to_goal(floor, goal) if label == "covert" else None
+    target = _next_cover(floor, start, goal, cover, to_goal, rng) if label == "covert" else goal
     if label == "covert":
         sub.retarget(_route(grid, start, target))
     clear_for, walked, pause_left, guard_pause = 0.0, 0.0, 0.0, 0.0
@@ -250,7 +266,7 @@ def simulate_social(grid: OccupancyGrid, label: str, scenario: str, seed: int,
                 clear_for = 0.0 if watched else clear_for + DT
                 at_cover = float(np.hypot(*(sub.xy - target))) < 0.4
                 if at_cover and not np.allclose(target, goal):
-                    target = _next_cover(floor, sub.xy, goal, cover, rng)
+                    target = _next_cover(floor, sub.xy, goal, cover, to_goal, rng)
                     sub.retarget(_route(grid, sub.xy, target))
                 if watched and (freeze or at_cover):
                     go = False

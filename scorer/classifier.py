@@ -50,8 +50,7 @@ COVERT_DIRECTION = {
     "stops_per_min": 1, "open_stop_fraction": -1, "cover_fraction": 1, "watched_stop_contrast": 1,
 }
 # chosen by the cross-family protocol (darkpath experiment --cross-family; bench/RESULTS.md)
-DEFAULT_FEATURES = ("cover_stop_fraction", "mean_visibility_quantile", "relative_exposure",
-                    "gaze_contingency")
+DEFAULT_FEATURES = ("open_stop_fraction", "cover_fraction", "stops_per_min", "slow_fraction")
 DEFAULT_L2 = 4.0
 MODELS = ("unit", "logistic")
 DEFAULT_MODEL = "unit"
@@ -73,13 +72,13 @@ class Calibration:
 
     @staticmethod
     def default() -> Calibration:
-        """The prior for a site with no labelled runs: DEFAULT_FEATURES fitted (directed,
-        L2 DEFAULT_L2) on 160 simulated arena runs of both behaviour families (seeds 0-4,
-        16 each: `darkpath experiment --cross-family`), so that it is not fitted to one
-        way of hiding; validated on seeds 5-9 and on the office (bench/RESULTS.md)."""
-        return Calibration(DEFAULT_FEATURES, (0.1387, 0.5133, 0.01258, 0.1073),
-                           (0.1751, 0.1480, 0.1077, 0.2476), (0.5616, -0.7081, -1.0788, 0.3710),
-                           0.2135, 0.4377, 160)
+        """The prior for a site with no labelled runs: DEFAULT_FEATURES with the unit model
+        fitted on 320 simulated arena runs of both behaviour families (seeds 0-4 and 10-14,
+        16 each: bench/cross_family.py), so that it is not fitted to one way of hiding;
+        validated on seeds 5-9, 15-19 and on a third family (bench/RESULTS.md)."""
+        return Calibration(DEFAULT_FEATURES, (0.07333, 0.4708, 3.792, 0.3891),
+                           (0.1365, 0.2282, 2.738, 0.2749), (-0.9275, 0.9275, 0.9275, 0.9275),
+                           0.01429, 0.7033, 320)
 
     def contributions(self, x: np.ndarray) -> np.ndarray:
         """(N, F) features -> (N, F) w_i · z_i: how much each feature pushed the score's logit

@@ -25,7 +25,7 @@ dashes along a dark route (sim.dash).
   cover (per hider).
 
 Scenarios: ``speed`` (the hider is slower and longer: overt at 1.0-1.4 m/s) and ``matched``
-(overt walkers as slow as the hider's moving pace, 0.4-0.75 m/s, and stopping more).
+(overt walkers at the hider's desired pace, 0.4-0.75 m/s, stopping 1-3 times).
 """
 
 from __future__ import annotations

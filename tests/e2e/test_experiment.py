@@ -83,14 +83,14 @@ def test_cross_family_protocol_and_the_default_prior(tmp_path: Path) -> None:
     from darkpath.scorer.classifier import DEFAULT_FEATURES, Calibration
     from darkpath.scorer.experiment import _labels, cross_family, roc_auc
 
-    sets = family_sets(tmp_path, ("plan", "dash"), (11, 12), runs=12)
+    sets = family_sets(tmp_path, ("plan", "dash"), (21, 22), runs=12)
     res = cross_family(sets)
     print({d: round(s["mean"], 3) for d, s in res.summary().items()})
     assert set(res.auc) == {"plan->dash", "dash->plan"} and all(len(v) == 2 for v in res.auc.values())
     assert all(s["mean"] >= 0.75 for s in res.summary().values())
     prior = Calibration.default()
     for fam in ("plan", "dash"):
-        runs = sets[(fam, 11)] + sets[(fam, 12)]
+        runs = sets[(fam, 21)] + sets[(fam, 22)]
         auc = roc_auc(prior.logits(feature_matrix([r.metrics for r in runs], DEFAULT_FEATURES)),
                       _labels(runs))
         print(f"default prior on {fam}: AUC {auc:.3f}")

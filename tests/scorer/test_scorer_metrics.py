@@ -190,3 +190,56 @@ def test_guard_samples_beyond_the_map_are_absent_not_an_error(hall):
     # absent for a while, the guard sees the track no more than when he was there throughout
     assert m.time_in_view_fraction <= ref.time_in_view_fraction + 1e-9
     assert ref.guard_samples_off_map == 0
+
+
+def test_stops_at_dark_cover_and_in_the_open(hall):
+    """Standing in the back corridor (dark, next to the wall) counts as a cover stop; standing
+    in the middle of the hall as an open stop; the two add up to the time stopped."""
+    grid, vhat = hall
+    t = np.arange(0.0, 20.0, 0.2)
+    corridor = np.stack([np.full_like(t, 7.5), np.full_like(t, 7.9)], 1)
+    hall_mid = np.stack([np.full_like(t, 7.5), np.full_like(t, 3.5)], 1)
+    mc = track_metrics(grid, t, corridor, vhat=vhat)
+    mo = track_metrics(grid, t, hall_mid, vhat=vhat)
+    assert mc.cover_fraction == pytest.approx(1.0) and mc.cover_stop_fraction == pytest.approx(1.0)
+    assert mc.open_stop_fraction == pytest.approx(0.0, abs=1e-12)
+    assert mo.cover_fraction == 0.0 and mo.open_stop_fraction == pytest.approx(1.0)
+    for m in (mc, mo):
+        assert m.cover_stop_fraction + m.open_stop_fraction == pytest.approx(m.stopped_fraction)
+
+
+def test_watched_stop_contrast_follows_the_guards_gaze(hall):
+    """A person who stands while the guard walks towards him and walks while the guard walks
+    away has a positive contrast; one who does the opposite a negative one."""
+    grid, vhat = hall
+    gt, gxy = guard_patrol(40.0, 0.2)  # -x for 20 s, then +x
+    t = gt
+    towards = np.gradient(gxy[:, 0], t) < 0  # the guard faces -x, where the person is
+    px = np.full_like(t, 0.8)  # always ahead of the guard while he walks -x
+    guard = [GuardTrack(gt, gxy)]
+    py = 3.0 + np.cumsum(np.where(towards, 0.0, 0.15 * 0.2))
+    contingent = track_metrics(grid, t, np.stack([px, py], 1), guard, vhat)
+    py2 = 3.0 + np.cumsum(np.where(towards, 0.15 * 0.2, 0.0))
+    opposite = track_metrics(grid, t, np.stack([px, py2], 1), guard, vhat)
+    assert contingent.watched_stop_contrast > 0.5
+    assert opposite.watched_stop_contrast < -0.5
+    assert contingent.gaze_contingency > 0 > opposite.gaze_contingency
+
+
+def test_unit_model_weights_every_cue_by_its_direction():
+    rng = np.random.default_rng(2)
+    names = ("open_stop_fraction", "cover_fraction", "stops_per_min")
+    covert = np.column_stack([rng.normal(0.02, 0.01, 10), rng.normal(0.7, 0.1, 10),
+                              rng.normal(6.0, 1.0, 10)])
+    overt = np.column_stack([rng.normal(0.2, 0.05, 10), rng.normal(0.3, 0.1, 10),
+                             rng.normal(2.0, 1.0, 10)])
+    x = np.vstack([covert, overt])
+    y = np.r_[np.ones(10), np.zeros(10)]
+    cal = calibrate(x, y, names, model="unit")
+    w = np.array(cal.weights)
+    assert w[0] < 0 < w[1] and np.allclose(np.abs(w), abs(w[0]))
+    assert ((cal.scores(x) >= cal.threshold) == (y == 1)).all()
+    with pytest.raises(CalibrationError, match="covert direction"):
+        calibrate(x[:, :1], y, ("duration_s",), model="unit")
+    with pytest.raises(CalibrationError, match="model must be"):
+        calibrate(x, y, names, model="forest")

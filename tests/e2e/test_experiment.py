@@ -83,7 +83,9 @@ def test_cross_family_protocol_and_the_default_prior(tmp_path: Path) -> None:
     from darkpath.scorer.classifier import DEFAULT_FEATURES, Calibration
     from darkpath.scorer.experiment import _labels, cross_family, roc_auc
 
-    sets = family_sets(tmp_path, ("plan", "dash"), (21, 22), runs=12)
+    # the protocol's 16 runs per family and seed (with 12, 6 against 6 per seed, one pair
+    # moves the AUC by 0.03)
+    sets = family_sets(tmp_path, ("plan", "dash"), (21, 22), runs=16)
     res = cross_family(sets)
     print({d: round(s["mean"], 3) for d, s in res.summary().items()})
     assert set(res.auc) == {"plan->dash", "dash->plan"} and all(len(v) == 2 for v in res.auc.values())

@@ -6,7 +6,10 @@ ways of feeding agree to rounding. Per sample:
 - w_i = min(t_i - t_{i-1}, max_dt_s), w_0 = 0: the time the sample stands for;
 - v_i = |p_i - p(t_i - speed_lag_s)| / speed_lag_s: the speed over the past lag (causal;
   clamped at the track's first sample; 1 s: 5 cm of tracking jitter moves a standing person
-  by about 0.07 m/s), moving_i = v_i >= stopped_speed;
+  by about 0.07 m/s); moving_i with hysteresis: a moving person has stopped when
+  v_i < stopped_speed, a stopped one moves again when v_i >= start_speed, in between the
+  state holds (the first sample: moving when v_0 >= stopped_speed), so that tracking
+  jitter about one threshold makes no stops;
 - d_i = |p_i - p_{i-1}|: the step length;
 - V̂_i the normalised generalized visibility at the cell, q_i its quantile among the map's
   free cells (0 the darkest, 1 the most open: the same meaning on every site);
@@ -88,6 +91,7 @@ __all__ = [
     "headings_from_track",
     "lagged_velocity",
     "map_context",
+    "moving_states",
     "path_metrics",
     "sample_terms",
     "speeds",
@@ -103,7 +107,8 @@ class MetricParams:
     """fov radians; max_range / d_max metres (d_max None: the map's diagonal); a guard is on
     site at t when one of its samples lies within guard_time_tolerance s before t; headings
     from the motion over heading_smooth_s, held while slower than heading_min_speed m/s;
-    speeds over speed_lag_s; slow / stopped below slow_speed / stopped_speed m/s; sample
+    speeds over speed_lag_s; slow below slow_speed; stopped below stopped_speed m/s, moving
+    again from start_speed; sample
     weights capped at max_dt_s; cover within cover_m of an obstacle; dark below the
     dark_quantile of the site's visibility; gaze contingency needs min_gaze_s each side;
     decimated path every path_spacing_m, at most path_max_points; α of the dark path."""
@@ -117,6 +122,7 @@ class MetricParams:
     speed_lag_s: float = 1.0
     slow_speed: float = 0.5
     stopped_speed: float = 0.15
+    start_speed: float = 0.25
     max_dt_s: float = 1.0
     cover_m: float = 0.75
     dark_quantile: float = 0.5
@@ -300,16 +306,30 @@ def guard_view(ctx: MapContext, xy: np.ndarray, heading: np.ndarray, present: np
     return GuardView(flat.reshape(g, n, 2), heading, present), off
 
 
+def moving_states(v: np.ndarray, p: MetricParams, before: bool | None = None) -> np.ndarray:
+    """moving_i (N,) bool from speeds v (module docstring); ``before``: the state at the
+    sample before the first (None: v[0] is the track's first sample)."""
+    v = np.asarray(v, dtype=float)
+    event = np.where(v >= p.start_speed, 1, np.where(v < p.stopped_speed, -1, 0))
+    if before is None and len(v):
+        event[0] = 1 if v[0] >= p.stopped_speed else -1
+    idx = np.maximum.accumulate(np.where(event != 0, np.arange(len(v)), -1))
+    held = bool(before) if before is not None else False
+    return np.where(idx >= 0, event[np.maximum(idx, 0)] > 0, held)
+
+
 def sample_terms(ctx: MapContext, p: MetricParams, xy: np.ndarray, w: np.ndarray,
-                 v: np.ndarray, step: np.ndarray, guards: GuardView) -> dict[str, np.ndarray]:
-    """Per-sample terms (module docstring) of N samples at positions xy (N, 2) on the map."""
+                 v: np.ndarray, step: np.ndarray, guards: GuardView,
+                 moving_before: bool | None = None) -> dict[str, np.ndarray]:
+    """Per-sample terms (module docstring) of N samples at positions xy (N, 2) on the map;
+    ``moving_before`` the moving state of the sample before them (None: they start the track)."""
     grid = ctx.grid
     cells = grid.world_to_cell(xy)
     in_free = grid.free[cells[:, 0], cells[:, 1]]
     cells = snap_to_free(grid, cells)
     free_xy = np.where(in_free[:, None], xy, grid.cell_to_world(cells))
     n = len(xy)
-    moving = v >= p.stopped_speed
+    moving = moving_states(v, p, moving_before)
     terms = {"w": w, "v": v, "step": step, "moving": moving.astype(float),
              "cover": ctx.cover[cells[:, 0], cells[:, 1]].astype(float)}
     if ctx.vhat is not None and ctx.quantile is not None:

@@ -310,7 +310,8 @@ class OnlineScorer:
         w = np.array([0.0 if first else min(t - st.last_t, m.max_dt_s)])
         v = np.hypot(*lagged_velocity(np.array([t]), p[None], ht, hxy, m.speed_lag_s).T)
         step = np.array([0.0 if first else float(np.hypot(*(p - st.xy)))])
-        st.sums.add(sample_terms(self.ctx, m, p[None], w, v, step, guards), m)
+        st.sums.add(sample_terms(self.ctx, m, p[None], w, v, step, guards,
+                                 None if first else st.sums.was_moving), m)
         st.path = append_path(st.path, self._free_xy(p), m)
         end = st.path[-1]
         if st.route[0] is None or not np.array_equal(st.route[0], end) or len(st.path) < 2:

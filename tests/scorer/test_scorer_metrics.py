@@ -217,9 +217,9 @@ def test_watched_stop_contrast_follows_the_guards_gaze(hall):
     towards = np.gradient(gxy[:, 0], t) < 0  # the guard faces -x, where the person is
     px = np.full_like(t, 0.8)  # always ahead of the guard while he walks -x
     guard = [GuardTrack(gt, gxy)]
-    py = 3.0 + np.cumsum(np.where(towards, 0.0, 0.15 * 0.2))
+    py = 0.5 + np.cumsum(np.where(towards, 0.0, 0.3 * 0.2))
     contingent = track_metrics(grid, t, np.stack([px, py], 1), guard, vhat)
-    py2 = 3.0 + np.cumsum(np.where(towards, 0.15 * 0.2, 0.0))
+    py2 = 0.5 + np.cumsum(np.where(towards, 0.3 * 0.2, 0.0))
     opposite = track_metrics(grid, t, np.stack([px, py2], 1), guard, vhat)
     assert contingent.watched_stop_contrast > 0.5
     assert opposite.watched_stop_contrast < -0.5
@@ -243,3 +243,16 @@ def test_unit_model_weights_every_cue_by_its_direction():
         calibrate(x[:, :1], y, ("duration_s",), model="unit")
     with pytest.raises(CalibrationError, match="model must be"):
         calibrate(x, y, names, model="forest")
+
+
+def test_tracking_jitter_on_a_standing_person_makes_no_stops():
+    """Walks 10 s, then stands 20 s with 5 cm of position noise at 5 Hz: one stop, whatever
+    the jitter (stopped below stopped_speed, moving again only from start_speed)."""
+    rng = np.random.default_rng(4)
+    t = np.arange(0.0, 30.0, 0.2)
+    x = np.minimum(t, 10.0)
+    xy = np.stack([x, np.zeros_like(x)], 1) + rng.normal(0.0, 0.05, (len(t), 2))
+    grid = OccupancyGrid(np.zeros((12, 60), dtype=bool), 0.25, (-1.5, -1.5))
+    m = track_metrics(grid, t, xy)
+    assert m.stops_per_min * (t[-1] - t[0]) / 60.0 == pytest.approx(1.0)
+    assert m.stopped_fraction == pytest.approx(2 / 3, abs=0.05)

@@ -2,18 +2,21 @@
 
 score = sigmoid(b + Σ w_i · z_i), z_i = (x_i - mean_i) / std_i over the chosen features; the
 contribution of feature i is w_i · z_i (positive: it pushed towards covert), shown with every
-score and alert. Default features (scorer.metrics defines each): time stopped in dark cells
-next to cover, the visibility quantile of where the track spends its time, exposure against
-the shortest route between the same end points, and motion contingent on the guard's gaze.
-They were chosen by the cross-family protocol (calibrate on
-one simulated behaviour family, test on the other, both ways, several seeds) and not by any
-within-family figure: the paper's two metrics and speed separate one family and fail, or
-flip, on the other (a hider who dashes between covers is faster than a stroller).
+score and alert. Default features (scorer.metrics defines each): time in dark cells next to
+cover, standing while the guard looks towards him more than while moving, the visibility
+quantile of where the track spends its time, and stops per minute. They were chosen by the
+cross-family protocol (calibrate on one simulated behaviour family, test on the other, both
+ways, several seeds; bench/cross_family.py) and not by any within-family figure: the paper's
+two metrics and speed separate one family and fail, or flip, on the other (a hider who
+dashes between covers is faster than a stroller).
 A missing feature has z = 0: it neither raises nor lowers the score.
-Calibration fits w, b by L2-regularised logistic regression (Newton steps; a strong penalty,
-DEFAULT_L2, chosen by the same protocol), each weight kept to its cue's COVERT_DIRECTION, and
-then the threshold on the score that maximises the balanced
-accuracy on the training runs (the midpoint between neighbouring scores).
+Calibration, model "unit" (DEFAULT_MODEL): w_i = a · COVERT_DIRECTION_i, one scale a >= 0 and
+b fitted by L2-regularised logistic regression of the labels on Σ_i COVERT_DIRECTION_i · z_i
+(cues of equal weight carry across behaviour better than fitted weights, which follow the
+family they were fitted on); model "logistic": one weight per cue (Newton steps, L2
+DEFAULT_L2), each kept to its cue's COVERT_DIRECTION. Then the threshold on the score that
+maximises the balanced accuracy on the training runs (the midpoint between neighbouring
+scores).
 """
 
 from __future__ import annotations
@@ -50,7 +53,8 @@ COVERT_DIRECTION = {
     "stops_per_min": 1, "open_stop_fraction": -1, "cover_fraction": 1, "watched_stop_contrast": 1,
 }
 # chosen by the cross-family protocol (darkpath experiment --cross-family; bench/RESULTS.md)
-DEFAULT_FEATURES = ("open_stop_fraction", "cover_fraction", "stops_per_min", "slow_fraction")
+DEFAULT_FEATURES = ("cover_fraction", "watched_stop_contrast", "mean_visibility_quantile",
+                    "stops_per_min")
 DEFAULT_L2 = 4.0
 MODELS = ("unit", "logistic")
 DEFAULT_MODEL = "unit"
@@ -75,10 +79,10 @@ class Calibration:
         """The prior for a site with no labelled runs: DEFAULT_FEATURES with the unit model
         fitted on 320 simulated arena runs of both behaviour families (seeds 0-4 and 10-14,
         16 each: bench/cross_family.py), so that it is not fitted to one way of hiding;
-        validated on seeds 5-9, 15-19 and on a third family (bench/RESULTS.md)."""
-        return Calibration(DEFAULT_FEATURES, (0.07333, 0.4708, 3.792, 0.3891),
-                           (0.1365, 0.2282, 2.738, 0.2749), (-0.9275, 0.9275, 0.9275, 0.9275),
-                           0.01429, 0.7033, 320)
+        checked on seeds 5-9, 15-19 and on a held-out third family (bench/RESULTS.md)."""
+        return Calibration(DEFAULT_FEATURES, (0.4583, 0.2288, 0.5069, 4.077),
+                           (0.2224, 0.3349, 0.1478, 2.977), (0.8585, 0.8585, -0.8585, 0.8585),
+                           0.08805, 0.6058, 320)
 
     def contributions(self, x: np.ndarray) -> np.ndarray:
         """(N, F) features -> (N, F) w_i · z_i: how much each feature pushed the score's logit

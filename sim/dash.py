@@ -8,7 +8,9 @@ long, overt strollers walk at 0.5-1.4 m/s and stand for a while too).
 Covert rule, per frame: at a cover point the intruder waits until the guard (facing his
 direction of motion, ±90°) has for ``react_s`` neither looked towards him or the next leg
 (walls ignored: the hider watches where the guard looks) nor seen any of the leg,
-then dashes the leg; he never waits longer than ``max_wait_s``. Cover points lie along the
+then dashes the leg; he never waits longer than ``max_wait_s``. Half the hiders, caught in
+the open by the guard's turn (inside his ±90°, walls ignored), freeze where they are until
+he looks away (at most 8 s per leg); the others run on. Cover points lie along the
 darkest route (scorer.dark_path, α = 6, on the grid inflated by the body radius) wherever it
 passes within ``cover_m`` of an obstacle in the darker 40 % of the site, at least
 ``min_leg_m`` apart.
@@ -91,8 +93,10 @@ def dash_intruder(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, 
     speed = float(rng.uniform(0.8, 1.5))
     react_s = float(rng.uniform(0.3, 0.9))
     max_wait_s = float(rng.uniform(20.0, 40.0))
+    max_freeze_s = 8.0
     cover_m = float(rng.uniform(0.7, 1.0))
     min_leg_m = float(rng.uniform(1.5, 3.0))
+    freezes = bool(rng.random() < 0.5)
     safe = inflate(grid, BODY_RADIUS + 0.1)
     a, b = (nearest_free(safe, p) for p in (start, goal))
     try:
@@ -121,9 +125,20 @@ def dash_intruder(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, 
             k += 1
         waits.append(waited)
         arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(leg, axis=0).T))])
-        s = np.arange(0.0, arc[-1], speed / fps)
-        pos.extend(_along(leg, s))
-        k += len(s)
+        if not freezes:
+            s = np.arange(0.0, arc[-1], speed / fps)
+            pos.extend(_along(leg, s))
+            k += len(s)
+        else:  # caught in the open by the guard's turn: stands still until he looks away
+            at, frozen = 0.0, 0.0
+            while at < arc[-1] and k < n_frames:
+                p = np.array([np.interp(at, arc, leg[:, 0]), np.interp(at, arc, leg[:, 1])])
+                if frozen < max_freeze_s and _faces(guard, k, p[None]):
+                    frozen += 1 / fps
+                else:
+                    at += speed / fps
+                pos.append(p)
+                k += 1
         here = nxt
     pos.append(route[-1])
     xy = np.array(pos)

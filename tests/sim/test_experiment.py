@@ -163,7 +163,8 @@ def test_bad_arguments_are_refused(tmp_path):
 def test_dash_family_hides_differently_and_speeds_overlap():
     """The second family: covert intruders wait at cover and dash upright; overt strollers
     stop to look at things. Covert and overt speeds overlap (a dasher moves faster than many
-    strollers), and the covert runs spend more of their time stopped next to cover."""
+    strollers), and the covert runs spend more of their time stopped next to cover; the hiders
+    who freeze when the guard turns towards them stand more while he looks their way."""
     from darkpath.scorer.metrics import GuardTrack, track_metrics
 
     site = arena()
@@ -171,6 +172,7 @@ def test_dash_family_hides_differently_and_speeds_overlap():
     mean = {"covert": [], "overt": []}
     cover = {"covert": [], "overt": []}
     drawn = {"covert": [], "overt": []}
+    contrast = {"covert": [], "overt": []}
     for i in range(20):
         label = LABELS[i % 2]
         sc = simulate(site, label=label, seed=300 + i, family="dash")
@@ -184,8 +186,10 @@ def test_dash_family_hides_differently_and_speeds_overlap():
         mean[label].append(m.mean_speed)
         drawn[label].append(sc.intruder.info["dash_speed" if label == "covert" else "speed"])
         cover[label].append(m.cover_stop_fraction)
+        contrast[label].append(m.watched_stop_contrast)
     for speed in (drawn, mean):  # the speeds overlap (walking pace drawn; mean over the run)
         assert max(speed["overt"]) > min(speed["covert"]) and max(speed["covert"]) > min(speed["overt"])
     assert np.median(cover["covert"]) > np.median(cover["overt"])
+    assert np.nanmedian(contrast["covert"]) > np.nanmedian(contrast["overt"])
     with pytest.raises(ExperimentError, match="family"):
         simulate(site, label="covert", seed=1, family="ninja")

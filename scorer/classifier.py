@@ -38,6 +38,7 @@ __all__ = [
     "CalibrationError",
     "calibrate",
     "feature_matrix",
+    "seen_features",
 ]
 
 PAPER_FEATURES = ("mean_sentry_proximity", "mean_general_visibility")
@@ -169,6 +170,14 @@ def feature_matrix(
             if v is not None and math.isfinite(float(v)):
                 out[i, j] = float(v)
     return out
+
+
+def seen_features(x: np.ndarray, names: Sequence[str]) -> tuple[np.ndarray, tuple[str, ...]]:
+    """(N, F) features and their names without the features missing on every run (a cue no
+    run shows, e.g. stops on a site where nobody stops, cannot be calibrated)."""
+    x = np.asarray(x, dtype=float).reshape(len(x), len(names))
+    keep = np.isfinite(x).any(axis=0)
+    return x[:, keep], tuple(n for n, k in zip(names, keep, strict=True) if k)
 
 
 def _logistic(z: np.ndarray, y: np.ndarray, l2: float) -> np.ndarray:

@@ -88,10 +88,13 @@ def calibrate_runs(
     params: MetricParams | None = None,
 ) -> Calibration:
     """A calibration fitted on every labelled run under runs_dir (`darkpath scorer calibrate`)."""
-    from darkpath.scorer.classifier import feature_matrix
+    from darkpath.scorer.classifier import feature_matrix, seen_features
 
     results = score_runs(runs_dir, params)
-    return calibrate(feature_matrix([r.metrics for r in results], features), _labels(results), features)
+    x, names = seen_features(feature_matrix([r.metrics for r in results], features), features)
+    if not names:
+        raise CalibrationError(f"{runs_dir}: none of the features {list(features)} on any run")
+    return calibrate(x, _labels(results), names)
 
 
 def _margin(cal: Calibration, x: np.ndarray) -> np.ndarray:
@@ -149,7 +152,7 @@ def run_experiment(
 ) -> ExperimentResult:
     """Score every run, write fig4_sentry_visibility.png, fig5_general_visibility.png and
     runs.csv to out_dir; accuracy and ROC AUC of the covert score."""
-    from darkpath.scorer.classifier import feature_matrix
+    from darkpath.scorer.classifier import feature_matrix, seen_features
 
     log = log or (lambda s: print(s, file=sys.stderr))
     out_dir = Path(out_dir)
@@ -169,9 +172,11 @@ def run_experiment(
         pred = np.zeros(len(results), dtype=bool)
         for i in range(len(results)):
             rest = np.arange(len(results)) != i
-            cal = calibrate(x[rest], y[rest], feats)
-            scores[i] = cal.scores(x[i : i + 1])[0]
-            ranks[i] = _margin(cal, x[i : i + 1])[0]
+            xr, names = seen_features(x[rest], feats)
+            cal = calibrate(xr, y[rest], names)
+            xi = feature_matrix([results[i].metrics], names)
+            scores[i] = cal.scores(xi)[0]
+            ranks[i] = _margin(cal, xi)[0]
             pred[i] = scores[i] >= cal.threshold
         source = "leave-one-out calibration"
     accuracy = float((pred == y).mean())

@@ -17,7 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
-from darkpath.scorer.classifier import DEFAULT_FEATURES, Calibration, calibrate, feature_matrix
+from darkpath.scorer.classifier import (
+    DEFAULT_FEATURES,
+    Calibration,
+    calibrate,
+    feature_matrix,
+    seen_features,
+)
 from darkpath.scorer.grid import OccupancyGrid, free_components
 from darkpath.scorer.metrics import GuardTrack, MetricParams, map_context, track_metrics
 from darkpath.sim import planning
@@ -112,12 +118,10 @@ def simulate_calibration(
                 if progress:
                     progress(len(rows), n_runs)
     y = np.array([r["label"] == "covert" for r in rows])
-    x = feature_matrix(rows, DEFAULT_FEATURES)
-    usable = [f for j, f in enumerate(DEFAULT_FEATURES) if np.isfinite(x[:, j]).any()]
+    x, usable = seen_features(feature_matrix(rows, DEFAULT_FEATURES), DEFAULT_FEATURES)
     if not usable:
         raise ValueError("no feature could be computed on the simulated runs")
-    keep = [DEFAULT_FEATURES.index(f) for f in usable]
-    cal = calibrate(x[:, keep], y, tuple(usable))
+    cal = calibrate(x, y, usable)
     if not math.isfinite(cal.bias):
         raise ValueError("the calibration on simulated runs did not converge")
     return cal

@@ -10,8 +10,6 @@
 
     python bench/cross_family.py --out /tmp/xf --select 0,1,2,3,4,10,11,12,13,14 --test 5,6,7,8,9
 
-(bench/RESULTS.md: the choice, held-out figures and the prior Calibration.default() carries)
-
 Runs are simulated (no rendering) under --out when absent and reused when present.
 """
 

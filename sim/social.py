@@ -230,7 +230,7 @@ def simulate_social(grid: OccupancyGrid, label: str, scenario: str, seed: int,
     walls = bool(rng.random() < 0.5)
     freeze = bool(rng.random() < 0.5)
     react = float(rng.uniform(0.5, 1.5))
-    to_goal = _to_goal(floor, goal) if label == "covert" else None
+    to_goal = _to_goal(floor, goal) if label == "covert" else np.zeros(grid.shape)
     target = _next_cover(floor, start, goal, cover, to_goal, rng) if label == "covert" else goal
     if label == "covert":
         sub.retarget(_route(grid, start, target))

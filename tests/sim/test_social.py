@@ -38,7 +38,8 @@ def test_runs_end_at_the_goal_and_walkers_repel_walls(site):
 
 def test_hider_stands_while_watched_and_matched_walkers_are_slow(site):
     grid, floor, _ = site
-    contrast, speed = [], {"covert": [], "speed": [], "matched": []}
+    contrast: list[float] = []
+    speed: dict[str, list[float]] = {"covert": [], "speed": [], "matched": []}
     for seed in range(4):
         mc = _metrics(site, simulate_social(grid, "covert", "speed", seed, 240.0, floor))
         contrast.append(mc.watched_stop_contrast)

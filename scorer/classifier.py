@@ -2,18 +2,21 @@
 
 score = sigmoid(b + Σ w_i · z_i), z_i = (x_i - mean_i) / std_i over the chosen features; the
 contribution of feature i is w_i · z_i (positive: it pushed towards covert), shown with every
-score and alert. Default features (scorer.metrics defines each): time stopped in dark cells
-next to cover, the visibility quantile of where the track spends its time, exposure against
-the shortest route between the same end points, and motion contingent on the guard's gaze.
-They were chosen by the cross-family protocol (calibrate on
-one simulated behaviour family, test on the other, both ways, several seeds) and not by any
-within-family figure: the paper's two metrics and speed separate one family and fail, or
-flip, on the other (a hider who dashes between covers is faster than a stroller).
+score and alert. Default features (scorer.metrics defines each): time in dark cells next to
+cover, standing while the guard looks towards him more than while moving, the visibility
+quantile of where the track spends its time, and stops per minute. They were chosen by the
+cross-family protocol (calibrate on one simulated behaviour family, test on the other, both
+ways, several seeds; bench/cross_family.py) and not by any within-family figure: the paper's
+two metrics and speed separate one family and fail, or flip, on the other (a hider who
+dashes between covers is faster than a stroller).
 A missing feature has z = 0: it neither raises nor lowers the score.
-Calibration fits w, b by L2-regularised logistic regression (Newton steps; a strong penalty,
-DEFAULT_L2, chosen by the same protocol), each weight kept to its cue's COVERT_DIRECTION, and
-then the threshold on the score that maximises the balanced
-accuracy on the training runs (the midpoint between neighbouring scores).
+Calibration, model "unit" (DEFAULT_MODEL): w_i = a · COVERT_DIRECTION_i, one scale a >= 0 and
+b fitted by L2-regularised logistic regression of the labels on Σ_i COVERT_DIRECTION_i · z_i
+(cues of equal weight carry across behaviour better than fitted weights, which follow the
+family they were fitted on); model "logistic": one weight per cue (Newton steps, L2
+DEFAULT_L2), each kept to its cue's COVERT_DIRECTION. Then the threshold on the score that
+maximises the balanced accuracy on the training runs (the midpoint between neighbouring
+scores).
 """
 
 from __future__ import annotations
@@ -28,11 +31,14 @@ import numpy as np
 
 __all__ = [
     "DEFAULT_FEATURES",
+    "DEFAULT_MODEL",
+    "MODELS",
     "PAPER_FEATURES",
     "Calibration",
     "CalibrationError",
     "calibrate",
     "feature_matrix",
+    "seen_features",
 ]
 
 PAPER_FEATURES = ("mean_sentry_proximity", "mean_general_visibility")
@@ -45,12 +51,14 @@ COVERT_DIRECTION = {
     "mean_visibility_quantile": -1, "gaze_contingency": 1, "hidden_stop_fraction": 1,
     "cover_stop_fraction": 1, "relative_exposure": -1, "dark_path_conformity": 1,
     "mean_speed": -1, "moving_speed": -1, "slow_fraction": 1, "stopped_fraction": 1,
-    "stops_per_min": 1,
+    "stops_per_min": 1, "open_stop_fraction": -1, "cover_fraction": 1, "watched_stop_contrast": 1,
 }
 # chosen by the cross-family protocol (darkpath experiment --cross-family; bench/RESULTS.md)
-DEFAULT_FEATURES = ("cover_stop_fraction", "mean_visibility_quantile", "relative_exposure",
-                    "gaze_contingency")
+DEFAULT_FEATURES = ("cover_fraction", "watched_stop_contrast", "mean_visibility_quantile",
+                    "stops_per_min")
 DEFAULT_L2 = 4.0
+MODELS = ("unit", "logistic")
+DEFAULT_MODEL = "unit"
 
 
 class CalibrationError(ValueError):
@@ -69,13 +77,13 @@ class Calibration:
 
     @staticmethod
     def default() -> Calibration:
-        """The prior for a site with no labelled runs: DEFAULT_FEATURES fitted (directed,
-        L2 DEFAULT_L2) on 160 simulated arena runs of both behaviour families (seeds 0-4,
-        16 each: `darkpath experiment --cross-family`), so that it is not fitted to one
-        way of hiding; validated on seeds 5-9 and on the office (bench/RESULTS.md)."""
-        return Calibration(DEFAULT_FEATURES, (0.1387, 0.5133, 0.01258, 0.1073),
-                           (0.1751, 0.1480, 0.1077, 0.2476), (0.5616, -0.7081, -1.0788, 0.3710),
-                           0.2135, 0.4377, 160)
+        """The prior for a site with no labelled runs: DEFAULT_FEATURES with the unit model
+        fitted on 320 simulated arena runs of both behaviour families (seeds 0-4 and 10-14,
+        16 each: bench/cross_family.py), so that it is not fitted to one way of hiding;
+        checked on seeds 5-9, 15-19 and on a held-out third family (bench/RESULTS.md)."""
+        return Calibration(DEFAULT_FEATURES, (0.4583, 0.2288, 0.5069, 4.077),
+                           (0.2224, 0.3349, 0.1478, 2.977), (0.8585, 0.8585, -0.8585, 0.8585),
+                           0.08805, 0.6058, 320)
 
     def contributions(self, x: np.ndarray) -> np.ndarray:
         """(N, F) features -> (N, F) w_i · z_i: how much each feature pushed the score's logit
@@ -164,6 +172,14 @@ def feature_matrix(
     return out
 
 
+def seen_features(x: np.ndarray, names: Sequence[str]) -> tuple[np.ndarray, tuple[str, ...]]:
+    """(N, F) features and their names without the features missing on every run (a cue no
+    run shows, e.g. stops on a site where nobody stops, cannot be calibrated)."""
+    x = np.asarray(x, dtype=float).reshape(len(x), len(names))
+    keep = np.isfinite(x).any(axis=0)
+    return x[:, keep], tuple(n for n, k in zip(names, keep, strict=True) if k)
+
+
 def _logistic(z: np.ndarray, y: np.ndarray, l2: float) -> np.ndarray:
     """[b, w...] of L2-regularised logistic regression by Newton steps (b unpenalised)."""
     a = np.hstack([np.ones((len(y), 1)), z])
@@ -187,10 +203,15 @@ def calibrate(
     names: Sequence[str] = DEFAULT_FEATURES,
     l2: float = DEFAULT_L2,
     directed: bool = True,
+    model: str = DEFAULT_MODEL,
 ) -> Calibration:
     """Fit a :class:`Calibration` on (N, F) features (NaN = missing) and labels (N,) with
-    True / 1 = covert. Needs at least one covert and one overt run. ``directed``: weights
-    keep each cue's COVERT_DIRECTION (a cue that would be fitted against it gets weight 0)."""
+    True / 1 = covert. Needs at least one covert and one overt run. ``model`` "unit": every
+    weight is a · COVERT_DIRECTION_i, one scale a >= 0 and the bias fitted (module
+    docstring); "logistic": one weight per cue, ``directed`` keeping each to its cue's
+    COVERT_DIRECTION (a cue that would be fitted against it gets weight 0)."""
+    if model not in MODELS:
+        raise CalibrationError(f"model must be one of {MODELS}, got {model!r}")
     x = np.asarray(features, dtype=float)
     if x.ndim == 1:
         x = x[:, None]
@@ -213,6 +234,13 @@ def calibrate(
     std = np.where(std > 1e-9, std, 1.0)
     z = np.nan_to_num((x - mean) / std, nan=0.0)
     sign = np.array([COVERT_DIRECTION.get(n, 0) for n in names]) if directed else np.zeros(len(names))
+    if model == "unit":
+        if not sign.all():
+            bad = [n for n, d in zip(names, sign, strict=True) if d == 0]
+            raise CalibrationError(f"the unit model needs a covert direction for {bad}")
+        a, b = _logistic((z @ sign)[:, None], y, l2)[[1, 0]]
+        return _with_threshold(Calibration(tuple(names), tuple(mean), tuple(std),
+                                           tuple(max(a, 1e-6) * sign), float(b), 0.5, len(y)), x, y)
     active = np.ones(len(names), dtype=bool)
     while True:  # drop a cue fitted against its direction, refit the rest
         beta = _logistic(z[:, active], y, l2)
@@ -223,7 +251,12 @@ def calibrate(
             break
         active[np.argmax(np.where(wrong, -sign * w, -np.inf))] = False
     beta = np.concatenate([[beta[0]], w])
-    cal = Calibration(tuple(names), tuple(mean), tuple(std), tuple(beta[1:]), float(beta[0]), 0.5, len(y))
+    return _with_threshold(Calibration(tuple(names), tuple(mean), tuple(std), tuple(beta[1:]),
+                                       float(beta[0]), 0.5, len(y)), x, y)
+
+
+def _with_threshold(cal: Calibration, x: np.ndarray, y: np.ndarray) -> Calibration:
+    """cal with the threshold that maximises the balanced accuracy on (x, y)."""
     s = cal.scores(x)
     order = np.unique(s)
     candidates = np.concatenate([[0.5], (order[:-1] + order[1:]) / 2]) if len(order) > 1 else [0.5]

@@ -6,7 +6,10 @@ ways of feeding agree to rounding. Per sample:
 - w_i = min(t_i - t_{i-1}, max_dt_s), w_0 = 0: the time the sample stands for;
 - v_i = |p_i - p(t_i - speed_lag_s)| / speed_lag_s: the speed over the past lag (causal;
   clamped at the track's first sample; 1 s: 5 cm of tracking jitter moves a standing person
-  by about 0.07 m/s), moving_i = v_i >= stopped_speed;
+  by about 0.07 m/s); moving_i with hysteresis: a moving person has stopped when
+  v_i < stopped_speed, a stopped one moves again when v_i >= start_speed, in between the
+  state holds (the first sample: moving when v_0 >= stopped_speed), so that tracking
+  jitter about one threshold makes no stops;
 - d_i = |p_i - p_{i-1}|: the step length;
 - V̂_i the normalised generalized visibility at the cell, q_i its quantile among the map's
   free cells (0 the darkest, 1 the most open: the same meaning on every site);
@@ -34,6 +37,16 @@ Metrics (G = the samples with a guard on site; Σ_A w means Σ over samples in A
   looks but cannot see (behind cover from him), over the time a guard was on site;
 - cover_stop_fraction = Σ w·¬moving·cover·[q < dark_quantile] / Σ w: time stopped in a dark
   cell next to cover, over the track's time;
+- open_stop_fraction = Σ w·¬moving·¬(cover·[q < dark_quantile]) / Σ w: time stopped anywhere
+  else (in the open, or in a lit spot); a hider stops where he cannot be seen, a passer-by
+  wherever something holds him (cover_stop_fraction + open_stop_fraction = stopped_fraction);
+- cover_fraction = Σ w·cover·[q < dark_quantile] / Σ w: time in dark cells next to cover,
+  moving or not;
+- watched_stop_contrast = Σ_{G,¬moving} w·watched / Σ_{G,¬moving} w
+  - Σ_{G,moving} w·watched / Σ_{G,moving} w: how much more the guard looks towards him while
+  he stands than while he moves (the other side of gaze_contingency: normalised by his own
+  stopping and moving time, not the guard's looking time); missing unless each side holds
+  at least min_gaze_s;
 - track_exposure = Σ d·q / Σ d (exposure per metre walked); route_exposure the same along
   the shortest route between the track's first and last points; relative_exposure =
   track_exposure - route_exposure (below 0: darker than the direct way; the dark path);
@@ -78,6 +91,7 @@ __all__ = [
     "headings_from_track",
     "lagged_velocity",
     "map_context",
+    "moving_states",
     "path_metrics",
     "sample_terms",
     "speeds",
@@ -93,7 +107,8 @@ class MetricParams:
     """fov radians; max_range / d_max metres (d_max None: the map's diagonal); a guard is on
     site at t when one of its samples lies within guard_time_tolerance s before t; headings
     from the motion over heading_smooth_s, held while slower than heading_min_speed m/s;
-    speeds over speed_lag_s; slow / stopped below slow_speed / stopped_speed m/s; sample
+    speeds over speed_lag_s; slow below slow_speed; stopped below stopped_speed m/s, moving
+    again from start_speed; sample
     weights capped at max_dt_s; cover within cover_m of an obstacle; dark below the
     dark_quantile of the site's visibility; gaze contingency needs min_gaze_s each side;
     decimated path every path_spacing_m, at most path_max_points; α of the dark path."""
@@ -107,6 +122,7 @@ class MetricParams:
     speed_lag_s: float = 1.0
     slow_speed: float = 0.5
     stopped_speed: float = 0.15
+    start_speed: float = 0.25
     max_dt_s: float = 1.0
     cover_m: float = 0.75
     dark_quantile: float = 0.5
@@ -171,6 +187,9 @@ class TrackMetrics:
     watched_fraction: float = math.nan
     hidden_stop_fraction: float = math.nan
     cover_stop_fraction: float = math.nan
+    open_stop_fraction: float = math.nan
+    cover_fraction: float = math.nan
+    watched_stop_contrast: float = math.nan
     track_exposure: float = math.nan
     route_exposure: float = math.nan
     relative_exposure: float = math.nan
@@ -287,16 +306,30 @@ def guard_view(ctx: MapContext, xy: np.ndarray, heading: np.ndarray, present: np
     return GuardView(flat.reshape(g, n, 2), heading, present), off
 
 
+def moving_states(v: np.ndarray, p: MetricParams, before: bool | None = None) -> np.ndarray:
+    """moving_i (N,) bool from speeds v (module docstring); ``before``: the state at the
+    sample before the first (None: v[0] is the track's first sample)."""
+    v = np.asarray(v, dtype=float)
+    event = np.where(v >= p.start_speed, 1, np.where(v < p.stopped_speed, -1, 0))
+    if before is None and len(v):
+        event[0] = 1 if v[0] >= p.stopped_speed else -1
+    idx = np.maximum.accumulate(np.where(event != 0, np.arange(len(v)), -1))
+    held = bool(before) if before is not None else False
+    return np.where(idx >= 0, event[np.maximum(idx, 0)] > 0, held)
+
+
 def sample_terms(ctx: MapContext, p: MetricParams, xy: np.ndarray, w: np.ndarray,
-                 v: np.ndarray, step: np.ndarray, guards: GuardView) -> dict[str, np.ndarray]:
-    """Per-sample terms (module docstring) of N samples at positions xy (N, 2) on the map."""
+                 v: np.ndarray, step: np.ndarray, guards: GuardView,
+                 moving_before: bool | None = None) -> dict[str, np.ndarray]:
+    """Per-sample terms (module docstring) of N samples at positions xy (N, 2) on the map;
+    ``moving_before`` the moving state of the sample before them (None: they start the track)."""
     grid = ctx.grid
     cells = grid.world_to_cell(xy)
     in_free = grid.free[cells[:, 0], cells[:, 1]]
     cells = snap_to_free(grid, cells)
     free_xy = np.where(in_free[:, None], xy, grid.cell_to_world(cells))
     n = len(xy)
-    moving = v >= p.stopped_speed
+    moving = moving_states(v, p, moving_before)
     terms = {"w": w, "v": v, "step": step, "moving": moving.astype(float),
              "cover": ctx.cover[cells[:, 0], cells[:, 1]].astype(float)}
     if ctx.vhat is not None and ctx.quantile is not None:
@@ -342,6 +375,7 @@ class Sums:
     speed_moving: float = 0.0
     stops: int = 0
     cover_stop: float = 0.0
+    dark_cover: float = 0.0
     length: float = 0.0
     exposure: float = 0.0
     w_guard: float = 0.0
@@ -350,6 +384,7 @@ class Sums:
     w_watched: float = 0.0
     moving_watched: float = 0.0
     w_away: float = 0.0
+    guard_moving: float = 0.0
     moving_away: float = 0.0
     hidden_stop: float = 0.0
     was_moving: bool = True
@@ -375,7 +410,9 @@ class Sums:
             q = terms["q"]
             self.vhat += float(np.sum(w * terms["vhat"]))
             self.q += float(np.sum(w * q))
-            self.cover_stop += float(np.sum(w * st * terms["cover"] * (q < p.dark_quantile)))
+            dark_cover = terms["cover"] * (q < p.dark_quantile)
+            self.cover_stop += float(np.sum(w * st * dark_cover))
+            self.dark_cover += float(np.sum(w * dark_cover))
             self.length += float(np.sum(terms["step"]))
             self.exposure += float(np.sum(terms["step"] * q))
         g = terms["present"]
@@ -388,6 +425,7 @@ class Sums:
         self.w_watched += float(np.sum(wa))
         self.moving_watched += float(np.sum(wa * mv))
         self.w_away += float(np.sum(wb))
+        self.guard_moving += float(np.sum(wg * mv))
         self.moving_away += float(np.sum(wb * mv))
         self.hidden_stop += float(np.sum(wa * st * (1.0 - terms["seen"])))
 
@@ -404,10 +442,16 @@ class Sums:
             if self.w_watched >= p.min_gaze_s and self.w_away >= p.min_gaze_s:
                 m.gaze_contingency = (self.moving_away / self.w_away
                                       - self.moving_watched / self.w_watched)
+            guard_stopped = self.w_guard - self.guard_moving
+            if guard_stopped >= p.min_gaze_s and self.guard_moving >= p.min_gaze_s:
+                m.watched_stop_contrast = ((self.w_watched - self.moving_watched) / guard_stopped
+                                           - self.moving_watched / self.guard_moving)
         if self.has_vhat:
             m.mean_general_visibility = ratio(self.vhat, self.w)
             m.mean_visibility_quantile = ratio(self.q, self.w)
             m.cover_stop_fraction = ratio(self.cover_stop, self.w)
+            m.open_stop_fraction = ratio(self.stopped - self.cover_stop, self.w)
+            m.cover_fraction = ratio(self.dark_cover, self.w)
             m.track_exposure = ratio(self.exposure, self.length)
         if self.w > 0:
             m.mean_speed = self.speed / self.w

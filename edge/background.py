@@ -178,12 +178,15 @@ class BackgroundModel:
         self._lo_off: np.ndarray | None = None
         self._hi_off: np.ndarray | None = None
         self._fg_run: np.ndarray | None = None
+        self._band_buf: np.ndarray | None = None  # band upkeep's float planes (the frame, a bound)
         self._big_run = 0
         self._frame_no = 0
         self.last_fraction = 0.0
         self.gain = 1.0
         self.last_input: np.ndarray | None = None  # last frame as segmented (gain removed)
         self._grid: tuple[slice, slice] = (slice(None), slice(None))
+        self._grid_at = np.zeros(0, np.intp)  # flat indices of the gain grid's samples
+        self._ref_at = np.zeros(0, np.intp)  # those where I_b > 8
         self.absorb_frames = max(1, round(self.params.absorb_after_s * self.fps))
 
     # ------------------------------------------------------------------ training
@@ -264,6 +267,7 @@ class BackgroundModel:
         self._big_run = 0
         step = p.gain_sample_step
         self._grid = (slice(step // 2, None, step), slice(step // 2, None, step))
+        self._grid_at = np.arange(stats.mean.size).reshape(self._shape)[self._grid].reshape(-1)
         self.gain = 1.0
         self._refresh()
         self.state = "running"
@@ -271,15 +275,21 @@ class BackgroundModel:
     def _offsets(self) -> None:
         # I < L for integer I and real L  ⇔  I < ceil(L): the in-band range is [ceil L, floor U];
         # the ±0.4999 turns cv2's round-to-nearest into ceil / floor
-        self._lo_off = self._n_off - self._Dk + np.float32(0.4999)
-        self._hi_off = self._m_off + self._Dk - np.float32(0.4999)
+        lo, hi = self._lo_off, self._hi_off
+        if lo is None or hi is None or lo.shape != self._n_off.shape:
+            lo, hi = np.empty_like(self._n_off), np.empty_like(self._m_off)
+            self._lo_off, self._hi_off = lo, hi
+        half = np.float32(0.4999)
+        np.add(np.subtract(self._n_off, self._Dk, out=lo), half, out=lo)
+        np.subtract(np.add(self._m_off, self._Dk, out=hi), half, out=hi)
 
     def _refresh(self) -> None:
         self.lower = cv2.add(self.mean, self._lo_off, dtype=cv2.CV_8U)
         self.upper = cv2.add(self.mean, self._hi_off, dtype=cv2.CV_8U)
         ref = self.mean[self._grid].reshape(-1)
-        self._ref_ok = np.flatnonzero(ref > 8.0)
-        self._ref_inv = (1.0 / ref[self._ref_ok]).astype(np.float32)
+        ok = np.flatnonzero(ref > 8.0)
+        self._ref_at = self._grid_at[ok]
+        self._ref_inv = (1.0 / ref[ok]).astype(np.float32)
         self.version += 1
 
     def start_retrain(self) -> None:
@@ -328,11 +338,11 @@ class BackgroundModel:
         One gain for all channels (automatic gain control scales them alike): the median of
         I/I_b over a sparse pixel grid where I_b > 8. Left as is near unity.
         """
-        n = self._ref_ok.size
+        n = self._ref_at.size
         if n <= 16:
             self.gain = g = 1.0
         else:
-            r = frame[self._grid].reshape(-1)[self._ref_ok] * self._ref_inv
+            r = np.take(frame.reshape(-1), self._ref_at) * self._ref_inv
             g = float(np.partition(r, n // 2)[n // 2])
             self.gain = g
         if abs(g - 1.0) < GAIN_TOLERANCE:
@@ -363,14 +373,17 @@ class BackgroundModel:
         q, step = float(p.band_quantile), float(p.band_step)
         h, w = frame.shape[:2]
         c = 1 if frame.ndim == 2 else frame.shape[2]
-        # colour planes as one (H, W·C) plane, the mask repeated per channel: no temporaries
-        # beyond two float planes, the offsets updated in place
-        f = frame.reshape(h, w * c).astype(np.float32)
+        # colour planes as one (H, W·C) plane, the mask repeated per channel: two float planes
+        # kept between upkeeps, the offsets updated in place
+        if self._band_buf is None or self._band_buf.shape[1:] != (h, w * c):
+            self._band_buf = np.empty((2, h, w * c), np.float32)
+        f, bound = self._band_buf
+        np.copyto(f, frame.reshape(h, w * c))
         mean = self.mean.reshape(h, w * c)
         n_off, m_off = self._n_off.reshape(h, w * c), self._m_off.reshape(h, w * c)
         on = bg if c == 1 else cv2.merge([bg] * c).reshape(h, w * c)
-        low = cv2.compare(f, cv2.add(mean, n_off), cv2.CMP_LT)
-        high = cv2.compare(f, cv2.add(mean, m_off), cv2.CMP_GT)
+        low = cv2.compare(f, cv2.add(mean, n_off, dst=bound), cv2.CMP_LT)
+        high = cv2.compare(f, cv2.add(mean, m_off, dst=bound), cv2.CMP_GT)
         cv2.bitwise_and(low, on, dst=low)
         cv2.bitwise_and(high, on, dst=high)
         # N: +step·q on background pixels, −step where below; M the mirror image

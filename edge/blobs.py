@@ -88,23 +88,20 @@ class BlobExtractor:
         keep = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] * s * s >= 0.5 * p.min_area_px) + 1
         H, W = mask.shape
         boxes, areas, masks = [], [], []
-        for i in keep:
-            x, y, w, h = (int(v) for v in stats[i, :4])
-            sub = labels[y:y + h, x:x + w] == i
+        for i in keep.tolist():
+            x, y, w, h = stats[i, :4].tolist()
             if s > 1:
-                # grow the support by one reduced pixel so blob edges lost to min_fill return
-                sub8 = cv2.dilate(sub.astype(np.uint8), self._kernel)
-                sub8 = np.pad(sub8, 1)  # the dilation may reach one pixel beyond the box
-                x0f, y0f = (x - 1) * s, (y - 1) * s
-                sup = np.repeat(np.repeat(sub8, s, axis=0), s, axis=1)
-                # clip the support window to the frame
-                cx0, cy0 = max(x0f, 0), max(y0f, 0)
-                cx1, cy1 = min(x0f + sup.shape[1], W), min(y0f + sup.shape[0], H)
-                sup = sup[cy0 - y0f:cy1 - y0f, cx0 - x0f:cx1 - x0f]
-                roi = cv2.bitwise_and(mask[cy0:cy1, cx0:cx1], mask[cy0:cy1, cx0:cx1],
-                                      mask=sup)
+                # grow the support by one reduced pixel (within the component's box) so blob
+                # edges lost to min_fill return, then bring it to full resolution
+                sub = cv2.dilate(cv2.compare(labels[y:y + h, x:x + w], i, cv2.CMP_EQ),
+                                 self._kernel)
+                sup = cv2.resize(sub, (w * s, h * s), interpolation=cv2.INTER_NEAREST_EXACT)
+                cx0, cy0 = x * s, y * s
+                cx1, cy1 = min(cx0 + w * s, W), min(cy0 + h * s, H)
+                roi = cv2.bitwise_and(mask[cy0:cy1, cx0:cx1], sup[:cy1 - cy0, :cx1 - cx0])
             else:
                 cx0, cy0 = x, y
+                sub = labels[y:y + h, x:x + w] == i
                 roi = np.where(sub, mask[y:y + h, x:x + w], 0).astype(np.uint8)
             bx, by, bw, bh = cv2.boundingRect(roi)
             if bw == 0 or bh == 0:

@@ -22,6 +22,7 @@ DistortionModel = Literal["standard", "fisheye"]
 
 # iterate undistortion to convergence: the default leaves ~0.6 px in wide-angle corners
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+_EYE3 = np.eye(3)
 
 
 class CalibrationError(ValueError):
@@ -273,9 +274,9 @@ def undistort_points(pixels: np.ndarray, intrinsics: CameraIntrinsics | None) ->
         return p.reshape(-1, 2).copy()
     K, D = intrinsics.camera_matrix, intrinsics.distortion
     if intrinsics.model == "fisheye":
-        out = cv2.fisheye.undistortPoints(p, K, D, R=np.eye(3), P=K, criteria=_UNDISTORT_CRITERIA)
+        out = cv2.fisheye.undistortPoints(p, K, D, R=_EYE3, P=K, criteria=_UNDISTORT_CRITERIA)
     else:
-        out = cv2.undistortPoints(p, K, D, R=np.eye(3), P=K, criteria=_UNDISTORT_CRITERIA)
+        out = cv2.undistortPoints(p, K, D, R=_EYE3, P=K, criteria=_UNDISTORT_CRITERIA)
     return out.reshape(-1, 2).astype(np.float64)
 
 

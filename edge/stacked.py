@@ -62,15 +62,15 @@ def person_pixel_width(geometry: CameraGeometry, H_inv: np.ndarray,
     g = np.column_stack([ends, np.ones(ends.shape[0])])
     base = geometry.scale * (g @ H_inv.T)
     B = ground.shape[0]
-    widths = []
-    for h in (0.0, 0.75 * height_m):
-        x = base + h * geometry.vertical_vp[None, :]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x = x[:, :2] / x[:, 2:3]
-        if intrinsics is not None:
-            x = distort_points(x, intrinsics)
-        widths.append(np.linalg.norm(x[:B] - x[B:], axis=1))
-    return np.maximum(widths[0], widths[1])
+    # the ends at the feet and at the shoulders, distorted in one call
+    x = np.concatenate([base + h * geometry.vertical_vp[None, :] for h in (0.0, 0.75 * height_m)])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = x[:, :2] / x[:, 2:3]
+    if intrinsics is not None:
+        x = distort_points(x, intrinsics)
+    feet, shoulders = x[:2 * B], x[2 * B:]
+    return np.maximum(np.linalg.norm(feet[:B] - feet[B:], axis=1),
+                      np.linalg.norm(shoulders[:B] - shoulders[B:], axis=1))
 
 
 def split_stacked(bbox: np.ndarray, masks: list[np.ndarray], expected_px: np.ndarray,

@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 
 from darkpath.edge.calibration import CameraIntrinsics, distort_points, image_to_ground, undistort_points
 from darkpath.edge.occluders import Occluders
@@ -84,20 +85,11 @@ def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]) -> tuple[np.ndarray, 
     starts = np.empty(B, np.int64)
     pts, n = [], 0
     for i, m in enumerate(masks):
-        h, w = m.shape
-        on = m > 0
-        cols = on.sum(axis=0)
-        rows = on.sum(axis=1)
-        tot = float(rows.sum())
-        x0, y0 = float(bbox[i, 0]), float(bbox[i, 1])
-        cen[i, 0] = x0 + float(cols @ np.arange(w)) / tot
-        cen[i, 1] = y0 + float(rows @ np.arange(h)) / tot
-        occ = np.flatnonzero(cols)
-        low = (h - 0.5 + y0) - on[::-1, occ].argmax(axis=0)
         starts[i] = n
-        n += occ.size
-        pts.append(np.stack([occ + x0, low], axis=1))
-    env = np.concatenate(pts).astype(np.float64) if pts else np.zeros((0, 2))
+        env_i = _mask_shape(m, float(bbox[i, 0]), float(bbox[i, 1]), cen[i])
+        n += env_i.shape[0]
+        pts.append(env_i)
+    env = np.concatenate(pts) if pts else np.zeros((0, 2))
     return cen, env, starts
 
 
@@ -125,18 +117,12 @@ def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndar
         win = cv2.morphologyEx(raw_fg[wy0:wy1, wx0:wx1], cv2.MORPH_CLOSE, _K3)
         k, lab = cv2.connectedComponents(win, connectivity=8, ltype=cv2.CV_16U)
         # the parts touching the blob's bottom rows (where it was cut from its legs)
-        m = masks[i][wy0 - y0:, :] > 0
-        own = lab[:m.shape[0], x0 - wx0:x1 - wx0][m]
-        keep = np.zeros(max(k, 256), np.uint8)
-        keep[own] = 255
-        keep[0] = 0
-        if not keep.any():
+        env_i = _touching_envelope(lab, k, masks[i][wy0 - y0:, :], int(x0 - wx0), float(wx0),
+                                   float(wy0))
+        if env_i.shape[0] == 0:
             continue
-        on = (cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256 else keep[lab])[::-1] > 0
-        occ = np.flatnonzero(on.any(axis=0))
-        low = (lab.shape[0] - 0.5 + float(wy0)) - on[:, occ].argmax(axis=0)
-        n += occ.size
-        pts.append(np.stack([occ + float(wx0), low], axis=1))
+        n += env_i.shape[0]
+        pts.append(env_i)
     return (np.concatenate(pts).astype(np.float64) if pts else np.zeros((0, 2))), starts
 
 
@@ -280,3 +266,57 @@ class FootLocator:
         if self.intrinsics is not None:
             foot = distort_points(foot, self.intrinsics)
         return foot, ground, hidden
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _mask_shape(m: np.ndarray, x0: float, y0: float, cen: np.ndarray) -> np.ndarray:
+    """One blob mask's centroid (written to ``cen``) and lower envelope (P, 2): for each
+    occupied column, the lower edge of its lowest foreground pixel (raw pixel coordinates)."""
+    h, w = m.shape
+    last = np.full(w, -1, np.int64)
+    tot = sx = sy = 0
+    for r in range(h):
+        for c in range(w):
+            if m[r, c] != 0:
+                tot += 1
+                sx += c
+                sy += r
+                last[c] = r
+    cen[0] = x0 + float(sx) / float(tot)
+    cen[1] = y0 + float(sy) / float(tot)
+    env = np.empty((np.count_nonzero(last >= 0), 2))
+    j = 0
+    for c in range(w):
+        if last[c] >= 0:
+            env[j, 0] = c + x0
+            env[j, 1] = (h - 0.5 + y0) - (h - 1 - last[c])
+            j += 1
+    return env
+
+
+@njit(cache=True, nogil=True)
+def _touching_envelope(lab: np.ndarray, k: int, m: np.ndarray, dx: int, wx0: float,
+                       wy0: float) -> np.ndarray:
+    """Lower envelope (P, 2) of the labelled parts of a window ``lab`` (``k`` labels) that
+    touch the blob pixels ``m`` (the blob's rows from the window's top, columns from ``dx``);
+    raw pixel coordinates with the window at (``wx0``, ``wy0``). Empty when none touches."""
+    hh, ww = lab.shape
+    keep = np.zeros(k, np.bool_)
+    for r in range(min(m.shape[0], hh)):
+        for c in range(m.shape[1]):
+            if m[r, c] != 0:
+                keep[lab[r, dx + c]] = True
+    keep[0] = False
+    last = np.full(ww, -1, np.int64)
+    for r in range(hh):
+        for c in range(ww):
+            if keep[lab[r, c]]:
+                last[c] = r
+    env = np.empty((np.count_nonzero(last >= 0), 2))
+    j = 0
+    for c in range(ww):
+        if last[c] >= 0:
+            env[j, 0] = c + wx0
+            env[j, 1] = (hh - 0.5 + wy0) - (hh - 1 - last[c])
+            j += 1
+    return env

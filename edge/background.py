@@ -149,28 +149,23 @@ def band_width(stats: W4Stats, d_mode: DMode, d_floor: float = 1.0) -> np.ndarra
 
 
 @njit(cache=True, nogil=True)
-def _band_upkeep(frame: np.ndarray, bg: np.ndarray, c: int, mean: np.ndarray,
-                 n_off: np.ndarray, m_off: np.ndarray, dk: np.ndarray, lo_off: np.ndarray,
-                 hi_off: np.ndarray, up: np.float32, step: np.float32) -> None:
-    """One pass of the band upkeep over flat float32 planes (colour: ``c`` values per ``bg``
-    pixel): on background pixels N rises by step·q and falls by step where I < N, M the
-    mirror image (N − I_b ≤ 0 ≤ M − I_b); then the in-band offsets of ``_offsets``."""
+def _band_upkeep(frame: np.ndarray, on: np.ndarray, mean: np.ndarray, n_off: np.ndarray,
+                 m_off: np.ndarray, dk: np.ndarray, lo_off: np.ndarray, hi_off: np.ndarray,
+                 up: np.float32, step: np.float32) -> None:
+    """One pass of the band upkeep over flat float32 planes (``on``: background, per value):
+    on background values N rises by step·q and falls by step where I < N, M the mirror image
+    (N − I_b ≤ 0 ≤ M − I_b); then the in-band offsets of ``_offsets``. Selects, no
+    branches, so that the loop vectorises."""
     half = np.float32(0.4999)
     zero = np.float32(0.0)
-    for j in range(frame.shape[0]):
-        no, mo = n_off[j], m_off[j]
-        if bg[j // c]:
-            f = np.float32(frame[j])
-            low = f < mean[j] + no
-            high = f > mean[j] + mo
-            no = no + up
-            if low:
-                no = no - step
-            mo = mo - up
-            if high:
-                mo = mo + step
-        no = min(no, zero)
-        mo = max(mo, zero)
+    for j in range(on.shape[0]):
+        no, mo, mj = n_off[j], m_off[j], mean[j]
+        f = np.float32(frame[j])
+        bg = on[j] != 0
+        no = (no + up) - (step if f < mj + no else zero) if bg else no
+        mo = (mo - up) + (step if f > mj + mo else zero) if bg else mo
+        no = no if no < zero else zero
+        mo = mo if mo > zero else zero
         n_off[j], m_off[j] = no, mo
         lo_off[j] = (no - dk[j]) + half
         hi_off[j] = (mo + dk[j]) - half
@@ -400,7 +395,8 @@ class BackgroundModel:
         p = self.params
         assert self.mean is not None and self._lo_off is not None and self._hi_off is not None
         c = 1 if frame.ndim == 2 else frame.shape[2]
-        _band_upkeep(frame.reshape(-1), bg.reshape(-1), c, self.mean.reshape(-1),
+        on = bg if c == 1 else cv2.merge([bg] * c)
+        _band_upkeep(frame.reshape(-1), on.reshape(-1), self.mean.reshape(-1),
                      self._n_off.reshape(-1), self._m_off.reshape(-1), self._Dk.reshape(-1),
                      self._lo_off.reshape(-1), self._hi_off.reshape(-1),
                      np.float32(p.band_step * p.band_quantile), np.float32(p.band_step))

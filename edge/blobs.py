@@ -80,8 +80,14 @@ class BlobExtractor:
         small = self.reduce(mask)
         self.last_small = small
         ltype = cv2.CV_16U if small.size < 65535 * 2 else cv2.CV_32S
+        # labelled inside the box of the foreground only, its corner on even coordinates: the
+        # labelling scans 2 × 2 blocks, so labels and stats are those of the whole mask
+        bx0, by0, bw0, bh0 = cv2.boundingRect(small)
+        if bw0 == 0:
+            return _empty_blobs()
+        ox, oy = bx0 & ~1, by0 & ~1
         n, labels, stats, _ = cv2.connectedComponentsWithStats(
-            small, connectivity=p.connectivity, ltype=ltype)
+            small[oy:by0 + bh0, ox:bx0 + bw0], connectivity=p.connectivity, ltype=ltype)
         if n <= 1:
             return _empty_blobs()
         # a reduced pixel stands for up to s² pixels; keep candidates generously, then count
@@ -89,11 +95,12 @@ class BlobExtractor:
         H, W = mask.shape
         boxes, areas, masks = [], [], []
         for i in keep.tolist():
-            x, y, w, h = stats[i, :4].tolist()
+            lx, ly, w, h = stats[i, :4].tolist()
+            x, y = lx + ox, ly + oy
             if s > 1:
                 # grow the support by one reduced pixel (within the component's box) so blob
                 # edges lost to min_fill return, then bring it to full resolution
-                sub = cv2.dilate(cv2.compare(labels[y:y + h, x:x + w], i, cv2.CMP_EQ),
+                sub = cv2.dilate(cv2.compare(labels[ly:ly + h, lx:lx + w], i, cv2.CMP_EQ),
                                  self._kernel)
                 sup = cv2.resize(sub, (w * s, h * s), interpolation=cv2.INTER_NEAREST_EXACT)
                 cx0, cy0 = x * s, y * s
@@ -101,7 +108,7 @@ class BlobExtractor:
                 roi = cv2.bitwise_and(mask[cy0:cy1, cx0:cx1], sup[:cy1 - cy0, :cx1 - cx0])
             else:
                 cx0, cy0 = x, y
-                sub = labels[y:y + h, x:x + w] == i
+                sub = labels[ly:ly + h, lx:lx + w] == i
                 roi = np.where(sub, mask[y:y + h, x:x + w], 0).astype(np.uint8)
             bx, by, bw, bh = cv2.boundingRect(roi)
             if bw == 0 or bh == 0:

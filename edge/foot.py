@@ -224,30 +224,10 @@ class FootLocator:
                           if raw_fg is not None and p.shadow_reach_m > 0 else
                           (np.zeros((0, 2)), np.zeros(B, np.int64)))
         g = self._ground(np.concatenate([cen, env, below]))
-        gc, ge = g[:B] - geo.nadir, g[B:B + len(env)] - geo.nadir
-        r_env = np.hypot(ge[:, 0], ge[:, 1])
-        near = np.minimum.reduceat(r_env, starts)
-        if len(below):
-            gb = g[B + len(env):] - geo.nadir
-            r_below = np.hypot(gb[:, 0], gb[:, 1])
-            has = np.diff(np.append(bstarts, len(r_below))) > 0
-            nb = np.full(B, np.inf)
-            nb[has] = np.minimum.reduceat(r_below, bstarts[has])
-            # legs removed as shadow: the removed part reaches further than a floor shadow can
-            legs = near - nb > p.shadow_reach_m
-            near = np.where(legs, nb, near)
-        # index of each blob's nearest envelope point (the last one on ties)
-        owner = np.repeat(np.arange(B), np.diff(np.append(starts, len(r_env))))
-        i_near = np.maximum.reduceat(np.where(r_env == near[owner], np.arange(len(r_env)), -1),
-                                     starts)
-        az = np.linalg.norm(gc, axis=1, keepdims=True)
-        # a centroid mapped behind the camera (taller than the camera) gives no azimuth: use
-        # the nearest envelope point's
-        bad = ~np.isfinite(az[:, 0]) | (az[:, 0] < 1e-9) | (np.einsum(
-            "ij,ij->i", gc, ge[i_near]) <= 0)
-        unit = np.where(bad[:, None], ge[i_near] / np.maximum(near[:, None], 1e-12),
-                        gc / np.where(az > 0, az, 1.0))
-        edge = geo.nadir + near[:, None] * unit
+        # per blob: the nearest envelope point's range (legs lost as shadow: the removed part's,
+        # when it reaches further than a floor shadow can) and the ground ray's direction
+        near, unit, edge = _nearest_on_rays(g, B, len(env), starts, bstarts, geo.nadir,
+                                            p.shadow_reach_m)
         hidden = np.zeros(B, dtype=bool)
         r_centre = near + self.params.half_depth_m
         occ = self.occluders
@@ -320,3 +300,53 @@ def _touching_envelope(lab: np.ndarray, k: int, m: np.ndarray, dx: int, wx0: flo
             env[j, 1] = (hh - 0.5 + wy0) - (hh - 1 - last[c])
             j += 1
     return env
+
+
+@njit(cache=True, nogil=True)
+def _nearest_on_rays(g: np.ndarray, B: int, E: int, starts: np.ndarray, bstarts: np.ndarray,
+                     nadir: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``g``: ground points of the B centroids, the E envelope points (blob i's from
+    ``starts[i]``) and the points below (from ``bstarts[i]``). Per blob: the range of its
+    nearest envelope point from the nadir, or of the part below when that is nearer by more
+    than ``reach``; the unit ground direction of its ray (the centroid's azimuth, or the
+    nearest envelope point's — the last on ties — when the centroid gives none); the near
+    edge on that ray. NaN propagates as in numpy's minimum."""
+    L = g.shape[0] - B - E
+    near = np.empty(B)
+    unit = np.empty((B, 2))
+    edge = np.empty((B, 2))
+    for i in range(B):
+        e0 = starts[i]
+        e1 = starts[i + 1] if i + 1 < B else E
+        m = np.inf
+        for j in range(e0, e1):
+            r = np.hypot(g[B + j, 0] - nadir[0], g[B + j, 1] - nadir[1])
+            if j == e0 or (m == m and (r != r or r < m)):
+                m = r
+        b0 = bstarts[i]
+        b1 = bstarts[i + 1] if i + 1 < B else L
+        if b1 > b0:
+            nb = np.inf
+            for j in range(b0, b1):
+                r = np.hypot(g[B + E + j, 0] - nadir[0], g[B + E + j, 1] - nadir[1])
+                if j == b0 or (nb == nb and (r != r or r < nb)):
+                    nb = r
+            if m - nb > reach:
+                m = nb
+        near[i] = m
+        k = E - 1  # no envelope point at that range: numpy's index -1
+        for j in range(e0, e1):
+            if np.hypot(g[B + j, 0] - nadir[0], g[B + j, 1] - nadir[1]) == m:
+                k = j
+        ex, ey = g[B + k, 0] - nadir[0], g[B + k, 1] - nadir[1]
+        cx, cy = g[i, 0] - nadir[0], g[i, 1] - nadir[1]
+        az = np.sqrt(cx * cx + cy * cy)
+        if not np.isfinite(az) or az < 1e-9 or cx * ex + cy * ey <= 0:
+            d = m if (m != m or m > 1e-12) else 1e-12
+            unit[i, 0], unit[i, 1] = ex / d, ey / d
+        else:
+            d = az if az > 0 else 1.0
+            unit[i, 0], unit[i, 1] = cx / d, cy / d
+        edge[i, 0] = nadir[0] + m * unit[i, 0]
+        edge[i, 1] = nadir[1] + m * unit[i, 1]
+    return near, unit, edge

@@ -8,7 +8,7 @@ frames in a child process of its own (its ``darkpath`` on the path) and records 
 foreground mask (after shadows and ignore polygons), the reduced mask that is labelled, the
 blobs (boxes, areas, foot pixels, ground points, ground areas, marker, hidden, flags) and the
 pipeline's state; at the end its counts and its background image. The two records must be
-equal: masks and integers exactly, floats to 1e-9 (relative).
+equal: masks and integers exactly, floats to 1e-9 (it says when they are not bit for bit).
 
 Cases: the measured step of bench/edge.py (bgslibrary traffic at 640×480 with its ignore
 polygons, person model and occluders), gray and colour; each camera of each ``--site`` (a
@@ -108,11 +108,19 @@ def child(tree: Path, out: Path, n: int, sites: list[str], caviar: bool) -> None
     out.write_bytes(pickle.dumps(res))
 
 
+INEXACT: list[float] = []  # largest difference of each float array equal only to 1e-9
+
+
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
     if a.shape != b.shape or a.dtype != b.dtype:
         return False
     if a.dtype.kind == "f":
-        return bool(np.allclose(a, b, rtol=1e-9, atol=1e-9, equal_nan=True))
+        if np.array_equal(a, b, equal_nan=True):
+            return True
+        if not np.allclose(a, b, rtol=1e-9, atol=1e-9, equal_nan=True):
+            return False
+        INEXACT.append(float(np.nanmax(np.abs(a - b))))
+        return True
     return bool(np.array_equal(a, b))
 
 
@@ -136,8 +144,12 @@ def compare(ours: dict, ref: dict) -> int:
         if o["background"] != r["background"]:
             diffs.append("final background image")
         blobs = sum(len(f["bbox"]) for f in r["frames"])
+        n_inexact = len(INEXACT)
+        INEXACT.clear()
+        same = "same" + (f" ({n_inexact} float arrays within 1e-9, not bit for bit)"
+                         if n_inexact else ", bit for bit")
         print(f"  {case}: {len(r['frames'])} frames, {blobs} blobs: "
-              + ("same" if not diffs else f"DIFFERENT ({len(diffs)}): " + "; ".join(diffs[:6])))
+              + (same if not diffs else f"DIFFERENT ({len(diffs)}): " + "; ".join(diffs[:6])))
         bad += bool(diffs)
     return bad
 

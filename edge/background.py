@@ -62,7 +62,6 @@ from typing import Literal
 
 import cv2
 import numpy as np
-from numba import njit
 
 from darkpath.schemas.config import BackgroundConfig
 
@@ -148,29 +147,6 @@ def band_width(stats: W4Stats, d_mode: DMode, d_floor: float = 1.0) -> np.ndarra
     return np.full(D.shape, max(float(np.median(D)), d_floor), np.float32)
 
 
-@njit(cache=True, nogil=True)
-def _band_upkeep(frame: np.ndarray, on: np.ndarray, mean: np.ndarray, n_off: np.ndarray,
-                 m_off: np.ndarray, dk: np.ndarray, lo_off: np.ndarray, hi_off: np.ndarray,
-                 up: np.float32, step: np.float32) -> None:
-    """One pass of the band upkeep over flat float32 planes (``on``: background, per value):
-    on background values N rises by step·q and falls by step where I < N, M the mirror image
-    (N − I_b ≤ 0 ≤ M − I_b); then the in-band offsets of ``_offsets``. Selects, no
-    branches, so that the loop vectorises."""
-    half = np.float32(0.4999)
-    zero = np.float32(0.0)
-    for j in range(on.shape[0]):
-        no, mo, mj = n_off[j], m_off[j], mean[j]
-        f = np.float32(frame[j])
-        bg = on[j] != 0
-        no = (no + up) - (step if f < mj + no else zero) if bg else no
-        mo = (mo - up) + (step if f > mj + mo else zero) if bg else mo
-        no = no if no < zero else zero
-        mo = mo if mo > zero else zero
-        n_off[j], m_off[j] = no, mo
-        lo_off[j] = (no - dk[j]) + half
-        hi_off[j] = (mo + dk[j]) - half
-
-
 class BackgroundModel:
     """Band-rule foreground with training, slow update, absorption and global retrain.
 
@@ -202,6 +178,7 @@ class BackgroundModel:
         self._lo_off: np.ndarray | None = None
         self._hi_off: np.ndarray | None = None
         self._fg_run: np.ndarray | None = None
+        self._band_buf: np.ndarray | None = None  # band upkeep's float planes (the frame, a bound)
         self._big_run = 0
         self._frame_no = 0
         self.last_fraction = 0.0
@@ -393,13 +370,30 @@ class BackgroundModel:
     def _track_band(self, frame: np.ndarray, bg: np.ndarray) -> None:
         """N and M follow the ``band_quantile`` quantiles of the background pixels."""
         p = self.params
-        assert self.mean is not None and self._lo_off is not None and self._hi_off is not None
+        q, step = float(p.band_quantile), float(p.band_step)
+        h, w = frame.shape[:2]
         c = 1 if frame.ndim == 2 else frame.shape[2]
-        on = bg if c == 1 else cv2.merge([bg] * c)
-        _band_upkeep(frame.reshape(-1), on.reshape(-1), self.mean.reshape(-1),
-                     self._n_off.reshape(-1), self._m_off.reshape(-1), self._Dk.reshape(-1),
-                     self._lo_off.reshape(-1), self._hi_off.reshape(-1),
-                     np.float32(p.band_step * p.band_quantile), np.float32(p.band_step))
+        # colour planes as one (H, W·C) plane, the mask repeated per channel: two float planes
+        # kept between upkeeps, the offsets updated in place
+        if self._band_buf is None or self._band_buf.shape[1:] != (h, w * c):
+            self._band_buf = np.empty((2, h, w * c), np.float32)
+        f, bound = self._band_buf
+        np.copyto(f, frame.reshape(h, w * c))
+        mean = self.mean.reshape(h, w * c)
+        n_off, m_off = self._n_off.reshape(h, w * c), self._m_off.reshape(h, w * c)
+        on = bg if c == 1 else cv2.merge([bg] * c).reshape(h, w * c)
+        low = cv2.compare(f, cv2.add(mean, n_off, dst=bound), cv2.CMP_LT)
+        high = cv2.compare(f, cv2.add(mean, m_off, dst=bound), cv2.CMP_GT)
+        cv2.bitwise_and(low, on, dst=low)
+        cv2.bitwise_and(high, on, dst=high)
+        # N: +step·q on background pixels, −step where below; M the mirror image
+        cv2.add(n_off, step * q, dst=n_off, mask=on)
+        cv2.subtract(n_off, step, dst=n_off, mask=low)
+        cv2.subtract(m_off, step * q, dst=m_off, mask=on)
+        cv2.add(m_off, step, dst=m_off, mask=high)
+        cv2.min(n_off, 0.0, dst=n_off)
+        cv2.max(m_off, 0.0, dst=m_off)
+        self._offsets()
 
     def maintain(self, frame: np.ndarray, fg: np.ndarray, bg: np.ndarray | None = None) -> bool:
         """Slow update, band upkeep, absorption and the retrain trigger; True when a retrain

@@ -41,7 +41,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from numba import njit
 
 from darkpath.edge.calibration import CameraIntrinsics, distort_points, image_to_ground, undistort_points
 from darkpath.edge.occluders import Occluders
@@ -85,11 +84,20 @@ def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]) -> tuple[np.ndarray, 
     starts = np.empty(B, np.int64)
     pts, n = [], 0
     for i, m in enumerate(masks):
+        h, w = m.shape
+        on = m > 0
+        cols = on.sum(axis=0)
+        rows = on.sum(axis=1)
+        tot = float(rows.sum())
+        x0, y0 = float(bbox[i, 0]), float(bbox[i, 1])
+        cen[i, 0] = x0 + float(cols @ np.arange(w)) / tot
+        cen[i, 1] = y0 + float(rows @ np.arange(h)) / tot
+        occ = np.flatnonzero(cols)
+        low = (h - 0.5 + y0) - on[::-1, occ].argmax(axis=0)
         starts[i] = n
-        env_i = _mask_shape(m, float(bbox[i, 0]), float(bbox[i, 1]), cen[i])
-        n += env_i.shape[0]
-        pts.append(env_i)
-    env = np.concatenate(pts) if pts else np.zeros((0, 2))
+        n += occ.size
+        pts.append(np.stack([occ + x0, low], axis=1))
+    env = np.concatenate(pts).astype(np.float64) if pts else np.zeros((0, 2))
     return cen, env, starts
 
 
@@ -117,12 +125,18 @@ def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndar
         win = cv2.morphologyEx(raw_fg[wy0:wy1, wx0:wx1], cv2.MORPH_CLOSE, _K3)
         k, lab = cv2.connectedComponents(win, connectivity=8, ltype=cv2.CV_16U)
         # the parts touching the blob's bottom rows (where it was cut from its legs)
-        env_i = _touching_envelope(lab, k, masks[i][wy0 - y0:, :], int(x0 - wx0), float(wx0),
-                                   float(wy0))
-        if env_i.shape[0] == 0:
+        m = masks[i][wy0 - y0:, :] > 0
+        own = lab[:m.shape[0], x0 - wx0:x1 - wx0][m]
+        keep = np.zeros(max(k, 256), np.uint8)
+        keep[own] = 255
+        keep[0] = 0
+        if not keep.any():
             continue
-        n += env_i.shape[0]
-        pts.append(env_i)
+        on = (cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256 else keep[lab])[::-1] > 0
+        occ = np.flatnonzero(on.any(axis=0))
+        low = (lab.shape[0] - 0.5 + float(wy0)) - on[:, occ].argmax(axis=0)
+        n += occ.size
+        pts.append(np.stack([occ + float(wx0), low], axis=1))
     return (np.concatenate(pts).astype(np.float64) if pts else np.zeros((0, 2))), starts
 
 
@@ -224,10 +238,30 @@ class FootLocator:
                           if raw_fg is not None and p.shadow_reach_m > 0 else
                           (np.zeros((0, 2)), np.zeros(B, np.int64)))
         g = self._ground(np.concatenate([cen, env, below]))
-        # per blob: the nearest envelope point's range (legs lost as shadow: the removed part's,
-        # when it reaches further than a floor shadow can) and the ground ray's direction
-        near, unit, edge = _nearest_on_rays(g, B, len(env), starts, bstarts, geo.nadir,
-                                            p.shadow_reach_m)
+        gc, ge = g[:B] - geo.nadir, g[B:B + len(env)] - geo.nadir
+        r_env = np.hypot(ge[:, 0], ge[:, 1])
+        near = np.minimum.reduceat(r_env, starts)
+        if len(below):
+            gb = g[B + len(env):] - geo.nadir
+            r_below = np.hypot(gb[:, 0], gb[:, 1])
+            has = np.diff(np.append(bstarts, len(r_below))) > 0
+            nb = np.full(B, np.inf)
+            nb[has] = np.minimum.reduceat(r_below, bstarts[has])
+            # legs removed as shadow: the removed part reaches further than a floor shadow can
+            legs = near - nb > p.shadow_reach_m
+            near = np.where(legs, nb, near)
+        # index of each blob's nearest envelope point (the last one on ties)
+        owner = np.repeat(np.arange(B), np.diff(np.append(starts, len(r_env))))
+        i_near = np.maximum.reduceat(np.where(r_env == near[owner], np.arange(len(r_env)), -1),
+                                     starts)
+        az = np.linalg.norm(gc, axis=1, keepdims=True)
+        # a centroid mapped behind the camera (taller than the camera) gives no azimuth: use
+        # the nearest envelope point's
+        bad = ~np.isfinite(az[:, 0]) | (az[:, 0] < 1e-9) | (np.einsum(
+            "ij,ij->i", gc, ge[i_near]) <= 0)
+        unit = np.where(bad[:, None], ge[i_near] / np.maximum(near[:, None], 1e-12),
+                        gc / np.where(az > 0, az, 1.0))
+        edge = geo.nadir + near[:, None] * unit
         hidden = np.zeros(B, dtype=bool)
         r_centre = near + self.params.half_depth_m
         occ = self.occluders
@@ -246,107 +280,3 @@ class FootLocator:
         if self.intrinsics is not None:
             foot = distort_points(foot, self.intrinsics)
         return foot, ground, hidden
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _mask_shape(m: np.ndarray, x0: float, y0: float, cen: np.ndarray) -> np.ndarray:
-    """One blob mask's centroid (written to ``cen``) and lower envelope (P, 2): for each
-    occupied column, the lower edge of its lowest foreground pixel (raw pixel coordinates)."""
-    h, w = m.shape
-    last = np.full(w, -1, np.int64)
-    tot = sx = sy = 0
-    for r in range(h):
-        for c in range(w):
-            if m[r, c] != 0:
-                tot += 1
-                sx += c
-                sy += r
-                last[c] = r
-    cen[0] = x0 + float(sx) / float(tot)
-    cen[1] = y0 + float(sy) / float(tot)
-    env = np.empty((np.count_nonzero(last >= 0), 2))
-    j = 0
-    for c in range(w):
-        if last[c] >= 0:
-            env[j, 0] = c + x0
-            env[j, 1] = (h - 0.5 + y0) - (h - 1 - last[c])
-            j += 1
-    return env
-
-
-@njit(cache=True, nogil=True)
-def _touching_envelope(lab: np.ndarray, k: int, m: np.ndarray, dx: int, wx0: float,
-                       wy0: float) -> np.ndarray:
-    """Lower envelope (P, 2) of the labelled parts of a window ``lab`` (``k`` labels) that
-    touch the blob pixels ``m`` (the blob's rows from the window's top, columns from ``dx``);
-    raw pixel coordinates with the window at (``wx0``, ``wy0``). Empty when none touches."""
-    hh, ww = lab.shape
-    keep = np.zeros(k, np.bool_)
-    for r in range(min(m.shape[0], hh)):
-        for c in range(m.shape[1]):
-            if m[r, c] != 0:
-                keep[lab[r, dx + c]] = True
-    keep[0] = False
-    last = np.full(ww, -1, np.int64)
-    for r in range(hh):
-        for c in range(ww):
-            if keep[lab[r, c]]:
-                last[c] = r
-    env = np.empty((np.count_nonzero(last >= 0), 2))
-    j = 0
-    for c in range(ww):
-        if last[c] >= 0:
-            env[j, 0] = c + wx0
-            env[j, 1] = (hh - 0.5 + wy0) - (hh - 1 - last[c])
-            j += 1
-    return env
-
-
-@njit(cache=True, nogil=True)
-def _nearest_on_rays(g: np.ndarray, B: int, E: int, starts: np.ndarray, bstarts: np.ndarray,
-                     nadir: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``g``: ground points of the B centroids, the E envelope points (blob i's from
-    ``starts[i]``) and the points below (from ``bstarts[i]``). Per blob: the range of its
-    nearest envelope point from the nadir, or of the part below when that is nearer by more
-    than ``reach``; the unit ground direction of its ray (the centroid's azimuth, or the
-    nearest envelope point's — the last on ties — when the centroid gives none); the near
-    edge on that ray. NaN propagates as in numpy's minimum."""
-    L = g.shape[0] - B - E
-    near = np.empty(B)
-    unit = np.empty((B, 2))
-    edge = np.empty((B, 2))
-    for i in range(B):
-        e0 = starts[i]
-        e1 = starts[i + 1] if i + 1 < B else E
-        m = np.inf
-        for j in range(e0, e1):
-            r = np.hypot(g[B + j, 0] - nadir[0], g[B + j, 1] - nadir[1])
-            if j == e0 or (m == m and (r != r or r < m)):
-                m = r
-        b0 = bstarts[i]
-        b1 = bstarts[i + 1] if i + 1 < B else L
-        if b1 > b0:
-            nb = np.inf
-            for j in range(b0, b1):
-                r = np.hypot(g[B + E + j, 0] - nadir[0], g[B + E + j, 1] - nadir[1])
-                if j == b0 or (nb == nb and (r != r or r < nb)):
-                    nb = r
-            if m - nb > reach:
-                m = nb
-        near[i] = m
-        k = E - 1  # no envelope point at that range: numpy's index -1
-        for j in range(e0, e1):
-            if np.hypot(g[B + j, 0] - nadir[0], g[B + j, 1] - nadir[1]) == m:
-                k = j
-        ex, ey = g[B + k, 0] - nadir[0], g[B + k, 1] - nadir[1]
-        cx, cy = g[i, 0] - nadir[0], g[i, 1] - nadir[1]
-        az = np.sqrt(cx * cx + cy * cy)
-        if not np.isfinite(az) or az < 1e-9 or cx * ex + cy * ey <= 0:
-            d = m if (m != m or m > 1e-12) else 1e-12
-            unit[i, 0], unit[i, 1] = ex / d, ey / d
-        else:
-            d = az if az > 0 else 1.0
-            unit[i, 0], unit[i, 1] = cx / d, cy / d
-        edge[i, 0] = nadir[0] + m * unit[i, 0]
-        edge[i, 1] = nadir[1] + m * unit[i, 1]
-    return near, unit, edge

@@ -30,7 +30,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 
 class OccluderError(ValueError):
@@ -91,8 +90,8 @@ class Occluders:
         run = float(np.hypot(d[:, 0], d[:, 1]).max()) * (1.0 - s0)
         n = int(min(max(np.ceil(run / (0.5 * self.resolution)), 1), max_steps))
         s = s0 + (1.0 - s0) * np.arange(1, n + 1) / n  # (n,), ends at the ground point
-        return _any_occupied(self.occupied, nadir[0], d, s, self.origin[0], self.origin[1],
-                             self.resolution)
+        q = nadir[:, None, :] + s[None, :, None] * d[:, None, :]
+        return np.asarray(self.occupied_at(q).any(axis=1))  # (n,): numpy types any() as maybe a scalar
 
     def hidden_span(self, nadir: np.ndarray, unit: np.ndarray, r_near: np.ndarray,
                     cam_height: float) -> np.ndarray:
@@ -119,23 +118,6 @@ class Occluders:
         stop = np.where(free_hidden.all(axis=1), k, np.argmin(free_hidden, axis=1))
         start = r_near - np.minimum(stop * step, longest)
         return np.maximum(start, 0.0)
-
-
-@njit(cache=True, nogil=True)
-def _any_occupied(occ: np.ndarray, nadir: np.ndarray, d: np.ndarray, s: np.ndarray, ox: float,
-                  oy: float, res: float) -> np.ndarray:
-    """(n,) bool: is any of the points nadir + s_k · d_i (k over ``s``) in an occupied cell
-    (``Occluders.occupied_at`` along each line of sight, stopping at the first)."""
-    rows, cols = occ.shape
-    out = np.zeros(d.shape[0], np.bool_)
-    for i in range(d.shape[0]):
-        for k in range(s.shape[0]):
-            c = int(np.floor((nadir[0] + s[k] * d[i, 0] - ox) / res))
-            r = int(np.floor((nadir[1] + s[k] * d[i, 1] - oy) / res))
-            if 0 <= r < rows and 0 <= c < cols and occ[r, c]:
-                out[i] = True
-                break
-    return out
 
 
 __all__ = ["OccluderError", "Occluders"]

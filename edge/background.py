@@ -257,9 +257,8 @@ class BackgroundModel:
         p = self.params
         stats = train_w4(stack, p.reject_sigma)
         self._Dk = p.k * band_width(stats, p.d_mode, p.d_floor)
-        self.stats = stats
         self._shape = stack.shape[1:]
-        self.mean = stats.mean.copy()
+        self.mean = stats.mean  # the statistics are not kept: N and M live on as offsets
         self._n_off = stats.N.astype(np.float32) - stats.mean  # N − I_b ≤ 0
         self._m_off = stats.M.astype(np.float32) - stats.mean  # M − I_b ≥ 0
         self._offsets()
@@ -267,7 +266,12 @@ class BackgroundModel:
         self._big_run = 0
         step = p.gain_sample_step
         self._grid = (slice(step // 2, None, step), slice(step // 2, None, step))
-        self._grid_at = np.arange(stats.mean.size).reshape(self._shape)[self._grid].reshape(-1)
+        h, w = self._shape[:2]
+        at = np.arange(step // 2, h, step)[:, None] * w + np.arange(step // 2, w, step)
+        if len(self._shape) == 3:
+            c = self._shape[2]
+            at = at[..., None] * c + np.arange(c)
+        self._grid_at = at.reshape(-1)
         self.gain = 1.0
         self._refresh()
         self.state = "running"

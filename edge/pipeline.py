@@ -31,7 +31,7 @@ from darkpath.edge.foot import FootLocator, FootResult, box_bottom_centres
 from darkpath.edge.ghosts import ghost_blobs, same_place
 from darkpath.edge.marker import marker_evidence, marker_scores
 from darkpath.edge.occluders import Occluders
-from darkpath.edge.person import join_split_parts, plausible, split_side_by_side
+from darkpath.edge.person import SPLIT_MIN_HEIGHT, join_split_parts, plausible, split_side_by_side
 from darkpath.edge.shadows import ShadowFilter
 from darkpath.edge.stacked import person_pixel_height, person_pixel_width, split_stacked
 from darkpath.schemas.config import (
@@ -364,7 +364,11 @@ class EdgePipeline:
                 e = self._pixel_heights(located)
                 self.counts["joined"] += n0 - len(masks)
         flags = np.where(joined, FLAG_JOINED, 0).astype(np.uint8)
-        if p.split_width_ratio > 0:
+        h = blobs.bbox[:, 3] - blobs.bbox[:, 1]
+        with np.errstate(invalid="ignore"):
+            # only a blob this tall can be split sideways (edge/person.py)
+            tall_enough = bool((h >= SPLIT_MIN_HEIGHT * e).any())
+        if p.split_width_ratio > 0 and tall_enough:
             n1 = len(blobs)
             assert self.locator.geometry is not None and self._H_inv is not None
             width = person_pixel_width(self.locator.geometry, self._H_inv,

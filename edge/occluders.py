@@ -27,7 +27,7 @@ Pure: arrays in, arrays out; the map is given as an occupancy array (configure s
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -48,6 +48,7 @@ class Occluders:
     resolution: float
     origin: tuple[float, float]
     height_m: float = 1.0
+    _ringed: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         occ = np.asarray(self.occupied, dtype=bool)
@@ -58,17 +59,19 @@ class Occluders:
         if not (np.isfinite(self.height_m) and self.height_m > 0):
             raise OccluderError(f"occluder height_m must be > 0 m, got {self.height_m}")
         object.__setattr__(self, "occupied", occ)
+        # the map with a ring of free cells: a point outside it is looked up in the ring
+        object.__setattr__(self, "_ringed", np.pad(occ, 1))
+
+    def _cells(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        rows, cols = self.occupied.shape
+        c = np.floor((x - self.origin[0]) / self.resolution).astype(np.int64)
+        r = np.floor((y - self.origin[1]) / self.resolution).astype(np.int64)
+        return self._ringed[np.clip(r, -1, rows) + 1, np.clip(c, -1, cols) + 1]
 
     def occupied_at(self, xy: np.ndarray) -> np.ndarray:
         """(...) bool: ground points (..., 2) inside an occupied cell (outside the map: False)."""
         xy = np.asarray(xy, dtype=np.float64)
-        c = np.floor((xy[..., 0] - self.origin[0]) / self.resolution).astype(np.int64)
-        r = np.floor((xy[..., 1] - self.origin[1]) / self.resolution).astype(np.int64)
-        rows, cols = self.occupied.shape
-        inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
-        out = np.zeros(xy.shape[:-1], dtype=bool)
-        out[inside] = self.occupied[r[inside], c[inside]]
-        return out
+        return self._cells(xy[..., 0], xy[..., 1])
 
     def sight_blocked(self, xy: np.ndarray, nadir: np.ndarray, cam_height: float,
                       max_steps: int = 2048) -> np.ndarray:
@@ -90,8 +93,9 @@ class Occluders:
         run = float(np.hypot(d[:, 0], d[:, 1]).max()) * (1.0 - s0)
         n = int(min(max(np.ceil(run / (0.5 * self.resolution)), 1), max_steps))
         s = s0 + (1.0 - s0) * np.arange(1, n + 1) / n  # (n,), ends at the ground point
-        q = nadir[:, None, :] + s[None, :, None] * d[:, None, :]
-        return np.asarray(self.occupied_at(q).any(axis=1))  # (n,): numpy types any() as maybe a scalar
+        qx = nadir[0, 0] + s[None, :] * d[:, :1]
+        qy = nadir[0, 1] + s[None, :] * d[:, 1:]
+        return np.asarray(self._cells(qx, qy).any(axis=1))  # (n,): numpy types any() as maybe a scalar
 
     def hidden_span(self, nadir: np.ndarray, unit: np.ndarray, r_near: np.ndarray,
                     cam_height: float) -> np.ndarray:

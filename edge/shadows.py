@@ -63,4 +63,7 @@ class ShadowFilter:
         """Foreground without its shadow pixels (a new mask)."""
         if not self.params.enabled:
             return fg
+        if frame.ndim == 2 and self.lower is not None and self.upper is not None:
+            # fg − (in band ∧ fg) = fg − in band, saturated: one pass fewer
+            return cv2.subtract(fg, in_range_all(frame, self.lower, self.upper))
         return cv2.subtract(fg, self.shadow_mask(frame, fg))

@@ -280,6 +280,30 @@ def undistort_points(pixels: np.ndarray, intrinsics: CameraIntrinsics | None) ->
     return out.reshape(-1, 2).astype(np.float64)
 
 
+class PixelEdgeUndistortion:
+    """``undistort_points`` of every pixel's lower edge centre (column x, row r: (x, r + ½)),
+    computed once for an image size: the points of lower envelopes are looked up, not solved
+    again each frame (the solver treats each point alone, so the values are the same)."""
+
+    def __init__(self, intrinsics: CameraIntrinsics, shape: tuple[int, int]) -> None:
+        h, w = shape
+        xs, ys = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h) + 0.5)
+        grid = np.stack([xs.ravel(), ys.ravel()], axis=1)
+        self.shape = (h, w)
+        self.table = undistort_points(grid, intrinsics).reshape(h, w, 2)
+
+    def lookup(self, pixels: np.ndarray) -> np.ndarray | None:
+        """Undistorted ``pixels`` (N, 2), or None when one is not a lower edge centre in the
+        image."""
+        c = pixels[:, 0].astype(np.int64)
+        r = (pixels[:, 1] - 0.5).astype(np.int64)
+        h, w = self.shape
+        if not (np.array_equal(c, pixels[:, 0]) and np.array_equal(r + 0.5, pixels[:, 1])
+                and (c >= 0).all() and (c < w).all() and (r >= 0).all() and (r < h).all()):
+            return None
+        return self.table[r, c]
+
+
 def distort_points(pixels_undistorted: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
     """Inverse of ``undistort_points`` (undistorted pixels → raw pixels), for tests and sims."""
     p = np.asarray(pixels_undistorted, dtype=np.float64).reshape(-1, 2)

@@ -42,7 +42,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from darkpath.edge.calibration import CameraIntrinsics, distort_points, image_to_ground, undistort_points
+from darkpath.edge.calibration import (
+    CameraIntrinsics,
+    PixelEdgeUndistortion,
+    distort_points,
+    image_to_ground,
+    undistort_points,
+)
 from darkpath.edge.occluders import Occluders
 from darkpath.schemas.config import FootConfig
 
@@ -176,6 +182,7 @@ class FootLocator:
         self.occluders = occluders
         self.geometry: CameraGeometry | None = None
         self._Hinv: np.ndarray | None = None
+        self._edges: PixelEdgeUndistortion | None = None
         if H is not None:
             self._Hinv = np.linalg.inv(H)
             if intrinsics is not None:
@@ -184,6 +191,20 @@ class FootLocator:
     def _ground(self, raw: np.ndarray) -> np.ndarray:
         assert self.H is not None  # callers check
         return image_to_ground(self.H, undistort_points(raw, self.intrinsics))
+
+    def _ground_with_edges(self, raw: np.ndarray, edges: np.ndarray,
+                           shape: tuple[int, int] | None) -> np.ndarray:
+        """``_ground`` of ``raw`` then ``edges`` (pixels' lower edge centres, as lower envelopes
+        are), the edges' undistortion looked up for an image of ``shape`` once it is known."""
+        assert self.H is not None  # callers check
+        if self.intrinsics is not None and shape is not None and (
+                self._edges is None or self._edges.shape != shape):
+            self._edges = PixelEdgeUndistortion(self.intrinsics, shape)
+        und = None if self._edges is None else self._edges.lookup(edges)
+        if und is None:
+            return self._ground(np.concatenate([raw, edges]))
+        return image_to_ground(self.H, np.concatenate([undistort_points(raw, self.intrinsics),
+                                                       und]))
 
     def locate(self, bbox: np.ndarray, masks: list[np.ndarray],
                raw_fg: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -237,7 +258,8 @@ class FootLocator:
         below, bstarts = (shadow_extensions(bbox, masks, raw_fg)
                           if raw_fg is not None and p.shadow_reach_m > 0 else
                           (np.zeros((0, 2)), np.zeros(B, np.int64)))
-        g = self._ground(np.concatenate([cen, env, below]))
+        g = self._ground_with_edges(cen, np.concatenate([env, below]),
+                                    None if raw_fg is None else raw_fg.shape[:2])
         gc, ge = g[:B] - geo.nadir, g[B:B + len(env)] - geo.nadir
         r_env = np.hypot(ge[:, 0], ge[:, 1])
         near = np.minimum.reduceat(r_env, starts)

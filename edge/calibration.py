@@ -295,11 +295,13 @@ class PixelEdgeUndistortion:
     def lookup(self, pixels: np.ndarray) -> np.ndarray | None:
         """Undistorted ``pixels`` (N, 2), or None when one is not a lower edge centre in the
         image."""
-        c = pixels[:, 0].astype(np.int64)
-        r = (pixels[:, 1] - 0.5).astype(np.int64)
+        if pixels.shape[0] == 0:
+            return np.zeros((0, 2))
+        x, y = pixels[:, 0], pixels[:, 1] - 0.5
+        c, r = x.astype(np.int64), y.astype(np.int64)
         h, w = self.shape
-        if not (np.array_equal(c, pixels[:, 0]) and np.array_equal(r + 0.5, pixels[:, 1])
-                and (c >= 0).all() and (c < w).all() and (r >= 0).all() and (r < h).all()):
+        if not ((c == x).all() and (r == y).all() and c.min() >= 0 and c.max() < w
+                and r.min() >= 0 and r.max() < h):
             return None
         return self.table[r, c]
 

@@ -66,7 +66,10 @@ class Occluders:
         rows, cols = self.occupied.shape
         c = np.floor((x - self.origin[0]) / self.resolution).astype(np.int64)
         r = np.floor((y - self.origin[1]) / self.resolution).astype(np.int64)
-        return self._ringed[np.clip(r, -1, rows) + 1, np.clip(c, -1, cols) + 1]
+        # the ring's index for points outside (np.clip is slower on small arrays)
+        r = np.minimum(np.maximum(r, -1), rows) + 1
+        c = np.minimum(np.maximum(c, -1), cols) + 1
+        return self._ringed[r, c]
 
     def occupied_at(self, xy: np.ndarray) -> np.ndarray:
         """(...) bool: ground points (..., 2) inside an occupied cell (outside the map: False)."""

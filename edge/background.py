@@ -178,7 +178,6 @@ class BackgroundModel:
         self._lo_off: np.ndarray | None = None
         self._hi_off: np.ndarray | None = None
         self._fg_run: np.ndarray | None = None
-        self._band_buf: np.ndarray | None = None  # band upkeep's float planes (the frame, a bound)
         self._big_run = 0
         self._frame_no = 0
         self.last_fraction = 0.0
@@ -255,12 +254,20 @@ class BackgroundModel:
     def fit(self, stack: np.ndarray) -> None:
         """Train at once from a (T, H, W[, C]) stack; the model is then running."""
         p = self.params
+        # a refit replaces every plane of the model: let the old ones go first (resident memory
+        # peaks here, beside the training buffer)
+        self.mean = self.lower = self.upper = self._lo_off = self._hi_off = self._fg_run = None
+        for plane in ("_Dk", "_n_off", "_m_off"):
+            self.__dict__.pop(plane, None)
         stats = train_w4(stack, p.reject_sigma)
         self._Dk = p.k * band_width(stats, p.d_mode, p.d_floor)
         self._shape = stack.shape[1:]
         self.mean = stats.mean  # the statistics are not kept: N and M live on as offsets
-        self._n_off = stats.N.astype(np.float32) - stats.mean  # N − I_b ≤ 0
-        self._m_off = stats.M.astype(np.float32) - stats.mean  # M − I_b ≥ 0
+        self._n_off = stats.N.astype(np.float32)
+        self._n_off -= stats.mean  # N − I_b ≤ 0
+        self._m_off = stats.M.astype(np.float32)
+        self._m_off -= stats.mean  # M − I_b ≥ 0
+        del stats
         self._offsets()
         self._fg_run = np.zeros(self._shape[:2], np.uint16)
         self._big_run = 0
@@ -377,16 +384,14 @@ class BackgroundModel:
         q, step = float(p.band_quantile), float(p.band_step)
         h, w = frame.shape[:2]
         c = 1 if frame.ndim == 2 else frame.shape[2]
-        # colour planes as one (H, W·C) plane, the mask repeated per channel: two float planes
-        # kept between upkeeps, the offsets updated in place
-        if self._band_buf is None or self._band_buf.shape[1:] != (h, w * c):
-            self._band_buf = np.empty((2, h, w * c), np.float32)
-        f, bound = self._band_buf
-        np.copyto(f, frame.reshape(h, w * c))
+        # colour planes as one (H, W·C) plane, the mask repeated per channel: no temporaries
+        # beyond two float planes, the offsets updated in place
+        f = frame.reshape(h, w * c).astype(np.float32)
         mean = self.mean.reshape(h, w * c)
         n_off, m_off = self._n_off.reshape(h, w * c), self._m_off.reshape(h, w * c)
         on = bg if c == 1 else cv2.merge([bg] * c).reshape(h, w * c)
-        low = cv2.compare(f, cv2.add(mean, n_off, dst=bound), cv2.CMP_LT)
+        bound = cv2.add(mean, n_off)
+        low = cv2.compare(f, bound, cv2.CMP_LT)
         high = cv2.compare(f, cv2.add(mean, m_off, dst=bound), cv2.CMP_GT)
         cv2.bitwise_and(low, on, dst=low)
         cv2.bitwise_and(high, on, dst=high)

@@ -100,8 +100,9 @@ class BlobExtractor:
             if s > 1:
                 # grow the support by one reduced pixel (within the component's box) so blob
                 # edges lost to min_fill return, then bring it to full resolution
-                sub = cv2.dilate(cv2.compare(labels[ly:ly + h, lx:lx + w], i, cv2.CMP_EQ),
-                                 self._kernel)
+                own = cv2.compare(labels[ly:ly + h, lx:lx + w], i,  # type: ignore[call-overload]
+                                  cv2.CMP_EQ)  # (the stubs take no scalar operand)
+                sub = cv2.dilate(own, self._kernel)
                 sup = cv2.resize(sub, (w * s, h * s), interpolation=cv2.INTER_NEAREST_EXACT)
                 cx0, cy0 = x * s, y * s
                 cx1, cy1 = min(cx0 + w * s, W), min(cy0 + h * s, H)

@@ -80,31 +80,36 @@ class BlobExtractor:
         small = self.reduce(mask)
         self.last_small = small
         ltype = cv2.CV_16U if small.size < 65535 * 2 else cv2.CV_32S
+        # labelled inside the box of the foreground only, its corner on even coordinates: the
+        # labelling scans 2 × 2 blocks, so labels and stats are those of the whole mask
+        bx0, by0, bw0, bh0 = cv2.boundingRect(small)
+        if bw0 == 0:
+            return _empty_blobs()
+        ox, oy = bx0 & ~1, by0 & ~1
         n, labels, stats, _ = cv2.connectedComponentsWithStats(
-            small, connectivity=p.connectivity, ltype=ltype)
+            small[oy:by0 + bh0, ox:bx0 + bw0], connectivity=p.connectivity, ltype=ltype)
         if n <= 1:
             return _empty_blobs()
         # a reduced pixel stands for up to s² pixels; keep candidates generously, then count
         keep = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] * s * s >= 0.5 * p.min_area_px) + 1
         H, W = mask.shape
         boxes, areas, masks = [], [], []
-        for i in keep:
-            x, y, w, h = (int(v) for v in stats[i, :4])
-            sub = labels[y:y + h, x:x + w] == i
+        for i in keep.tolist():
+            lx, ly, w, h = stats[i, :4].tolist()
+            x, y = lx + ox, ly + oy
             if s > 1:
-                # grow the support by one reduced pixel so blob edges lost to min_fill return
-                sub8 = cv2.dilate(sub.astype(np.uint8), self._kernel)
-                sub8 = np.pad(sub8, 1)  # the dilation may reach one pixel beyond the box
-                x0f, y0f = (x - 1) * s, (y - 1) * s
-                sup = np.repeat(np.repeat(sub8, s, axis=0), s, axis=1)
-                # clip the support window to the frame
-                cx0, cy0 = max(x0f, 0), max(y0f, 0)
-                cx1, cy1 = min(x0f + sup.shape[1], W), min(y0f + sup.shape[0], H)
-                sup = sup[cy0 - y0f:cy1 - y0f, cx0 - x0f:cx1 - x0f]
-                roi = cv2.bitwise_and(mask[cy0:cy1, cx0:cx1], mask[cy0:cy1, cx0:cx1],
-                                      mask=sup)
+                # grow the support by one reduced pixel (within the component's box) so blob
+                # edges lost to min_fill return, then bring it to full resolution
+                own = cv2.compare(labels[ly:ly + h, lx:lx + w], i,  # type: ignore[call-overload]
+                                  cv2.CMP_EQ)  # (the stubs take no scalar operand)
+                sub = cv2.dilate(own, self._kernel)
+                sup = cv2.resize(sub, (w * s, h * s), interpolation=cv2.INTER_NEAREST_EXACT)
+                cx0, cy0 = x * s, y * s
+                cx1, cy1 = min(cx0 + w * s, W), min(cy0 + h * s, H)
+                roi = cv2.bitwise_and(mask[cy0:cy1, cx0:cx1], sup[:cy1 - cy0, :cx1 - cx0])
             else:
                 cx0, cy0 = x, y
+                sub = labels[ly:ly + h, lx:lx + w] == i
                 roi = np.where(sub, mask[y:y + h, x:x + w], 0).astype(np.uint8)
             bx, by, bw, bh = cv2.boundingRect(roi)
             if bw == 0 or bh == 0:

@@ -22,6 +22,7 @@ DistortionModel = Literal["standard", "fisheye"]
 
 # iterate undistortion to convergence: the default leaves ~0.6 px in wide-angle corners
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+_EYE3 = np.eye(3)
 
 
 class CalibrationError(ValueError):
@@ -273,10 +274,36 @@ def undistort_points(pixels: np.ndarray, intrinsics: CameraIntrinsics | None) ->
         return p.reshape(-1, 2).copy()
     K, D = intrinsics.camera_matrix, intrinsics.distortion
     if intrinsics.model == "fisheye":
-        out = cv2.fisheye.undistortPoints(p, K, D, R=np.eye(3), P=K, criteria=_UNDISTORT_CRITERIA)
+        out = cv2.fisheye.undistortPoints(p, K, D, R=_EYE3, P=K, criteria=_UNDISTORT_CRITERIA)
     else:
-        out = cv2.undistortPoints(p, K, D, R=np.eye(3), P=K, criteria=_UNDISTORT_CRITERIA)
+        out = cv2.undistortPoints(p, K, D, R=_EYE3, P=K, criteria=_UNDISTORT_CRITERIA)
     return out.reshape(-1, 2).astype(np.float64)
+
+
+class PixelEdgeUndistortion:
+    """``undistort_points`` of every pixel's lower edge centre (column x, row r: (x, r + ½)),
+    computed once for an image size: the points of lower envelopes are looked up, not solved
+    again each frame (the solver treats each point alone, so the values are the same)."""
+
+    def __init__(self, intrinsics: CameraIntrinsics, shape: tuple[int, int]) -> None:
+        h, w = shape
+        xs, ys = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h) + 0.5)
+        grid = np.stack([xs.ravel(), ys.ravel()], axis=1)
+        self.shape = (h, w)
+        self.table = undistort_points(grid, intrinsics).reshape(h, w, 2)
+
+    def lookup(self, pixels: np.ndarray) -> np.ndarray | None:
+        """Undistorted ``pixels`` (N, 2), or None when one is not a lower edge centre in the
+        image."""
+        if pixels.shape[0] == 0:
+            return np.zeros((0, 2))
+        x, y = pixels[:, 0], pixels[:, 1] - 0.5
+        c, r = x.astype(np.int64), y.astype(np.int64)
+        h, w = self.shape
+        if not ((c == x).all() and (r == y).all() and c.min() >= 0 and c.max() < w
+                and r.min() >= 0 and r.max() < h):
+            return None
+        return self.table[r, c]
 
 
 def distort_points(pixels_undistorted: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:

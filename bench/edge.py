@@ -45,6 +45,10 @@ K_BENCH = CameraIntrinsics(np.array([[520.0, 0, 320], [0, 520, 240], [0, 0, 1]])
 
 def frames(limit: int):
     """Real frames, resized to 640×480, cycling through the three videos."""
+    missing = [name for name in VIDEOS if not (DATA / name).is_file()]
+    if missing:
+        raise SystemExit(f"bench/edge.py: {DATA} lacks {', '.join(missing)}"
+                         " (../shared/data beside the checkout)")
     n = 0
     while n < limit:
         for name in VIDEOS:

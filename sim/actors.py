@@ -29,11 +29,13 @@ __all__ = [
     "Beat",
     "Track",
     "beat_from_loop",
+    "companion",
     "guard_actor",
     "make_beat",
     "overt_intruder",
     "person_appearance",
     "robot_actor",
+    "stander",
     "standing_guard",
     "walker",
 ]
@@ -365,6 +367,51 @@ def walker(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fps: fl
         return p + rng.uniform(0, 1) * (q - p)
     return overt_intruder(actor_id, seed, grid, n_frames, fps, pick(names[a]), pick(names[b]),
                           t_enter, role="walker")
+
+
+def stander(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fps: float,
+            sides: dict, stand_s: float) -> Actor:
+    """Somebody in the scene from the first frame (the background's training frames): stands
+    at a free spot for ``stand_s`` seconds, then walks off to a random side and leaves."""
+    rng = np.random.default_rng(seed)
+    x0, x1, y0, y1 = grid.extent
+    p = nearest_free(inflate(grid, 0.6), np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)]))
+    names = sorted(sides)
+    q0, q1 = (np.asarray(v, float) for v in sides[names[int(rng.integers(len(names)))]])
+    away = overt_intruder(actor_id, seed, grid, n_frames, fps, p, q0 + rng.uniform() * (q1 - q0),
+                          stand_s, role="walker")
+    k = min(round(stand_s * fps), n_frames)
+    head = float(rng.uniform(-np.pi, np.pi))
+    _fill_motion(away.track, 0, np.repeat(p[None], k, 0), fps, np.zeros(k, bool),
+                 start_heading=head)
+    away.info.update({"stand_s": stand_s})
+    return away
+
+
+def companion(actor_id: int, seed: int, grid: OccupancyGrid, lead: Actor, fps: float,
+              gap_m: float = 0.6) -> Actor:
+    """A walker beside ``lead``, ``gap_m`` to his left (centre to centre), along his route: two
+    people side by side. Where the route passes too near an obstacle for two, the companion
+    falls in behind (on the lead's own path, ``gap_m`` back)."""
+    rng = np.random.default_rng(seed)
+    tr = lead.track
+    k = np.flatnonzero(tr.present)
+    pos = np.column_stack([tr.x[k], tr.y[k]])
+    h = tr.heading[k]
+    beside = pos + gap_m * np.column_stack([-np.sin(h), np.cos(h)])
+    free = inflate(grid, BODY_RADIUS).is_free_world
+    step = np.median(np.hypot(*np.diff(pos, axis=0).T)) if len(pos) > 1 else 0.0
+    lag = int(np.ceil(gap_m / step)) if step > 0 else 0
+    behind = pos[np.maximum(np.arange(len(pos)) - lag, 0)]  # where the lead walked: free
+    xy = np.where(free(beside)[:, None], beside, behind)
+    if len(xy) >= 5:  # no jump where it switches between beside and behind
+        pad = np.pad(xy, ((2, 2), (0, 0)), mode="edge")
+        xy = sum(pad[i:i + len(xy)] for i in range(5)) / 5.0
+        xy = np.where(free(xy)[:, None], xy, behind)
+    out = Track.empty(len(tr.x))
+    _fill_motion(out, int(k[0]), xy, fps, tr.crouched[k], start_heading=float(h[0]))
+    return Actor(actor_id, "walker", seed, person_appearance(rng), out,
+                 float(rng.uniform(0.82, 0.9)), {"beside": lead.id})
 
 
 def robot_actor(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fps: float,

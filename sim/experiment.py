@@ -18,7 +18,16 @@ import numpy as np
 import yaml
 
 from darkpath.scorer.grid import save_map
-from darkpath.sim.actors import Actor, guard_actor, overt_intruder, robot_actor, standing_guard, walker
+from darkpath.sim.actors import (
+    Actor,
+    companion,
+    guard_actor,
+    overt_intruder,
+    robot_actor,
+    stander,
+    standing_guard,
+    walker,
+)
 from darkpath.sim.covert import CovertParams, covert_intruder
 from darkpath.sim.dash import dash_intruder, stroller
 from darkpath.sim.exposure import exposure
@@ -156,10 +165,13 @@ class Scenario:
 
 def simulate(site: Site, *, label: str, seed: int, duration_s: float | None = None,
              fps: float = 15.0, walkers: int = 0, standing_guards: int = 0, robots: int = 0,
-             family: str = "plan", beat: np.ndarray | None = None) -> Scenario:
+             family: str = "plan", beat: np.ndarray | None = None, pairs: int = 0,
+             standers: int = 0) -> Scenario:
     """The actors of one run (no rendering): a guard who walks in after ~3 s (the first
-    frames are empty, for background training) and patrols; then the intruder (the second
-    entity to enter) from START to GOAL; optional others."""
+    frames are empty, for background training, unless ``standers``) and patrols; then the
+    intruder (the second entity to enter) from START to GOAL; optional others: ``pairs``
+    walkers who each have a companion beside them, ``standers`` people in the scene from the
+    first frame who stand for 4-14 s (through the background's training) and then leave."""
     if label not in LABELS:
         raise ExperimentError(f"label must be one of {LABELS}, got {label!r}")
     if family not in FAMILIES:
@@ -199,6 +211,16 @@ def simulate(site: Site, *, label: str, seed: int, duration_s: float | None = No
                              {"a": (start, start), "b": (goal, goal)},
                              float(rng.uniform(t_guard, t_int + 15))))
         nid += 1
+    sides = st.sides or {"a": (start, start), "b": (goal, goal)}
+    for i in range(pairs):
+        lead = walker(nid, seed * 10 + 6 + 100 * i, st.grid, n_max, fps, sides,
+                      float(rng.uniform(t_guard, t_int + 15)))
+        actors += [lead, companion(nid + 1, seed * 10 + 7 + 100 * i, st.grid, lead, fps)]
+        nid += 2
+    for i in range(standers):
+        actors.append(stander(nid, seed * 10 + 8 + 100 * i, st.grid, n_max, fps, sides,
+                              float(rng.uniform(4.0, 14.0))))
+        nid += 1
     for i in range(robots):
         actors.append(robot_actor(nid, seed * 10 + 5 + 100 * i, st.grid, n_max, fps, t_guard))
         nid += 1
@@ -210,21 +232,23 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
              duration_s: float | None = None, fps: float = 15.0, site_seed: int = 0,
              walkers: int = 0, standing_guards: int = 0, robots: int = 0,
              progress: Callable[[float], None] | None = None, render: bool = True,
-             family: str = "plan", tape: Tape | None = None, floor_trousers: bool = False) -> Path:
+             family: str = "plan", tape: Tape | None = None, floor_trousers: bool = False,
+             pairs: int = 0, standers: int = 0) -> Path:
     """Write one run folder: a patrolling guard and a ``label`` (covert | overt) intruder (the
     second entity to enter), optionally walkers, standing guards and robots. ``duration_s``
     None: the run ends 2.5 s after the intruder reaches the goal. ``render`` False writes the
     ground truth, map and run.json only (no videos, no truth_camera.csv): enough to score the
     true trajectories. ``tape``: a fluttering distractor (sim/render.py);
     ``floor_trousers``: every walker's trousers the floor's grey (a person split in two by the
-    background). Returns ``out_dir``."""
+    background); ``pairs``, ``standers``: see ``simulate``. Returns ``out_dir``."""
     if label not in LABELS:
         raise ExperimentError(f"label must be one of {LABELS}, got {label!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     st, renderers = _site_and_renderers(site, site_seed)
     sc = simulate(st, label=label, seed=seed, duration_s=duration_s, fps=fps, walkers=walkers,
-                  standing_guards=standing_guards, robots=robots, family=family)
+                  standing_guards=standing_guards, robots=robots, family=family, pairs=pairs,
+                  standers=standers)
     actors, n, rng = sc.actors, sc.n_frames, sc.rng
     guard, intruder, start, goal = sc.guard, sc.intruder, sc.start, sc.goal
     gains = _lighting(rng, n, fps, len(renderers))

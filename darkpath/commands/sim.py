@@ -39,6 +39,11 @@ def add_parser(sub) -> None:
                    help="a fluttering distractor: barrier tape 1.2 m high between two points")
     r.add_argument("--floor-trousers", action="store_true",
                    help="walkers wear trousers of the floor's grey (split by the background)")
+    r.add_argument("--pairs", type=int, default=0,
+                   help="walkers who each walk with a companion side by side")
+    r.add_argument("--standers", type=int, default=0,
+                   help="people in view from the first frame who stand 4-14 s, then leave "
+                        "(a background trained on a busy scene)")
     p.set_defaults(func=run)
 
 
@@ -69,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
                               duration_s=args.duration, fps=args.fps, site_seed=args.site_seed,
                               walkers=args.walkers, standing_guards=args.standing_guards,
                               robots=args.robots, progress=show, family=args.family, tape=tape,
-                              floor_trousers=args.floor_trousers)]
+                              floor_trousers=args.floor_trousers, pairs=args.pairs,
+                              standers=args.standers)]
             sys.stderr.write("\n")
     except (ExperimentError, ValueError) as exc:
         print(f"darkpath sim: {exc}", file=sys.stderr)

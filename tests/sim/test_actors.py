@@ -150,3 +150,30 @@ def test_others_walkers_standing_guard_robot(site):
     robot = next(a for a in sc.actors if a.role == "robot")
     v, _ = _speed(robot)
     assert 0.3 < np.median(v) < 0.7
+
+
+def test_pairs_walk_side_by_side_and_standers_stand_through_training(site):
+    sc = simulate(site, label="overt", seed=4, pairs=2, standers=2, duration_s=30.0)
+    ids = [a.id for a in sc.actors]
+    assert len(set(ids)) == len(ids)
+    clear = site.clearance()
+    pairs = [a for a in sc.actors if "beside" in a.info]
+    assert len(pairs) == 2
+    for b in pairs:
+        lead = next(a for a in sc.actors if a.id == b.info["beside"])
+        k = lead.track.present & b.track.present
+        assert k.sum() > 30 and (b.track.present == lead.track.present).all()
+        gap = np.hypot(lead.track.x[k] - b.track.x[k], lead.track.y[k] - b.track.y[k])
+        assert 0.4 < np.median(gap) < 0.8 and gap.max() < 1.0
+        _, xy = _speed(b)
+        rc = site.grid.world_to_cell(xy)
+        assert clear[rc[:, 0], rc[:, 1]].min() >= 0.2 - site.grid.resolution
+    standers = [a for a in sc.actors if "stand_s" in a.info]
+    assert len(standers) == 2
+    for s in standers:
+        k = round(s.info["stand_s"] * 15.0)
+        tr = s.track
+        assert tr.present[:k].all() and 4.0 <= s.info["stand_s"] <= 14.0
+        assert np.ptp(tr.x[:k]) == 0 and np.ptp(tr.y[:k]) == 0
+        v, _ = _speed(s)
+        assert np.median(v[k:]) > 0.5  # then walks off

@@ -237,14 +237,18 @@ def shrink_velocity(
 
 
 def unexplained(xy: np.ndarray, hidden: np.ndarray, filters_xy: np.ndarray,
-                radius_m: float) -> np.ndarray:
+                radius_m: float, start_tracks: bool = True) -> np.ndarray:
     """(M,) bool: which of a frame's leftovers go on to initiation. A foot-hidden one's
     ground point is a guess along the camera ray (on rendered arena video: median error
-    0.6 m, 90th percentile 1.4 m, past the gate), so within ``radius_m``
-    (``HiddenParams.explain_m``) of a filter or of a seen leftover of the same frame it is
-    that person seen badly, not a new one; kept, it would start a ghost track beside him
-    that only such guesses feed. Farther from everyone it is kept: a person entering with
-    his feet cut by the image border must still start one."""
+    0.6 m, 90th percentile 1.4 m, past the gate; behind the office site's desks and walls
+    2-5 m), so within ``radius_m`` (``HiddenParams.explain_m``) of a filter or of a seen
+    leftover of the same frame it is that person seen badly, not a new one; kept, it would
+    start a ghost track beside him that only such guesses feed. Farther from everyone it is
+    kept only with ``start_tracks`` (``HiddenParams.start_tracks``): a person entering with
+    his feet cut by the image border then starts a track before his feet show, and a guess
+    metres behind an obstacle from a person nobody tracks yet starts a false one."""
+    if not start_tracks:
+        return ~hidden
     keep = ~hidden
     if radius_m <= 0 or keep.all():
         return np.ones(hidden.shape[0], dtype=bool)

@@ -117,6 +117,9 @@ class HiddenParams:
     sigma_m: float = 0.0
     # such a leftover this near a track or a seen leftover starts no track; 0: off
     explain_m: float = 2.0
+    # farther from everyone, such a leftover may start a track (a person entering with his
+    # feet cut by the image border); False: only seen feet start tracks
+    start_tracks: bool = False
 
     def __post_init__(self) -> None:
         _non_negative(self, "sigma_m", "explain_m")

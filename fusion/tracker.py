@@ -236,8 +236,9 @@ class Tracker:
             if any(b.hidden is not None for b in left):
                 hid = np.concatenate([np.zeros(b.xy.shape[0], bool) if b.hidden is None
                                       else b.hidden for b in left])
-                keep = unexplained(xy, hid, self.bank.mean[self.bank.slots()],
-                                   self.params.hidden.explain_m)
+                hp = self.params.hidden
+                keep = unexplained(xy, hid, self.bank.mean[self.bank.slots()], hp.explain_m,
+                                   hp.start_tracks)
                 self.counters["measurements_explained"] += int(np.count_nonzero(~keep))
                 xy, t, mk = xy[keep], t[keep], mk[keep]
         else:

@@ -91,14 +91,18 @@ def _ghost_run(shift: float, seconds: float = 5.0, **over) -> set[int]:
 
 def test_hidden_feet_beyond_the_gate_start_no_ghost_beside_the_person() -> None:
     # without the rule the displaced blobs cluster, start and confirm a second track
-    assert len(_ghost_run(1.6, explain_m=0.0)) == 2
-    assert len(_ghost_run(1.6)) == 1
-    assert len(_ghost_run(1.9)) == 1
+    assert len(_ghost_run(1.6, explain_m=0.0, start_tracks=True)) == 2
+    assert len(_ghost_run(1.6, start_tracks=True)) == 1
+    assert len(_ghost_run(1.9, start_tracks=True)) == 1
+    # by default hidden feet start nothing, however far from the person their guess lands
+    assert len(_ghost_run(4.0)) == 1
+    assert len(_ghost_run(4.0, start_tracks=True)) == 2
 
 
-def test_a_person_entering_with_hidden_feet_far_from_everyone_starts_a_track() -> None:
+def _entering(start_tracks: bool) -> tuple[set[int], Tracker]:
     rng = np.random.default_rng(6)
-    tr = Tracker(TrackerParams(filter=FilterParams(seed=3)))
+    tr = Tracker(TrackerParams(filter=FilterParams(seed=3),
+                               hidden=HiddenParams(start_tracks=start_tracks)))
     reported: set[int] = set()
     for k in range(int(3.0 * FPS)):
         t = k / FPS
@@ -111,8 +115,19 @@ def test_a_person_entering_with_hidden_feet_far_from_everyone_starts_a_track() -
         r = tab.reported()
         near = np.hypot(*(tab.mean[r] - intruder).T) < 1.0
         reported.update(tab.ids[r][near].tolist())
+    return reported, tr
+
+
+def test_a_person_entering_with_hidden_feet_far_from_everyone_starts_a_track() -> None:
+    reported, tr = _entering(start_tracks=True)
     assert len(reported) == 1
     assert tr.counters["tracks_started"] == 2
+
+
+def test_by_default_only_seen_feet_start_tracks() -> None:
+    reported, tr = _entering(start_tracks=False)
+    assert not reported
+    assert tr.counters["tracks_started"] == 1  # the guard's
 
 
 def test_hidden_explain_m_must_not_be_negative() -> None:

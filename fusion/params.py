@@ -75,7 +75,7 @@ class GateParams:
 
     __pydantic_config__ = _STRICT
 
-    sigma: float = 0.15  # σ_m, metres
+    sigma: float = 0.3  # σ_m, metres: the edge's ground error, far people and all
     sigmas: float = 1.5  # gate half-width in standard deviations
     floor_m: float = 1.25
     assignment: Literal["optimal", "greedy"] = "optimal"

@@ -51,8 +51,8 @@ def test_mahalanobis_uses_the_particle_covariance_shape() -> None:
 def test_the_floor_keeps_a_compact_filter_fed() -> None:
     # spread 0.02 m: 1.5σ of S is 1.5·sqrt(0.02² + 0.15²) = 0.227 m
     z = np.array([[0.4, 0.0]])
-    assert associate(z, np.zeros((1, 2)), _iso(0.02), GateParams(floor_m=0.0)).tolist() == [-1]
-    assert associate(z, np.zeros((1, 2)), _iso(0.02), GateParams(floor_m=0.5)).tolist() == [0]
+    assert associate(z, np.zeros((1, 2)), _iso(0.02), GateParams(0.15, floor_m=0.0)).tolist() == [-1]
+    assert associate(z, np.zeros((1, 2)), _iso(0.02), GateParams(0.15, floor_m=0.5)).tolist() == [0]
 
 
 @pytest.mark.parametrize("assignment", BOTH)

@@ -131,7 +131,8 @@ fusion:                           # the tracker's settings (fusion/params.py); o
     process_noise: 0.3            # constant velocity: acceleration density m²/s³ (random walk: m/√s)
     seed: 0
   gate:
-    sigma: 0.15                   # σ_m of eq. 20, metres (gate, weights and initiation)
+    sigma: 0.3                    # σ_m of eq. 20, metres (gate, weights and initiation): the
+                                  # edge's ground error, far people included (bench/RESULTS.md)
     sigmas: 1.5                   # association gate in standard deviations
     floor_m: 1.25                 # ... or within this distance
   marker:
@@ -142,6 +143,10 @@ fusion:                           # the tracker's settings (fusion/params.py); o
                                   # keeps the track alive)
     explain_m: 2.0                # a foot-hidden blob this close to a track (or to a seen-foot
                                   # blob) does not start a track (0: off)
+    start_tracks: false           # true: a foot-hidden blob far from everyone may start a track
+                                  # (a person entering with his feet cut by the image border);
+                                  # false: only seen feet start tracks (guesses behind desks and
+                                  # walls land metres off and start false ones)
   initiation:
     window: 3                     # K of N frames: N
     hits: 2                       # K

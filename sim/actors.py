@@ -406,7 +406,7 @@ def companion(actor_id: int, seed: int, grid: OccupancyGrid, lead: Actor, fps: f
     xy = np.where(free(beside)[:, None], beside, behind)
     if len(xy) >= 5:  # no jump where it switches between beside and behind
         pad = np.pad(xy, ((2, 2), (0, 0)), mode="edge")
-        xy = sum(pad[i:i + len(xy)] for i in range(5)) / 5.0
+        xy = np.mean([pad[i:i + len(xy)] for i in range(5)], axis=0)
         xy = np.where(free(xy)[:, None], xy, behind)
     out = Track.empty(len(tr.x))
     _fill_motion(out, int(k[0]), xy, fps, tr.crouched[k], start_heading=float(h[0]))

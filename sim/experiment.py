@@ -206,12 +206,11 @@ def simulate(site: Site, *, label: str, seed: int, duration_s: float | None = No
         actors.append(standing_guard(nid, seed * 10 + 3 + 100 * i, st.grid, n_max, fps,
                                      t_guard + 1.0))
         nid += 1
+    sides: dict = st.sides or {"a": (start, start), "b": (goal, goal)}
     for i in range(walkers):
-        actors.append(walker(nid, seed * 10 + 4 + 100 * i, st.grid, n_max, fps, st.sides or
-                             {"a": (start, start), "b": (goal, goal)},
+        actors.append(walker(nid, seed * 10 + 4 + 100 * i, st.grid, n_max, fps, sides,
                              float(rng.uniform(t_guard, t_int + 15))))
         nid += 1
-    sides = st.sides or {"a": (start, start), "b": (goal, goal)}
     for i in range(pairs):
         lead = walker(nid, seed * 10 + 6 + 100 * i, st.grid, n_max, fps, sides,
                       float(rng.uniform(t_guard, t_int + 15)))

@@ -75,7 +75,7 @@ class GateParams:
 
     __pydantic_config__ = _STRICT
 
-    sigma: float = 0.15  # σ_m, metres
+    sigma: float = 0.3  # σ_m, metres: the edge's ground error, far people and all
     sigmas: float = 1.5  # gate half-width in standard deviations
     floor_m: float = 1.25
     assignment: Literal["optimal", "greedy"] = "optimal"
@@ -117,6 +117,9 @@ class HiddenParams:
     sigma_m: float = 0.0
     # such a leftover this near a track or a seen leftover starts no track; 0: off
     explain_m: float = 2.0
+    # farther from everyone, such a leftover may start a track (a person entering with his
+    # feet cut by the image border); False: only seen feet start tracks
+    start_tracks: bool = False
 
     def __post_init__(self) -> None:
         _non_negative(self, "sigma_m", "explain_m")

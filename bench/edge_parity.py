@@ -92,8 +92,10 @@ def child(tree: Path, out: Path, n: int, sites: list[str], caviar: bool) -> None
                 imgs.append(fr.image)
                 if len(imgs) >= n:
                     break
-            res[f"{s} {name}"] = _run_case(lambda cam=cam, site=site: EdgePipeline(
-                edge_params(cam, site)), imgs)
+            def make_site(cam: Any = cam, site: Any = site) -> EdgePipeline:
+                return EdgePipeline(edge_params(cam, site))
+
+            res[f"{s} {name}"] = _run_case(make_site, imgs)
     clip = ROOT.parent / "shared" / "data" / "caviar_front" / "EnterExitCrossingPaths1front.mpg"
     if caviar and clip.exists():
         cap = cv2.VideoCapture(str(clip))

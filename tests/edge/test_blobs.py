@@ -15,7 +15,7 @@ from darkpath.edge.blobs import BlobExtractor
 from darkpath.schemas.config import BlobConfig
 
 
-def reference_blobs(mask: np.ndarray, p: BlobConfig) -> tuple[list[tuple[int, ...]], list[int]]:
+def reference_blobs(mask: np.ndarray, p: BlobConfig) -> tuple[list[tuple[int, int, int, int]], list[int]]:
     s = p.scale
     ex = BlobExtractor(p)
     small = ex.reduce(mask)

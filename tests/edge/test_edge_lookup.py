@@ -19,7 +19,8 @@ def test_table_is_the_solver_on_lower_edge_centres() -> None:
     got = table.lookup(pts)
     assert got is not None
     assert np.array_equal(got, undistort_points(pts, K))  # bit for bit
-    assert table.lookup(np.zeros((0, 2))).shape == (0, 2)
+    empty = table.lookup(np.zeros((0, 2)))
+    assert empty is not None and empty.shape == (0, 2)
 
 
 def test_points_it_does_not_hold_are_refused() -> None:

@@ -150,12 +150,15 @@ fusion:                           # the tracker's settings (fusion/params.py); o
     log_lik_threshold: -4.0       # weak-likelihood threshold (log of the marginal)
     confirm_hits: 2               # tentative -> confirmed
   feeder:
-    max_batch_age_s: 2.0          # older blob batches are dropped and counted (per camera)
+    max_batch_age_s: 2.0          # older blob batches are too old for the filters: they refine
+                                  # the tracks' history instead (status tracker.<camera>.to_history)
+    max_late_s: 30.0              # older still: dropped and counted (tracker.<camera>.late)
     max_future_s: 10.0            # a camera's batches this far ahead of the site clock are dropped
                                   # (less far: held until the site clock reaches them)
     max_wait_s: 0.1               # a frame waits for a late camera at most this long (each
                                   # camera's own wait is learned from its lateness)
-    max_camera_hz: 60.0           # batches/s one camera may send (files with pace: false exempt)
+    max_camera_hz: 60.0           # batches one camera may send per second of capture time (an
+                                  # outage's backlog passes; a flood: tracker.<camera>.over_rate)
   history_length: 256             # positions kept per track (bounded memory)
 
 state_dir: null                   # what survives a restart: fusion's reserved track ids, the

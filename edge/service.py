@@ -194,7 +194,8 @@ class EdgeService(Service):
             st = self.source.stats
             info.update(source=str(st.state), frames=st.frames, corrupt_skipped=st.corrupt_skipped,
                         reopens=st.reopen_count, stalled_s=round(st.stalled_s, 1),
-                        behind_skipped=st.behind_skipped)
+                        behind_skipped=st.behind_skipped, behind_s=round(st.behind_s, 2),
+                        max_behind_s=round(st.max_behind_s, 2))
         # blobs dropped (a foot above the horizon: no ground point, never sent) or changed
         info.update({f"blobs.{k}": v for k, v in self.pipeline.counts.items()})
         for stage, sec in self.pipeline.timings.items():

@@ -2,13 +2,19 @@
 
 Every source iterates ``Frame(index, capture_time, image)``. Capture time is
 ``start_time + index / fps`` for files and folders (fps: the argument, else the video header,
-else 15) and the wall clock for live sources. Paced files play frame ``index`` at
+else 15) and, for live sources, the host's wall clock when the frame was grabbed (before it is
+decoded, so a slow decode does not shift it). Paced files play frame ``index`` at
 ``index / fps / speed`` after their first; with a shared ``start_at`` (a wall-clock time) after
 ``start_at`` on every host, so several hosts replay a recording in step, and an edge that starts
-late (or restarts) skips the frames due more than half a second ago and joins in step. Corrupt
-or empty frames are skipped and counted. A live source that stops delivering is reopened with
-exponential backoff and logged as "no frames from <camera> for N s"; ``stats`` exposes the
-counters and state for the service.
+late (or restarts) skips the frames due more than half a second before its first and joins in
+step. Once playing, a file never skips a frame: a recording stands in for a camera to get the
+same answer on every run, and a frame the edge has not processed yet is not lost (a file is not
+a sensor that overwrites it), so a paced file that falls behind hands out the next frames at
+once, catching up, and reports by how much it is behind (``stats.behind_s``, the largest in
+``max_behind_s``, logged once past ``BEHIND_LOG_S``); its capture times stay the recording's, so
+fusion knows the batches are late. Corrupt or empty frames are skipped and counted. A live
+source that stops delivering is reopened with exponential backoff and logged as "no frames from
+<camera> for N s"; ``stats`` exposes the counters and state for the service.
 """
 
 from __future__ import annotations
@@ -28,7 +34,8 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 DEFAULT_FPS = 15.0
-BEHIND_SKIP_S = 0.5  # in step with a shared start: frames due longer ago than this are skipped
+BEHIND_SKIP_S = 0.5  # joining a shared start: frames due longer ago than this are skipped
+BEHIND_LOG_S = 1.0  # a paced file this far behind its pace is logged (once)
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp")
 SourceState = Literal["opening", "running", "stalled", "ended", "closed"]
 
@@ -53,12 +60,16 @@ class SourceStats:
     stalled_s: float = 0.0
     state: SourceState = "opening"
     fps: float = DEFAULT_FPS
-    behind_skipped: int = 0
+    behind_skipped: int = 0  # frames skipped when joining a shared start late
+    behind_s: float = 0.0  # how late a paced file handed out its last frame
+    max_behind_s: float = 0.0
 
 
 class Capture(Protocol):
     def isOpened(self) -> bool: ...
     def read(self) -> tuple[bool, np.ndarray | None]: ...
+    def grab(self) -> bool: ...
+    def retrieve(self) -> tuple[bool, np.ndarray | None]: ...
     def release(self) -> None: ...
     def get(self, prop: int) -> float: ...
 
@@ -113,9 +124,7 @@ class FrameSource:
                 now = time.monotonic()
                 if t_wall0 is None:
                     t_wall0 = now - (t - self.start_time) / self.speed
-                delay = t_wall0 + (t - self.start_time) / self.speed - now
-                if delay > 0:
-                    self.sleep(delay)
+                self._wait(t_wall0 + (t - self.start_time) / self.speed - now)
             self.stats.frames += 1
             yield Frame(index, t, img)
         if self.stats.state != "closed":
@@ -126,17 +135,30 @@ class FrameSource:
 
     def _in_step(self, t: float) -> bool:
         """Wait for the wall-clock moment the frame of capture time ``t`` is due after the
-        shared ``start_at``; False (skip it) when it was due more than BEHIND_SKIP_S ago (a
-        shorter lag, e.g. a loaded moment, is caught up by not waiting)."""
+        shared ``start_at``; before the first frame, False (skip it) when it was due more than
+        BEHIND_SKIP_S ago (joining late); after it, never (a lag is caught up by not waiting)."""
         assert self.start_at is not None
         delay = self.start_at + (t - self.start_time) / self.speed - self.clock()
-        if delay > 0:
-            self.sleep(delay)
-            return True
-        if -delay > BEHIND_SKIP_S:
+        if self.stats.frames == 0 and -delay > BEHIND_SKIP_S:
             self.stats.behind_skipped += 1
             return False
+        self._wait(delay)
         return True
+
+    def _wait(self, delay: float) -> None:
+        """Sleep until a paced frame is due in ``delay`` seconds; a negative delay is how far
+        behind the source is."""
+        st = self.stats
+        if delay > 0:
+            st.behind_s = 0.0
+            self.sleep(delay)
+            return
+        st.behind_s = -delay
+        if st.behind_s > BEHIND_LOG_S >= st.max_behind_s:
+            log.warning("%s: %.1f s behind the recording's pace: every frame is still processed "
+                        "and stamped with its recording time (fusion sees them late)",
+                        self.camera, st.behind_s)
+        st.max_behind_s = max(st.max_behind_s, st.behind_s)
 
     def close(self) -> None:
         self._closed = True
@@ -319,14 +341,17 @@ class LiveSource(FrameSource):
                         fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
                         self.stats.fps = self.fps_override or (fps if 0 < fps < 1000
                                                                else DEFAULT_FPS)
-                ok, img = cap.read()
+                ok, img = cap.grab(), None
+                grabbed = self.clock()  # the capture time: decoding may take a while
+                if ok:
+                    ok, img = cap.retrieve()
                 now = self.monotonic()
                 if ok and _good(img, shape):
                     shape = img.shape
                     self.stats.state = "running"
                     self.stats.stalled_s = 0.0
                     last_frame, reported, backoff = now, 0.0, self.backoff_initial_s
-                    yield index, self.clock(), img
+                    yield index, grabbed, img
                     index += 1
                     continue
                 if ok:  # a frame arrived but is empty or mis-sized: corrupt

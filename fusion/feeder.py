@@ -18,10 +18,19 @@ newest capture time plus the time since that batch arrived, and of those the low
 the cameras heard within ``silent_s``. A camera whose clock jumps ahead therefore never leads
 it: its batches more than ``AHEAD_S`` ahead are held until the site clock reaches them and the
 camera is flagged (``ahead``: its lead, seconds), those more than ``max_future_s`` ahead are
-dropped (reason "future"); the other cameras' batches are untouched either way. Batches
-older than ``max_batch_age_s`` behind it are "late". Duplicates are found per (camera,
-epoch): a new epoch (the camera restarted, its seq starts over) is accepted at once. Every
-drop is counted per camera and reason (``drops``).
+dropped (reason "future"); the other cameras' batches are untouched either way.
+
+Late batches (an outage's backlog, a camera far behind): one older than ``max_batch_age_s``
+behind the site clock is too old for the filters but not for the tracks' past, so it is kept
+apart (``take_late``, counted per camera in ``to_history``) for the tracker to refine the
+history with (fusion/late.py); only one older than ``max_late_s`` is dropped ("late").
+
+The rate of a camera is judged on capture time, not arrival: at most ``max_camera_hz``
+batches per second of its capture time (``_RateBuckets``), so a backlog of seconds arriving
+at once passes while a flood (many batches stamped now, or one time over and over) is dropped
+("over_rate"). Duplicates are found per (camera, epoch): a new epoch (the camera restarted,
+its seq starts over) is accepted at once. Every drop is counted per camera and reason
+(``drops``).
 
 Without arrival times (``arrival=None``: offline, replays, tests) a batch arrives at its own
 capture time, so the site clock is the caller's ``now``, and "late" and "future" are judged
@@ -38,7 +47,7 @@ import numpy as np
 
 from darkpath.fusion.params import FeederParams
 
-DROP_REASONS = ("malformed", "duplicate", "late", "future", "overflow")
+DROP_REASONS = ("malformed", "duplicate", "late", "future", "over_rate", "overflow")
 _SEEN = 4096  # seqs remembered per (camera, epoch)
 _EPOCHS = 2  # epochs remembered per camera (a restart may overlap its last batches)
 _RATE = 0.1  # of the period and lateness averages
@@ -59,10 +68,31 @@ class Batch:
     epoch: int = 0
 
 
+class _RateBuckets:
+    """Batches admitted per whole second of capture time."""
+
+    def __init__(self) -> None:
+        self.count: dict[int, int] = {}
+
+    def admit(self, t: float, hz: float, oldest: float) -> bool:
+        """Room for one more batch at capture time ``t``; seconds before ``oldest`` (no batch
+        from then can still be taken) are forgotten, so memory stays bounded."""
+        second = math.floor(t)
+        n = self.count.get(second, 0)
+        if n >= hz:
+            return False
+        self.count[second] = n + 1
+        if len(self.count) > 64 and math.isfinite(oldest):
+            for k in [k for k in self.count if k < oldest - 1]:
+                del self.count[k]
+        return True
+
+
 class _Camera:
     """What the feeder knows of one camera."""
 
     def __init__(self) -> None:
+        self.rate = _RateBuckets()
         self.seen: dict[int, tuple[deque[int], set[int]]] = {}
         self.newest_t = -math.inf
         self.arrival = -math.inf  # caller's time of the newest batch's arrival
@@ -116,6 +146,8 @@ class Feeder:
         self.cameras: dict[str, _Camera] = {}
         self.drops: dict[str, Counter[str]] = {}
         self.pending: list[Batch] = []
+        self.late: list[Batch] = []  # too old for the filters, in time for the history
+        self.to_history: Counter[str] = Counter()  # per camera: batches kept as late
         self.ahead: dict[str, float] = {}  # cameras leading the site clock: by how much, s
         self._offset = math.nan  # site clock minus the caller's time, at the last check
         self._now = -math.inf  # newest site clock given to ready
@@ -158,18 +190,30 @@ class Feeder:
             self.ahead[camera] = batch.t - now
         else:
             self.ahead.pop(camera, None)
-        if math.isfinite(now) and batch.t < now - p.max_batch_age_s:
+        if math.isfinite(now) and batch.t < now - p.max_late_s:
             return self._drop(camera, "late")
-        if len(self.pending) >= p.max_pending:
-            return self._drop(camera, "overflow")
         cam = self.cameras.get(camera)
         if cam is None:
             cam = self.cameras[camera] = _Camera()
+        if not cam.rate.admit(batch.t, p.max_camera_hz, now - p.max_late_s):
+            return self._drop(camera, "over_rate")
+        if len(self.pending) + len(self.late) >= p.max_pending:
+            return self._drop(camera, "overflow")
         if cam.duplicate(batch.epoch, batch.seq):
             return self._drop(camera, "duplicate")
+        if math.isfinite(now) and batch.t < now - p.max_batch_age_s:
+            self.late.append(batch)
+            self.to_history[camera] += 1
+            return None
         cam.learn(batch.t, wall, (now - batch.t) if arrival is not None and math.isfinite(now) else 0.0)
         self.pending.append(batch)
         return None
+
+    def take_late(self) -> list[Batch]:
+        """The late batches kept since the last call, in capture-time order."""
+        out, self.late = self.late, []
+        out.sort(key=lambda b: (b.t, b.camera, b.seq))
+        return out
 
     def _cutoff(self, now: float) -> float:
         """Capture time up to which every expected camera has delivered or was waited out."""

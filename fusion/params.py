@@ -175,18 +175,25 @@ class FeederParams:
 
     __pydantic_config__ = _STRICT
 
-    max_batch_age_s: float = 2.0  # older than the site clock by more: dropped as late
+    # older than the site clock by more: too old for the filters; the batch refines the
+    # tracks' history instead (fusion/late.py)
+    max_batch_age_s: float = 2.0
+    # older by more: dropped as late (30 s: an edge's backlog, edge.backlog.max_age_s)
+    max_late_s: float = 30.0
     max_future_s: float = 10.0  # newer by more: its camera's clock is ahead, dropped
     # a frame waits for a camera at most its learned lateness, and never longer than this
     max_wait_s: float = 0.1
     silent_s: float = 1.0  # a camera silent this long is no longer waited for
     max_pending: int = 10000
-    # batches a second one camera may send; more are dropped and counted (a camera flooding its
-    # key must not drown the others' evidence; the service's intake, fusion/service.py)
+    # batches one camera may send per second of capture time; more are dropped and counted (a
+    # camera flooding its key must not drown the others' evidence, while an outage's backlog,
+    # seconds of capture time arriving at once, passes)
     max_camera_hz: float = 60.0
 
     def __post_init__(self) -> None:
         _positive(self, "max_batch_age_s", "max_future_s", "silent_s", "max_camera_hz")
+        _need(self, self.max_late_s >= self.max_batch_age_s, "max_late_s",
+              f">= max_batch_age_s ({self.max_batch_age_s})")
         _non_negative(self, "max_wait_s")
         _need(self, self.max_pending >= 1, "max_pending", ">= 1")
 

@@ -22,7 +22,6 @@ import numpy as np
 import zenoh
 
 from darkpath.bus.bounds import site_bounds
-from darkpath.bus.rate import RateGate
 from darkpath.bus.service import Service
 from darkpath.fusion.configure import tracker_from_site
 from darkpath.fusion.ids import IdReservation
@@ -43,10 +42,6 @@ class FusionService(Service):
     async def setup(self) -> None:
         self.tracker = tracker_from_site(self.site)
         self.bounds = site_bounds(self.site)
-        hz = self.site.fusion.feeder.max_camera_hz
-        self.rate = RateGate(hz, burst=hz)
-        # a file played as fast as it decodes is meant to: its camera is not held to the rate
-        self.unpaced = {n for n, c in self.site.cameras.items() if c.is_file_source and not c.pace}
         assert self.site.state_dir is not None
         self.ids = IdReservation(self.site.state_dir / f"fusion-{self.instance}.ids.json")
         self.tracker.resume_ids(self.ids.start())
@@ -87,8 +82,6 @@ class FusionService(Service):
             return "wrong_site"
         if batch.camera != keys.camera_of_blobs_key(key):
             return "camera_not_its_key"
-        if batch.camera not in self.unpaced and not self.rate.admit(batch.camera, time.monotonic()):
-            return "over_rate"
         return None
 
     def run_cycle(self) -> None:
@@ -175,5 +168,6 @@ class FusionService(Service):
         feeder = self.tracker.feeder
         for cam, drops in feeder.drops.items():
             msg.counters.update({f"tracker.{cam}.{why}": n for why, n in drops.items()})
+        msg.counters.update({f"tracker.{cam}.to_history": n for cam, n in feeder.to_history.items()})
         msg.counters.update({f"tracker.{cam}.ahead_ms": round(1e3 * s) for cam, s in feeder.ahead.items()})
         return msg

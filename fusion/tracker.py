@@ -19,7 +19,9 @@ batch associate and collect its hits, then update and resample once. The paper's
 tracks, the initiator starts tracks from the frame's leftovers of all cameras, and every track
 takes one history sample. A batch older than a filter (it came after the others went on) is
 compared with the filter's particles moved back by velocity × lag, and counted as out of
-order. A track born from an initiation cluster keeps the cluster's points as its history
+order. A batch too old for the filters (older than ``feeder.max_batch_age_s``: an outage's
+backlog) refines the tracks' history samples of its capture time instead (late.py). A track
+born from an initiation cluster keeps the cluster's points as its history
 before its first sample, and the first table in which it is reported hands them on once
 (``TrackTable.past``, fusion/past.py).
 """
@@ -38,6 +40,7 @@ from darkpath.fusion.deletion import Deleter
 from darkpath.fusion.errors import FusionInputError
 from darkpath.fusion.feeder import DROP_REASONS, Batch, Feeder, parse_batch
 from darkpath.fusion.initiation import Initiator, unexplained
+from darkpath.fusion.late import refine_history
 from darkpath.fusion.params import TrackerParams
 from darkpath.fusion.predictor import Predictor
 from darkpath.fusion.store import TrackStore, TrackTable, UnknownTrackError
@@ -49,6 +52,8 @@ COUNTERS = (
     *(f"batches_{r}" for r in DROP_REASONS),
     "batches_processed",
     "batches_out_of_order",
+    "batches_to_history",
+    "measurements_to_history",
     "measurements_in",
     "measurements_dropped",
     "measurements_associated",
@@ -143,6 +148,7 @@ class Tracker:
         if not math.isfinite(now):
             raise FusionInputError(f"now must be finite, got {now}")
         self.counters["cycles"] += 1
+        self._refine_past(self.feeder.take_late())
         ready, cutoff = self.feeder.ready(now)
         if not ready:
             closed = self._close_frame(cutoff)
@@ -172,6 +178,18 @@ class Tracker:
         if self._frame is not None:
             due = min(due, self._frame.start + self.params.frame_s + self.params.feeder.max_wait_s)
         return due
+
+    def _refine_past(self, late: list[Batch]) -> None:
+        """Late batches into the tracks' history samples of their capture times (late.py)."""
+        if not late:
+            return
+        slots, g = self.bank.slots(), self.params.gate
+        used = 0
+        for b in late:
+            used += refine_history(self.store.hist, slots, b.t, b.xy, g.sigma, g.sigmas, g.floor_m,
+                                   0.5 * self.params.frame_s)
+        self.counters["batches_to_history"] += len(late)
+        self.counters["measurements_to_history"] += used
 
     def _open_frame(self, start: float) -> _Frame:
         return _Frame(start, np.full(self.bank.capacity, -np.inf))

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 
 from darkpath.edge.sources import ImageFolderSource
 
@@ -68,9 +69,17 @@ def test_a_late_or_restarted_host_joins_in_step(tmp_path: Path) -> None:
     assert all(abs(w - (start + i / FPS)) < 1e-6 for i, w in caught_up)
 
 
-def test_a_slow_moment_is_caught_up_not_skipped(tmp_path: Path) -> None:
+def test_an_edge_that_falls_behind_processes_every_frame_and_says_how_late(tmp_path: Path) -> None:
     d = folder(tmp_path)
     start = 1_800_000_000.0
-    slow = play(d, created_at=start, start_at=start, work_s=0.3)  # 3 frames of work per frame
-    assert len(slow) < 20 and slow[-1][0] == 19
-    assert all(w - (start + i / FPS) <= 0.5 + 0.3 + 1e-6 for i, _, w in slow)
+    clock = Clock(start)
+    src = ImageFolderSource(d, "cam", fps=FPS, pace=True, start_time=100.0, start_at=start,
+                            clock=clock, sleep=clock.sleep)
+    slow = []
+    for f in src:  # 3 frames of work per frame
+        slow.append((f.index, f.capture_time, clock.t))
+        clock.t += 0.3
+    assert [i for i, _, _ in slow] == list(range(20)) and src.stats.behind_skipped == 0
+    assert all(t == 100.0 + i / FPS for i, t, _ in slow), "stamped with the recording's time"
+    assert src.stats.behind_s == pytest.approx(19 * 0.2)  # handed out 0.2 s later per frame
+    assert src.stats.max_behind_s == src.stats.behind_s

@@ -101,9 +101,15 @@ class _FakeCapture:
         return self.opened
 
     def read(self) -> tuple[bool, np.ndarray | None]:
+        return self.retrieve() if self.grab() else (False, None)
+
+    def grab(self) -> bool:
         if self.n <= 0:
-            return False, None
+            return False
         self.n -= 1
+        return True
+
+    def retrieve(self) -> tuple[bool, np.ndarray | None]:
         return True, np.zeros((4, 4, 3), np.uint8)
 
     def get(self, prop: int) -> float:
@@ -140,6 +146,26 @@ def test_stalled_stream_is_reopened_with_backoff(caplog: pytest.LogCaptureFixtur
     assert any(re.search(r"no frames from gate for \d+ s", r.getMessage())
                for r in caplog.records)
     assert got[3].capture_time > got[2].capture_time  # wall clock for live sources
+
+
+def test_live_frames_are_stamped_when_grabbed_not_after_decoding() -> None:
+    clock = [1000.0]
+    grabbed: list[float] = []
+
+    class SlowDecode(_FakeCapture):
+        def grab(self) -> bool:
+            grabbed.append(clock[0])
+            return super().grab()
+
+        def retrieve(self) -> tuple[bool, np.ndarray | None]:
+            clock[0] += 0.08  # a slow decode
+            return super().retrieve()
+
+    src = LiveSource("rtsp://cam.local/stream", "gate", opener=lambda _t: SlowDecode(3),
+                     clock=lambda: clock[0], monotonic=lambda: clock[0], max_reopens=0,
+                     stall_timeout_s=0.5, sleep=lambda s: clock.__setitem__(0, clock[0] + s))
+    got = [f.capture_time for f in src]
+    assert got == grabbed[:3] and got[1] - got[0] == pytest.approx(0.08)
 
 
 def test_open_source_errors() -> None:

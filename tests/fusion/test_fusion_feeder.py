@@ -89,13 +89,36 @@ def test_duplicates_are_per_camera_and_epoch_and_a_new_epoch_is_taken_at_once() 
 
 
 def test_late_and_overflow_are_counted_per_camera() -> None:
-    f = Feeder(FeederParams(max_batch_age_s=1.0, max_pending=3))
+    f = Feeder(FeederParams(max_batch_age_s=1.0, max_late_s=5.0, max_pending=3))
     f.ready(10.0)
-    assert f.push(_batch("a", 0, 8.5), "a") == "late"
+    assert f.push(_batch("a", 0, 4.5), "a") == "late"
+    assert f.push(_batch("a", 1, 8.5), "a") is None  # too old for the filters, kept for history
+    assert f.ready(10.0)[0] == [] and [b.seq for b in f.take_late()] == [1] and f.take_late() == []
+    assert f.to_history == {"a": 1}
     for k in range(3):
         assert f.push(_batch("b", k, 10.0 + 0.1 * k), "b") is None
     assert f.push(_batch("b", 3, 10.5), "b") == "overflow"
     assert dict(f.drops["a"]) == {"late": 1} and dict(f.drops["b"]) == {"overflow": 1}
+
+
+def test_a_backlog_passes_the_rate_gate_and_a_flood_does_not() -> None:
+    """The rate is per second of capture time: 5 s of a 15 fps camera's backlog arriving in
+    one burst (after its newest batch) is all kept; a flood stamped with the arrival time, or
+    one capture time over and over, is held to max_camera_hz."""
+    f = Feeder(FeederParams(max_camera_hz=20.0))
+    t = _warm(f, {"a": 0.0, "b": 0.0}, 30, {"a": 0.001, "b": 0.001})
+    back = t + 5.0
+    for cam in ("a", "b"):
+        assert f.push(_batch(cam, 1000, back), cam, arrival=back) is None
+    kept = [f.push(_batch("a", 30 + k, t + k * PERIOD), "a", arrival=back + 0.001) is None
+            for k in range(1, 75)]
+    assert all(kept) and "a" not in f.drops
+    assert len(f.take_late()) == 74 - 30 + 1  # older than max_batch_age_s (2 s): to history
+    flood = [f.push(_batch("b", 2000 + k, back + 0.1 + k * 1e-4), "b", arrival=back + 0.1 + k * 1e-4)
+             for k in range(2000)]  # 2000 batches in 0.2 s
+    assert 19 <= flood.count(None) <= 40 and f.drops["b"]["over_rate"] == flood.count("over_rate")
+    same = [f.push(_batch("a", 5000 + k, back + 0.5), "a", arrival=back + 0.5) for k in range(100)]
+    assert same.count(None) <= 20 and f.drops["a"]["over_rate"] >= 80
 
 
 def test_a_silent_camera_is_no_longer_waited_for() -> None:

@@ -102,7 +102,8 @@ def _feed_walker(tracker: Tracker, t: float, seq: int, x: float, cam: str = "a")
 
 
 def test_late_duplicate_out_of_order_and_malformed_batches_are_counted() -> None:
-    p = TrackerParams(filter=FilterParams(seed=0), feeder=FeederParams(max_batch_age_s=1.0))
+    p = TrackerParams(filter=FilterParams(seed=0), feeder=FeederParams(max_batch_age_s=1.0,
+                                                                       max_late_s=1.5))
     tr = Tracker(p)
     for k in range(40):
         t = k / 10.0
@@ -113,9 +114,12 @@ def test_late_duplicate_out_of_order_and_malformed_batches_are_counted() -> None
     # duplicate: same camera and seq
     assert not _feed_walker(tr, 3.95, 39, 3.95)
     assert c["batches_duplicate"] == 1
-    # late: older than max_batch_age_s behind the site clock
+    # late: older than max_late_s behind the site clock (younger than it: to history)
     assert not _feed_walker(tr, 2.0, 1000, 2.0)
     assert c["batches_late"] == 1
+    assert _feed_walker(tr, 2.6, 1003, 2.6)
+    tr.cycle(3.95)
+    assert c["batches_to_history"] == 1 and c["measurements_to_history"] == 1
     # out of order but within the age bound: applied, counted
     assert _feed_walker(tr, 3.85, 1001, 3.85, cam="b")
     tr.cycle(4.0)
@@ -225,3 +229,36 @@ def test_random_walk_model_tracks_too() -> None:
         motion_model="random_walk", process_noise=1.0, seed=1)))
     m = evaluate(truth, rows)
     assert m["mota"] >= 0.9
+
+
+def test_an_outage_backlog_refines_the_history_it_missed() -> None:
+    """Camera a sees a walker on y = 0, camera b sees it 0.3 m off. a is cut for 4 s; its
+    backlog, arriving after the link's return, is too old for the filter but moves the track's
+    history samples of the outage toward a's measurements."""
+    tr = Tracker(TrackerParams(filter=FilterParams(seed=0)))
+    fps, cut, back = 15.0, (3.0, 7.0), 7.0
+    held = []
+    for k in range(int(9 * fps)):
+        t = k / fps
+        for cam, y in (("a", 0.0), ("b", 0.3)):
+            b = (cam, k, t, np.array([[0.8 * t, y]]), np.zeros(1))
+            if cam == "a" and cut[0] <= t < cut[1]:
+                held.append(b)
+                continue
+            assert tr.push(*b, arrival=t)
+        if abs(t - back) < 0.5 / fps:
+            (tid,) = tr.table().ids[tr.table().status == TRACK_CONFIRMED].tolist()
+            before = tr.history(tid)
+            assert all(tr.push(*b, arrival=t) for b in held)
+        tr.cycle(tr.feeder.clock(t + 0.001))
+    h = tr.history(tid)
+    c = tr.counters
+    assert c["batches_to_history"] > 25 and c["measurements_to_history"] == c["batches_to_history"]
+    assert c["batches_late"] == 0
+    outage = (before[:, 0] >= cut[0] + 0.3) & (before[:, 0] < back - 2.2)
+    y0 = before[outage, 2]
+    y1 = h[np.isin(h[:, 0], before[outage, 0]), 2]
+    assert outage.sum() > 10 and np.abs(y0 - 0.3).max() < 0.05  # b's alone
+    # refined toward a's 0 by spread² / (spread² + σ_m²): a compact filter moves a little
+    assert np.all(y1 < y0 - 0.02), (y0, y1)
+    assert np.all(y1 > 0.0)

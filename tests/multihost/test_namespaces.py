@@ -199,15 +199,19 @@ def test_link_cut_on_one_camera(site: Deployment) -> None:
     gaps = max(b - a for a, b in zip([cut, *cam1], [*cam1, back], strict=True))
     dropped = site.dropped() - dropped0
     lost = site.lost("cam0", cut - 1.0, time.time())
+    c = site.fusion_counters()
+    cam0 = {k: v for k, v in c.items() if k.startswith("tracker.cam0.")}
     print(f"5 s link cut on cam0: cam1's longest pause {gaps:.2f} s; cam0 tracked "
           f"{'never' if t0 is None else f'{t0 - back:.2f} s'} after the link's return; "
-          f"cam0 batches lost {lost}; fusion dropped {dropped}; {site.fusion_counters()}")
+          f"cam0 batches lost {lost}; fusion dropped {dropped}; cam0 at fusion {cam0}; "
+          f"to history {c.get('tracker.batches_to_history')} batches, "
+          f"{c.get('tracker.measurements_to_history')} measurements refined a past sample")
     assert gaps < 1.0, "the other camera keeps being tracked"
     assert t0 is not None and t0 - back <= 1.0, "tracked within 1 s of the link's return"
     assert lost == 0, "the cut camera's batches reach the core"
-    if dropped:  # issue 15 is open on this: a late batch is still dropped, not put into history
-        pytest.xfail(f"fusion's late policy dropped {dropped} batches of the cut camera that "
-                     "arrived after the link's return (older than feeder.max_batch_age_s)")
+    # within the late policy (max_late_s 30 s): into the filters or the history, none dropped
+    assert dropped == 0, cam0
+    assert cam0.get("tracker.cam0.to_history", 0) > 0, "the backlog's oldest batches reached history"
 
 
 def test_edge_restart_is_tracked_within_2_s(site: Deployment) -> None:

@@ -5,9 +5,10 @@
 RUN_DIR is a simulator run (`darkpath sim experiment`: site.yaml, cam*.avi, truth.csv). Per
 repeat (as root; tests/multihost/netns.py): a core namespace runs `darkpath router`, `darkpath
 fusion` and `darkpath record`; camera host i runs `darkpath edge` on camera i from a site file
-naming only that camera; every edge gets the same `--start-at` a few seconds ahead (and `--speed`), started
-camera 1 first and camera 0 a second later (start order must not matter). The recorded tracks
-and `darkpath replay`'s are scored against truth.csv with `darkpath evaluate` (MOTA, IDF1).
+naming only that camera (and the map, for the hidden-foot test); every edge gets the same
+`--start-at` a few seconds ahead (and `--speed`), started camera 1 first and camera 0 a second
+later (start order must not matter). The recorded tracks and `darkpath replay`'s are scored
+against truth.csv with `darkpath evaluate` (MOTA, IDF1).
 """
 
 from __future__ import annotations
@@ -39,8 +40,8 @@ def host_files(run: Path, net: Hosts, out: Path, speed: float) -> tuple[Path, li
     data = yaml.safe_load((run / "site.yaml").read_text())
     ep = f"tcp/{net.core_ip}:{PORT}"
     cams = data.pop("cameras")
-    core = dict(data, zenoh={"connect": [ep], "router_listen": [ep]},
-                map={"path": str((run / data["map"]["path"]).resolve())},
+    site_map = {"path": str((run / data["map"]["path"]).resolve())}
+    core = dict(data, zenoh={"connect": [ep], "router_listen": [ep]}, map=site_map,
                 robot={"enabled": False})
     out.mkdir(parents=True, exist_ok=True)
     (out / "core.yaml").write_text(yaml.safe_dump(core, sort_keys=False))
@@ -49,8 +50,10 @@ def host_files(run: Path, net: Hosts, out: Path, speed: float) -> tuple[Path, li
         cam = dict(cam, source=str((run / cam["source"]).resolve()), pace=True, loop=False,
                    speed=speed)
         f = out / f"{name}.yaml"
+        # the map too: without it an edge has no hidden-foot test (edge/occluders.py) and its
+        # blobs differ from replay's
         f.write_text(yaml.safe_dump({"site": data["site"], "zenoh": {"connect": [ep]},
-                                     "cameras": {name: cam}}, sort_keys=False))
+                                     "map": site_map, "cameras": {name: cam}}, sort_keys=False))
         files.append(f)
     return out / "core.yaml", files
 

@@ -1,7 +1,8 @@
 # A camera host's site file: only what this host runs (`darkpath edge --camera cam0`).
 # Validate on the camera host with:  darkpath check-config /etc/darkpath/site.yaml
 # Everything else (map, fusion, scorer, robot) lives in the core's file; deploy/site.example.yaml
-# documents every field.
+# documents every field. Where obstacles hide feet, add the map too (`map: {path: ...}`, a copy
+# of the core's): without it the edge has no hidden-foot test and says so in its log.
 site: example                     # the same site name on every host
 
 zenoh:

@@ -54,8 +54,10 @@ class EdgeService(Service):
         self.cam = site.camera(camera)
         self.exit_at_end = exit_at_end
         self.pipeline = EdgePipeline(edge_params(self.cam, site), progress=self._progress)
-        if site.map is not None and not site.map.path.is_file():
-            self.log.warning("map %s is not on this host: no hidden-foot test", site.map.path)
+        if site.map is None or not site.map.path.is_file():  # the edge's feet differ without it
+            self.log.warning("%s: no hidden-foot test (edge/occluders.py): obstacles do not "
+                             "correct its foot points", "no map in the site file" if site.map is None
+                             else f"map {site.map.path} is not on this host")
         self.source: FrameSource | None = None
         self._latest: tuple[int, float, np.ndarray, np.ndarray | None, object] | None = None
         self._lock = threading.Lock()

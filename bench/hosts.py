@@ -3,7 +3,7 @@
     .venv/bin/python bench/hosts.py [--seconds 8] [--rounds 2]
 
 In one run (root; Linux network namespaces, tests/multihost/netns.py): a core namespace runs
-``darkpath router`` and ``darkpath fusion`` (cycle_hz 50, as bench/pipeline.py) and a collector;
+``darkpath router`` and ``darkpath fusion`` (its event-driven cycle) and a collector;
 2 simulated cameras (bench/pipeline.py's walkers and wire bytes, 15 fps, 8 blobs each,
 capture time = time.time() at the put) are published either from the core namespace itself
 (one host: the anchor) or from a camera namespace across a veth pair and a bridge (across
@@ -113,7 +113,7 @@ def run(seconds: float, rounds: int) -> int:
         site = tmp / "site.yaml"
         site.write_text(yaml.safe_dump({
             "site": SITE, "zenoh": {"connect": [ep], "router_listen": [ep]},
-            "map": {"path": "map.yaml"}, "fusion": {"cycle_hz": 50.0}, "robot": {"enabled": False}}))
+            "map": {"path": "map.yaml"}, "robot": {"enabled": False}}))
         py = [sys.executable, "-m", "darkpath"]
         for name in ("router", "fusion"):
             procs.append(net.popen(net.core, [*py, name, "--site", str(site), "--id", "main"],
@@ -134,7 +134,7 @@ def run(seconds: float, rounds: int) -> int:
                 pub.wait(seconds + 30)
                 col.wait(30)
                 rows[label].append(latencies(out))
-        print(f"frame -> track latency, 2 cameras x 15 fps, fusion cycle_hz 50, {rounds} x "
+        print(f"frame -> track latency, 2 cameras x 15 fps, event-driven fusion, {rounds} x "
               f"{seconds:g} s windows each (first {WARMUP_S:g} s of a window not measured)")
         print("| where the cameras are | frames | p50 ms | p99 ms | max ms | blob one-way p50 ms | "
               "blob one-way p99 ms |")

@@ -85,6 +85,11 @@ def live(run: Path, net: Hosts, out: Path, duration: float, speed: float,
                     "--start-at", str(start_at)]
             procs.append(net.popen(net.core if one_host else net.cams[i], argv, out / f"cam{i}.log"))
             time.sleep(1.0)
+        for p in procs[3:]:
+            p.wait(CORE_READY_S + duration + 60)
+        with open(out / "status.json", "wb") as fh:  # what each service counted, for the record
+            subprocess.run(["ip", "netns", "exec", net.core, *PY, "status", "--site", str(core),
+                            "--json"], stdout=fh, stderr=subprocess.STDOUT, timeout=60, cwd=ROOT)
         procs[2].wait(CORE_READY_S + duration + 60)
         return tracks
     finally:

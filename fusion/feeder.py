@@ -15,7 +15,9 @@ buffered batches that no camera can still precede:
 
 The site clock (``clock``) maps the caller's arrival times to capture time: per camera its
 newest capture time plus the time since that batch arrived, and of those the low median over
-the cameras heard within ``silent_s``. A camera whose clock jumps ahead therefore never leads
+the cameras heard within ``silent_s``; when none was (every edge stalled, say while it starts,
+or the site was idle), the next batch sets it again, so a site whose cameras all fell behind
+together is not judged late for good. A camera whose clock jumps ahead therefore never leads
 it: its batches more than ``AHEAD_S`` ahead are held until the site clock reaches them and the
 camera is flagged (``ahead``: its lead, seconds), those more than ``max_future_s`` ahead are
 dropped (reason "future"); the other cameras' batches are untouched either way.
@@ -182,6 +184,10 @@ class Feeder:
             wall, now = batch.t, self._now
         else:
             wall = float(arrival)
+            if not self._active(wall):  # nobody feeds the site clock now: this batch sets it
+                self._offset = math.nan
+                if camera in self.cameras:
+                    self.cameras[camera].newest_t = -math.inf
             now = self.clock(wall)
         if math.isfinite(now) and batch.t > now + p.max_future_s:
             self.ahead[camera] = batch.t - now

@@ -127,3 +127,19 @@ def test_a_silent_camera_is_no_longer_waited_for() -> None:
     t = 2.0  # b has been silent for more than silent_s
     f.push(_batch("a", 100, t), "a", arrival=t)
     assert [b.seq for b in f.ready(f.clock(t))[0]] == [100]
+
+
+def test_cameras_that_all_stall_and_resume_behind_are_not_late_for_good() -> None:
+    """Both edges stall 4.7 s after their first frame (a slow start) and resume behind, played
+    at half speed: the site clock is set again by the first batch after the silence."""
+    f = Feeder(FeederParams())
+    for cam in ("a", "b"):
+        assert f.push(_batch(cam, 0, 0.0), cam, arrival=0.0) is None
+    f.ready(f.clock(0.0))
+    kept = []
+    for k in range(1, 60):
+        wall = 4.7 + 2.0 * k * PERIOD  # half speed: two wall frames per capture frame
+        for cam in ("a", "b"):
+            kept.append(f.push(_batch(cam, k, k * PERIOD), cam, arrival=wall))
+        f.ready(f.clock(wall))
+    assert kept == [None] * len(kept) and f.to_history == {} and f.drops == {}

@@ -27,14 +27,16 @@ zenoh:
   reconnect_ms: 250               # clients retry the router this often (back this soon after it returns)
 
 map:                              # needed where the scorer runs; a camera host may leave it out
-                                  # (or lack its file: its edge then runs without the map)
+                                  # (or lack its file: its edge then runs without the map and
+                                  # its hidden-foot test, and its foot points differ)
   path: maps/example.yaml         # ROS map_server YAML + PGM; shared with the robot's Nav2
   margin_m: 2.0                   # coordinates further outside the map are invalid input
 
 start_at: null                    # wall-clock time (Unix seconds or ISO 8601 with a zone, e.g.
                                   # 2026-12-16T23:00:00Z) at which every paced file source plays
                                   # its first frame: recordings replay in step on several hosts;
-                                  # a late or restarted edge skips to the frame due (edge --start-at)
+                                  # a late or restarted edge skips to the frame due (edge --start-at);
+                                  # once playing, no frame is skipped (status: behind_s)
 
 cameras:                          # one entry per camera; `darkpath edge --camera <name>`
   cam0:

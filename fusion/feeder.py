@@ -15,14 +15,12 @@ buffered batches that no camera can still precede:
 
 The site clock (``clock``) maps the caller's arrival times to capture time: per camera its
 newest capture time plus the time since that batch arrived, and of those the low median over
-the cameras heard within ``silent_s``. A camera whose clock jumps ahead therefore never leads
+the cameras heard within ``silent_s``; when none was (every edge stalled, say while it starts,
+or the site was idle), the next batch sets it again, so a site whose cameras all fell behind
+together is not judged late for good. A camera whose clock jumps ahead therefore never leads
 it: its batches more than ``AHEAD_S`` ahead are held until the site clock reaches them and the
 camera is flagged (``ahead``: its lead, seconds), those more than ``max_future_s`` ahead are
-dropped (reason "future"); the other cameras' batches are untouched either way. When no
-camera was heard within ``silent_s`` (every edge stalled, say at its start, or the site was
-idle) the clock is set again: within ``silent_s`` after, each camera's next batch sets its own
-offset however late it looks (up to ``max_future_s - AHEAD_S``: the others are then held, not
-dropped), so edges that stalled together and came back apart are waited for, not judged late.
+dropped (reason "future"); the other cameras' batches are untouched either way.
 
 Late batches (an outage's backlog, a camera far behind): one older than ``max_batch_age_s``
 behind the site clock is too old for the filters but not for the tracks' past, so it is kept
@@ -156,8 +154,6 @@ class Feeder:
         self._offset = math.nan  # site clock minus the caller's time, at the last check
         self._now = -math.inf  # newest site clock given to ready
         self._clock_wall = math.nan  # the caller's time of the last clock reading
-        self._rejoin: set[str] = set()  # cameras that may set their offset after a reset
-        self._rejoin_until = -math.inf
 
     def _active(self, wall: float) -> list[_Camera]:
         s = self.params.silent_s
@@ -188,12 +184,11 @@ class Feeder:
             wall, now = batch.t, self._now
         else:
             wall = float(arrival)
-            if not self._active(wall):  # nobody feeds the site clock now: it is set again
+            if not self._active(wall):  # nobody feeds the site clock now: this batch sets it
                 self._offset = math.nan
-                self._rejoin, self._rejoin_until = {*self.cameras, camera}, wall + p.silent_s
+                if camera in self.cameras:
+                    self.cameras[camera].newest_t = -math.inf
             now = self.clock(wall)
-        rejoin = (camera in self._rejoin and wall <= self._rejoin_until
-                  and not batch.t < now - (p.max_future_s - AHEAD_S))
         if math.isfinite(now) and batch.t > now + p.max_future_s:
             self.ahead[camera] = batch.t - now
             return self._drop(camera, "future")
@@ -212,10 +207,7 @@ class Feeder:
             return self._drop(camera, "overflow")
         if cam.duplicate(batch.epoch, batch.seq):
             return self._drop(camera, "duplicate")
-        if rejoin:
-            self._rejoin.discard(camera)
-            cam.newest_t = -math.inf  # its offset is set by this batch
-        elif math.isfinite(now) and batch.t < now - p.max_batch_age_s:
+        if math.isfinite(now) and batch.t < now - p.max_batch_age_s:
             self.late.append(batch)
             self.to_history[camera] += 1
             return None

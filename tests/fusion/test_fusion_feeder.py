@@ -143,31 +143,3 @@ def test_cameras_that_all_stall_and_resume_behind_are_not_late_for_good() -> Non
             kept.append(f.push(_batch(cam, k, k * PERIOD), cam, arrival=wall))
         f.ready(f.clock(wall))
     assert kept == [None] * len(kept) and f.to_history == {} and f.drops == {}
-
-
-def test_edges_that_stall_together_and_come_back_apart_are_waited_for() -> None:
-    """Both edges stall after frame 39 (a slow end of training); a is back 4.8 s later and
-    races to catch up, b 0.9 s after a: b sets its own offset, a is held for it, and nothing
-    goes to history (138 of b's went there when only the first camera back set the clock)."""
-    f = Feeder(FeederParams())
-    for k in range(40):
-        for cam in ("a", "b"):
-            assert f.push(_batch(cam, k, k * PERIOD), cam, arrival=k * PERIOD) is None
-        f.ready(f.clock(k * PERIOD))
-    stall = 39 * PERIOD
-    arrivals = []
-    for cam, back, work in (("a", 4.8, 0.02), ("b", 5.7, 0.04)):
-        w = stall + back
-        for k in range(40, 300):
-            w = max(k * PERIOD, w + work)  # catching up, then on time
-            arrivals.append((w, cam, k))
-    released = []
-    for w, cam, k in sorted(arrivals):
-        assert f.push(_batch(cam, k, k * PERIOD), cam, arrival=w) is None
-        released += f.ready(f.clock(w))[0]
-    assert f.to_history == {} and f.drops == {} and len(released) >= 500
-    newest = np.maximum.accumulate([b.t for b in released])
-    behind = [b for b, n in zip(released, newest, strict=True) if b.t < n]
-    # only what b sent before it reached what a had already been released up to (a's lead of
-    # 0.9 s at 50 fps); then a is held for b and everything comes in capture-time order
-    assert {b.camera for b in behind} == {"b"} and len(behind) <= 60, len(behind)

@@ -20,7 +20,12 @@ or the site was idle), the next batch sets it again, so a site whose cameras all
 together is not judged late for good. A camera whose clock jumps ahead therefore never leads
 it: its batches more than ``AHEAD_S`` ahead are held until the site clock reaches them and the
 camera is flagged (``ahead``: its lead, seconds), those more than ``max_future_s`` ahead are
-dropped (reason "future"); the other cameras' batches are untouched either way.
+dropped (reason "future"); the other cameras' batches are untouched either way. When no
+camera was heard within ``silent_s`` (every edge stalled, say at its start, or the site was
+idle) the clock is set again by the next batch, and for ``silent_s`` the cameras silent
+through it are waited for: each one's next batch sets its own offset however late it looks (up
+to ``max_future_s - AHEAD_S``: the others are then held, not dropped), so edges that stalled
+together and come back apart are processed in capture-time order, not judged late.
 
 Late batches (an outage's backlog, a camera far behind): one older than ``max_batch_age_s``
 behind the site clock is too old for the filters but not for the tracks' past, so it is kept
@@ -154,6 +159,8 @@ class Feeder:
         self._offset = math.nan  # site clock minus the caller's time, at the last check
         self._now = -math.inf  # newest site clock given to ready
         self._clock_wall = math.nan  # the caller's time of the last clock reading
+        self._rejoin: set[str] = set()  # silent through the last reset of the clock
+        self._rejoin_until = -math.inf
 
     def _active(self, wall: float) -> list[_Camera]:
         s = self.params.silent_s
@@ -184,11 +191,12 @@ class Feeder:
             wall, now = batch.t, self._now
         else:
             wall = float(arrival)
-            if not self._active(wall):  # nobody feeds the site clock now: this batch sets it
+            if not self._active(wall):  # nobody feeds the site clock now: it is set again
                 self._offset = math.nan
-                if camera in self.cameras:
-                    self.cameras[camera].newest_t = -math.inf
+                self._rejoin, self._rejoin_until = {*self.cameras, camera}, wall + p.silent_s
             now = self.clock(wall)
+        rejoin = (camera in self._rejoin and wall <= self._rejoin_until
+                  and not batch.t < now - (p.max_future_s - AHEAD_S))
         if math.isfinite(now) and batch.t > now + p.max_future_s:
             self.ahead[camera] = batch.t - now
             return self._drop(camera, "future")
@@ -207,7 +215,11 @@ class Feeder:
             return self._drop(camera, "overflow")
         if cam.duplicate(batch.epoch, batch.seq):
             return self._drop(camera, "duplicate")
-        if math.isfinite(now) and batch.t < now - p.max_batch_age_s:
+        if rejoin:
+            self._rejoin.discard(camera)
+            cam.newest_t = -math.inf  # its offset is set by this batch
+            self._clock_wall = math.nan  # and the clock read again with it
+        elif math.isfinite(now) and batch.t < now - p.max_batch_age_s:
             self.late.append(batch)
             self.to_history[camera] += 1
             return None
@@ -227,6 +239,9 @@ class Feeder:
         cut = math.inf
         for c in self._active(wall):
             cut = min(cut, max(c.next_due(), now - c.wait(self.params.max_wait_s)))
+        if wall <= self._rejoin_until:
+            for name in self._rejoin:
+                cut = min(cut, self.cameras[name].newest_t) if name in self.cameras else cut
         return now if cut == math.inf else cut
 
     def ready(self, now: float) -> tuple[list[Batch], float]:

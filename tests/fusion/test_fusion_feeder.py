@@ -124,9 +124,18 @@ def test_a_backlog_passes_the_rate_gate_and_a_flood_does_not() -> None:
 def test_a_silent_camera_is_no_longer_waited_for() -> None:
     f = Feeder(FeederParams(silent_s=0.5))
     _warm(f, {"a": 0.0, "b": 0.0}, 10, {"a": 0.0, "b": 0.0})
+    for k in range(10, 30):  # b falls silent, a goes on
+        t = k * PERIOD
+        f.push(_batch("a", k, t), "a", arrival=t)
+        f.ready(f.clock(t))
     t = 2.0  # b has been silent for more than silent_s
     f.push(_batch("a", 100, t), "a", arrival=t)
     assert [b.seq for b in f.ready(f.clock(t))[0]] == [100]
+    # every camera silent: the first one back waits for the other (at most silent_s)
+    t = 4.0
+    f.push(_batch("a", 101, t), "a", arrival=t)
+    assert f.ready(f.clock(t))[0] == []
+    assert [b.seq for b in f.ready(f.clock(t + 0.51))[0]] == [101]
 
 
 def test_cameras_that_all_stall_and_resume_behind_are_not_late_for_good() -> None:
@@ -143,3 +152,29 @@ def test_cameras_that_all_stall_and_resume_behind_are_not_late_for_good() -> Non
             kept.append(f.push(_batch(cam, k, k * PERIOD), cam, arrival=wall))
         f.ready(f.clock(wall))
     assert kept == [None] * len(kept) and f.to_history == {} and f.drops == {}
+
+
+def test_edges_that_stall_together_and_come_back_apart_are_waited_for() -> None:
+    """Both edges stall after frame 39 (a slow end of training); a is back 4.8 s later and
+    races to catch up, b 0.9 s after a: a is held for b, b sets its own offset, and nothing
+    goes to history (138 of b's went there when only the first camera back set the clock)."""
+    f = Feeder(FeederParams())
+    for k in range(40):
+        for cam in ("a", "b"):
+            assert f.push(_batch(cam, k, k * PERIOD), cam, arrival=k * PERIOD) is None
+        f.ready(f.clock(k * PERIOD))
+    stall = 39 * PERIOD
+    arrivals = []
+    for cam, back, work in (("a", 4.8, 0.02), ("b", 5.7, 0.04)):
+        w = stall + back
+        for k in range(40, 300):
+            w = max(k * PERIOD, w + work)  # catching up, then on time
+            arrivals.append((w, cam, k))
+    released = []
+    for w, cam, k in sorted(arrivals):
+        assert f.push(_batch(cam, k, k * PERIOD), cam, arrival=w) is None
+        released += f.ready(f.clock(w))[0]
+    assert f.to_history == {} and f.drops == {} and len(released) >= 500
+    # a was held for b: everything came out in capture-time order, as a replay
+    t = [b.t for b in released]
+    assert t == sorted(t)

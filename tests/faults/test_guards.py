@@ -1,4 +1,5 @@
-"""The pure guards: role overrides, reserved track ids, per-key rates, site bounds, validation."""
+"""The pure guards: role overrides, reserved track ids, site bounds, validation (the per-camera
+rate: tests/fusion/test_fusion_feeder.py)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,6 @@ import numpy as np
 import pytest
 
 from darkpath.bus.bounds import SiteBounds
-from darkpath.bus.rate import RateGate
 from darkpath.fusion.ids import IdReservation
 from darkpath.schemas.arrays import array_to_wire
 from darkpath.schemas.codec import DecodeError, decode
@@ -41,14 +41,6 @@ def test_track_ids_are_reserved_across_restarts(tmp_path: Path) -> None:
     assert IdReservation(path, block=100).start() == 195
     path.write_text("{corrupt")
     assert IdReservation(path).start() == 1
-
-
-def test_rate_gate_holds_each_key_to_its_rate() -> None:
-    gate = RateGate(rate_hz=10.0, burst=5.0)
-    t = np.arange(0, 2.0, 0.001)  # 1000 messages/s for 2 s on one key, 1 Hz on another
-    flood = sum(gate.admit("flood", float(x)) for x in t)
-    quiet = sum(gate.admit("quiet", float(x)) for x in t[::1000])
-    assert 20 <= flood <= 26 and quiet == 2
 
 
 def test_site_bounds() -> None:

@@ -15,9 +15,7 @@ buffered batches that no camera can still precede:
 
 The site clock (``clock``) maps the caller's arrival times to capture time: per camera its
 newest capture time plus the time since that batch arrived, and of those the low median over
-the cameras heard within ``silent_s``; when none was (every edge stalled, say while it starts,
-or the site was idle), the next batch sets it again, so a site whose cameras all fell behind
-together is not judged late for good. A camera whose clock jumps ahead therefore never leads
+the cameras heard within ``silent_s``. A camera whose clock jumps ahead therefore never leads
 it: its batches more than ``AHEAD_S`` ahead are held until the site clock reaches them and the
 camera is flagged (``ahead``: its lead, seconds), those more than ``max_future_s`` ahead are
 dropped (reason "future"); the other cameras' batches are untouched either way. When no

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import subprocess
 import sys
 import tempfile
@@ -77,9 +78,8 @@ def live(run: Path, net: Hosts, out: Path, duration: float, speed: float,
                                    out / f"{name}.log"))
             time.sleep(2.0)
         start_at = time.time() + CORE_READY_S
-        procs.append(net.popen(net.core, [*PY, "record", "--site", str(core), "--out", str(tracks),
-                                          "--duration", str(CORE_READY_S + duration + 3.0)],
-                               out / "record.log"))
+        procs.append(net.popen(net.core, [*PY, "record", "--site", str(core), "--out", str(tracks)],
+                               out / "record.log"))  # until the edges are done (a lag included)
         for i in reversed(range(len(cams))):
             argv = [*PY, "edge", "--site", str(cams[i]), "--camera", f"cam{i}", "--exit-at-end",
                     "--start-at", str(start_at)]
@@ -90,7 +90,8 @@ def live(run: Path, net: Hosts, out: Path, duration: float, speed: float,
         with open(out / "status.json", "wb") as fh:  # what each service counted, for the record
             subprocess.run(["ip", "netns", "exec", net.core, *PY, "status", "--site", str(core),
                             "--json"], stdout=fh, stderr=subprocess.STDOUT, timeout=60, cwd=ROOT)
-        procs[2].wait(CORE_READY_S + duration + 60)
+        procs[2].send_signal(signal.SIGTERM)
+        procs[2].wait(30)
         return tracks
     finally:
         stop(procs)

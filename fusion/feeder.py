@@ -20,10 +20,11 @@ it: its batches more than ``AHEAD_S`` ahead are held until the site clock reache
 camera is flagged (``ahead``: its lead, seconds), those more than ``max_future_s`` ahead are
 dropped (reason "future"); the other cameras' batches are untouched either way. When no
 camera was heard within ``silent_s`` (every edge stalled, say at its start, or the site was
-idle) the clock is set again by the next batch, and for ``silent_s`` the cameras silent
-through it are waited for: each one's next batch sets its own offset however late it looks (up
-to ``max_future_s - AHEAD_S``: the others are then held, not dropped), so edges that stalled
-together and come back apart are processed in capture-time order, not judged late.
+idle) the clock is set again by the next batch, and for ``max_batch_age_s`` (later its
+batches would be too old for the filters anyway) the cameras silent through it are waited for:
+each one's next batch sets its own offset however late it looks (up to ``max_future_s -
+AHEAD_S``: the others are then held, not dropped), so edges that stalled together and come
+back apart are processed in capture-time order, not judged late.
 
 Late batches (an outage's backlog, a camera far behind): one older than ``max_batch_age_s``
 behind the site clock is too old for the filters but not for the tracks' past, so it is kept
@@ -191,7 +192,7 @@ class Feeder:
             wall = float(arrival)
             if not self._active(wall):  # nobody feeds the site clock now: it is set again
                 self._offset = math.nan
-                self._rejoin, self._rejoin_until = {*self.cameras, camera}, wall + p.silent_s
+                self._rejoin, self._rejoin_until = {*self.cameras, camera}, wall + p.max_batch_age_s
             now = self.clock(wall)
         rejoin = (camera in self._rejoin and wall <= self._rejoin_until
                   and not batch.t < now - (p.max_future_s - AHEAD_S))
@@ -222,6 +223,8 @@ class Feeder:
             self.to_history[camera] += 1
             return None
         cam.learn(batch.t, wall, (now - batch.t) if arrival is not None and math.isfinite(now) else 0.0)
+        if arrival is not None and math.isnan(self._offset):  # the clock set again, by this one
+            self._offset = cam.newest_t - cam.arrival
         self.pending.append(batch)
         return None
 

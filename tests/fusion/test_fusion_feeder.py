@@ -131,11 +131,11 @@ def test_a_silent_camera_is_no_longer_waited_for() -> None:
     t = 2.0  # b has been silent for more than silent_s
     f.push(_batch("a", 100, t), "a", arrival=t)
     assert [b.seq for b in f.ready(f.clock(t))[0]] == [100]
-    # every camera silent: the first one back waits for the other (at most silent_s)
+    # every camera silent: the first one back waits for the other (at most max_batch_age_s)
     t = 4.0
     f.push(_batch("a", 101, t), "a", arrival=t)
-    assert f.ready(f.clock(t))[0] == []
-    assert [b.seq for b in f.ready(f.clock(t + 0.51))[0]] == [101]
+    assert f.ready(f.clock(t + 1.9))[0] == []
+    assert [b.seq for b in f.ready(f.clock(t + 2.01))[0]] == [101]
 
 
 def test_cameras_that_all_stall_and_resume_behind_are_not_late_for_good() -> None:

@@ -25,7 +25,7 @@ from darkpath.bus.bounds import site_bounds
 from darkpath.bus.service import Service
 from darkpath.fusion.configure import tracker_from_site
 from darkpath.fusion.ids import IdReservation
-from darkpath.fusion.tracker import UnknownTrackError
+from darkpath.fusion.tracker import TrackTable, UnknownTrackError
 from darkpath.fusion.wire import track_set
 from darkpath.schemas import keys
 from darkpath.schemas.codec import encode
@@ -86,7 +86,8 @@ class FusionService(Service):
 
     def run_cycle(self) -> None:
         """One tracker cycle at the site clock's now; publish when the tracks changed (or
-        nothing went out for IDLE_S)."""
+        nothing went out for IDLE_S), and the set of every frame the cycle ended before its
+        last (batches that came in a burst), so a recorder misses no frame."""
         wall = time.monotonic()
         now = self.tracker.feeder.clock(wall)
         if not np.isfinite(now):
@@ -94,8 +95,7 @@ class FusionService(Service):
         before = self.tracker.table()
         t0 = time.perf_counter()
         try:
-            table = self.tracker.cycle(now)
-            ts = track_set(self.site.site, self.seq + 1, table, self.epoch)
+            table = self.tracker.cycle(now, on_frame=self.publish)
         except Exception:  # one bad cycle must not end the service; the next may be fine
             self.count("cycle_errors")
             if self.counters["cycle_errors"] == 1:
@@ -105,10 +105,13 @@ class FusionService(Service):
         self._wake.set()
         if table is before and wall - self._published < IDLE_S:
             return
-        self._published = wall
+        self.publish(table)
+
+    def publish(self, table: TrackTable) -> None:
+        self._published = time.monotonic()
         self.ids.ensure(self.tracker.next_id)
         self.seq += 1
-        self.last_set = ts
+        self.last_set = track_set(self.site.site, self.seq, table, self.epoch)
         self.tracks_pub.put(encode(self.last_set))
         self.count("out.tracks")
 

@@ -29,6 +29,7 @@ before its first sample, and the first table in which it is reported hands them 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -142,8 +143,10 @@ class Tracker:
         c["batches_accepted"] += 1
         return True
 
-    def cycle(self, now: float) -> TrackTable:
-        """Process the batches complete at site clock ``now``; return the track set."""
+    def cycle(self, now: float, on_frame: Callable[[TrackTable], None] | None = None) -> TrackTable:
+        """Process the batches complete at site clock ``now``; return the track set.
+        ``on_frame`` is given the track set at each frame end before the last, when batches of
+        several frames were ready at once."""
         now = float(now)
         if not math.isfinite(now):
             raise FusionInputError(f"now must be finite, got {now}")
@@ -168,6 +171,8 @@ class Tracker:
             if new_frame:
                 self._end_frame(frame)
                 self._frame = self._open_frame(ready[k].t)
+                if on_frame is not None and k > 0:  # a frame of this cycle's batches ended
+                    on_frame(self._make_table())
         self._close_frame(cutoff)
         self._table = self._make_table()
         return self._table

@@ -262,3 +262,21 @@ def test_an_outage_backlog_refines_the_history_it_missed() -> None:
     # refined toward a's 0 by spread² / (spread² + σ_m²): a compact filter moves a little
     assert np.all(y1 < y0 - 0.02), (y0, y1)
     assert np.all(y1 > 0.0)
+
+
+def test_a_burst_of_frames_hands_on_the_track_set_of_each() -> None:
+    """Batches of several frames ready in one cycle (an edge catching up): ``on_frame`` gets
+    the set at each frame end but the last, so every frame's update is seen by someone
+    publishing the sets; one frame per cycle calls it never."""
+    tr = Tracker(TrackerParams(filter=FilterParams(seed=0)))
+    fps = 15.0
+    for k in range(30):
+        t = k / fps
+        tr.push("a", k, t, np.array([[0.8 * t, 0.0]]))
+        tr.cycle(t + 0.001, on_frame=lambda _t: pytest.fail("one frame per cycle"))
+    seen: list[float] = []
+    for k in range(30, 36):  # six frames at once
+        tr.push("a", k, k / fps, np.array([[0.8 * k / fps, 0.0]]))
+    last = tr.cycle(35 / fps + 0.001, on_frame=lambda table: seen.append(float(table.last_update.max())))
+    assert seen == pytest.approx([k / fps for k in range(30, 35)])
+    assert float(last.last_update.max()) == pytest.approx(35 / fps)

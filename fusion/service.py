@@ -5,7 +5,8 @@ arrival time. The cycle is driven by events, not a clock: after every burst of b
 when the wait for a late camera runs out (``Tracker.due``), the tracker processes what the
 feeder releases (a frame as soon as every camera expected for its capture time has delivered,
 fusion/feeder.py) and, when that changed the tracks, the TrackSet goes out on
-``darkpath/<site>/tracks``; with no input it still goes out every ``IDLE_S``. The queryable
+``darkpath/<site>/tracks`` (one per frame when a burst of batches ended several); with no
+input it still goes out every ``IDLE_S``. The queryable
 ``darkpath/<site>/tracks/**`` answers the current set (or ``tracks/<id>``), with
 ``history=N`` and ``particles=1``.
 

@@ -5,15 +5,17 @@
 RUN_DIR is a simulator run (`darkpath sim experiment`: site.yaml, cam*.avi, truth.csv). Per
 repeat (as root; tests/multihost/netns.py): a core namespace runs `darkpath router`, `darkpath
 fusion` and `darkpath record`; camera host i runs `darkpath edge` on camera i from a site file
-naming only that camera; every edge gets the same `--start-at` a few seconds ahead (and `--speed`), started
-camera 1 first and camera 0 a second later (start order must not matter). The recorded tracks
-and `darkpath replay`'s are scored against truth.csv with `darkpath evaluate` (MOTA, IDF1).
+naming only that camera (and the map, for the hidden-foot test); every edge gets the same
+`--start-at` a few seconds ahead (and `--speed`), started camera 1 first and camera 0 a second
+later (start order must not matter). The recorded tracks and `darkpath replay`'s are scored
+against truth.csv with `darkpath evaluate` (MOTA, IDF1).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import signal
 import subprocess
 import sys
 import tempfile
@@ -39,8 +41,8 @@ def host_files(run: Path, net: Hosts, out: Path, speed: float) -> tuple[Path, li
     data = yaml.safe_load((run / "site.yaml").read_text())
     ep = f"tcp/{net.core_ip}:{PORT}"
     cams = data.pop("cameras")
-    core = dict(data, zenoh={"connect": [ep], "router_listen": [ep]},
-                map={"path": str((run / data["map"]["path"]).resolve())},
+    site_map = {"path": str((run / data["map"]["path"]).resolve())}
+    core = dict(data, zenoh={"connect": [ep], "router_listen": [ep]}, map=site_map,
                 robot={"enabled": False})
     out.mkdir(parents=True, exist_ok=True)
     (out / "core.yaml").write_text(yaml.safe_dump(core, sort_keys=False))
@@ -49,8 +51,10 @@ def host_files(run: Path, net: Hosts, out: Path, speed: float) -> tuple[Path, li
         cam = dict(cam, source=str((run / cam["source"]).resolve()), pace=True, loop=False,
                    speed=speed)
         f = out / f"{name}.yaml"
+        # the map too: without it an edge has no hidden-foot test (edge/occluders.py) and its
+        # blobs differ from replay's
         f.write_text(yaml.safe_dump({"site": data["site"], "zenoh": {"connect": [ep]},
-                                     "cameras": {name: cam}}, sort_keys=False))
+                                     "map": site_map, "cameras": {name: cam}}, sort_keys=False))
         files.append(f)
     return out / "core.yaml", files
 
@@ -74,15 +78,20 @@ def live(run: Path, net: Hosts, out: Path, duration: float, speed: float,
                                    out / f"{name}.log"))
             time.sleep(2.0)
         start_at = time.time() + CORE_READY_S
-        procs.append(net.popen(net.core, [*PY, "record", "--site", str(core), "--out", str(tracks),
-                                          "--duration", str(CORE_READY_S + duration + 3.0)],
-                               out / "record.log"))
+        procs.append(net.popen(net.core, [*PY, "record", "--site", str(core), "--out", str(tracks)],
+                               out / "record.log"))  # until the edges are done (a lag included)
         for i in reversed(range(len(cams))):
             argv = [*PY, "edge", "--site", str(cams[i]), "--camera", f"cam{i}", "--exit-at-end",
                     "--start-at", str(start_at)]
             procs.append(net.popen(net.core if one_host else net.cams[i], argv, out / f"cam{i}.log"))
             time.sleep(1.0)
-        procs[2].wait(CORE_READY_S + duration + 60)
+        for p in procs[3:]:
+            p.wait(CORE_READY_S + duration + 60)
+        with open(out / "status.json", "wb") as fh:  # what each service counted, for the record
+            subprocess.run(["ip", "netns", "exec", net.core, *PY, "status", "--site", str(core),
+                            "--json"], stdout=fh, stderr=subprocess.STDOUT, timeout=60, cwd=ROOT)
+        procs[2].send_signal(signal.SIGTERM)
+        procs[2].wait(30)
         return tracks
     finally:
         stop(procs)

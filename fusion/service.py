@@ -5,7 +5,8 @@ arrival time. The cycle is driven by events, not a clock: after every burst of b
 when the wait for a late camera runs out (``Tracker.due``), the tracker processes what the
 feeder releases (a frame as soon as every camera expected for its capture time has delivered,
 fusion/feeder.py) and, when that changed the tracks, the TrackSet goes out on
-``darkpath/<site>/tracks``; with no input it still goes out every ``IDLE_S``. The queryable
+``darkpath/<site>/tracks`` (one per frame when a burst of batches ended several); with no
+input it still goes out every ``IDLE_S``. The queryable
 ``darkpath/<site>/tracks/**`` answers the current set (or ``tracks/<id>``), with
 ``history=N`` and ``particles=1``.
 
@@ -22,11 +23,10 @@ import numpy as np
 import zenoh
 
 from darkpath.bus.bounds import site_bounds
-from darkpath.bus.rate import RateGate
 from darkpath.bus.service import Service
 from darkpath.fusion.configure import tracker_from_site
 from darkpath.fusion.ids import IdReservation
-from darkpath.fusion.tracker import UnknownTrackError
+from darkpath.fusion.tracker import TrackTable, UnknownTrackError
 from darkpath.fusion.wire import track_set
 from darkpath.schemas import keys
 from darkpath.schemas.codec import encode
@@ -43,10 +43,6 @@ class FusionService(Service):
     async def setup(self) -> None:
         self.tracker = tracker_from_site(self.site)
         self.bounds = site_bounds(self.site)
-        hz = self.site.fusion.feeder.max_camera_hz
-        self.rate = RateGate(hz, burst=hz)
-        # a file played as fast as it decodes is meant to: its camera is not held to the rate
-        self.unpaced = {n for n, c in self.site.cameras.items() if c.is_file_source and not c.pace}
         assert self.site.state_dir is not None
         self.ids = IdReservation(self.site.state_dir / f"fusion-{self.instance}.ids.json")
         self.tracker.resume_ids(self.ids.start())
@@ -87,13 +83,12 @@ class FusionService(Service):
             return "wrong_site"
         if batch.camera != keys.camera_of_blobs_key(key):
             return "camera_not_its_key"
-        if batch.camera not in self.unpaced and not self.rate.admit(batch.camera, time.monotonic()):
-            return "over_rate"
         return None
 
     def run_cycle(self) -> None:
         """One tracker cycle at the site clock's now; publish when the tracks changed (or
-        nothing went out for IDLE_S)."""
+        nothing went out for IDLE_S), and the set of every frame the cycle ended before its
+        last (batches that came in a burst), so a recorder misses no frame."""
         wall = time.monotonic()
         now = self.tracker.feeder.clock(wall)
         if not np.isfinite(now):
@@ -101,8 +96,7 @@ class FusionService(Service):
         before = self.tracker.table()
         t0 = time.perf_counter()
         try:
-            table = self.tracker.cycle(now)
-            ts = track_set(self.site.site, self.seq + 1, table, self.epoch)
+            table = self.tracker.cycle(now, on_frame=self.publish)
         except Exception:  # one bad cycle must not end the service; the next may be fine
             self.count("cycle_errors")
             if self.counters["cycle_errors"] == 1:
@@ -112,10 +106,13 @@ class FusionService(Service):
         self._wake.set()
         if table is before and wall - self._published < IDLE_S:
             return
-        self._published = wall
+        self.publish(table)
+
+    def publish(self, table: TrackTable) -> None:
+        self._published = time.monotonic()
         self.ids.ensure(self.tracker.next_id)
         self.seq += 1
-        self.last_set = ts
+        self.last_set = track_set(self.site.site, self.seq, table, self.epoch)
         self.tracks_pub.put(encode(self.last_set))
         self.count("out.tracks")
 
@@ -175,5 +172,6 @@ class FusionService(Service):
         feeder = self.tracker.feeder
         for cam, drops in feeder.drops.items():
             msg.counters.update({f"tracker.{cam}.{why}": n for why, n in drops.items()})
+        msg.counters.update({f"tracker.{cam}.to_history": n for cam, n in feeder.to_history.items()})
         msg.counters.update({f"tracker.{cam}.ahead_ms": round(1e3 * s) for cam, s in feeder.ahead.items()})
         return msg

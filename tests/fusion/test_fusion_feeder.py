@@ -89,18 +89,92 @@ def test_duplicates_are_per_camera_and_epoch_and_a_new_epoch_is_taken_at_once() 
 
 
 def test_late_and_overflow_are_counted_per_camera() -> None:
-    f = Feeder(FeederParams(max_batch_age_s=1.0, max_pending=3))
+    f = Feeder(FeederParams(max_batch_age_s=1.0, max_late_s=5.0, max_pending=3))
     f.ready(10.0)
-    assert f.push(_batch("a", 0, 8.5), "a") == "late"
+    assert f.push(_batch("a", 0, 4.5), "a") == "late"
+    assert f.push(_batch("a", 1, 8.5), "a") is None  # too old for the filters, kept for history
+    assert f.ready(10.0)[0] == [] and [b.seq for b in f.take_late()] == [1] and f.take_late() == []
+    assert f.to_history == {"a": 1}
     for k in range(3):
         assert f.push(_batch("b", k, 10.0 + 0.1 * k), "b") is None
     assert f.push(_batch("b", 3, 10.5), "b") == "overflow"
     assert dict(f.drops["a"]) == {"late": 1} and dict(f.drops["b"]) == {"overflow": 1}
 
 
+def test_a_backlog_passes_the_rate_gate_and_a_flood_does_not() -> None:
+    """The rate is per second of capture time: 5 s of a 15 fps camera's backlog arriving in
+    one burst (after its newest batch) is all kept; a flood stamped with the arrival time, or
+    one capture time over and over, is held to max_camera_hz."""
+    f = Feeder(FeederParams(max_camera_hz=20.0))
+    t = _warm(f, {"a": 0.0, "b": 0.0}, 30, {"a": 0.001, "b": 0.001})
+    back = t + 5.0
+    for cam in ("a", "b"):
+        assert f.push(_batch(cam, 1000, back), cam, arrival=back) is None
+    kept = [f.push(_batch("a", 30 + k, t + k * PERIOD), "a", arrival=back + 0.001) is None
+            for k in range(1, 75)]
+    assert all(kept) and "a" not in f.drops
+    assert len(f.take_late()) == 74 - 30 + 1  # older than max_batch_age_s (2 s): to history
+    flood = [f.push(_batch("b", 2000 + k, back + 0.1 + k * 1e-4), "b", arrival=back + 0.1 + k * 1e-4)
+             for k in range(2000)]  # 2000 batches in 0.2 s
+    assert 19 <= flood.count(None) <= 40 and f.drops["b"]["over_rate"] == flood.count("over_rate")
+    same = [f.push(_batch("a", 5000 + k, back + 0.5), "a", arrival=back + 0.5) for k in range(100)]
+    assert same.count(None) <= 20 and f.drops["a"]["over_rate"] >= 80
+
+
 def test_a_silent_camera_is_no_longer_waited_for() -> None:
     f = Feeder(FeederParams(silent_s=0.5))
     _warm(f, {"a": 0.0, "b": 0.0}, 10, {"a": 0.0, "b": 0.0})
+    for k in range(10, 30):  # b falls silent, a goes on
+        t = k * PERIOD
+        f.push(_batch("a", k, t), "a", arrival=t)
+        f.ready(f.clock(t))
     t = 2.0  # b has been silent for more than silent_s
     f.push(_batch("a", 100, t), "a", arrival=t)
     assert [b.seq for b in f.ready(f.clock(t))[0]] == [100]
+    # every camera silent: the first one back waits for the other (at most max_batch_age_s)
+    t = 4.0
+    f.push(_batch("a", 101, t), "a", arrival=t)
+    assert f.ready(f.clock(t + 1.9))[0] == []
+    assert [b.seq for b in f.ready(f.clock(t + 2.01))[0]] == [101]
+
+
+def test_cameras_that_all_stall_and_resume_behind_are_not_late_for_good() -> None:
+    """Both edges stall 4.7 s after their first frame (a slow start) and resume behind, played
+    at half speed: the site clock is set again by the first batch after the silence."""
+    f = Feeder(FeederParams())
+    for cam in ("a", "b"):
+        assert f.push(_batch(cam, 0, 0.0), cam, arrival=0.0) is None
+    f.ready(f.clock(0.0))
+    kept = []
+    for k in range(1, 60):
+        wall = 4.7 + 2.0 * k * PERIOD  # half speed: two wall frames per capture frame
+        for cam in ("a", "b"):
+            kept.append(f.push(_batch(cam, k, k * PERIOD), cam, arrival=wall))
+        f.ready(f.clock(wall))
+    assert kept == [None] * len(kept) and f.to_history == {} and f.drops == {}
+
+
+def test_edges_that_stall_together_and_come_back_apart_are_waited_for() -> None:
+    """Both edges stall after frame 39 (a slow end of training); a is back 4.8 s later and
+    races to catch up, b 0.9 s after a: a is held for b, b sets its own offset, and nothing
+    goes to history (138 of b's went there when only the first camera back set the clock)."""
+    f = Feeder(FeederParams())
+    for k in range(40):
+        for cam in ("a", "b"):
+            assert f.push(_batch(cam, k, k * PERIOD), cam, arrival=k * PERIOD) is None
+        f.ready(f.clock(k * PERIOD))
+    stall = 39 * PERIOD
+    arrivals = []
+    for cam, back, work in (("a", 4.8, 0.02), ("b", 5.7, 0.04)):
+        w = stall + back
+        for k in range(40, 300):
+            w = max(k * PERIOD, w + work)  # catching up, then on time
+            arrivals.append((w, cam, k))
+    released = []
+    for w, cam, k in sorted(arrivals):
+        assert f.push(_batch(cam, k, k * PERIOD), cam, arrival=w) is None
+        released += f.ready(f.clock(w))[0]
+    assert f.to_history == {} and f.drops == {} and len(released) >= 500
+    # a was held for b: everything came out in capture-time order, as a replay
+    t = [b.t for b in released]
+    assert t == sorted(t)

@@ -167,8 +167,11 @@ def _attends(floor: _Floor, guard: _Walker, xy: np.ndarray, walls: bool) -> bool
         return False
     if not walls:
         return True
-    vis, _ = sentry_proximity_pairs(floor.grid, guard.xy[None], np.array([guard.heading]),
-                                    xy[None])
+    eye = guard.xy  # the walls' push can leave him a hair inside an obstacle cell
+    rc = floor.grid.world_to_cell(eye[None])[0]
+    if not floor.grid.free[rc[0], rc[1]]:
+        eye = nearest_free(floor.grid, eye)
+    vis, _ = sentry_proximity_pairs(floor.grid, eye[None], np.array([guard.heading]), xy[None])
     return bool(vis[0])
 
 

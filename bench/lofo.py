@@ -1,0 +1,138 @@
+"""Leave-one-family-out choice of the covert score's cues over three behaviour families:
+plan and dash (sim.experiment.FAMILIES, arena runs of `bench/cross_family.py`) and social
+(sim.social, the runs `bench/held_out.py` writes, scored through `darkpath score`).
+
+For each family F left out: every subset (1 to --max-k, 4) of a shortlist of cues with the unit model
+(scorer.classifier), its standardisation fitted on the other two families' runs pooled, is
+scored by the worse of the two training families' mean AUC over their groups (a group: one
+seed of plan or dash, one map × scenario × seed of social); the best subset is then scored on
+F (mean ± std, min over F's groups), beside the current default cues fitted the same way and
+the current default prior itself.
+
+    python bench/lofo.py --runs /tmp/xf --seeds 0,1,2,3,4 --social /tmp/held0,/tmp/held1
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from darkpath.commands.experiment import family_sets
+from darkpath.scorer.classifier import (
+    COVERT_DIRECTION,
+    DEFAULT_FEATURES,
+    DEFAULT_L2,
+    Calibration,
+    calibrate,
+    feature_matrix,
+)
+from darkpath.scorer.experiment import roc_auc
+
+SHORTLIST = ("cover_stop_fraction", "open_stop_fraction", "cover_fraction",
+             "watched_stop_contrast", "gaze_contingency", "mean_visibility_quantile",
+             "relative_exposure", "stops_per_min", "hidden_stop_fraction",
+             "time_in_view_fraction", "mean_sentry_proximity", "mean_general_visibility",
+             "dark_path_conformity", "slow_fraction", "stopped_fraction")
+
+COLUMNS = tuple(dict.fromkeys(SHORTLIST + DEFAULT_FEATURES))
+Group = tuple[np.ndarray, np.ndarray]  # (N, len(COLUMNS)) metrics, (N,) covert
+
+
+def group(metrics: list[dict], covert: np.ndarray) -> Group:
+    return feature_matrix(metrics, COLUMNS), covert
+
+
+def cols(feats: tuple[str, ...]) -> list[int]:
+    return [COLUMNS.index(f) for f in feats]
+
+
+def social_groups(dirs: list[Path]) -> dict[str, Group]:
+    """{map-scenario@dir: (metrics, covert labels)} of `darkpath score` on each held_out.py
+    scenario folder (the user's path; the score's JSON carries every metric)."""
+    out = {}
+    for root in dirs:
+        for d in sorted(p for p in root.iterdir() if (p / "tracks.csv").is_file()):
+            res = subprocess.run([sys.executable, "-m", "darkpath", "score", "--map",
+                                  str(d / "map.yaml"), "--tracks", str(d / "tracks.csv")],
+                                 capture_output=True, text=True, env=os.environ.copy(), check=True)
+            labels = {int(k): v for k, v in json.loads((d / "labels.json").read_text()).items()}
+            rows = [r for r in json.loads(res.stdout)["tracks"] if r["track_id"] in labels
+                    and r["covert_score"] is not None]
+            out[f"{d.name}@{root.name}"] = group([r["metrics"] for r in rows], np.array(
+                [labels[r["track_id"]] == "covert" for r in rows]))
+    return out
+
+
+def group_aucs(cal: Calibration, groups: dict[str, Group]) -> np.ndarray:
+    c = cols(cal.features)
+    return np.array([roc_auc(cal.logits(x[:, c]), y) for x, y in groups.values()])
+
+
+def fit(feats: tuple[str, ...], fams: dict[str, dict[str, Group]], model: str) -> Calibration:
+    x = np.vstack([x for g in fams.values() for x, _ in g.values()])
+    y = np.concatenate([y for g in fams.values() for _, y in g.values()])
+    return calibrate(x[:, cols(feats)], y, feats, DEFAULT_L2, model=model)
+
+
+def fmt(a: np.ndarray) -> str:
+    return f"{a.mean():.3f} ± {a.std():.3f} (min {a.min():.3f})"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", required=True, help="plan/dash run folders (bench/cross_family.py)")
+    ap.add_argument("--seeds", default="0,1,2,3,4")
+    ap.add_argument("--n", type=int, default=16)
+    ap.add_argument("--social", required=True, help="comma-separated bench/held_out.py --out folders")
+    ap.add_argument("--model", default="unit", choices=("unit", "logistic"))
+    ap.add_argument("--max-k", type=int, default=4, help="largest subset tried")
+    a = ap.parse_args()
+    seeds = tuple(int(s) for s in a.seeds.split(","))
+    sets = family_sets(a.runs, ("plan", "dash"), seeds, a.n, "arena")
+    fams: dict[str, dict[str, Group]] = {
+        f: {str(s): group([r.metrics for r in sets[(f, s)]],
+                          np.array([r.label == "covert" for r in sets[(f, s)]])) for s in seeds}
+        for f in ("plan", "dash")}
+    fams["social"] = social_groups([Path(p) for p in a.social.split(",")])
+    shortlist = tuple(c for c in SHORTLIST if c in COVERT_DIRECTION)
+    prior = Calibration.default()
+    for c in shortlist:
+        per = [group_aucs(fit((c,), {f: g}, "unit"), g).mean() for f, g in fams.items()]
+        print(f"single cue {c:<24} (covert direction) mean AUC plan / dash / social "
+              f"{' / '.join(f'{v:.2f}' for v in per)}")
+    best = []
+    for k in range(1, a.max_k + 1):
+        for sub in itertools.combinations(shortlist, k):
+            cal = fit(sub, fams, a.model)
+            best.append((min(group_aucs(cal, g).mean() for g in fams.values()), sub))
+    best.sort(key=lambda r: -r[0])
+    for worst, sub in best[:3]:
+        print(f"existence (fitted and judged on all three, not a test): worst-family mean AUC "
+              f"{worst:.3f}  {sub}")
+    for out in fams:
+        train = {f: g for f, g in fams.items() if f != out}
+        trials = []
+        for k in range(1, a.max_k + 1):
+            for sub in itertools.combinations(shortlist, k):
+                cal = fit(sub, train, a.model)
+                trials.append((min(group_aucs(cal, g).mean() for g in train.values()), sub, cal))
+        trials.sort(key=lambda r: -r[0])
+        for worst, sub, _ in trials[:3]:
+            print(f"left out {out}: training worst-family mean AUC {worst:.3f}  {sub}")
+        _, sub, cal = trials[0]
+        default = fit(DEFAULT_FEATURES, train, a.model)
+        print(f"left out {out}: chosen {sub} -> {fmt(group_aucs(cal, fams[out]))}")
+        print(f"left out {out}: default cues fitted on the other two -> "
+              f"{fmt(group_aucs(default, fams[out]))}")
+        print(f"left out {out}: default prior -> {fmt(group_aucs(prior, fams[out]))}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -7,7 +7,8 @@ For each family F left out: every subset (1 to --max-k, 4) of a shortlist of cue
 scored by the worse of the two training families' mean AUC over their groups (a group: one
 seed of plan or dash, one map × scenario × seed of social); the best subset is then scored on
 F (mean ± std, min over F's groups), beside the current default cues fitted the same way and
-the current default prior itself.
+the current default prior itself. Last, each of those cue sets (the default's and every
+fold's choice) with every family left out in turn.
 
     python bench/lofo.py --runs /tmp/xf --seeds 0,1,2,3,4 --social /tmp/held0,/tmp/held1
 """
@@ -93,6 +94,7 @@ def main() -> None:
     ap.add_argument("--social", required=True, help="comma-separated bench/held_out.py --out folders")
     ap.add_argument("--model", default="unit", choices=("unit", "logistic"))
     ap.add_argument("--max-k", type=int, default=4, help="largest subset tried")
+    ap.add_argument("--sets", default="", help="only these cue sets, e.g. 'a,b;a,c' (no search)")
     a = ap.parse_args()
     seeds = tuple(int(s) for s in a.seeds.split(","))
     sets = family_sets(a.runs, ("plan", "dash"), seeds, a.n, "arena")
@@ -107,16 +109,21 @@ def main() -> None:
         per = [group_aucs(fit((c,), {f: g}, "unit"), g).mean() for f, g in fams.items()]
         print(f"single cue {c:<24} (covert direction) mean AUC plan / dash / social "
               f"{' / '.join(f'{v:.2f}' for v in per)}")
+    chosen = [DEFAULT_FEATURES]
+    if a.sets:
+        for sub in (tuple(x.split(",")) for x in a.sets.split(";")):
+            chosen.append(sub)
+        a.max_k = 0
     best = []
     for k in range(1, a.max_k + 1):
         for sub in itertools.combinations(shortlist, k):
             cal = fit(sub, fams, a.model)
             best.append((min(group_aucs(cal, g).mean() for g in fams.values()), sub))
     best.sort(key=lambda r: -r[0])
-    for worst, sub in best[:3]:
+    for worst, sub in best[:3] if best else ():
         print(f"existence (fitted and judged on all three, not a test): worst-family mean AUC "
               f"{worst:.3f}  {sub}")
-    for out in fams:
+    for out in fams if a.max_k else ():
         train = {f: g for f, g in fams.items() if f != out}
         trials = []
         for k in range(1, a.max_k + 1):
@@ -127,11 +134,18 @@ def main() -> None:
         for worst, sub, _ in trials[:3]:
             print(f"left out {out}: training worst-family mean AUC {worst:.3f}  {sub}")
         _, sub, cal = trials[0]
+        chosen.append(sub)
         default = fit(DEFAULT_FEATURES, train, a.model)
         print(f"left out {out}: chosen {sub} -> {fmt(group_aucs(cal, fams[out]))}")
         print(f"left out {out}: default cues fitted on the other two -> "
               f"{fmt(group_aucs(default, fams[out]))}")
         print(f"left out {out}: default prior -> {fmt(group_aucs(prior, fams[out]))}", flush=True)
+    for sub in dict.fromkeys(chosen):
+        row = []
+        for out in fams:
+            cal = fit(sub, {f: g for f, g in fams.items() if f != out}, a.model)
+            row.append(f"{out} {fmt(group_aucs(cal, fams[out]))}")
+        print(f"one cue set, each family left out: {' | '.join(row)}  {sub}")
 
 
 if __name__ == "__main__":

@@ -109,7 +109,7 @@ def main() -> None:
         per = [group_aucs(fit((c,), {f: g}, "unit"), g).mean() for f, g in fams.items()]
         print(f"single cue {c:<24} (covert direction) mean AUC plan / dash / social "
               f"{' / '.join(f'{v:.2f}' for v in per)}")
-    chosen = [DEFAULT_FEATURES]
+    chosen: list[tuple[str, ...]] = [DEFAULT_FEATURES]
     if a.sets:
         for sub in (tuple(x.split(",")) for x in a.sets.split(";")):
             chosen.append(sub)

@@ -117,7 +117,9 @@ def test_console_in_a_browser(replayed_run: ReplayedRun, driver: WebDriver) -> N
         assert err.value.code == 401
         # a wrong password is refused
         _login(d, url + "login", OPERATOR[0], "not-the-password")
-        assert "Wrong user name or password" in d.find_element(By.ID, "login-error").text
+        # the answer comes after the scrypt check: wait for the page, do not race the click
+        refused = _until(lambda: d.find_element(By.ID, "login-error").text, what="the login error")
+        assert "Wrong user name or password" in refused
         d.save_screenshot(str(SHOTS / "1_wrong_password.png"))
         # log in; the replayed run's tracks move
         _login(d, url + "login", *OPERATOR)

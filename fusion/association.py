@@ -122,6 +122,16 @@ def optimal_assign(cost: np.ndarray) -> np.ndarray:
     return out
 
 
+def gated_distances(z: np.ndarray, mean: np.ndarray, cov: np.ndarray,
+                    params: GateParams = GateParams()) -> np.ndarray:
+    """(M, K) distances |z − μ_k| inside the gate of the module docstring, inf outside:
+    distance_matrices and the gate in one compiled pass (no (M, K, 2) temporaries)."""
+    z, mean, cov = _checked(z, mean, cov)
+    cost = np.empty((z.shape[0], mean.shape[0]))
+    kernels.gated_cost(z, mean, cov, float(params.sigma) ** 2, params.sigmas, params.floor_m, cost)
+    return cost
+
+
 def associate(
     z: np.ndarray,
     mean: np.ndarray,
@@ -135,11 +145,7 @@ def associate(
     ``cov`` (K, 2, 2)). With ``marker`` (M,) scores in [0, 1] and ``belief`` (K,) that each
     filter is a friendly, the marker term of the module docstring (``marking``) is added. Returns (M,)
     filter index per measurement, -1 for unassociated."""
-    z, mean, cov = _checked(z, mean, cov)
-    # distance_matrices and the gate in one compiled pass (same rule, no (M, K, 2) temporaries)
-    cost = np.empty((z.shape[0], mean.shape[0]))
-    kernels.gated_cost(z, mean, cov, float(params.sigma) ** 2, params.sigmas,
-                       params.floor_m, cost)
+    cost = gated_distances(z, mean, cov, params)
     if marker is not None and belief is not None and marking.weight_m > 0:
         marker = np.asarray(marker, dtype=np.float64).reshape(-1)
         belief = np.asarray(belief, dtype=np.float64).reshape(-1)

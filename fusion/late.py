@@ -3,8 +3,8 @@
 A batch older than ``FeederParams.max_batch_age_s`` (an outage's backlog arriving after the
 link's return) cannot weight a filter that has moved on, but the history ring still holds each
 track's sample from its capture time. Each of the batch's measurements is gated to the sample
-nearest in time (within half a frame) of every track, with the association's gate (``sigmas``
-deviations of sqrt(spread² + σ_m²), never narrower than ``floor_m``); mutual nearest pairs
+nearest in time (within half a frame) of every track, with the association's gate
+(association.gated_distances, the sample's covariance spread² I); mutual nearest pairs
 then combine as two Gaussians, the sample (std ``spread``) and the measurement (std σ_m of
 eq. 20):
 
@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from darkpath.fusion.association import gated_distances
 from darkpath.fusion.history import HistoryRing
+from darkpath.fusion.params import GateParams
 
 
-def refine_history(hist: HistoryRing, slots: np.ndarray, t: float, z: np.ndarray, sigma: float,
-                   sigmas: float, floor_m: float, tolerance_s: float) -> int:
+def refine_history(hist: HistoryRing, slots: np.ndarray, t: float, z: np.ndarray, gate: GateParams,
+                   tolerance_s: float) -> int:
     """Refine the samples of ``slots`` nearest capture time ``t`` with measurements ``z``
     (M, 2); returns how many measurements refined one."""
     if slots.shape[0] == 0 or z.shape[0] == 0:
@@ -34,17 +36,15 @@ def refine_history(hist: HistoryRing, slots: np.ndarray, t: float, z: np.ndarray
         return 0
     s, j = slots[near], j[near]
     xy, spread = hist.data[s, j, 1:3], hist.data[s, j, 3]
-    d = np.linalg.norm(z[:, None, :] - xy[None, :, :], axis=2)  # (M, k)
-    radius = np.maximum(sigmas * np.sqrt(spread**2 + sigma**2), floor_m)
-    d = np.where(d <= radius[None, :], d, np.inf)
+    d = gated_distances(z, xy, spread[:, None, None] ** 2 * np.eye(2), gate)  # (M, k)
     cols = np.arange(d.shape[1])
     m = np.argmin(d, axis=0)  # each sample's nearest measurement
     pair = np.isfinite(d[m, cols]) & (np.argmin(d, axis=1)[m] == cols)
     if not pair.any():
         return 0
     s, j, m, xy, spread = s[pair], j[pair], m[pair], xy[pair], spread[pair]
-    var = spread**2
-    k = var / (var + sigma**2)
+    var, var_m = spread**2, gate.sigma**2
+    k = var / (var + var_m)
     hist.data[s, j, 1:3] = xy + k[:, None] * (z[m] - xy)
-    hist.data[s, j, 3] = np.sqrt(var * sigma**2 / (var + sigma**2))
+    hist.data[s, j, 3] = np.sqrt(var * var_m / (var + var_m))
     return int(pair.sum())

@@ -188,10 +188,10 @@ class Tracker:
         """Late batches into the tracks' history samples of their capture times (late.py)."""
         if not late:
             return
-        slots, g = self.bank.slots(), self.params.gate
+        slots = self.bank.slots()
         used = 0
         for b in late:
-            used += refine_history(self.store.hist, slots, b.t, b.xy, g.sigma, g.sigmas, g.floor_m,
+            used += refine_history(self.store.hist, slots, b.t, b.xy, self.params.gate,
                                    0.5 * self.params.frame_s)
         self.counters["batches_to_history"] += len(late)
         self.counters["measurements_to_history"] += used

@@ -59,7 +59,15 @@ from scipy.sparse.csgraph import dijkstra
 from darkpath.scorer.grid import OccupancyGrid
 from darkpath.scorer.visibility import line_of_sight, sentry_proximity_pairs, sentry_visibility
 from darkpath.sim.actors import BODY_RADIUS, _route
-from darkpath.sim.planning import PlanningError, _graph, chaikin, inflate, path_is_clear, resample
+from darkpath.sim.planning import (
+    PlanningError,
+    _graph,
+    chaikin,
+    inflate,
+    nearest_free,
+    path_is_clear,
+    resample,
+)
 from darkpath.sim.sites import clearance
 
 __all__ = ["COVERT", "DT", "FOV", "OVERT", "SCENARIOS", "PatrolRun", "World",
@@ -119,10 +127,12 @@ class World:
                                         np.full(n, facing), pts, min(fov, 2 * np.pi), max_range)
         return vis
 
-    def hiding_spot(self, here: np.ndarray, gxy: np.ndarray, radius: float = 3.0
-                    ) -> np.ndarray | None:
-        """The nearest point within ``radius`` reachable in a straight line that the guard at
-        any of ``gxy`` (M, 2) cannot see whichever way he faces; None when there is none."""
+    def hiding_spot(self, here: np.ndarray, gxy: np.ndarray, radius: float = 3.0,
+                    darkness: np.ndarray | None = None) -> np.ndarray | None:
+        """Among the points within ``radius`` reachable in a straight line that the guard at
+        any of ``gxy`` (M, 2) cannot see whichever way he faces, the one with the least
+        distance + 4 m · ``darkness`` (share of the beat seeing it; 0 if not given); None when
+        there is none."""
         g = self.grid
         rc = g.world_to_cell(np.asarray(here)[None])[0]
         k = int(radius / g.resolution)
@@ -141,7 +151,10 @@ class World:
         cand = cand[line_of_sight(self.plan, np.repeat(rc[None], len(cand), 0), cand)]
         if not len(cand):
             return None
-        best = cand[int(np.argmin(np.hypot(*(cand - rc).T)))]
+        cost = np.hypot(*(cand - rc).T) * g.resolution
+        if darkness is not None:
+            cost = cost + 4.0 * darkness[cand[:, 0], cand[:, 1]]
+        best = cand[int(np.argmin(cost))]
         return g.cell_to_world(best[None])[0]
 
     def weighted_route(self, a: np.ndarray, b: np.ndarray, cost: np.ndarray) -> np.ndarray:
@@ -152,7 +165,9 @@ class World:
         c = cost[cells[:, 0], cells[:, 1]]
         w = coo.copy()
         w.data = coo.data * 0.5 * (c[coo.row] + c[coo.col])
-        rc = self.grid.world_to_cell(np.array([a, b], float))
+        ends = [p if self.plan.is_free_world(np.asarray(p, float)[None])[0]
+                else nearest_free(self.plan, p) for p in (a, b)]
+        rc = self.grid.world_to_cell(np.array(ends, float))
         ia, ib = int(idx[rc[0, 0], rc[0, 1]]), int(idx[rc[1, 0], rc[1, 1]])
         if ia < 0 or ib < 0:
             raise PlanningError(f"{a} or {b} is not {PLAN_MARGIN} m from obstacles")
@@ -162,8 +177,9 @@ class World:
         chain = [ib]
         while chain[-1] != ia:
             chain.append(int(pred[chain[-1]]))
-        pts = self.grid.cell_to_world(cells[chain[::-1]])
-        pts[0], pts[-1] = a, b
+        pts = np.vstack([np.asarray(a, float)[None], ends[0][None],
+                         self.grid.cell_to_world(cells[chain[::-1]]), ends[1][None],
+                         np.asarray(b, float)[None]])
         smooth = chaikin(pts, 2)
         return smooth if path_is_clear(self.safe, resample(smooth, 0.05)[0]) else pts
 
@@ -522,12 +538,13 @@ def _run_covert(world: World, rng: np.random.Generator, strategy: str, start: np
     lurk_max, tail_max = float(rng.uniform(10.0, 30.0)), float(rng.uniform(20.0, 60.0))
     direct = float(np.hypot(*(goal - start)))
     me = _Mover(start)
+    dark = _beat_darkness(world, gxy)  # he has watched the guard's beat before
+    shadow_cost = world.hug + 3.0 * dark
     if strategy == "creeper":
-        cost = 1.0 + 6.0 * _beat_darkness(world, gxy) + 1.5 * np.clip(
-            (world.clear - 0.35) / 1.0, 0.0, 1.0)
-        me.follow(world.weighted_route(start, goal, cost))
+        me.follow(world.weighted_route(start, goal, 1.0 + 6.0 * dark + 1.5 * np.clip(
+            (world.clear - 0.35) / 1.0, 0.0, 1.0)))
     elif strategy == "shadower":
-        me.follow(world.weighted_route(start, goal, world.hug))
+        me.follow(world.weighted_route(start, goal, shadow_cost))
     else:
         h.state = "lurk"
 
@@ -539,7 +556,7 @@ def _run_covert(world: World, rng: np.random.Generator, strategy: str, start: np
 
     def to_shadow() -> None:
         h.strategy, h.state, h.clear_for, h.waited = "shadower", "wait", 0.0, 0.0
-        me.follow(world.weighted_route(me.xy, goal, world.hug))
+        me.follow(world.weighted_route(me.xy, goal, shadow_cost))
 
     def duck(k: int, keep_path: bool, after: str, radius: float = 3.0) -> bool:
         """Make for the nearest spot out of the guard's sight, then ``after``; back to here
@@ -547,7 +564,7 @@ def _run_covert(world: World, rng: np.random.Generator, strategy: str, start: np
         j = max(k - h.delay, 0)
         ahead = gxy[j] + (gxy[j] - gxy[max(j - 10, 0)]) * 1.5  # where he will be in 1.5 s
         ahead = ahead if world.free(ahead) else gxy[j]
-        spot = world.hiding_spot(me.xy, np.stack([gxy[j], ahead]), radius)
+        spot = world.hiding_spot(me.xy, np.stack([gxy[j], ahead]), radius, dark)
         if spot is None:
             return False
         rest = me.path[int(np.searchsorted(me.arc, me.s)):] if keep_path else np.zeros((0, 2))

@@ -1,0 +1,112 @@
+"""The default prior on a fourth behaviour family written blind (sim.patrol_world), scored once
+the way a new user would: `darkpath score --map M.yaml --tracks F.csv`, no site, no
+calibration. Per map (arena, office) and scenario (``speed``: the covert slower overall;
+``matched``: overt people as slow as the covert, with as many stops), N covert and N overt runs
+go into one tracks CSV (run k's times shifted by k·10000 s, so that each run's guard is only on
+site in its own run; guards ``role=guard``; 5 Hz), every person of an overt group a track of its
+own (labelled overt). Beside the tracks: map.yaml / map.pgm and labels.json (track id -> label,
+kind). ``--write-only`` writes the files and prints each set's ground-truth time in the
+guard's view (covert below overt by construction) without scoring; otherwise the command's
+covert scores give the ROC AUC.
+
+    python bench/held_out_family4.py --out /tmp/family4 --n 10 --seed 0 [--write-only]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from darkpath.scorer.experiment import roc_auc
+from darkpath.scorer.grid import save_map
+from darkpath.scorer.visibility import sentry_proximity_pairs
+from darkpath.sim.patrol_world import FOV, SCENARIOS, World, simulate_patrol_world
+from darkpath.sim.sites import site_by_name
+
+SITES = {"arena": ("arena", 0, 240.0), "office": ("office", 5, 500.0)}
+
+
+def _in_view(grid, run, xy: np.ndarray) -> float:
+    ok = np.isfinite(xy[:, 0])
+    vis, _ = sentry_proximity_pairs(grid, run.guard[ok], run.guard_facing[ok], xy[ok], FOV)
+    return float(vis.mean())
+
+
+def write_runs(out: Path, site: str, scenario: str, n: int, seed: int
+               ) -> tuple[Path, Path, dict[int, dict]]:
+    """Writes <out>/<site>-<scenario>/{map.yaml, map.pgm, tracks.csv, labels.json}."""
+    name, site_seed, max_s = SITES[site]
+    st = site_by_name(name, site_seed)
+    d = out / f"{site}-{scenario}"
+    d.mkdir(parents=True, exist_ok=True)
+    map_path = save_map(st.grid, d / "map.yaml")
+    world = World(st.grid)
+    labels: dict[int, dict] = {}
+    path = d / "tracks.csv"
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", "track_id", "x", "y", "role"])
+        next_id = 1
+        for k, (i, label) in enumerate((i, lab) for i in range(n) for lab in ("covert", "overt")):
+            run = simulate_patrol_world(st.grid, label, scenario, seed * 1000 + i, max_s, world)
+            t0 = 10000.0 * k
+            people = [run.subject] + [run.companions[:, c] for c in range(run.companions.shape[1])]
+            gid, ids = next_id, list(range(next_id + 1, next_id + 1 + len(people)))
+            next_id += 1 + len(people)
+            for j in range(0, len(run.t), 2):  # 5 Hz, as the project's tracks
+                ts = f"{t0 + run.t[j]:.2f}"
+                w.writerow([ts, gid, f"{run.guard[j, 0]:.3f}", f"{run.guard[j, 1]:.3f}", "guard"])
+                for pid, xy in zip(ids, people, strict=True):
+                    if np.isfinite(xy[j, 0]):
+                        w.writerow([ts, pid, f"{xy[j, 0]:.3f}", f"{xy[j, 1]:.3f}", ""])
+            for c, (pid, xy) in enumerate(zip(ids, people, strict=True)):
+                labels[pid] = {"label": label, "kind": run.kind if c == 0 else "companion",
+                               "run": k, "in_view": _in_view(st.grid, run, xy)}
+    (d / "labels.json").write_text(json.dumps(labels, indent=1))
+    return map_path, path, labels
+
+
+def score(map_path: Path, tracks: Path, labels: dict[int, dict]) -> str:
+    res = subprocess.run([sys.executable, "-m", "darkpath", "score", "--map", str(map_path),
+                          "--tracks", str(tracks)], capture_output=True, text=True,
+                         env=os.environ.copy(), check=True)
+    rows = json.loads(res.stdout)["tracks"]
+    scored = [r for r in rows if r["covert_score"] is not None]
+    y = np.array([labels[int(r["track_id"])]["label"] == "covert" for r in scored])
+    s = np.array([r["covert_score"] for r in scored])
+    right = np.mean([(r["verdict"] == "covert") == yi for r, yi in zip(scored, y, strict=True)])
+    lone = np.array([labels[int(r["track_id"])]["kind"] != "companion" for r in scored])
+    return (f"default prior AUC {roc_auc(s, y):.3f} (one track per run: "
+            f"{roc_auc(s[lone], y[lone]):.3f}), verdicts right {right:.2f} "
+            f"({len(scored)} of {len(rows)} scored)")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--n", type=int, default=10, help="covert and overt runs each per scenario")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--write-only", action="store_true",
+                    help="write the tracks, maps and labels, do not score")
+    a = ap.parse_args()
+    for site in SITES:
+        for scenario in SCENARIOS:
+            map_path, tracks, labels = write_runs(a.out, site, scenario, a.n, a.seed)
+            view = {lab: np.mean([v["in_view"] for v in labels.values() if v["label"] == lab])
+                    for lab in ("covert", "overt")}
+            line = (f"{site:<6} {scenario:<7} {len(labels)} tracks, ground-truth time in the "
+                    f"guard's view covert {view['covert']:.3f} overt {view['overt']:.3f}")
+            if not a.write_only:
+                line += " | " + score(map_path, tracks, labels)
+            print(line, flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -9,7 +9,8 @@ position advanced at the current speed, the speed moved towards the wanted one b
 ``ACCEL`` m/s² (stopping at ``DECEL``). Nothing is social-force (sim.social) or a dark-route dash
 (sim.dash) or a space-time plan (sim.covert).
 
-- **Guard**: a tour of 3-6 posts (free points 0.8 m from obstacles, spread out), walked at
+- **Guard**: a tour of 3-6 posts (vantage points: free points 0.8 m from obstacles, those
+  that see more cells all round likelier, spread out), walked at
   0.9-1.3 m/s; at a post he stands 3-10 s (p = 0.75) and looks around: his facing sweeps
   base ± 0.6-1.3 rad with a 3-7 s period, a third of the time turning right round for a
   while; walking, he faces his motion but glances 0.5-1.2 rad aside for 0.8-2 s every ~8 s;
@@ -110,6 +111,17 @@ class World:
         self.safe = inflate(grid, BODY_RADIUS)
         self.plan = inflate(grid, PLAN_MARGIN)
         self.hug = 1.0 + 3.0 * np.clip((self.clear - 0.35) / 0.8, 0.0, 1.0)
+        self._vantage: tuple[np.ndarray, np.ndarray] | None = None
+
+    def vantage(self) -> tuple[np.ndarray, np.ndarray]:
+        """80 candidate posts (free points 0.8 m from obstacles, fixed per map) and the number
+        of cells each sees all round: guards stand where they see much."""
+        if self._vantage is None:
+            pts = self.grid.cell_to_world(np.argwhere(self.clear > 0.8))
+            pts = pts[np.random.default_rng(0).choice(len(pts), min(80, len(pts)), replace=False)]
+            seen = np.array([sentry_visibility(self.grid, p, 0.0, 2 * np.pi).sum() for p in pts])
+            self._vantage = (pts, seen)
+        return self._vantage
 
     def free(self, xy: np.ndarray) -> bool:
         return bool(self.safe.is_free_world(np.asarray(xy)[None])[0])
@@ -231,13 +243,15 @@ class _Mover:
 
 
 def _posts(world: World, rng: np.random.Generator) -> np.ndarray:
-    cells = np.argwhere(world.clear > 0.8)
-    pts = world.grid.cell_to_world(cells)
-    chosen = [pts[int(rng.integers(len(pts)))]]
+    """3-6 posts: vantage points (World.vantage, picked with weight ∝ cells seen²), spread
+    out (weight also ∝ squared distance to the posts already picked), in tour order."""
+    pts, seen = world.vantage()
+    w = seen.astype(float) ** 2
+    chosen = [pts[int(rng.choice(len(pts), p=w / w.sum()))]]
     for _ in range(int(rng.integers(3, 7)) - 1):
         d = np.min(np.linalg.norm(pts[:, None] - np.array(chosen)[None], axis=2), axis=1)
-        p = d ** 2 / np.sum(d ** 2)
-        chosen.append(pts[int(rng.choice(len(pts), p=p))])
+        p = w * d ** 2
+        chosen.append(pts[int(rng.choice(len(pts), p=p / p.sum()))])
     out = np.array(chosen)
     c = out.mean(axis=0)
     return out[np.argsort(np.arctan2(out[:, 1] - c[1], out[:, 0] - c[0]))]

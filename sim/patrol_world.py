@@ -18,19 +18,25 @@ position advanced at the current speed, the speed moved towards the wanted one b
   doubles back half-way after a look behind. His true facing is stored (``guard_facing``).
 - **Seen** (the label's ground truth and the hiders' belief): the subject's cell in the
   guard's line of sight (scorer.visibility.sentry_proximity_pairs) within ±90° of his facing.
-  A hider sees the guard ``delay`` = 0.3-1.2 s late, believes his field of view is 135°,
-  180° or 225° wide and that beyond 10-20 m he does not notice anyone.
+  A hider sees the guard ``delay`` = 0.2-0.8 s late, believes his field of view is 135°,
+  180° or 225° wide and that beyond 15-30 m he does not notice anyone. Hiders have watched
+  the beat before: their *darkness* of a cell is the share of 30 points of the guard's walk
+  that see it (all round), and a spot to duck to is the one within reach least
+  distance + 4 m · darkness among those out of the guard's line of sight now and 1.5 s on.
+  The covert enter only once the guard neither (as they believe) sees START nor is within
+  4 m of it (at most 60 s after their entry time).
 - **Covert** (one of three per run):
-  *shadower* — a wall-hugging route (edge cost 1 + 3·clip((clearance - 0.35) / 0.8, 0, 1));
+  *shadower* — a wall-hugging, dark route (edge cost 1 + 3·clip((clearance - 0.35) / 0.8,
+  0, 1) + 3·darkness);
   waits until the guard (as he believes) can see neither him nor the next 1.5-2.5 m of the
   route for 0.4-1.2 s, then moves at 0.5-0.85 m/s and stops where the route ahead comes into
   view; seen while moving he ducks to the nearest spot within 3 m out of the guard's line of
   sight (or freezes when there is none), unless he misjudges it (p = 0.1-0.25: carries on
   1-2.5 s); after 15-40 s of waiting (less each time) he goes anyway for 3-6 s.
   *creeper* — crouched, 0.25-0.5 m/s (±10 %), never standing long, along the route darkest
-  to the guard's beat (edge cost 1 + 6·(share of 30 points of the guard's walk that see the
-  cell) + 1.5·clip((clearance - 0.35) / 1.0, 0, 1)); watched, he slows to 40 % or (half of
-  them) stops for at most 1.5-3 s, then creeps on.
+  to the guard's beat (edge cost 1 + 6·darkness + 1.5·clip((clearance - 0.35) / 1.0, 0,
+  1)); watched, he crawls to a spot within 4 m and waits there at most 3 s for the next
+  metre to be out of sight; with no spot he creeps on or (half of them) stops 1.5-3 s.
   *tailer* — lurks at START (up to 10-30 s) until the guard walks past within 6 m, then
   follows the guard's own trail 4-7 m (and at least 3 m in a straight line) behind him,
   walking his pace at most 1.4 m/s and holding while the guard stands; watched, he ducks
@@ -168,6 +174,44 @@ class World:
             cost = cost + 4.0 * darkness[cand[:, 0], cand[:, 1]]
         best = cand[int(np.argmin(cost))]
         return g.cell_to_world(best[None])[0]
+
+    def retreat(self, back: np.ndarray, gxy: np.ndarray) -> np.ndarray | None:
+        """The polyline ``back`` (points he walked, nearest first) up to its first point that
+        none of the guard positions ``gxy`` has in line of sight; None when there is none."""
+        if not len(back):
+            return None
+        cells = self.grid.world_to_cell(back)
+        hidden = np.ones(len(back), bool)
+        for gc in self.grid.world_to_cell(np.asarray(gxy).reshape(-1, 2)):
+            hidden &= ~line_of_sight(self.grid, np.repeat(gc[None], len(back), 0), cells)
+        if not hidden.any():
+            return None
+        return back[: int(np.argmax(hidden)) + 1]
+
+    def escape(self, here: np.ndarray, gxy: np.ndarray, limit: float = 12.0,
+               darkness: np.ndarray | None = None) -> np.ndarray | None:
+        """A walk (polyline from ``here``) of at most ``limit`` m over the free cells
+        ``PLAN_MARGIN`` from obstacles to the cell out of line of sight of every guard position
+        ``gxy`` with the least walk + 4 m · ``darkness``; None when there is none."""
+        g, idx, cells = _graph(self.plan)
+        rc = self.grid.world_to_cell(np.asarray(here)[None])[0]
+        i = int(idx[rc[0], rc[1]])
+        if i < 0:
+            return None
+        dist, pred = dijkstra(g, indices=i, limit=limit, return_predecessors=True)
+        near = np.nonzero(np.isfinite(dist))[0]
+        hidden = np.ones(len(near), bool)
+        for gc in self.grid.world_to_cell(np.asarray(gxy).reshape(-1, 2)):
+            hidden &= ~line_of_sight(self.grid, np.repeat(gc[None], len(near), 0), cells[near])
+        if not hidden.any():
+            return None
+        cost = dist[near[hidden]]
+        if darkness is not None:
+            cost = cost + 4.0 * darkness[cells[near[hidden], 0], cells[near[hidden], 1]]
+        chain = [int(near[hidden][int(np.argmin(cost))])]
+        while chain[-1] != i:
+            chain.append(int(pred[chain[-1]]))
+        return self.grid.cell_to_world(cells[chain[::-1]])
 
     def weighted_route(self, a: np.ndarray, b: np.ndarray, cost: np.ndarray) -> np.ndarray:
         """Shortest path from a to b on the free cells ``PLAN_MARGIN`` from obstacles, an edge
@@ -540,7 +584,7 @@ def _run_covert(world: World, rng: np.random.Generator, strategy: str, start: np
     n = len(gxy)
     h = _Hider(strategy, delay=int(rng.uniform(0.2, 0.8) / DT),
                fov=float(rng.choice([0.75, 1.0, 1.25]) * np.pi),
-               notice=float(rng.uniform(10.0, 20.0)), react=float(rng.uniform(0.4, 1.2)),
+               notice=float(rng.uniform(15.0, 30.0)), react=float(rng.uniform(0.4, 1.2)),
                mistake=float(rng.uniform(0.1, 0.25)), patience=float(rng.uniform(15.0, 40.0)),
                look=float(rng.uniform(1.5, 2.5)),
                pace=float({"shadower": rng.uniform(0.5, 0.85), "creeper": rng.uniform(0.25, 0.5),
@@ -572,19 +616,39 @@ def _run_covert(world: World, rng: np.random.Generator, strategy: str, start: np
         h.strategy, h.state, h.clear_for, h.waited = "shadower", "wait", 0.0, 0.0
         me.follow(world.weighted_route(me.xy, goal, shadow_cost))
 
+    def behind(k: int) -> np.ndarray:
+        """The last 15 m he came along, nearest first (the guard's trail when trailing)."""
+        if h.state == "trail":
+            sel = (g_arc[:k] <= h.trail_s) & (g_arc[:k] >= h.trail_s - 15.0)
+            return gxy[:k][sel][::-1][::2]
+        i = int(np.searchsorted(me.arc, me.s))
+        back = me.path[:i][::-1]
+        return back[(me.s - me.arc[:i][::-1]) <= 15.0][::5]
+
     def duck(k: int, keep_path: bool, after: str, radius: float = 3.0) -> bool:
-        """Make for the nearest spot out of the guard's sight, then ``after``; back to here
-        (and on along the current path when ``keep_path``) when leaving it."""
+        """Make for the best spot out of the guard's sight within ``radius`` (else back the
+        way he came to where it is out of sight), then ``after``; back to here (and on along
+        the current path when ``keep_path``) when leaving it."""
         j = max(k - h.delay, 0)
         ahead = gxy[j] + (gxy[j] - gxy[max(j - 10, 0)]) * 1.5  # where he will be in 1.5 s
-        ahead = ahead if world.free(ahead) else gxy[j]
-        spot = world.hiding_spot(me.xy, np.stack([gxy[j], ahead]), radius, dark)
-        if spot is None:
-            return False
+        guards = np.stack([gxy[j], ahead if world.free(ahead) else gxy[j]])
+        spot = world.hiding_spot(me.xy, guards, radius, dark)
         rest = me.path[int(np.searchsorted(me.arc, me.s)):] if keep_path else np.zeros((0, 2))
-        h.rest = np.vstack([me.xy[None], rest])
+        way = spot[None] if spot is not None else world.retreat(behind(k), guards)
+        if spot is None and keep_path:  # on along his path to cover, if that is nearer
+            fwd = world.retreat(me.ahead(10.0), guards)
+            if fwd is not None and (way is None or len(fwd) <= 5 * len(way)):
+                h.rest = me.path[int(np.searchsorted(me.arc, me.s + 0.25 * len(fwd))):]
+                h.state, h.after = "duck", after
+                me.follow(fwd)
+                return True
+        if way is None:
+            way = world.escape(me.xy, guards, 12.0, dark)
+        if way is None:
+            return False
+        h.rest = np.vstack([way[::-1][1:], me.xy[None], rest])
         h.state, h.after = "duck", after
-        me.follow(spot[None])
+        me.follow(way)
         return True
 
     k_out = k_enter  # peeking in from outside until the guard neither watches START nor is near
@@ -668,6 +732,9 @@ def _shadow_step(h: _Hider, me: _Mover, rng: np.random.Generator, k: int, believ
                 h.misjudge_left = float(rng.uniform(1.0, 2.5))
             elif duck(k, True, "wait"):
                 return
+            else:  # caught in the open: hurries on
+                h.state, h.bold_left, h.waited = "move", 3.0, 0.0
+                return
         h.clear_for = 0.0 if believes_seen(k, np.vstack([me.xy[None], me.ahead(h.look)])) \
             else h.clear_for + DT
         if h.clear_for >= h.react or h.waited >= h.patience:
@@ -676,7 +743,7 @@ def _shadow_step(h: _Hider, me: _Mover, rng: np.random.Generator, k: int, believ
                 h.patience *= 0.8
             h.state, h.waited = "move", 0.0
         return
-    me.step(h.pace)
+    me.step(h.pace * (1.4 if h.bold_left > 0 else 1.0))
     h.bold_left -= DT
     if h.misjudge_left > 0:
         h.misjudge_left -= DT
@@ -684,24 +751,29 @@ def _shadow_step(h: _Hider, me: _Mover, rng: np.random.Generator, k: int, believ
         if rng.random() < h.mistake:
             h.misjudge_left = float(rng.uniform(1.0, 2.5))
         elif not duck(k, True, "wait"):
-            h.state, h.clear_for = "wait", 0.0
+            h.bold_left = 3.0
     elif h.bold_left <= 0 and believes_seen(k, me.ahead(h.look)[2:]):
         h.state, h.clear_for = "wait", 0.0
 
 
 def _creep_step(h: _Hider, me: _Mover, rng: np.random.Generator, k: int, believes_seen, duck,
                 stopper: bool, wobble: float) -> None:
-    """The creeper: creeps on at his pace; watched, he crawls to cover within 2 m and waits
-    there at most 3 s for the next metre to be out of sight, else slows (or stops 1.5-3 s)."""
+    """The creeper: creeps on at his pace, pausing (at most a quarter of the shadower's
+    patience) where the next 1.5 m are in sight; watched, he crawls to cover within 4 m (or
+    back the way he came) and waits there likewise, else creeps on (or stops 1.5-3 s)."""
     h.bold_left -= DT  # no new stop or crawl to cover while > 0
-    if h.state == "wait":  # at cover after crawling there
+    if h.state == "wait":  # at cover
         me.step(0.0)
         h.waited += DT
-        if not believes_seen(k, me.ahead(1.0)) or h.waited > 3.0:
+        if not believes_seen(k, me.ahead(1.5)) or h.waited > h.patience / 4:
             h.state, h.bold_left = "creep", 4.0
         return
     watched = believes_seen(k, me.xy[None])
-    if watched and h.bold_left <= 0 and duck(k, True, "wait", 2.0):
+    if not watched and h.bold_left <= 0 and believes_seen(k, me.ahead(1.5)):
+        h.state, h.waited = "wait", 0.0
+        me.step(0.0)
+        return
+    if watched and h.bold_left <= 0 and duck(k, True, "wait", 4.0):
         return
     if watched and stopper and h.stop_left <= 0 and h.bold_left <= 0:
         h.stop_left = float(rng.uniform(1.5, 3.0))
@@ -710,4 +782,4 @@ def _creep_step(h: _Hider, me: _Mover, rng: np.random.Generator, k: int, believe
         h.bold_left = 4.0
         me.step(0.0)
         return
-    me.step(h.pace * wobble * (0.4 if watched else 1.0))
+    me.step(h.pace * wobble)

@@ -21,8 +21,11 @@ position advanced at the current speed, the speed moved towards the wanted one b
   A hider sees the guard ``delay`` = 0.2-0.8 s late, believes his field of view is 135°,
   180° or 225° wide and that beyond 15-30 m he does not notice anyone. Hiders have watched
   the beat before: their *darkness* of a cell is the share of 30 points of the guard's walk
-  that see it (all round), and a spot to duck to is the one within reach least
-  distance + 4 m · darkness among those out of the guard's line of sight now and 1.5 s on.
+  that see it (all round). *Ducking*: of the points out of the guard's line of sight now
+  and 1.5 s on (as he believes), the one in a straight line within 3 m (creeper 4 m) with
+  the least distance + 4 m · darkness; else back the way he came (up to 15 m) or on along
+  his path (up to 10 m) to the first such point; else the least walk (up to 12 m) +
+  4 m · darkness; hurrying at max(1.3, 1.5 × pace) m/s.
   The covert enter only once the guard neither (as they believe) sees START nor is within
   4 m of it (at most 60 s after their entry time).
 - **Covert** (one of three per run):
@@ -30,17 +33,20 @@ position advanced at the current speed, the speed moved towards the wanted one b
   0, 1) + 3·darkness);
   waits until the guard (as he believes) can see neither him nor the next 1.5-2.5 m of the
   route for 0.4-1.2 s, then moves at 0.5-0.85 m/s and stops where the route ahead comes into
-  view; seen while moving he ducks to the nearest spot within 3 m out of the guard's line of
-  sight (or freezes when there is none), unless he misjudges it (p = 0.1-0.25: carries on
-  1-2.5 s); after 15-40 s of waiting (less each time) he goes anyway for 3-6 s.
-  *creeper* — crouched, 0.25-0.5 m/s (±10 %), never standing long, along the route darkest
-  to the guard's beat (edge cost 1 + 6·darkness + 1.5·clip((clearance - 0.35) / 1.0, 0,
-  1)); watched, he crawls to a spot within 4 m and waits there at most 3 s for the next
-  metre to be out of sight; with no spot he creeps on or (half of them) stops 1.5-3 s.
+  view; seen (moving or waiting) he ducks and waits there, unless he misjudges it
+  (p = 0.1-0.25: carries on, or stays put, 1-2.5 s); with nowhere to duck he hurries on at
+  1.4 × pace for 3 s; after 15-40 s of waiting (less each time) he goes anyway for 3-6 s.
+  *creeper* — crouched, 0.25-0.5 m/s (±10 %), along the route darkest to the guard's beat
+  (edge cost 1 + 6·darkness + 1.5·clip((clearance - 0.35) / 1.0, 0, 1)), never standing
+  long: where the next 1.5 m are watched he pauses at most a quarter of his patience
+  (4-10 s); watched himself, he ducks and pauses likewise, else creeps on or (half of them)
+  stops 1.5-3 s; then 4 s without a new pause.
   *tailer* — lurks at START (up to 10-30 s) until the guard walks past within 6 m, then
   follows the guard's own trail 4-7 m (and at least 3 m in a straight line) behind him,
-  walking his pace at most 1.4 m/s and holding while the guard stands; watched, he ducks
-  as the shadower and returns to the trail; after 20-60 s, or once within 35 % of the
+  at the guard's pace (at most 1.4 m/s); as soon as the guard stops (he will look around),
+  or when watched, he ducks, and returns to the trail once the guard walks on and has not
+  (he believes) seen him for 0.4-1.2 s; 20-60 s after joining the trail (hiding or
+  trailing then), or once within 35 % of the
   START-GOAL distance of GOAL, he breaks off and makes for GOAL as a shadower (also when the
   guard never comes).
 - **Overt** (one of four per run; 40 % of them notice the guard when he is within 7 m ahead
@@ -657,6 +663,8 @@ def _run_covert(world: World, rng: np.random.Generator, strategy: str, start: np
         k_out += 1
     for k in range(k_out, n):
         t_in = (k - k_out) * DT
+        if h.strategy == "tailer" and h.state != "lurk":
+            h.tail_t += DT
         if h.state == "duck":  # hurrying
             me.step(max(1.3, 1.5 * h.pace))
             if me.done:
@@ -689,7 +697,9 @@ def _run_covert(world: World, rng: np.random.Generator, strategy: str, start: np
                 duck(k, True, "hide")
             h.clear_for = 0.0 if seen or g_arc[k] - g_arc[max(k - 5, 0)] < 0.05 \
                 else h.clear_for + DT
-            if h.clear_for >= h.react and h.state == "hide":
+            if h.tail_t > tail_max and h.state == "hide":
+                to_shadow()
+            elif h.clear_for >= h.react and h.state == "hide":
                 h.state = "join"
         elif believes_seen(k, me.xy[None]) and not duck(k, h.state == "join", "hide"):
             me.step(0.0)
@@ -700,7 +710,6 @@ def _run_covert(world: World, rng: np.random.Generator, strategy: str, start: np
                 k, False, "hide"):  # a guard who stops will look around
             me.step(0.0)
         elif h.state == "trail":
-            h.tail_t += DT
             want = g_arc[k] - d_tail
             far = float(np.hypot(*(gxy[k] - me.xy))) > 3.0
             guard_v = (g_arc[k] - g_arc[max(k - 10, 0)]) / 1.0

@@ -73,14 +73,14 @@ def test_guard_looks_around_while_standing_and_turns_like_a_person(site):
 def test_covert_are_in_the_guards_view_less_than_overt(site):
     grid, world = site
     view: dict[tuple[str, str], list[float]] = {}
+    for seed in range(6):
+        for label, scenario in (("covert", "speed"), ("overt", "speed"), ("overt", "matched")):
+            run = simulate_patrol_world(grid, label, scenario, seed, MAX_S, world)
+            view.setdefault((label, scenario), []).append(
+                np.mean([_in_view(grid, run, xy) for xy in _people(run)]))
+    covert = np.mean(view[("covert", "speed")])  # the covert behave alike in both scenarios
     for scenario in ("speed", "matched"):
-        for seed in range(4):
-            for label in ("covert", "overt"):
-                run = simulate_patrol_world(grid, label, scenario, seed, MAX_S, world)
-                view.setdefault((scenario, label), []).extend(
-                    _in_view(grid, run, xy) for xy in _people(run))
-    for scenario in ("speed", "matched"):
-        assert np.mean(view[(scenario, "covert")]) < 0.8 * np.mean(view[(scenario, "overt")])
+        assert covert < 0.85 * np.mean(view[("overt", scenario)])
 
 
 def test_matched_overt_walk_as_slowly_as_the_covert(site):

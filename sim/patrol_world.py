@@ -64,6 +64,7 @@ the covert slower overall) and ``matched`` (overt walk at 0.35-0.75 m/s with 2-5
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -93,6 +94,8 @@ OVERT = ("commuter", "stroller", "waiter", "group")
 FOV = np.pi  # the guard's field of view in the label's ground truth
 ACCEL, DECEL, TURN = 1.2, 3.0, 3.0  # m/s², m/s², rad/s
 PLAN_MARGIN = 0.3
+Seen = Callable[[int, np.ndarray], bool]  # (step, points) -> does the hider believe any seen
+Duck = Callable[..., bool]  # (step, keep_path, after[, radius]) -> ducking started
 
 
 @dataclass(frozen=True)
@@ -727,8 +730,8 @@ def _run_covert(world: World, rng: np.random.Generator, strategy: str, start: np
     return n
 
 
-def _shadow_step(h: _Hider, me: _Mover, rng: np.random.Generator, k: int, believes_seen,
-                 duck) -> None:
+def _shadow_step(h: _Hider, me: _Mover, rng: np.random.Generator, k: int, believes_seen: Seen,
+                 duck: Duck) -> None:
     """The shadower: waits while he or the way ahead is (he believes) in the guard's sight,
     moves while it is not, ducks or freezes when seen (module docstring)."""
     if h.state == "wait":
@@ -765,8 +768,8 @@ def _shadow_step(h: _Hider, me: _Mover, rng: np.random.Generator, k: int, believ
         h.state, h.clear_for = "wait", 0.0
 
 
-def _creep_step(h: _Hider, me: _Mover, rng: np.random.Generator, k: int, believes_seen, duck,
-                stopper: bool, wobble: float) -> None:
+def _creep_step(h: _Hider, me: _Mover, rng: np.random.Generator, k: int, believes_seen: Seen,
+                duck: Duck, stopper: bool, wobble: float) -> None:
     """The creeper: creeps on at his pace, pausing (at most a quarter of the shadower's
     patience) where the next 1.5 m are in sight; watched, he crawls to cover within 4 m (or
     back the way he came) and waits there likewise, else creeps on (or stops 1.5-3 s)."""

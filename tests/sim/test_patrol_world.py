@@ -77,7 +77,7 @@ def test_covert_are_in_the_guards_view_less_than_overt(site):
         for label, scenario in (("covert", "speed"), ("overt", "speed"), ("overt", "matched")):
             run = simulate_patrol_world(grid, label, scenario, seed, MAX_S, world)
             view.setdefault((label, scenario), []).append(
-                np.mean([_in_view(grid, run, xy) for xy in _people(run)]))
+                float(np.mean([_in_view(grid, run, xy) for xy in _people(run)])))
     covert = np.mean(view[("covert", "speed")])  # the covert behave alike in both scenarios
     for scenario in ("speed", "matched"):
         assert covert < 0.85 * np.mean(view[("overt", scenario)])

@@ -28,7 +28,7 @@ position advanced at the current speed, the speed moved towards the wanted one b
   4 m · darkness; hurrying at max(1.3, 1.5 × pace) m/s.
   The covert enter only once the guard neither (as they believe) sees START nor is within
   4 m of it (at most 60 s after their entry time).
-- **Covert** (one of three per run):
+- **Covert** (one of three per run, in turn by seed):
   *shadower* — a wall-hugging, dark route (edge cost 1 + 3·clip((clearance - 0.35) / 0.8,
   0, 1) + 3·darkness);
   waits until the guard (as he believes) can see neither him nor the next 1.5-2.5 m of the
@@ -49,7 +49,7 @@ position advanced at the current speed, the speed moved towards the wanted one b
   trailing then), or once within 35 % of the
   START-GOAL distance of GOAL, he breaks off and makes for GOAL as a shadower (also when the
   guard never comes).
-- **Overt** (one of four per run; 40 % of them notice the guard when he is within 7 m ahead
+- **Overt** (one of four per run, in turn by seed; 40 % of them notice the guard when he is within 7 m ahead
   and slow to 50-75 % for 1.5-3 s, a third of those stopping 1-2 s to let him pass):
   *commuter* START -> GOAL; *stroller* by way of 1-3 shop fronts (free points 0.4-0.6 m from
   an obstacle, a detour of at most 1.6× the direct distance), standing 3-12 s at each;
@@ -491,7 +491,8 @@ def simulate_patrol_world(grid: OccupancyGrid, label: str, scenario: str, seed: 
                           kind: str | None = None) -> PatrolRun:
     """One run of the family (module docstring) on ``grid``: the guard on his tour from t = 0,
     the subject entering at 2-6 s, until the subject (and companions) reach GOAL or
-    ``max_s``. ``kind`` forces a strategy / overt type (else drawn from the seed)."""
+    ``max_s``. ``kind`` forces a strategy / overt type (else the seed's turn in COVERT /
+    OVERT, so that consecutive seeds mix them evenly)."""
     if scenario not in SCENARIOS or label not in ("covert", "overt"):
         raise ValueError(f"scenario {scenario!r} / label {label!r} unknown")
     kinds = COVERT if label == "covert" else OVERT
@@ -500,7 +501,7 @@ def simulate_patrol_world(grid: OccupancyGrid, label: str, scenario: str, seed: 
     n = round(max_s / DT)
     gxy, gface = _guard(world, rng, n)
     start, goal = _end_points(world, rng)
-    kind = kind or str(kinds[int(rng.integers(len(kinds)))])
+    kind = kind or kinds[seed % len(kinds)]
     if kind not in kinds:
         raise ValueError(f"kind {kind!r} unknown for label {label!r}: expected one of {kinds}")
     k_enter = int(rng.uniform(2.0, 6.0) / DT)

@@ -637,8 +637,9 @@ def _run_covert(world: World, rng: np.random.Generator, strategy: str, start: np
 
     def duck(k: int, keep_path: bool, after: str, radius: float = 3.0) -> bool:
         """Make for the best spot out of the guard's sight within ``radius`` (else back the
-        way he came to where it is out of sight), then ``after``; back to here (and on along
-        the current path when ``keep_path``) when leaving it."""
+        way he came or on along his path, whichever reaches cover sooner, else the shortest
+        walk to cover), then ``after``; back to here (and on along the current path when
+        ``keep_path``) when leaving it (from cover ahead: on along the path)."""
         j = max(k - h.delay, 0)
         ahead = gxy[j] + (gxy[j] - gxy[max(j - 10, 0)]) * 1.5  # where he will be in 1.5 s
         guards = np.stack([gxy[j], ahead if world.free(ahead) else gxy[j]])
@@ -647,7 +648,7 @@ def _run_covert(world: World, rng: np.random.Generator, strategy: str, start: np
         way = spot[None] if spot is not None else world.retreat(behind(k), guards)
         if spot is None and keep_path:  # on along his path to cover, if that is nearer
             fwd = world.retreat(me.ahead(10.0), guards)
-            if fwd is not None and (way is None or len(fwd) <= 5 * len(way)):
+            if fwd is not None and (way is None or len(fwd) <= len(way)):  # both 0.25 m apart
                 h.rest = me.path[int(np.searchsorted(me.arc, me.s + 0.25 * len(fwd))):]
                 h.state, h.after = "duck", after
                 me.follow(fwd)

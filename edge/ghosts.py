@@ -5,10 +5,13 @@ gone, the empty floor differs from I_b and the band rule reports the person's sh
 no longer is. A real object's outline is an edge *in the frame* (object against floor); a
 ghost's outline is an edge of the *background image* only (the frame there is the even floor).
 So a blob is a ghost when the frame's gradient along its outline is less than ``ratio`` × the
-background's gradient there, and the background has a clear edge there at all. A blob that
-touches the image border is never a ghost (someone entering the view is cut there, and the
-border has no gradient to compare), and the pipeline absorbs a ghost only when it was one at
-the previous upkeep too, in the same place (``same_place``).
+background's gradient there, and the background has a clear edge there at all. Where a blob
+touches the image border its outline there is the border's, not an edge of either image: that
+part is left out, and the rest of the outline decides (someone entering the view is cut at the
+border but has the frame's edges everywhere else; a person who stood at the far side of the
+view, cut by the top row, leaves a ghost there all the same). A blob whose outline is
+mostly border (``MIN_OWN_OUTLINE``) is not judged. The pipeline absorbs a ghost only when it
+was one at the previous upkeep too, in the same place (``same_place``).
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import cv2
 import numpy as np
 
 MIN_EDGE = 8.0  # mean gradient (grey levels per pixel) of a clear outline in the background
+MIN_OWN_OUTLINE = 0.5  # the share of a blob's outline that must lie inside the image
 _K3 = np.ones((3, 3), np.uint8)
 
 
@@ -41,7 +45,7 @@ def ghost_blobs(frame: np.ndarray, background: np.ndarray, bbox: np.ndarray,
     Hh, Ww = frame.shape[:2]
     for i, (x0, y0, x1, y1) in enumerate(np.asarray(bbox, np.int64)):
         m = masks[i]
-        if m.shape[0] < 3 or m.shape[1] < 3 or x0 <= 0 or y0 <= 0 or x1 >= Ww or y1 >= Hh:
+        if m.shape[0] < 3 or m.shape[1] < 3:
             continue
         # one pixel of context around the box for the Sobel kernel
         ax0, ay0, ax1, ay1 = max(x0 - 1, 0), max(y0 - 1, 0), min(x1 + 1, Ww), min(y1 + 1, Hh)
@@ -50,7 +54,16 @@ def ghost_blobs(frame: np.ndarray, background: np.ndarray, bbox: np.ndarray,
         gb = _gradient(background[ay0:ay1, ax0:ax1])[y0 - ay0:y0 - ay0 + m.shape[0],
                                                       x0 - ax0:x0 - ax0 + m.shape[1]]
         border = cv2.subtract(m, cv2.erode(m, _K3, borderValue=0)) > 0
-        if not border.any():
+        n_all = int(np.count_nonzero(border))
+        if x0 <= 0:
+            border[:, 0] = False
+        if y0 <= 0:
+            border[0, :] = False
+        if x1 >= Ww:
+            border[:, -1] = False
+        if y1 >= Hh:
+            border[-1, :] = False
+        if not border.any() or np.count_nonzero(border) < MIN_OWN_OUTLINE * n_all:
             continue
         eb = float(gb[border].mean())
         out[i] = eb >= MIN_EDGE and float(gf[border].mean()) < ratio * eb

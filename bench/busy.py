@@ -1,0 +1,167 @@
+"""bench/busy: the edge's recall and false blobs on rendered runs, each false blob explained.
+
+    python bench/busy.py RUN [RUN ...] [--set background.NAME=VALUE] [--dump DIR]
+
+RUN is a `darkpath sim run` folder. Each camera's video goes through its own EdgePipeline
+(the site's settings, or ``--set`` overrides of the background section); the blobs' ground
+points are matched one to one within 1 m to the people the camera sees (truth_camera.csv,
+visible), as bench/office_loss.py section 1 does. Every unmatched blob is put in one class:
+
+- ghost: its box overlaps where a person stood in the first training window (the first
+  train_frames × train_stride frames) and no person is in its box now;
+- part: its box overlaps a person the camera sees now (a split part, a foot point too far);
+- hidden: its box overlaps a person in view whom truth counts as not visible (mostly hidden
+  behind an occluder: the foot point is a guess);
+- other: anything else (tape, shadow, noise).
+
+Prints per camera: person-frames, recall, false blobs per frame and the false blobs per class
+per frame; then the totals over the runs. ``--dump`` writes the mask of every 30th frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import pandas as pd  # noqa: E402
+from scipy.optimize import linear_sum_assignment  # noqa: E402
+
+from darkpath.edge.configure import edge_params  # noqa: E402
+from darkpath.edge.pipeline import EdgePipeline  # noqa: E402
+from darkpath.edge.sources import open_source  # noqa: E402
+from darkpath.schemas.config import load_site  # noqa: E402
+
+MATCH_M = 1.0
+CLASSES = ("ghost", "part", "hidden", "hidden_far", "other")
+
+
+def _overlap(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    ix = np.clip(np.minimum(box[2], boxes[:, 2]) - np.maximum(box[0], boxes[:, 0]), 0, None)
+    iy = np.clip(np.minimum(box[3], boxes[:, 3]) - np.maximum(box[1], boxes[:, 1]), 0, None)
+    return ix * iy / max((box[2] - box[0]) * (box[3] - box[1]), 1)
+
+
+def camera_rows(run: Path, sets: list[str], dump: Path | None,
+                log: list[tuple] | None = None, misses: list[tuple] | None = None) -> list[dict]:
+    site = load_site(run / "site.yaml")
+    truth = pd.read_csv(run / "truth.csv")
+    tc = pd.read_csv(run / "truth_camera.csv").merge(
+        truth[["frame", "actor_id", "x", "y"]], on=["frame", "actor_id"])
+    out = []
+    for name, cam in site.cameras.items():
+        params = edge_params(cam, site)
+        for s in sets:
+            key, value = s.split("=", 1)
+            section, field = key.split(".")
+            sub = getattr(params, section)
+            kind = type(getattr(sub, field))
+            v = value.lower() == "true" if kind is bool else kind(value)
+            params.__dict__[section] = sub.model_copy(update={field: v})
+        pipe = EdgePipeline(params)
+        bgp = params.background
+        window = bgp.train_frames * bgp.train_stride
+        g = tc[tc.camera == name]
+        early = g[(g.frame < window) & (g.visible == 1)][["x0", "y0", "x1", "y1"]].to_numpy()
+        by_frame = {f: d for f, d in g.groupby("frame")}
+        tp = fn = 0
+        false = dict.fromkeys(CLASSES, 0)
+        frames = 0
+        for fr in open_source(cam.source, name, fps=cam.fps, pace=False, loop=False):
+            b = pipe.process(fr.image)
+            f = fr.index
+            if pipe.state != "running":
+                continue
+            frames += 1
+            d = by_frame.get(f)
+            seen = d[d.visible == 1] if d is not None else g.iloc[:0]
+            matched = np.zeros(len(b.bbox), bool)
+            if len(seen) and len(b.bbox):
+                D = np.hypot(seen.x.to_numpy()[:, None] - b.ground_xy[None, :, 0],
+                             seen.y.to_numpy()[:, None] - b.ground_xy[None, :, 1])
+                r, c = linear_sum_assignment(D)
+                ok = D[r, c] <= MATCH_M
+                matched[c[ok]] = True
+                if misses is not None:
+                    hit = np.zeros(len(seen), bool)
+                    hit[r[ok]] = True
+                    for aid in seen.actor_id.to_numpy()[~hit]:
+                        misses.append((run.name, name, f, int(aid)))
+                tp += int(ok.sum())
+                fn += len(seen) - int(ok.sum())
+            else:
+                fn += len(seen)
+                if misses is not None:
+                    misses.extend((run.name, name, f, int(aid)) for aid in seen.actor_id)
+            now = seen[["x0", "y0", "x1", "y1"]].to_numpy()
+            unseen = (d[d.visible == 0] if d is not None else g.iloc[:0])[["x0", "y0", "x1", "y1"]].to_numpy()
+            kinds = {}
+            for i in np.flatnonzero(~matched):
+                box = b.bbox[i].astype(np.float64)
+                if len(now) and _overlap(box, now).max() > 0.2:
+                    kinds[i] = "part"
+                elif len(unseen) and _overlap(box, unseen).max() > 0.2:
+                    u = d[d.visible == 0]
+                    near = np.hypot(u.x.to_numpy() - b.ground_xy[i, 0],
+                                    u.y.to_numpy() - b.ground_xy[i, 1]).min() <= MATCH_M
+                    kinds[i] = "hidden" if near else "hidden_far"
+                elif len(early) and _overlap(box, early).max() > 0.3:
+                    kinds[i] = "ghost"
+                else:
+                    kinds[i] = "other"
+                false[kinds[i]] += 1
+                if log is not None:
+                    log.append((run.name, name, f, kinds[i], *b.bbox[i], int(b.area_px[i]),
+                                bool(b.foot_hidden[i])))
+            if dump is not None and f % 30 == 0 and pipe.foreground is not None:
+                dump.mkdir(parents=True, exist_ok=True)
+                img = cv2.cvtColor(fr.image, cv2.COLOR_GRAY2BGR) if fr.image.ndim == 2 else fr.image.copy()
+                img[pipe.foreground > 0] = (0.5 * img[pipe.foreground > 0] + (0, 0, 127)).astype(np.uint8)
+                for i, (x0, y0, x1, y1) in enumerate(b.bbox):
+                    cv2.rectangle(img, (int(x0), int(y0)), (int(x1), int(y1)),
+                                  (0, 255, 0) if matched[i] else (255, 0, 255), 1)
+                    if i in kinds:
+                        cv2.putText(img, kinds[i][0], (int(x0), int(y1) + 10), 0, 0.4,
+                                    (255, 255, 0), 1)
+                cv2.imwrite(str(dump / f"{run.name}_{name}_{f:04d}.png"), img)
+        nf = max(frames, 1)
+        out.append({"run": run.name, "camera": name, "person_frames": tp + fn,
+                    "recall": tp / max(tp + fn, 1), "false/frame": sum(false.values()) / nf,
+                    **{c: false[c] / nf for c in CLASSES}, "frames": frames, "tp": tp,
+                    **{f"n_{c}": false[c] for c in CLASSES}})
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", type=Path, nargs="+")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.NAME=VALUE")
+    ap.add_argument("--dump", type=Path, default=None)
+    ap.add_argument("--false-csv", type=Path, default=None, help="every false blob, one a line")
+    a = ap.parse_args()
+    log: list[tuple] | None = [] if a.false_csv else None
+    misses: list[tuple] | None = [] if a.false_csv else None
+    rows = [r for run in a.runs for r in camera_rows(run, a.set, a.dump, log, misses)]
+    if a.false_csv is not None and misses is not None:
+        pd.DataFrame(misses, columns=["run", "camera", "frame", "actor_id"]).to_csv(
+            a.false_csv.with_suffix(".misses.csv"), index=False)
+    if a.false_csv is not None and log is not None:
+        pd.DataFrame(log, columns=["run", "camera", "frame", "class", "x0", "y0", "x1", "y1",
+                                   "area_px", "hidden"]).to_csv(a.false_csv, index=False)
+    df = pd.DataFrame(rows)
+    pd.set_option("display.width", 160)
+    cols = ["run", "camera", "person_frames", "recall", "false/frame", *CLASSES]
+    print(df[cols].round(3).to_string(index=False))
+    pf, tp, fr = df.person_frames.sum(), df.tp.sum(), df.frames.sum()
+    print(f"all: recall {tp / max(pf, 1):.3f}  false/frame {df[[f'n_{c}' for c in CLASSES]].sum().sum() / max(fr, 1):.3f}  "
+          + "  ".join(f"{c} {df[f'n_{c}'].sum() / max(fr, 1):.3f}" for c in CLASSES))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

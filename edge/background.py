@@ -178,6 +178,7 @@ class BackgroundModel:
         self._lo_off: np.ndarray | None = None
         self._hi_off: np.ndarray | None = None
         self._fg_run: np.ndarray | None = None
+        self._absorbed: np.ndarray | None = None  # bool, pixels absorbed while refining
         self._big_run = 0
         self._frame_no = 0
         self.last_fraction = 0.0
@@ -243,8 +244,23 @@ class BackgroundModel:
         if self._n_wide < T:
             return False
         wide, self._wide = self._wide, None
+        kept = self._absorbed_planes()
         self.fit(wide)
+        if kept is not None:
+            where, planes = kept
+            for name, values in planes.items():
+                getattr(self, name)[where] = values
+            self._offsets()
+            self._refresh()
         return True
+
+    def _absorbed_planes(self) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+        """The model's values where it absorbed something since the first fit (a ghost, a
+        stopped object): the strided refit's samples are older than that knowledge."""
+        if self._absorbed is None or not self._absorbed.any():
+            return None
+        where = np.nonzero(self._absorbed)
+        return where, {n: getattr(self, n)[where].copy() for n in ("mean", "_n_off", "_m_off", "_Dk")}
 
     @property
     def refining(self) -> bool:
@@ -270,6 +286,7 @@ class BackgroundModel:
         del stats
         self._offsets()
         self._fg_run = np.zeros(self._shape[:2], np.uint16)
+        self._absorbed = None
         self._big_run = 0
         step = p.gain_sample_step
         self._grid = (slice(step // 2, None, step), slice(step // 2, None, step))
@@ -376,7 +393,15 @@ class BackgroundModel:
                   else where[..., None])
         if self._fg_run is not None:
             self._fg_run[where] = 0
+        self._note_absorbed(where)
         self._refresh()
+
+    def _note_absorbed(self, where: np.ndarray) -> None:
+        if self._wide is None:
+            return
+        if self._absorbed is None:
+            self._absorbed = np.zeros(where.shape, bool)
+        self._absorbed |= where
 
     def _track_band(self, frame: np.ndarray, bg: np.ndarray) -> None:
         """N and M follow the ``band_quantile`` quantiles of the background pixels."""
@@ -439,6 +464,7 @@ class BackgroundModel:
             np.copyto(self.mean, frame, where=(absorb > 0) if frame.ndim == 2
                       else (absorb > 0)[..., None])
             cv2.subtract(run, run, dst=run, mask=absorb)
+            self._note_absorbed(absorb > 0)
             changed = True
         if changed:
             self._refresh()

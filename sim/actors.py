@@ -400,9 +400,11 @@ def companion(actor_id: int, seed: int, grid: OccupancyGrid, lead: Actor, fps: f
     h = tr.heading[k]
     beside = pos + gap_m * np.column_stack([-np.sin(h), np.cos(h)])
     free = inflate(grid, BODY_RADIUS).is_free_world
-    step = np.median(np.hypot(*np.diff(pos, axis=0).T)) if len(pos) > 1 else 0.0
-    lag = int(np.ceil(gap_m / step)) if step > 0 else 0
-    behind = pos[np.maximum(np.arange(len(pos)) - lag, 0)]  # where the lead walked: free
+    # where the lead walked gap_m of path earlier (free): by distance along his path, so that the
+    # companion stays behind him, not on him, where he stops
+    walked = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pos, axis=0).T))])
+    walked += 1e-9 * np.arange(len(walked))  # np.interp wants it increasing where he stands
+    behind = np.column_stack([np.interp(walked - gap_m, walked, pos[:, j]) for j in (0, 1)])
     xy = np.where(free(beside)[:, None], beside, behind)
     if len(xy) >= 5:  # no jump where it switches between beside and behind
         pad = np.pad(xy, ((2, 2), (0, 0)), mode="edge")

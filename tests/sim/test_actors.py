@@ -152,8 +152,9 @@ def test_others_walkers_standing_guard_robot(site):
     assert 0.3 < np.median(v) < 0.7
 
 
-def test_pairs_walk_side_by_side_and_standers_stand_through_training(site):
-    sc = simulate(site, label="overt", seed=4, pairs=2, standers=2, duration_s=30.0)
+@pytest.mark.parametrize("seed", [4, 61])  # 61: the lead stops, the companion stays beside
+def test_pairs_walk_side_by_side_and_standers_stand_through_training(site, seed):
+    sc = simulate(site, label="overt", seed=seed, pairs=2, standers=2, duration_s=30.0)
     ids = [a.id for a in sc.actors]
     assert len(set(ids)) == len(ids)
     clear = site.clearance()
@@ -165,6 +166,10 @@ def test_pairs_walk_side_by_side_and_standers_stand_through_training(site):
         assert k.sum() > 30 and (b.track.present == lead.track.present).all()
         gap = np.hypot(lead.track.x[k] - b.track.x[k], lead.track.y[k] - b.track.y[k])
         assert 0.4 < np.median(gap) < 0.8 and gap.max() < 1.0
+        # never on the lead, also where he stands (after his first gap of path)
+        lxy = np.column_stack([lead.track.x[k], lead.track.y[k]])
+        walked = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(lxy, axis=0).T))])
+        assert gap[walked > 0.6].min() > 0.3
         _, xy = _speed(b)
         rc = site.grid.world_to_cell(xy)
         assert clear[rc[:, 0], rc[:, 1]].min() >= 0.2 - site.grid.resolution

@@ -29,13 +29,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import pandas as pd  # noqa: E402
-from scipy.optimize import linear_sum_assignment  # noqa: E402
+import pandas as pd
+from scipy.optimize import linear_sum_assignment
 
-from darkpath.edge.configure import edge_params  # noqa: E402
-from darkpath.edge.pipeline import EdgePipeline  # noqa: E402
-from darkpath.edge.sources import open_source  # noqa: E402
-from darkpath.schemas.config import load_site  # noqa: E402
+from darkpath.edge.configure import edge_params
+from darkpath.edge.pipeline import EdgePipeline
+from darkpath.edge.sources import open_source
+from darkpath.schemas.config import load_site
 
 MATCH_M = 1.0
 CLASSES = ("ghost", "part", "hidden", "hidden_far", "other")

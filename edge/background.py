@@ -43,6 +43,10 @@ frames, from the pixels classified background only:
 - absorption: a pixel foreground for ``absorb_after_s`` without a break (sampled at the upkeep
   frames) takes the current value as its background (an object that stopped and stays
   becomes background);
+- an absorbed pixel (ghost or stopped object) relearns its band too: N = M = I_b and D the
+  image's median D(x), for the band it had was the object's (a person swaying where he stood
+  leaves a wide D, a blind spot); band upkeep then fits N and M to what is there. The strided
+  refit keeps the absorbed pixels as they are (its samples are older than that knowledge);
 - exposure (gain) compensation: cameras with automatic gain brighten or darken the whole frame
   when a large object enters; the frame's gain against the background, the median of
   I/I_b over a sparse grid of pixels, is divided out (a 256-entry lookup table)
@@ -277,6 +281,8 @@ class BackgroundModel:
             self.__dict__.pop(plane, None)
         stats = train_w4(stack, p.reject_sigma)
         self._Dk = p.k * band_width(stats, p.d_mode, p.d_floor)
+        self._Dk_typical = p.k * band_width(stats, "global", p.d_floor).reshape(
+            -1, *self._Dk.shape[2:])[0]
         self._shape = stack.shape[1:]
         self.mean = stats.mean  # the statistics are not kept: N and M live on as offsets
         self._n_off = stats.N.astype(np.float32)
@@ -389,12 +395,22 @@ class BackgroundModel:
         if self.last_input is None or self.mean is None or not cv2.countNonZero(region):
             return
         where = region > 0
-        np.copyto(self.mean, self.last_input, where=where if self.mean.ndim == 2
-                  else where[..., None])
+        self._relearn(self.last_input, where)
         if self._fg_run is not None:
             self._fg_run[where] = 0
-        self._note_absorbed(where)
         self._refresh()
+
+    def _relearn(self, frame: np.ndarray, where: np.ndarray) -> None:
+        """Background from ``frame`` at ``where`` (bool (H, W)): I_b takes its values and the
+        band restarts there at the image's typical width (N = M = I_b, D the median of D(x)):
+        the band learned there belonged to the object that stood there, not to what it
+        uncovered (a person's sway widens D where he stood); band upkeep then fits N and M."""
+        np.copyto(self.mean, frame, where=where if frame.ndim == 2 else where[..., None])
+        self._n_off[where] = 0.0
+        self._m_off[where] = 0.0
+        self._Dk[where] = self._Dk_typical
+        self._offsets()
+        self._note_absorbed(where)
 
     def _note_absorbed(self, where: np.ndarray) -> None:
         if self._wide is None:
@@ -461,10 +477,8 @@ class BackgroundModel:
             changed = True
         absorb = cv2.compare(run, self.absorb_frames, cv2.CMP_GE)
         if cv2.countNonZero(absorb):
-            np.copyto(self.mean, frame, where=(absorb > 0) if frame.ndim == 2
-                      else (absorb > 0)[..., None])
+            self._relearn(frame, absorb > 0)
             cv2.subtract(run, run, dst=run, mask=absorb)
-            self._note_absorbed(absorb > 0)
             changed = True
         if changed:
             self._refresh()

@@ -50,3 +50,29 @@ def test_ghost_of_a_stander_is_removed_and_stays_removed(standing: tuple[int, in
     # does not bring it back
     late = [LEAVES + k for k, g in enumerate(ghost_at) if g and k >= 3 * bg.update_every]
     assert not late, late
+
+
+def test_where_a_stander_stood_the_band_is_relearned() -> None:
+    """A stander whose pixels vary (he sways, his clothes shimmer) widens D where he stood;
+    once his ghost is absorbed the band there is the floor's again, so a person in clothes
+    near the floor's grey who then stands on the spot is found."""
+    rng = np.random.default_rng(4)
+    base = floor(4)
+    bg = BackgroundConfig(train_frames=30, train_stride=2)
+    p = EdgePipeline(EdgeParams(background=bg, fps=10.0))
+    x0, y0, x1, y1 = 150, 80, 170, 150
+    for _ in range(LEAVES):
+        f = _frame(base, rng, [])
+        f[y0:y1, x0:x1] = rng.integers(2, 18, (y1 - y0, x1 - x0))
+        p.process(f)
+    for _ in range(40):  # he has left: his ghost is found and absorbed
+        p.process(_frame(base, rng, []))
+    assert p.counts["ghosts"] >= 1
+    found = 0
+    person = (154, 85, 166, 145)
+    for _ in range(10):
+        f = _frame(base, rng, [])
+        f[85:145, 154:166] = np.clip(base[85:145, 154:166] - 35, 0, 255).astype(np.uint8)
+        blobs = p.process(f)
+        found += any(_overlaps(b, person) and b[3] - b[1] >= 40 for b in blobs.bbox)
+    assert found >= 9, found

@@ -11,11 +11,15 @@ visible), as bench/office_loss.py section 1 does. Every unmatched blob is put in
   train_frames × train_stride frames) and no person is in its box now;
 - part: its box overlaps a person the camera sees now (a split part, a foot point too far);
 - hidden: its box overlaps a person in view whom truth counts as not visible (mostly hidden
-  behind an occluder: the foot point is a guess);
+  behind an occluder), and its ground point is within 1 m of him: a person found;
+- hidden_far: the same, more than 1 m from him (the hidden foot's guess is off);
 - other: anything else (tape, shadow, noise).
 
 Prints per camera: person-frames, recall, false blobs per frame and the false blobs per class
-per frame; then the totals over the runs. ``--dump`` writes the mask of every 30th frame.
+per frame; then the totals over the runs, also without the "hidden" class (those blobs are
+people, found within 1 m, whom bench/office_loss.py counts as false because truth_camera.csv
+calls them not visible: foot pixel behind a box, or less than half the body drawn).
+``--dump`` writes the mask of every 30th frame; ``--false-csv`` every false blob and miss.
 """
 
 from __future__ import annotations
@@ -158,8 +162,10 @@ def main() -> int:
     cols = ["run", "camera", "person_frames", "recall", "false/frame", *CLASSES]
     print(df[cols].round(3).to_string(index=False))
     pf, tp, fr = df.person_frames.sum(), df.tp.sum(), df.frames.sum()
-    print(f"all: recall {tp / max(pf, 1):.3f}  false/frame {df[[f'n_{c}' for c in CLASSES]].sum().sum() / max(fr, 1):.3f}  "
-          + "  ".join(f"{c} {df[f'n_{c}'].sum() / max(fr, 1):.3f}" for c in CLASSES))
+    n = {c: df[f"n_{c}"].sum() / max(fr, 1) for c in CLASSES}
+    print(f"all: recall {tp / max(pf, 1):.3f}  false/frame {sum(n.values()):.3f} "
+          f"(without hidden: {sum(n.values()) - n['hidden']:.3f})  "
+          + "  ".join(f"{c} {v:.3f}" for c, v in n.items()))
     return 0
 
 

@@ -15,7 +15,10 @@ visible), as bench/office_loss.py section 1 does. Every unmatched blob is put in
 - hidden_far: the same, more than 1 m from him (the hidden foot's guess is off);
 - other: anything else (tape, shadow, noise).
 
-Prints per camera: person-frames, recall, false blobs per frame and the false blobs per class
+Prints per camera: person-frames, recall, the recall of people who have moved since frame 0
+(``recall_moved``; a person standing still since the first frame, ``still_share`` of the
+person-frames, is in every training sample: background to any background model), false
+blobs per frame and the false blobs per class
 per frame; then the totals over the runs, also without the "hidden" class (those blobs are
 people, found within 1 m, whom bench/office_loss.py counts as false because truth_camera.csv
 calls them not visible: foot pixel behind a box, or less than half the body drawn).
@@ -57,6 +60,14 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
     truth = pd.read_csv(run / "truth.csv")
     tc = pd.read_csv(run / "truth_camera.csv").merge(
         truth[["frame", "actor_id", "x", "y"]], on=["frame", "actor_id"])
+    # the frame each person first stands 0.2 m from where he was at frame 0 (0: not in view
+    # then): before it he is in every training sample, and no background model can see him
+    moved: dict[int, int] = {}
+    for a, d in truth.sort_values("frame").groupby("actor_id"):
+        if d.frame.iloc[0] != 0:
+            continue
+        away = np.hypot(d.x - d.x.iloc[0], d.y - d.y.iloc[0]).to_numpy() > 0.2
+        moved[int(a)] = int(d.frame.to_numpy()[np.argmax(away)]) if away.any() else 1 << 30
     out = []
     for name, cam in site.cameras.items():
         params = edge_params(cam, site)
@@ -73,7 +84,7 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
         g = tc[tc.camera == name]
         early = g[(g.frame < window) & (g.visible == 1)][["x0", "y0", "x1", "y1"]].to_numpy()
         by_frame = {f: d for f, d in g.groupby("frame")}
-        tp = fn = 0
+        tp = fn = tp_s = fn_s = 0
         false = dict.fromkeys(CLASSES, 0)
         frames = 0
         for fr in open_source(cam.source, name, fps=cam.fps, pace=False, loop=False):
@@ -85,23 +96,22 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
             d = by_frame.get(f)
             seen = d[d.visible == 1] if d is not None else g.iloc[:0]
             matched = np.zeros(len(b.bbox), bool)
+            hit = np.zeros(len(seen), bool)
             if len(seen) and len(b.bbox):
                 D = np.hypot(seen.x.to_numpy()[:, None] - b.ground_xy[None, :, 0],
                              seen.y.to_numpy()[:, None] - b.ground_xy[None, :, 1])
                 r, c = linear_sum_assignment(D)
                 ok = D[r, c] <= MATCH_M
                 matched[c[ok]] = True
-                if misses is not None:
-                    hit = np.zeros(len(seen), bool)
-                    hit[r[ok]] = True
-                    for aid in seen.actor_id.to_numpy()[~hit]:
-                        misses.append((run.name, name, f, int(aid)))
-                tp += int(ok.sum())
-                fn += len(seen) - int(ok.sum())
-            else:
-                fn += len(seen)
-                if misses is not None:
-                    misses.extend((run.name, name, f, int(aid)) for aid in seen.actor_id)
+                hit[r[ok]] = True
+            ids = seen.actor_id.to_numpy()
+            still = np.array([f < moved.get(int(a), 0) for a in ids], bool)
+            tp += int(hit.sum())
+            fn += int((~hit).sum())
+            tp_s += int((hit & still).sum())
+            fn_s += int((~hit & still).sum())
+            if misses is not None:
+                misses.extend((run.name, name, f, int(a)) for a in ids[~hit])
             now = seen[["x0", "y0", "x1", "y1"]].to_numpy()
             unseen = (d[d.visible == 0] if d is not None else g.iloc[:0])[["x0", "y0", "x1", "y1"]].to_numpy()
             kinds = {}
@@ -135,8 +145,11 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
                 cv2.imwrite(str(dump / f"{run.name}_{name}_{f:04d}.png"), img)
         nf = max(frames, 1)
         out.append({"run": run.name, "camera": name, "person_frames": tp + fn,
-                    "recall": tp / max(tp + fn, 1), "false/frame": sum(false.values()) / nf,
+                    "recall": tp / max(tp + fn, 1),
+                    "recall_moved": (tp - tp_s) / max(tp + fn - tp_s - fn_s, 1),
+                    "still_share": (tp_s + fn_s) / max(tp + fn, 1), "false/frame": sum(false.values()) / nf,
                     **{c: false[c] / nf for c in CLASSES}, "frames": frames, "tp": tp,
+                    "tp_m": tp - tp_s, "pf_m": tp + fn - tp_s - fn_s,
                     **{f"n_{c}": false[c] for c in CLASSES}})
     return out
 
@@ -159,11 +172,14 @@ def main() -> int:
                                    "area_px", "hidden"]).to_csv(a.false_csv, index=False)
     df = pd.DataFrame(rows)
     pd.set_option("display.width", 160)
-    cols = ["run", "camera", "person_frames", "recall", "false/frame", *CLASSES]
+    cols = ["run", "camera", "person_frames", "recall", "recall_moved", "still_share",
+            "false/frame", *CLASSES]
     print(df[cols].round(3).to_string(index=False))
     pf, tp, fr = df.person_frames.sum(), df.tp.sum(), df.frames.sum()
     n = {c: df[f"n_{c}"].sum() / max(fr, 1) for c in CLASSES}
-    print(f"all: recall {tp / max(pf, 1):.3f}  false/frame {sum(n.values()):.3f} "
+    print(f"all: recall {tp / max(pf, 1):.3f} "
+          f"(moved since frame 0: {df.tp_m.sum() / max(df.pf_m.sum(), 1):.3f})  "
+          f"false/frame {sum(n.values()):.3f} "
           f"(without hidden: {sum(n.values()) - n['hidden']:.3f})  "
           + "  ".join(f"{c} {v:.3f}" for c, v in n.items()))
     return 0

@@ -93,8 +93,8 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
             if pipe.state != "running":
                 continue
             frames += 1
-            d = by_frame.get(f)
-            seen = d[d.visible == 1] if d is not None else g.iloc[:0]
+            d = by_frame.get(f, g.iloc[:0])
+            seen = d[d.visible == 1]
             matched = np.zeros(len(b.bbox), bool)
             hit = np.zeros(len(seen), bool)
             if len(seen) and len(b.bbox):
@@ -113,14 +113,14 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
             if misses is not None:
                 misses.extend((run.name, name, f, int(a)) for a in ids[~hit])
             now = seen[["x0", "y0", "x1", "y1"]].to_numpy()
-            unseen = (d[d.visible == 0] if d is not None else g.iloc[:0])[["x0", "y0", "x1", "y1"]].to_numpy()
-            kinds = {}
-            for i in np.flatnonzero(~matched):
+            u = d[d.visible == 0]
+            unseen = u[["x0", "y0", "x1", "y1"]].to_numpy()
+            kinds: dict[int, str] = {}
+            for i in map(int, np.flatnonzero(~matched)):
                 box = b.bbox[i].astype(np.float64)
                 if len(now) and _overlap(box, now).max() > 0.2:
                     kinds[i] = "part"
                 elif len(unseen) and _overlap(box, unseen).max() > 0.2:
-                    u = d[d.visible == 0]
                     near = np.hypot(u.x.to_numpy() - b.ground_xy[i, 0],
                                     u.y.to_numpy() - b.ground_xy[i, 1]).min() <= MATCH_M
                     kinds[i] = "hidden" if near else "hidden_far"
@@ -131,16 +131,17 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
                 false[kinds[i]] += 1
                 if log is not None:
                     log.append((run.name, name, f, kinds[i], *b.bbox[i], int(b.area_px[i]),
-                                bool(b.foot_hidden[i])))
-            if dump is not None and f % 30 == 0 and pipe.foreground is not None:
+                                bool(np.asarray(b.foot_hidden)[i])))
+            fg = pipe.foreground
+            if dump is not None and f % 30 == 0 and fg is not None:
                 dump.mkdir(parents=True, exist_ok=True)
                 img = cv2.cvtColor(fr.image, cv2.COLOR_GRAY2BGR) if fr.image.ndim == 2 else fr.image.copy()
-                img[pipe.foreground > 0] = (0.5 * img[pipe.foreground > 0] + (0, 0, 127)).astype(np.uint8)
-                for i, (x0, y0, x1, y1) in enumerate(b.bbox):
+                img[fg > 0] = (0.5 * img[fg > 0] + (0, 0, 127)).astype(np.uint8)
+                for j, (x0, y0, x1, y1) in enumerate(b.bbox):
                     cv2.rectangle(img, (int(x0), int(y0)), (int(x1), int(y1)),
-                                  (0, 255, 0) if matched[i] else (255, 0, 255), 1)
-                    if i in kinds:
-                        cv2.putText(img, kinds[i][0], (int(x0), int(y1) + 10), 0, 0.4,
+                                  (0, 255, 0) if matched[j] else (255, 0, 255), 1)
+                    if j in kinds:
+                        cv2.putText(img, kinds[j][0], (int(x0), int(y1) + 10), 0, 0.4,
                                     (255, 255, 0), 1)
                 cv2.imwrite(str(dump / f"{run.name}_{name}_{f:04d}.png"), img)
         nf = max(frames, 1)

@@ -1,0 +1,190 @@
+"""bench/busy: the edge's recall and false blobs on rendered runs, each false blob explained.
+
+    python bench/busy.py RUN [RUN ...] [--set background.NAME=VALUE] [--dump DIR]
+
+RUN is a `darkpath sim run` folder. Each camera's video goes through its own EdgePipeline
+(the site's settings, or ``--set`` overrides of the background section); the blobs' ground
+points are matched one to one within 1 m to the people the camera sees (truth_camera.csv,
+visible), as bench/office_loss.py section 1 does. Every unmatched blob is put in one class:
+
+- ghost: its box overlaps where a person stood in the first training window (the first
+  train_frames × train_stride frames) and no person is in its box now;
+- part: its box overlaps a person the camera sees now (a split part, a foot point too far);
+- hidden: its box overlaps a person in view whom truth counts as not visible (mostly hidden
+  behind an occluder), and its ground point is within 1 m of him: a person found;
+- hidden_far: the same, more than 1 m from him (the hidden foot's guess is off);
+- other: anything else (tape, shadow, noise).
+
+Prints per camera: person-frames, recall, the recall of people who have moved since frame 0
+(``recall_moved``; a person standing still since the first frame, ``still_share`` of the
+person-frames, is in every training sample: background to any background model), false
+blobs per frame and the false blobs per class
+per frame; then the totals over the runs, also without the "hidden" class (those blobs are
+people, found within 1 m, whom bench/office_loss.py counts as false because truth_camera.csv
+calls them not visible: foot pixel behind a box, or less than half the body drawn).
+``--dump`` writes the mask of every 30th frame; ``--false-csv`` every false blob and miss.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import pandas as pd
+from scipy.optimize import linear_sum_assignment
+
+from darkpath.edge.configure import edge_params
+from darkpath.edge.pipeline import EdgePipeline
+from darkpath.edge.sources import open_source
+from darkpath.schemas.config import load_site
+
+MATCH_M = 1.0
+CLASSES = ("ghost", "part", "hidden", "hidden_far", "other")
+
+
+def _overlap(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    ix = np.clip(np.minimum(box[2], boxes[:, 2]) - np.maximum(box[0], boxes[:, 0]), 0, None)
+    iy = np.clip(np.minimum(box[3], boxes[:, 3]) - np.maximum(box[1], boxes[:, 1]), 0, None)
+    return ix * iy / max((box[2] - box[0]) * (box[3] - box[1]), 1)
+
+
+def camera_rows(run: Path, sets: list[str], dump: Path | None,
+                log: list[tuple] | None = None, misses: list[tuple] | None = None) -> list[dict]:
+    site = load_site(run / "site.yaml")
+    truth = pd.read_csv(run / "truth.csv")
+    tc = pd.read_csv(run / "truth_camera.csv").merge(
+        truth[["frame", "actor_id", "x", "y"]], on=["frame", "actor_id"])
+    # the frame each person first stands 0.2 m from where he was at frame 0 (0: not in view
+    # then): before it he is in every training sample, and no background model can see him
+    moved: dict[int, int] = {}
+    for a, d in truth.sort_values("frame").groupby("actor_id"):
+        if d.frame.iloc[0] != 0:
+            continue
+        away = np.hypot(d.x - d.x.iloc[0], d.y - d.y.iloc[0]).to_numpy() > 0.2
+        moved[int(a)] = int(d.frame.to_numpy()[np.argmax(away)]) if away.any() else 1 << 30
+    out = []
+    for name, cam in site.cameras.items():
+        params = edge_params(cam, site)
+        for s in sets:
+            key, value = s.split("=", 1)
+            section, field = key.split(".")
+            sub = getattr(params, section)
+            kind = type(getattr(sub, field))
+            v = value.lower() == "true" if kind is bool else kind(value)
+            params.__dict__[section] = sub.model_copy(update={field: v})
+        pipe = EdgePipeline(params)
+        bgp = params.background
+        window = bgp.train_frames * bgp.train_stride
+        g = tc[tc.camera == name]
+        early = g[(g.frame < window) & (g.visible == 1)][["x0", "y0", "x1", "y1"]].to_numpy()
+        by_frame = {f: d for f, d in g.groupby("frame")}
+        tp = fn = tp_s = fn_s = 0
+        false = dict.fromkeys(CLASSES, 0)
+        frames = 0
+        for fr in open_source(cam.source, name, fps=cam.fps, pace=False, loop=False):
+            b = pipe.process(fr.image)
+            f = fr.index
+            if pipe.state != "running":
+                continue
+            frames += 1
+            d = by_frame.get(f, g.iloc[:0])
+            seen = d[d.visible == 1]
+            matched = np.zeros(len(b.bbox), bool)
+            hit = np.zeros(len(seen), bool)
+            if len(seen) and len(b.bbox):
+                D = np.hypot(seen.x.to_numpy()[:, None] - b.ground_xy[None, :, 0],
+                             seen.y.to_numpy()[:, None] - b.ground_xy[None, :, 1])
+                r, c = linear_sum_assignment(D)
+                ok = D[r, c] <= MATCH_M
+                matched[c[ok]] = True
+                hit[r[ok]] = True
+            ids = seen.actor_id.to_numpy()
+            still = np.array([f < moved.get(int(a), 0) for a in ids], bool)
+            tp += int(hit.sum())
+            fn += int((~hit).sum())
+            tp_s += int((hit & still).sum())
+            fn_s += int((~hit & still).sum())
+            if misses is not None:
+                misses.extend((run.name, name, f, int(a)) for a in ids[~hit])
+            now = seen[["x0", "y0", "x1", "y1"]].to_numpy()
+            u = d[d.visible == 0]
+            unseen = u[["x0", "y0", "x1", "y1"]].to_numpy()
+            kinds: dict[int, str] = {}
+            for i in map(int, np.flatnonzero(~matched)):
+                box = b.bbox[i].astype(np.float64)
+                if len(now) and _overlap(box, now).max() > 0.2:
+                    kinds[i] = "part"
+                elif len(unseen) and _overlap(box, unseen).max() > 0.2:
+                    near = np.hypot(u.x.to_numpy() - b.ground_xy[i, 0],
+                                    u.y.to_numpy() - b.ground_xy[i, 1]).min() <= MATCH_M
+                    kinds[i] = "hidden" if near else "hidden_far"
+                elif len(early) and _overlap(box, early).max() > 0.3:
+                    kinds[i] = "ghost"
+                else:
+                    kinds[i] = "other"
+                false[kinds[i]] += 1
+                if log is not None:
+                    log.append((run.name, name, f, kinds[i], *b.bbox[i], int(b.area_px[i]),
+                                bool(np.asarray(b.foot_hidden)[i])))
+            fg = pipe.foreground
+            if dump is not None and f % 30 == 0 and fg is not None:
+                dump.mkdir(parents=True, exist_ok=True)
+                img = cv2.cvtColor(fr.image, cv2.COLOR_GRAY2BGR) if fr.image.ndim == 2 else fr.image.copy()
+                img[fg > 0] = (0.5 * img[fg > 0] + (0, 0, 127)).astype(np.uint8)
+                for j, (x0, y0, x1, y1) in enumerate(b.bbox):
+                    cv2.rectangle(img, (int(x0), int(y0)), (int(x1), int(y1)),
+                                  (0, 255, 0) if matched[j] else (255, 0, 255), 1)
+                    if j in kinds:
+                        cv2.putText(img, kinds[j][0], (int(x0), int(y1) + 10), 0, 0.4,
+                                    (255, 255, 0), 1)
+                cv2.imwrite(str(dump / f"{run.name}_{name}_{f:04d}.png"), img)
+        nf = max(frames, 1)
+        out.append({"run": run.name, "camera": name, "person_frames": tp + fn,
+                    "recall": tp / max(tp + fn, 1),
+                    "recall_moved": (tp - tp_s) / max(tp + fn - tp_s - fn_s, 1),
+                    "still_share": (tp_s + fn_s) / max(tp + fn, 1), "false/frame": sum(false.values()) / nf,
+                    **{c: false[c] / nf for c in CLASSES}, "frames": frames, "tp": tp,
+                    "tp_m": tp - tp_s, "pf_m": tp + fn - tp_s - fn_s,
+                    **{f"n_{c}": false[c] for c in CLASSES}})
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", type=Path, nargs="+")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.NAME=VALUE")
+    ap.add_argument("--dump", type=Path, default=None)
+    ap.add_argument("--false-csv", type=Path, default=None, help="every false blob, one a line")
+    a = ap.parse_args()
+    log: list[tuple] | None = [] if a.false_csv else None
+    misses: list[tuple] | None = [] if a.false_csv else None
+    rows = [r for run in a.runs for r in camera_rows(run, a.set, a.dump, log, misses)]
+    if a.false_csv is not None and misses is not None:
+        pd.DataFrame(misses, columns=["run", "camera", "frame", "actor_id"]).to_csv(
+            a.false_csv.with_suffix(".misses.csv"), index=False)
+    if a.false_csv is not None and log is not None:
+        pd.DataFrame(log, columns=["run", "camera", "frame", "class", "x0", "y0", "x1", "y1",
+                                   "area_px", "hidden"]).to_csv(a.false_csv, index=False)
+    df = pd.DataFrame(rows)
+    pd.set_option("display.width", 160)
+    cols = ["run", "camera", "person_frames", "recall", "recall_moved", "still_share",
+            "false/frame", *CLASSES]
+    print(df[cols].round(3).to_string(index=False))
+    pf, tp, fr = df.person_frames.sum(), df.tp.sum(), df.frames.sum()
+    n = {c: df[f"n_{c}"].sum() / max(fr, 1) for c in CLASSES}
+    print(f"all: recall {tp / max(pf, 1):.3f} "
+          f"(moved since frame 0: {df.tp_m.sum() / max(df.pf_m.sum(), 1):.3f})  "
+          f"false/frame {sum(n.values()):.3f} "
+          f"(without hidden: {sum(n.values()) - n['hidden']:.3f})  "
+          + "  ".join(f"{c} {v:.3f}" for c, v in n.items()))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

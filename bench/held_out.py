@@ -26,8 +26,9 @@ from darkpath.scorer.grid import save_map
 from darkpath.sim.sites import site_by_name
 from darkpath.sim.social import SCENARIOS, _Floor, simulate_social
 
-CUES = ("slow_fraction", "duration_s", "mean_sentry_proximity", "mean_general_visibility",
-        "time_in_view_fraction", "gaze_contingency", "cover_stop_fraction", "open_stop_fraction")
+CUES = ("slow_fraction", "duration_s", "moving_speed", "mean_sentry_proximity",
+        "mean_general_visibility", "time_in_view_fraction", "gaze_contingency",
+        "sight_contingency", "cover_stop_share", "cover_fraction", "watched_stop_contrast")
 SITES = {"arena": ("arena", 0, 240.0), "office": ("office", 5, 500.0)}
 
 

@@ -1,6 +1,8 @@
-"""Leave-one-family-out choice of the covert score's cues over three behaviour families:
-plan and dash (sim.experiment.FAMILIES, arena runs of `bench/cross_family.py`) and social
-(sim.social, the runs `bench/held_out.py` writes, scored through `darkpath score`).
+"""Leave-one-family-out choice of the covert score's cues over the behaviour families: plan
+and dash (sim.experiment.FAMILIES, arena runs of `bench/cross_family.py`), social (sim.social,
+the runs `bench/held_out.py` writes) and, with --real, real walkers (ETH / UCY pedestrians as
+overt against simulated hiders: the scenes `bench/real_walkers.py` writes), the last two
+scored through `darkpath score`.
 
 For each family F left out: every subset (1 to --max-k, 4) of a shortlist of cues with the unit model
 (scorer.classifier), its standardisation fitted on the other two families' runs pooled, is
@@ -8,9 +10,11 @@ scored by the worse of the two training families' mean AUC over their groups (a 
 seed of plan or dash, one map × scenario × seed of social); the best subset is then scored on
 F (mean ± std, min over F's groups), beside the current default cues fitted the same way and
 the current default prior itself. Last, each of those cue sets (the default's and every
-fold's choice) with every family left out in turn.
+fold's choice) with every family left out in turn. A cue's weight in the unit model is
+scorer.classifier.CUE_WEIGHT's.
 
-    python bench/lofo.py --runs /tmp/xf --seeds 0,1,2,3,4 --social /tmp/held0,/tmp/held1
+    python bench/lofo.py --runs /tmp/xf --seeds 0,1,2,3,4 --social /tmp/held0,/tmp/held1 \
+        --real /tmp/real0
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from darkpath.scorer.classifier import (
     Calibration,
     calibrate,
     feature_matrix,
+    seen_features,
 )
 from darkpath.scorer.experiment import roc_auc
 
@@ -40,7 +45,8 @@ SHORTLIST = ("cover_stop_fraction", "open_stop_fraction", "cover_fraction",
              "watched_stop_contrast", "gaze_contingency", "mean_visibility_quantile",
              "relative_exposure", "stops_per_min", "hidden_stop_fraction",
              "time_in_view_fraction", "mean_sentry_proximity", "mean_general_visibility",
-             "dark_path_conformity", "slow_fraction", "stopped_fraction")
+             "dark_path_conformity", "slow_fraction", "stopped_fraction", "sight_contingency",
+             "cover_stop_share", "moving_speed", "mean_stop_s")
 
 COLUMNS = tuple(dict.fromkeys(SHORTLIST + DEFAULT_FEATURES))
 Group = tuple[np.ndarray, np.ndarray]  # (N, len(COLUMNS)) metrics, (N,) covert
@@ -54,9 +60,9 @@ def cols(feats: tuple[str, ...]) -> list[int]:
     return [COLUMNS.index(f) for f in feats]
 
 
-def social_groups(dirs: list[Path]) -> dict[str, Group]:
-    """{map-scenario@dir: (metrics, covert labels)} of `darkpath score` on each held_out.py
-    scenario folder (the user's path; the score's JSON carries every metric)."""
+def scored_groups(dirs: list[Path]) -> dict[str, Group]:
+    """{scene@dir: (metrics, covert labels)} of `darkpath score` on each held_out.py or
+    real_walkers.py scene folder (the user's path; the score's JSON carries every metric)."""
     out = {}
     for root in dirs:
         for d in sorted(p for p in root.iterdir() if (p / "tracks.csv").is_file()):
@@ -79,7 +85,8 @@ def group_aucs(cal: Calibration, groups: dict[str, Group]) -> np.ndarray:
 def fit(feats: tuple[str, ...], fams: dict[str, dict[str, Group]], model: str) -> Calibration:
     x = np.vstack([x for g in fams.values() for x, _ in g.values()])
     y = np.concatenate([y for g in fams.values() for _, y in g.values()])
-    return calibrate(x[:, cols(feats)], y, feats, DEFAULT_L2, model=model)
+    xs, names = seen_features(x[:, cols(feats)], feats)
+    return calibrate(xs, y, names, DEFAULT_L2, model=model)
 
 
 def fmt(a: np.ndarray) -> str:
@@ -92,6 +99,7 @@ def main() -> None:
     ap.add_argument("--seeds", default="0,1,2,3,4")
     ap.add_argument("--n", type=int, default=16)
     ap.add_argument("--social", required=True, help="comma-separated bench/held_out.py --out folders")
+    ap.add_argument("--real", default="", help="comma-separated bench/real_walkers.py --out folders")
     ap.add_argument("--model", default="unit", choices=("unit", "logistic"))
     ap.add_argument("--max-k", type=int, default=4, help="largest subset tried")
     ap.add_argument("--sets", default="", help="only these cue sets, e.g. 'a,b;a,c' (no search)")
@@ -102,12 +110,14 @@ def main() -> None:
         f: {str(s): group([r.metrics for r in sets[(f, s)]],
                           np.array([r.label == "covert" for r in sets[(f, s)]])) for s in seeds}
         for f in ("plan", "dash")}
-    fams["social"] = social_groups([Path(p) for p in a.social.split(",")])
+    fams["social"] = scored_groups([Path(p) for p in a.social.split(",")])
+    if a.real:
+        fams["real"] = scored_groups([Path(p) for p in a.real.split(",")])
     shortlist = tuple(c for c in SHORTLIST if c in COVERT_DIRECTION)
     prior = Calibration.default()
     for c in shortlist:
         per = [group_aucs(fit((c,), {f: g}, "unit"), g).mean() for f, g in fams.items()]
-        print(f"single cue {c:<24} (covert direction) mean AUC plan / dash / social "
+        print(f"single cue {c:<24} (covert direction) mean AUC {' / '.join(fams)} "
               f"{' / '.join(f'{v:.2f}' for v in per)}")
     chosen: list[tuple[str, ...]] = [DEFAULT_FEATURES]
     if a.sets:
@@ -121,7 +131,7 @@ def main() -> None:
             best.append((min(group_aucs(cal, g).mean() for g in fams.values()), sub))
     best.sort(key=lambda r: -r[0])
     for worst, sub in best[:3] if best else ():
-        print(f"existence (fitted and judged on all three, not a test): worst-family mean AUC "
+        print(f"existence (fitted and judged on every family, not a test): worst-family mean AUC "
               f"{worst:.3f}  {sub}")
     for out in fams if a.max_k else ():
         train = {f: g for f, g in fams.items() if f != out}

@@ -52,10 +52,16 @@ COVERT_DIRECTION = {
     "cover_stop_fraction": 1, "relative_exposure": -1, "dark_path_conformity": 1,
     "mean_speed": -1, "moving_speed": -1, "slow_fraction": 1, "stopped_fraction": 1,
     "stops_per_min": 1, "open_stop_fraction": -1, "cover_fraction": 1, "watched_stop_contrast": 1,
+    "sight_contingency": 1, "cover_stop_share": 1,
 }
+# The unit model's weight of a cue relative to the others (1 when not listed): speed while
+# moving separates hiders who creep from ordinary walkers and is noise against hiders who
+# dash, so it counts for less than the hiding cues (chosen by the leave-one-family-out
+# protocol, bench/lofo.py, with plan <-> dash kept >= 0.90: bench/RESULTS.md).
+CUE_WEIGHT = {"moving_speed": 0.25}
 # chosen by the cross-family protocol (darkpath experiment --cross-family; bench/RESULTS.md)
-DEFAULT_FEATURES = ("cover_fraction", "watched_stop_contrast", "mean_visibility_quantile",
-                    "stops_per_min")
+DEFAULT_FEATURES = ("cover_fraction", "watched_stop_contrast", "sight_contingency",
+                    "cover_stop_share", "moving_speed")
 DEFAULT_L2 = 4.0
 MODELS = ("unit", "logistic")
 DEFAULT_MODEL = "unit"
@@ -81,9 +87,10 @@ class Calibration:
         fitted on 320 simulated arena runs of both behaviour families (seeds 0-4 and 10-14,
         16 each: bench/cross_family.py), so that it is not fitted to one way of hiding;
         checked on seeds 5-9, 15-19 and on a held-out third family (bench/RESULTS.md)."""
-        return Calibration(DEFAULT_FEATURES, (0.4583, 0.2288, 0.5069, 4.077),
-                           (0.2224, 0.3349, 0.1478, 2.977), (0.8585, 0.8585, -0.8585, 0.8585),
-                           0.08805, 0.6058, 320)
+        return Calibration(DEFAULT_FEATURES, (0.3779, 0.218, 0.1541, 0.4488, 0.7714),
+                           (0.2349, 0.3524, 0.3196, 0.4367, 0.2672),
+                           (0.8971, 0.8971, 0.8971, 0.8971, -0.2243),
+                           0.03367, 0.6034, 480)
 
     def contributions(self, x: np.ndarray) -> np.ndarray:
         """(N, F) features -> (N, F) w_i · z_i: how much each feature pushed the score's logit
@@ -238,6 +245,7 @@ def calibrate(
         if not sign.all():
             bad = [n for n, d in zip(names, sign, strict=True) if d == 0]
             raise CalibrationError(f"the unit model needs a covert direction for {bad}")
+        sign = sign * np.array([CUE_WEIGHT.get(n, 1.0) for n in names])
         a, b = _logistic((z @ sign)[:, None], y, l2)[[1, 0]]
         return _with_threshold(Calibration(tuple(names), tuple(mean), tuple(std),
                                            tuple(max(a, 1e-6) * sign), float(b), 0.5, len(y)), x, y)

@@ -240,8 +240,9 @@ def cross_family(
 ) -> CrossFamilyResult:
     """For every seed and ordered pair of families (train, test): calibrate on the train
     family's runs of that seed, ROC AUC of the covert score on the test family's runs of the
-    same seed (no run is ever both)."""
-    from darkpath.scorer.classifier import feature_matrix
+    same seed (no run is ever both). A feature the train runs never show is left out of that
+    calibration (as `darkpath scorer calibrate` does)."""
+    from darkpath.scorer.classifier import feature_matrix, seen_features
 
     families = sorted({f for f, _ in sets})
     seeds = sorted({s for _, s in sets})
@@ -255,9 +256,10 @@ def cross_family(
                 if (a, s) not in sets or (b, s) not in sets:
                     continue
                 tr, te = sets[(a, s)], sets[(b, s)]
-                cal = calibrate(feature_matrix([r.metrics for r in tr], features), _labels(tr),
-                                features, l2)
-                sc = cal.logits(feature_matrix([r.metrics for r in te], features))
+                x, names = seen_features(feature_matrix([r.metrics for r in tr], features),
+                                         features)
+                cal = calibrate(x, _labels(tr), names, l2)
+                sc = cal.logits(feature_matrix([r.metrics for r in te], cal.features))
                 auc.setdefault(key, []).append(roc_auc(sc, _labels(te)))
     if not auc:
         raise CalibrationError("the cross-family protocol needs two families with a common seed")

@@ -47,6 +47,12 @@ Metrics (G = the samples with a guard on site; Σ_A w means Σ over samples in A
   he stands than while he moves (the other side of gaze_contingency: normalised by his own
   stopping and moving time, not the guard's looking time); missing unless each side holds
   at least min_gaze_s;
+- sight_contingency = Σ_{G,¬seen} w·moving / Σ_{G,¬seen} w - Σ_{G,seen} w·moving / Σ_{G,seen} w:
+  moving while the guard cannot see him (out of his view or behind cover), standing while he
+  can (gaze_contingency with the sentry-visibility rule in place of the field of view);
+  missing unless both sides hold at least min_gaze_s;
+- cover_stop_share = (stops that begin in a dark cell next to cover) / stops: where he
+  chooses to stop, one count per stop however long (missing without a stop);
 - track_exposure = Σ d·q / Σ d (exposure per metre walked); route_exposure the same along
   the shortest route between the track's first and last points; relative_exposure =
   track_exposure - route_exposure (below 0: darker than the direct way; the dark path);
@@ -190,6 +196,8 @@ class TrackMetrics:
     open_stop_fraction: float = math.nan
     cover_fraction: float = math.nan
     watched_stop_contrast: float = math.nan
+    sight_contingency: float = math.nan
+    cover_stop_share: float = math.nan
     track_exposure: float = math.nan
     route_exposure: float = math.nan
     relative_exposure: float = math.nan
@@ -374,6 +382,7 @@ class Sums:
     w_moving: float = 0.0
     speed_moving: float = 0.0
     stops: int = 0
+    cover_stops: int = 0
     cover_stop: float = 0.0
     dark_cover: float = 0.0
     length: float = 0.0
@@ -386,6 +395,7 @@ class Sums:
     w_away: float = 0.0
     guard_moving: float = 0.0
     moving_away: float = 0.0
+    moving_seen: float = 0.0
     hidden_stop: float = 0.0
     was_moving: bool = True
     has_vhat: bool = False
@@ -403,7 +413,8 @@ class Sums:
         self.w_moving += float(np.sum(w * mv))
         self.speed_moving += float(np.sum(w * mv * v))
         prev = np.concatenate([[1.0 if self.was_moving else 0.0], mv[:-1]])
-        self.stops += int(np.sum((prev > 0) & (mv == 0)))
+        onset = (prev > 0) & (mv == 0)
+        self.stops += int(np.sum(onset))
         self.was_moving = bool(mv[-1] > 0) if len(mv) else self.was_moving
         if "q" in terms:
             self.has_vhat = True
@@ -413,6 +424,7 @@ class Sums:
             dark_cover = terms["cover"] * (q < p.dark_quantile)
             self.cover_stop += float(np.sum(w * st * dark_cover))
             self.dark_cover += float(np.sum(w * dark_cover))
+            self.cover_stops += int(np.sum(onset * dark_cover))
             self.length += float(np.sum(terms["step"]))
             self.exposure += float(np.sum(terms["step"] * q))
         g = terms["present"]
@@ -427,6 +439,7 @@ class Sums:
         self.w_away += float(np.sum(wb))
         self.guard_moving += float(np.sum(wg * mv))
         self.moving_away += float(np.sum(wb * mv))
+        self.moving_seen += float(np.sum(wg * terms["seen"] * mv))
         self.hidden_stop += float(np.sum(wa * st * (1.0 - terms["seen"])))
 
     def fill(self, m: TrackMetrics, p: MetricParams) -> TrackMetrics:
@@ -442,6 +455,10 @@ class Sums:
             if self.w_watched >= p.min_gaze_s and self.w_away >= p.min_gaze_s:
                 m.gaze_contingency = (self.moving_away / self.w_away
                                       - self.moving_watched / self.w_watched)
+            w_unseen = self.w_guard - self.seen
+            if self.seen >= p.min_gaze_s and w_unseen >= p.min_gaze_s:
+                m.sight_contingency = ((self.guard_moving - self.moving_seen) / w_unseen
+                                       - self.moving_seen / self.seen)
             guard_stopped = self.w_guard - self.guard_moving
             if guard_stopped >= p.min_gaze_s and self.guard_moving >= p.min_gaze_s:
                 m.watched_stop_contrast = ((self.w_watched - self.moving_watched) / guard_stopped
@@ -453,6 +470,7 @@ class Sums:
             m.open_stop_fraction = ratio(self.stopped - self.cover_stop, self.w)
             m.cover_fraction = ratio(self.dark_cover, self.w)
             m.track_exposure = ratio(self.exposure, self.length)
+            m.cover_stop_share = ratio(self.cover_stops, self.stops)
         if self.w > 0:
             m.mean_speed = self.speed / self.w
             m.moving_speed = ratio(self.speed_moving, self.w_moving)

@@ -30,6 +30,10 @@ def plan_dash(runs: str, seeds: tuple[int, ...]) -> dict[str, dict[str, Group]]:
                 for s in seeds} for f in ("plan", "dash")}
 
 
+def dirs(s: str) -> list[Path]:
+    return [Path(p) for p in s.split(",")]
+
+
 def report(cal: Calibration, fams: dict[str, dict[str, Group]]) -> None:
     c = cols(cal.features)
     for f, groups in fams.items():
@@ -53,7 +57,6 @@ def main() -> None:
     ap.add_argument("--real", required=True)
     ap.add_argument("--out", type=Path, help="write the fitted prior's JSON here")
     a = ap.parse_args()
-    dirs = (lambda s: [Path(p) for p in s.split(",")])
     train = plan_dash(a.runs, tuple(int(s) for s in a.fit.split(",")))
     train["social"] = scored_groups(dirs(a.fit_social))
     x = np.vstack([x for g in train.values() for x, _ in g.values()])

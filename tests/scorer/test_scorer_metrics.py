@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -224,6 +225,22 @@ def test_watched_stop_contrast_follows_the_guards_gaze(hall):
     assert contingent.watched_stop_contrast > 0.5
     assert opposite.watched_stop_contrast < -0.5
     assert contingent.gaze_contingency > 0 > opposite.gaze_contingency
+    # nothing stands between them: he sees what he looks at, so sight follows gaze
+    assert contingent.sight_contingency > 0.5 and opposite.sight_contingency < -0.5
+
+
+def test_cover_stop_share_counts_where_each_stop_begins(hall):
+    """Walks 5 s, then stands: in the dark corridor by the wall the one stop is a cover stop,
+    in the middle of the hall it is not; a person who never stops has no share (missing)."""
+    grid, vhat = hall
+    t = np.arange(0.0, 20.0, 0.2)
+    x = 5.0 + 0.5 * np.minimum(t, 5.0)
+    corridor = track_metrics(grid, t, np.stack([x, np.full_like(t, 7.9)], 1), vhat=vhat)
+    hall_mid = track_metrics(grid, t, np.stack([x, np.full_like(t, 3.5)], 1), vhat=vhat)
+    walker = track_metrics(grid, t, np.stack([1.0 + 0.5 * t, np.full_like(t, 3.5)], 1), vhat=vhat)
+    assert corridor.stops_per_min * 20.0 / 60.0 == pytest.approx(1.0, abs=0.02)
+    assert corridor.cover_stop_share == 1.0 and hall_mid.cover_stop_share == 0.0
+    assert math.isnan(walker.cover_stop_share) and "cover_stop_share" in walker.to_dict()["missing"]
 
 
 def test_unit_model_weights_every_cue_by_its_direction():

@@ -204,5 +204,6 @@ def test_score_short_track_is_insufficient_and_scores_explain_themselves(site, t
     assert out[2]["covert_score"] == pytest.approx(1 / (1 + np.exp(-logit)))
     for k in ("gaze_contingency", "cover_stop_fraction", "relative_exposure", "stops_per_min",
               "hidden_stop_fraction", "mean_visibility_quantile", "moving_speed",
-              "open_stop_fraction", "cover_fraction", "watched_stop_contrast"):
+              "open_stop_fraction", "cover_fraction", "watched_stop_contrast",
+              "sight_contingency", "cover_stop_share"):
         assert k in out[2]["metrics"]

@@ -179,6 +179,7 @@ def test_online_fed_sample_by_sample_equals_offline(hall):
             compared += 1
     assert compared >= 18
     assert off["stops_per_min"] > 0 and off["gaze_contingency"] is not None
+    assert off["sight_contingency"] is not None and off["cover_stop_share"] is not None
     assert sc.conformity(2) == pytest.approx(off["dark_path_conformity"], abs=1e-9)
 
 

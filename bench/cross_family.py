@@ -5,12 +5,14 @@
    the worse direction's mean cross-family AUC (calibrate on one behaviour family, score the
    other, per seed); the best are printed, the first is the choice.
 2. On held-out seeds: that choice's cross-family AUC (mean ± std, min, per seed).
-3. The prior: the choice fitted on both families of the selection seeds together, its AUC on
-   each family of the held-out seeds (the numbers Calibration.default() carries).
+3. A prior: the choice fitted on both families of the selection seeds together, its AUC on
+   each family of the held-out seeds (bench/prior.py fits the shipped one, with sim.social).
 
     python bench/cross_family.py --out /tmp/xf --select 0,1,2,3,4,10,11,12,13,14 --test 5,6,7,8,9
 
 Runs are simulated (no rendering) under --out when absent and reused when present.
+``--features default`` (or a comma-separated list) skips step 1 and checks that set (with
+scorer.classifier.CUE_WEIGHT, as the unit model weights it).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from darkpath.commands.experiment import family_sets
-from darkpath.scorer.classifier import DEFAULT_L2, calibrate, feature_matrix
+from darkpath.scorer.classifier import DEFAULT_FEATURES, DEFAULT_L2, calibrate, feature_matrix
 from darkpath.scorer.experiment import _labels, cross_family, roc_auc
 
 SHORTLIST = ("cover_stop_fraction", "open_stop_fraction", "cover_fraction",
@@ -37,19 +39,26 @@ def main() -> None:
     ap.add_argument("--test", default="5,6,7,8,9")
     ap.add_argument("--n", type=int, default=16)
     ap.add_argument("--site", default="arena")
+    ap.add_argument("--features", default="", help="'default' or cue,cue,...: no search")
     a = ap.parse_args()
     sel = tuple(int(s) for s in a.select.split(","))
     test = tuple(int(s) for s in a.test.split(","))
     sets = family_sets(a.out, ("plan", "dash"), sel, a.n, a.site)
-    trials = []
     l2 = DEFAULT_L2
-    for k in range(1, 5):
-        for sub in itertools.combinations(SHORTLIST, k):
-            trials.append((cross_family(sets, sub, l2).worst_mean, sub))
-    trials.sort(key=lambda r: -r[0])
-    for worst, sub in trials[:8]:
-        print(f"selection seeds {sel}: worst-direction mean AUC {worst:.3f}  {sub}")
-    feats = trials[0][1]
+    if a.features:
+        feats = DEFAULT_FEATURES if a.features == "default" else tuple(a.features.split(","))
+        res = cross_family(sets, feats, l2)
+        print(f"selection seeds {sel}: {feats}: "
+              + ", ".join(f"{d} {s['mean']:.3f} ± {s['std']:.3f}" for d, s in res.summary().items()))
+    else:
+        trials = []
+        for k in range(1, 5):
+            for sub in itertools.combinations(SHORTLIST, k):
+                trials.append((cross_family(sets, sub, l2).worst_mean, sub))
+        trials.sort(key=lambda r: -r[0])
+        for worst, sub in trials[:8]:
+            print(f"selection seeds {sel}: worst-direction mean AUC {worst:.3f}  {sub}")
+        feats = trials[0][1]
     held = family_sets(a.out, ("plan", "dash"), test, a.n, a.site)
     res = cross_family(held, feats, l2)
     for d, s in res.summary().items():

@@ -68,10 +68,17 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--n", type=int, default=10, help="covert and overt runs each per scenario")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--reuse", action="store_true",
+                    help="score the scenes already under --out (the same runs: simulation is seeded)")
     a = ap.parse_args()
     for site in SITES:
         for scenario in SCENARIOS:
-            map_path, tracks, labels = write_runs(a.out, site, scenario, a.n, a.seed)
+            d = a.out / f"{site}-{scenario}"
+            if a.reuse and (d / "labels.json").is_file():
+                map_path, tracks = d / "map.yaml", d / "tracks.csv"
+                labels = {int(k): v for k, v in json.loads((d / "labels.json").read_text()).items()}
+            else:
+                map_path, tracks, labels = write_runs(a.out, site, scenario, a.n, a.seed)
             res = subprocess.run([sys.executable, "-m", "darkpath", "score", "--map", str(map_path),
                                   "--tracks", str(tracks)], capture_output=True, text=True,
                                  env=os.environ.copy(), check=True)

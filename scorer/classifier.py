@@ -3,17 +3,19 @@
 score = sigmoid(b + Σ w_i · z_i), z_i = (x_i - mean_i) / std_i over the chosen features; the
 contribution of feature i is w_i · z_i (positive: it pushed towards covert), shown with every
 score and alert. Default features (scorer.metrics defines each): time in dark cells next to
-cover, standing while the guard looks towards him more than while moving, the visibility
-quantile of where the track spends its time, and stops per minute. They were chosen by the
-cross-family protocol (calibrate on one simulated behaviour family, test on the other, both
-ways, several seeds; bench/cross_family.py) and not by any within-family figure: the paper's
-two metrics and speed separate one family and fail, or flip, on the other (a hider who
-dashes between covers is faster than a stroller).
+cover, standing while the guard looks towards him more than while moving, moving while the
+guard cannot see him more than while he can, the share of stops that begin at dark cover,
+the visibility quantile of where the track spends its time, and (at a quarter weight) speed
+while moving. They were chosen by leave-one-family-out over four behaviour families (three
+simulated, one of real walkers: bench/lofo.py), for the best worst family, with the
+cross-family protocol between the two simulator families (bench/cross_family.py) kept at
+0.90, never by a within-family figure: the paper's two metrics and speed separate one family
+and fail, or flip, on another (a hider who dashes between covers is faster than a stroller).
 A missing feature has z = 0: it neither raises nor lowers the score.
-Calibration, model "unit" (DEFAULT_MODEL): w_i = a · COVERT_DIRECTION_i, one scale a >= 0 and
-b fitted by L2-regularised logistic regression of the labels on Σ_i COVERT_DIRECTION_i · z_i
-(cues of equal weight carry across behaviour better than fitted weights, which follow the
-family they were fitted on); model "logistic": one weight per cue (Newton steps, L2
+Calibration, model "unit" (DEFAULT_MODEL): w_i = a · COVERT_DIRECTION_i · CUE_WEIGHT_i, one
+scale a >= 0 and b fitted by L2-regularised logistic regression of the labels on
+Σ_i COVERT_DIRECTION_i · CUE_WEIGHT_i · z_i (cues of fixed weight carry across behaviour
+better than fitted weights, which follow the family they were fitted on); model "logistic": one weight per cue (Newton steps, L2
 DEFAULT_L2), each kept to its cue's COVERT_DIRECTION. Then the threshold on the score that
 maximises the balanced accuracy on the training runs (the midpoint between neighbouring
 scores).
@@ -61,7 +63,7 @@ COVERT_DIRECTION = {
 CUE_WEIGHT = {"moving_speed": 0.25}
 # chosen by the cross-family protocol (darkpath experiment --cross-family; bench/RESULTS.md)
 DEFAULT_FEATURES = ("cover_fraction", "watched_stop_contrast", "sight_contingency",
-                    "cover_stop_share", "moving_speed")
+                    "cover_stop_share", "mean_visibility_quantile", "moving_speed")
 DEFAULT_L2 = 4.0
 MODELS = ("unit", "logistic")
 DEFAULT_MODEL = "unit"
@@ -84,13 +86,14 @@ class Calibration:
     @staticmethod
     def default() -> Calibration:
         """The prior for a site with no labelled runs: DEFAULT_FEATURES with the unit model
-        fitted on 320 simulated arena runs of both behaviour families (seeds 0-4 and 10-14,
-        16 each: bench/cross_family.py), so that it is not fitted to one way of hiding;
-        checked on seeds 5-9, 15-19 and on a held-out third family (bench/RESULTS.md)."""
-        return Calibration(DEFAULT_FEATURES, (0.3779, 0.218, 0.1541, 0.4488, 0.7714),
-                           (0.2349, 0.3524, 0.3196, 0.4367, 0.2672),
-                           (0.8971, 0.8971, 0.8971, 0.8971, -0.2243),
-                           0.03367, 0.6034, 480)
+        fitted on 480 simulated runs of three behaviour families (plan and dash, arena seeds
+        0-4 and 10-14, 16 each; sim.social, arena and office, seeds 0-1: bench/prior.py), so
+        that it is not fitted to one way of hiding; checked on the other seeds and on real
+        walkers (bench/RESULTS.md)."""
+        return Calibration(DEFAULT_FEATURES, (0.3779, 0.218, 0.1541, 0.4488, 0.5465, 0.7714),
+                           (0.2349, 0.3524, 0.3196, 0.4367, 0.1445, 0.2672),
+                           (0.6209, 0.6209, 0.6209, 0.6209, -0.6209, -0.1552),
+                           0.09381, 0.59, 480)
 
     def contributions(self, x: np.ndarray) -> np.ndarray:
         """(N, F) features -> (N, F) w_i · z_i: how much each feature pushed the score's logit

@@ -15,10 +15,10 @@ A missing feature has z = 0: it neither raises nor lowers the score.
 Calibration, model "unit" (DEFAULT_MODEL): w_i = a · COVERT_DIRECTION_i · CUE_WEIGHT_i, one
 scale a >= 0 and b fitted by L2-regularised logistic regression of the labels on
 Σ_i COVERT_DIRECTION_i · CUE_WEIGHT_i · z_i (cues of fixed weight carry across behaviour
-better than fitted weights, which follow the family they were fitted on); model "logistic": one weight per cue (Newton steps, L2
-DEFAULT_L2), each kept to its cue's COVERT_DIRECTION. Then the threshold on the score that
-maximises the balanced accuracy on the training runs (the midpoint between neighbouring
-scores).
+better than fitted weights, which follow the family they were fitted on); model "logistic":
+one weight per cue (Newton steps, L2 DEFAULT_L2), each kept to its cue's COVERT_DIRECTION.
+Then the threshold on the score that maximises the balanced accuracy on the training runs
+(the midpoint between neighbouring scores).
 """
 
 from __future__ import annotations
@@ -214,12 +214,14 @@ def calibrate(
     l2: float = DEFAULT_L2,
     directed: bool = True,
     model: str = DEFAULT_MODEL,
+    cue_weight: Mapping[str, float] | None = None,
 ) -> Calibration:
     """Fit a :class:`Calibration` on (N, F) features (NaN = missing) and labels (N,) with
     True / 1 = covert. Needs at least one covert and one overt run. ``model`` "unit": every
-    weight is a · COVERT_DIRECTION_i, one scale a >= 0 and the bias fitted (module
-    docstring); "logistic": one weight per cue, ``directed`` keeping each to its cue's
-    COVERT_DIRECTION (a cue that would be fitted against it gets weight 0)."""
+    weight is a · COVERT_DIRECTION_i · cue_weight_i (None: CUE_WEIGHT; {}: all 1), one scale
+    a >= 0 and the bias fitted (module docstring); "logistic": one weight per cue,
+    ``directed`` keeping each to its cue's COVERT_DIRECTION (a cue that would be fitted
+    against it gets weight 0)."""
     if model not in MODELS:
         raise CalibrationError(f"model must be one of {MODELS}, got {model!r}")
     x = np.asarray(features, dtype=float)
@@ -248,7 +250,8 @@ def calibrate(
         if not sign.all():
             bad = [n for n, d in zip(names, sign, strict=True) if d == 0]
             raise CalibrationError(f"the unit model needs a covert direction for {bad}")
-        sign = sign * np.array([CUE_WEIGHT.get(n, 1.0) for n in names])
+        rel = CUE_WEIGHT if cue_weight is None else cue_weight
+        sign = sign * np.array([rel.get(n, 1.0) for n in names])
         a, b = _logistic((z @ sign)[:, None], y, l2)[[1, 0]]
         return _with_threshold(Calibration(tuple(names), tuple(mean), tuple(std),
                                            tuple(max(a, 1e-6) * sign), float(b), 0.5, len(y)), x, y)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import csv
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -86,15 +86,17 @@ def calibrate_runs(
     runs_dir: str | Path,
     features: tuple[str, ...] = DEFAULT_FEATURES,
     params: MetricParams | None = None,
+    cue_weight: Mapping[str, float] | None = None,
 ) -> Calibration:
-    """A calibration fitted on every labelled run under runs_dir (`darkpath scorer calibrate`)."""
+    """A calibration fitted on every labelled run under runs_dir (`darkpath scorer calibrate`);
+    cue_weight as :func:`scorer.classifier.calibrate`'s."""
     from darkpath.scorer.classifier import feature_matrix, seen_features
 
     results = score_runs(runs_dir, params)
     x, names = seen_features(feature_matrix([r.metrics for r in results], features), features)
     if not names:
         raise CalibrationError(f"{runs_dir}: none of the features {list(features)} on any run")
-    return calibrate(x, _labels(results), names)
+    return calibrate(x, _labels(results), names, cue_weight=cue_weight)
 
 
 def _margin(cal: Calibration, x: np.ndarray) -> np.ndarray:

@@ -14,7 +14,8 @@ from darkpath.scorer.experiment import calibrate_runs, run_experiment, score_run
 
 # the paper's two metrics and the speed while moving: on this simulator's family speed
 # separates by construction, so this is the within-family (paper's protocol) feature set; the
-# default features are chosen across families and checked below too
+# default features are chosen across families and checked below too; weighted equally (the
+# default cue set's CUE_WEIGHT belongs to that set)
 PROTOCOL_FEATURES = (*PAPER_FEATURES, "moving_speed")
 
 
@@ -32,7 +33,7 @@ def experiment(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 
 def test_classified_with_a_threshold_from_other_runs(experiment: tuple[Path, Path], tmp_path: Path) -> None:
     test, held = experiment
-    cal = calibrate_runs(held, PROTOCOL_FEATURES)
+    cal = calibrate_runs(held, PROTOCOL_FEATURES, cue_weight={})
     res = run_experiment(test, tmp_path / "figures", cal, log=lambda s: None)
     right = int(((np.array([r.label == "covert" for r in res.results])) == res.predicted_covert).sum())
     print(f"{right}/16 right, AUC {res.auc:.3f}")

@@ -20,7 +20,8 @@ CANDIDATES = (
     "mean_sentry_proximity", "time_in_view_fraction", "mean_general_visibility",
     "mean_visibility_quantile", "gaze_contingency", "watched_fraction", "hidden_stop_fraction",
     "cover_stop_fraction", "open_stop_fraction", "cover_fraction", "watched_stop_contrast",
-    "relative_exposure", "dark_path_conformity", "mean_speed", "moving_speed", "slow_fraction",
+    "sight_contingency", "cover_stop_share", "relative_exposure", "dark_path_conformity",
+    "mean_speed", "moving_speed", "slow_fraction",
     "stopped_fraction", "stops_per_min", "mean_stop_s", "duration_s",
 )
 

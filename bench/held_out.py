@@ -26,8 +26,9 @@ from darkpath.scorer.grid import save_map
 from darkpath.sim.sites import site_by_name
 from darkpath.sim.social import SCENARIOS, _Floor, simulate_social
 
-CUES = ("slow_fraction", "duration_s", "mean_sentry_proximity", "mean_general_visibility",
-        "time_in_view_fraction", "gaze_contingency", "cover_stop_fraction", "open_stop_fraction")
+CUES = ("slow_fraction", "duration_s", "moving_speed", "mean_sentry_proximity",
+        "mean_general_visibility", "time_in_view_fraction", "gaze_contingency",
+        "sight_contingency", "cover_stop_share", "cover_fraction", "watched_stop_contrast")
 SITES = {"arena": ("arena", 0, 240.0), "office": ("office", 5, 500.0)}
 
 
@@ -67,10 +68,17 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--n", type=int, default=10, help="covert and overt runs each per scenario")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--reuse", action="store_true",
+                    help="score the scenes already under --out (the same runs: simulation is seeded)")
     a = ap.parse_args()
     for site in SITES:
         for scenario in SCENARIOS:
-            map_path, tracks, labels = write_runs(a.out, site, scenario, a.n, a.seed)
+            d = a.out / f"{site}-{scenario}"
+            if a.reuse and (d / "labels.json").is_file():
+                map_path, tracks = d / "map.yaml", d / "tracks.csv"
+                labels = {int(k): v for k, v in json.loads((d / "labels.json").read_text()).items()}
+            else:
+                map_path, tracks, labels = write_runs(a.out, site, scenario, a.n, a.seed)
             res = subprocess.run([sys.executable, "-m", "darkpath", "score", "--map", str(map_path),
                                   "--tracks", str(tracks)], capture_output=True, text=True,
                                  env=os.environ.copy(), check=True)

@@ -285,25 +285,23 @@ class PixelEdgeUndistortion:
     computed once for an image size: the points of lower envelopes are looked up, not solved
     again each frame (the solver treats each point alone, so the values are the same)."""
 
+    ROWS_PER_BLOCK = 32  # solved a block of rows at a time: no image-sized temporaries
+
     def __init__(self, intrinsics: CameraIntrinsics, shape: tuple[int, int]) -> None:
         h, w = shape
-        xs, ys = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h) + 0.5)
-        grid = np.stack([xs.ravel(), ys.ravel()], axis=1)
         self.shape = (h, w)
-        self.table = undistort_points(grid, intrinsics).reshape(h, w, 2)
+        self.table = np.empty((h, w, 2))
+        xs = np.arange(w, dtype=np.float64)
+        for r0 in range(0, h, self.ROWS_PER_BLOCK):
+            r1 = min(r0 + self.ROWS_PER_BLOCK, h)
+            grid = np.stack([np.tile(xs, r1 - r0), np.repeat(np.arange(r0, r1) + 0.5, w)],
+                            axis=1)
+            self.table[r0:r1] = undistort_points(grid, intrinsics).reshape(r1 - r0, w, 2)
 
-    def lookup(self, pixels: np.ndarray) -> np.ndarray | None:
-        """Undistorted ``pixels`` (N, 2), or None when one is not a lower edge centre in the
-        image."""
-        if pixels.shape[0] == 0:
-            return np.zeros((0, 2))
-        x, y = pixels[:, 0], pixels[:, 1] - 0.5
-        c, r = x.astype(np.int64), y.astype(np.int64)
-        h, w = self.shape
-        if not ((c == x).all() and (r == y).all() and c.min() >= 0 and c.max() < w
-                and r.min() >= 0 and r.max() < h):
-            return None
-        return self.table[r, c]
+    def lookup(self, cols: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """(N, 2) undistorted lower edge centres of pixels (``cols``, ``rows``) (N,) int, inside
+        the image."""
+        return self.table[rows, cols]
 
 
 def distort_points(pixels_undistorted: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:

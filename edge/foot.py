@@ -82,52 +82,54 @@ class CameraGeometry:
 
 
 def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray,
-                                                                      np.ndarray]:
-    """Centroids (B, 2), lower-envelope points (P, 2) and each blob's first point index (B,),
-    in one pass over the masks (raw pixel coordinates)."""
+                                                                      np.ndarray, np.ndarray]:
+    """Centroids (B, 2) and lower envelopes: the lowest foreground pixel of each occupied column
+    as columns (P,) and rows (P,) int64, and each blob's first point index (B,), in one pass
+    over the masks (raw pixel coordinates)."""
     B = len(masks)
     cen = np.empty((B, 2))
     starts = np.empty(B, np.int64)
-    pts, n = [], 0
-    for i, m in enumerate(masks):
+    cols_out, rows_out, n = [], [], 0
+    for i, (m, (x0, y0)) in enumerate(zip(masks, np.asarray(bbox, np.int64)[:, :2].tolist(),
+                                                   strict=True)):
         h, w = m.shape
         on = m > 0
-        cols = on.sum(axis=0)
-        rows = on.sum(axis=1)
+        # per column and per row counts (cv2 sums 0/1 bytes much faster than numpy sums bools)
+        cols = cv2.reduce(on.view(np.uint8), 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[0]
+        rows = cv2.reduce(on.view(np.uint8), 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
         tot = float(rows.sum())
-        x0, y0 = float(bbox[i, 0]), float(bbox[i, 1])
-        cen[i, 0] = x0 + float(cols @ np.arange(w)) / tot
-        cen[i, 1] = y0 + float(rows @ np.arange(h)) / tot
+        cen[i, 0] = float(x0) + float(cols @ np.arange(w)) / tot
+        cen[i, 1] = float(y0) + float(rows @ np.arange(h)) / tot
         occ = np.flatnonzero(cols)
-        low = (h - 0.5 + y0) - on[::-1, occ].argmax(axis=0)
         starts[i] = n
         n += occ.size
-        pts.append(np.stack([occ + x0, low], axis=1))
-    env = np.concatenate(pts).astype(np.float64) if pts else np.zeros((0, 2))
-    return cen, env, starts
+        cols_out.append(occ + x0)
+        rows_out.append((h - 1 + y0) - on[::-1].argmax(axis=0)[occ])
+    if not cols_out:
+        return cen, np.zeros(0, np.int64), np.zeros(0, np.int64), starts
+    return cen, np.concatenate(cols_out), np.concatenate(rows_out), starts
 
 
 def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndarray,
-                      reach: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+                      reach: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Lower envelopes of each blob's raw-foreground region (before shadow removal).
 
     Per blob, in a window of the box widened by a quarter of its width each side and extended
     below it by ``reach`` box heights (legs are about as long as the body above them), the raw
     foreground is closed (3×3) and the connected parts touching the blob's own pixels are
-    kept; returns the lower edge of their lowest pixel per column (P, 2) and each blob's first
-    point index (B,).
+    kept; returns the lowest pixel of each of their occupied columns as columns (P,) and rows
+    (P,) int64, the blobs that have such points (b,) and the first point index of each (b,).
     """
     Hh, Ww = raw_fg.shape
-    pts, starts, n = [], np.empty(len(bbox), np.int64), 0
-    for i, (x0, y0, x1, y1) in enumerate(np.asarray(bbox, np.int64)):
-        starts[i] = n
+    cols_out, rows_out, blobs, starts, n = [], [], [], [], 0
+    for i, (x0, y0, x1, y1) in enumerate(np.asarray(bbox, np.int64).tolist()):
         # nothing continues below the blob: no raw foreground just under its bottom row
         if y1 + 2 >= Hh or cv2.countNonZero(raw_fg[y1:y1 + 2, x0:x1]) < 2:
             continue
-        pad = max(2, int(x1 - x0) // 4)
-        wx0, wx1 = max(int(x0) - pad, 0), min(int(x1) + pad, Ww)
-        wy0 = max(int(y1) - 2, int(y0))
-        wy1 = min(int(y1) + int(reach * (y1 - y0)) + 1, Hh)
+        pad = max(2, (x1 - x0) // 4)
+        wx0, wx1 = max(x0 - pad, 0), min(x1 + pad, Ww)
+        wy0 = max(y1 - 2, y0)
+        wy1 = min(y1 + int(reach * (y1 - y0)) + 1, Hh)
         win = cv2.morphologyEx(raw_fg[wy0:wy1, wx0:wx1], cv2.MORPH_CLOSE, _K3)
         k, lab = cv2.connectedComponents(win, connectivity=8, ltype=cv2.CV_16U)
         # the parts touching the blob's bottom rows (where it was cut from its legs)
@@ -138,12 +140,21 @@ def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndar
         keep[0] = 0
         if not keep.any():
             continue
-        on = (cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256 else keep[lab])[::-1] > 0
+        if keep[1:k].all():  # every part touches the blob: they are the window's foreground
+            on = win[::-1] > 0
+        else:
+            on = (cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256 else keep[lab])[::-1] > 0
         occ = np.flatnonzero(on.any(axis=0))
-        low = (lab.shape[0] - 0.5 + float(wy0)) - on[:, occ].argmax(axis=0)
+        blobs.append(i)
+        starts.append(n)
         n += occ.size
-        pts.append(np.stack([occ + float(wx0), low], axis=1))
-    return (np.concatenate(pts).astype(np.float64) if pts else np.zeros((0, 2))), starts
+        cols_out.append(occ + wx0)
+        rows_out.append((lab.shape[0] - 1 + wy0) - on[:, occ].argmax(axis=0))
+    if not cols_out:
+        none = np.zeros(0, np.int64)
+        return none, none, none, none
+    return (np.concatenate(cols_out), np.concatenate(rows_out), np.asarray(blobs, np.int64),
+            np.asarray(starts, np.int64))
 
 
 def box_bottom_centres(bbox: np.ndarray) -> np.ndarray:
@@ -163,6 +174,7 @@ class FootResult:
 
 # how far nearer than a blob's near edge the floor is tested for being seen (metres)
 HIDDEN_PROBE_M = (0.05, 0.15)
+_PROBES = np.asarray(HIDDEN_PROBE_M)
 
 
 class FootLocator:
@@ -192,19 +204,20 @@ class FootLocator:
         assert self.H is not None  # callers check
         return image_to_ground(self.H, undistort_points(raw, self.intrinsics))
 
-    def _ground_with_edges(self, raw: np.ndarray, edges: np.ndarray,
+    def _ground_with_edges(self, raw: np.ndarray, cols: np.ndarray, rows: np.ndarray,
                            shape: tuple[int, int] | None) -> np.ndarray:
-        """``_ground`` of ``raw`` then ``edges`` (pixels' lower edge centres, as lower envelopes
-        are), the edges' undistortion looked up for an image of ``shape`` once it is known."""
+        """``_ground`` of ``raw`` (N, 2) then of the lower edge centres (raw (col, row + ½), as
+        lower envelopes are) of pixels ``cols``, ``rows`` (P,), in one batch; the edges'
+        undistortion looked up in a table made for an image of ``shape`` once it is known."""
         assert self.H is not None  # callers check
         if self.intrinsics is not None and shape is not None and (
                 self._edges is None or self._edges.shape != shape):
             self._edges = PixelEdgeUndistortion(self.intrinsics, shape)
-        und = None if self._edges is None else self._edges.lookup(edges)
-        if und is None:
+        if self._edges is None:
+            edges = np.stack([cols.astype(np.float64), rows + 0.5], axis=1)
             return self._ground(np.concatenate([raw, edges]))
         return image_to_ground(self.H, np.concatenate([undistort_points(raw, self.intrinsics),
-                                                       und]))
+                                                       self._edges.lookup(cols, rows)]))
 
     def locate(self, bbox: np.ndarray, masks: list[np.ndarray],
                raw_fg: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -229,13 +242,14 @@ class FootLocator:
             if self.H is None or B == 0:
                 return FootResult(foot, np.full((B, 2), np.nan), cut)
             return FootResult(foot, self._shift_image_up(foot), cut)
-        cen, env, starts = blob_shapes(bbox, masks)
+        cen, env_cols, env_rows, starts = blob_shapes(bbox, masks)
         if self.H is None or self.geometry is None:
             foot = np.stack([cen[:, 0], bb[:, 3] - 0.5], axis=1)
             if self.H is None:
                 return FootResult(foot, np.full((B, 2), np.nan), cut)
             return FootResult(foot, self._shift_image_up(foot), cut)
-        foot, ground, hidden = self._radial(cen, env, starts, bbox, masks, raw_fg)
+        foot, ground, hidden = self._radial(cen, env_cols, env_rows, starts, bbox, masks,
+                                            raw_fg)
         return FootResult(foot, ground, hidden | cut)
 
     def _shift_image_up(self, foot: np.ndarray) -> np.ndarray:
@@ -248,34 +262,32 @@ class FootLocator:
         n = np.linalg.norm(up, axis=1, keepdims=True)
         return g0 + self.params.half_depth_m * up / np.where(n > 0, n, 1.0)
 
-    def _radial(self, cen: np.ndarray, env: np.ndarray, starts: np.ndarray, bbox: np.ndarray,
-                masks: list[np.ndarray], raw_fg: np.ndarray | None
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _radial(self, cen: np.ndarray, env_cols: np.ndarray, env_rows: np.ndarray,
+                starts: np.ndarray, bbox: np.ndarray, masks: list[np.ndarray],
+                raw_fg: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         geo = self.geometry
         assert geo is not None
         B = cen.shape[0]
         p = self.params
-        below, bstarts = (shadow_extensions(bbox, masks, raw_fg)
-                          if raw_fg is not None and p.shadow_reach_m > 0 else
-                          (np.zeros((0, 2)), np.zeros(B, np.int64)))
-        g = self._ground_with_edges(cen, np.concatenate([env, below]),
-                                    None if raw_fg is None else raw_fg.shape[:2])
-        gc, ge = g[:B] - geo.nadir, g[B:B + len(env)] - geo.nadir
+        b_cols = b_rows = b_blobs = b_starts = np.zeros(0, np.int64)
+        if raw_fg is not None and p.shadow_reach_m > 0:
+            b_cols, b_rows, b_blobs, b_starts = shadow_extensions(bbox, masks, raw_fg)
+        P = len(env_cols)
+        g = self._ground_with_edges(cen, np.concatenate([env_cols, b_cols]),
+                                    np.concatenate([env_rows, b_rows]),
+                                    None if raw_fg is None else raw_fg.shape[:2]) - geo.nadir
+        gc, ge = g[:B], g[B:B + P]
         r_env = np.hypot(ge[:, 0], ge[:, 1])
         near = np.minimum.reduceat(r_env, starts)
-        if len(below):
-            gb = g[B + len(env):] - geo.nadir
-            r_below = np.hypot(gb[:, 0], gb[:, 1])
-            has = np.diff(np.append(bstarts, len(r_below))) > 0
-            nb = np.full(B, np.inf)
-            nb[has] = np.minimum.reduceat(r_below, bstarts[has])
+        if b_blobs.size:
+            gb = g[B + P:]
+            nb = np.minimum.reduceat(np.hypot(gb[:, 0], gb[:, 1]), b_starts)
             # legs removed as shadow: the removed part reaches further than a floor shadow can
-            legs = near - nb > p.shadow_reach_m
-            near = np.where(legs, nb, near)
+            legs = near[b_blobs] - nb > p.shadow_reach_m
+            near[b_blobs[legs]] = nb[legs]
         # index of each blob's nearest envelope point (the last one on ties)
-        owner = np.repeat(np.arange(B), np.diff(np.append(starts, len(r_env))))
-        i_near = np.maximum.reduceat(np.where(r_env == near[owner], np.arange(len(r_env)), -1),
-                                     starts)
+        on_near = r_env == np.repeat(near, np.diff(starts, append=len(r_env)))
+        i_near = np.maximum.reduceat(np.where(on_near, np.arange(len(r_env)), -1), starts)
         az = np.linalg.norm(gc, axis=1, keepdims=True)
         # a centroid mapped behind the camera (taller than the camera) gives no azimuth: use
         # the nearest envelope point's
@@ -288,8 +300,8 @@ class FootLocator:
         r_centre = near + self.params.half_depth_m
         occ = self.occluders
         if occ is not None:
-            probes = np.concatenate([geo.nadir + np.maximum(near - d, 0.0)[:, None] * unit
-                                     for d in HIDDEN_PROBE_M])
+            r_probe = np.maximum(near[None, :] - _PROBES[:, None], 0.0)  # (probes, B)
+            probes = (geo.nadir + r_probe[..., None] * unit[None]).reshape(-1, 2)
             unseen = occ.occupied_at(probes) | occ.sight_blocked(probes, geo.nadir, geo.height)
             hidden = unseen.reshape(len(HIDDEN_PROBE_M), B).any(axis=0)
             if hidden.any():

@@ -97,7 +97,7 @@ def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]) -> tuple[np.ndarray, 
         # per column and per row counts (cv2 sums 0/1 bytes much faster than numpy sums bools)
         cols = cv2.reduce(on.view(np.uint8), 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[0]
         rows = cv2.reduce(on.view(np.uint8), 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
-        tot = float(rows.sum())
+        tot = float(cv2.countNonZero(m))
         cen[i, 0] = float(x0) + float(cols @ np.arange(w)) / tot
         cen[i, 1] = float(y0) + float(rows @ np.arange(h)) / tot
         occ = np.flatnonzero(cols)
@@ -130,26 +130,38 @@ def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndar
         wx0, wx1 = max(x0 - pad, 0), min(x1 + pad, Ww)
         wy0 = max(y1 - 2, y0)
         wy1 = min(y1 + int(reach * (y1 - y0)) + 1, Hh)
-        win = cv2.morphologyEx(raw_fg[wy0:wy1, wx0:wx1], cv2.MORPH_CLOSE, _K3)
+        # closed and labelled only around the window's foreground: the 3 × 3 closing reaches
+        # one pixel beyond it, so 2 pixels around give what the whole window gives
+        fx, fy, fw, fh = cv2.boundingRect(raw_fg[wy0:wy1, wx0:wx1])
+        cx0, cy0 = max(wx0 + fx - 2, wx0), max(wy0 + fy - 2, wy0)
+        cx1, cy1 = min(wx0 + fx + fw + 2, wx1), min(wy0 + fy + fh + 2, wy1)
+        win = cv2.morphologyEx(raw_fg[cy0:cy1, cx0:cx1], cv2.MORPH_CLOSE, _K3)
         k, lab = cv2.connectedComponents(win, connectivity=8, ltype=cv2.CV_16U)
         # the parts touching the blob's bottom rows (where it was cut from its legs)
-        m = masks[i][wy0 - y0:, :] > 0
-        own = lab[:m.shape[0], x0 - wx0:x1 - wx0][m]
+        ry0, ry1, rx0, rx1 = max(wy0, cy0), min(y1, cy1), max(x0, cx0), min(x1, cx1)
+        if ry1 <= ry0 or rx1 <= rx0:
+            continue
+        m = masks[i][ry0 - y0:ry1 - y0, rx0 - x0:rx1 - x0] > 0
+        own = lab[ry0 - cy0:ry1 - cy0, rx0 - cx0:rx1 - cx0][m]
+        if not own.any():
+            continue
         keep = np.zeros(max(k, 256), np.uint8)
         keep[own] = 255
         keep[0] = 0
-        if not keep.any():
-            continue
-        if keep[1:k].all():  # every part touches the blob: they are the window's foreground
+        kept = np.flatnonzero(keep[:k])
+        if kept.size == k - 1:  # every part touches the blob: they are the foreground
             on = win[::-1] > 0
+        elif kept.size == 1:
+            on = lab[::-1] == kept[0]
         else:
             on = (cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256 else keep[lab])[::-1] > 0
-        occ = np.flatnonzero(on.any(axis=0))
+        low = on.argmax(axis=0)  # the lowest kept pixel of each column (0 in empty ones)
+        occ = np.flatnonzero(on[low, np.arange(on.shape[1])])
         blobs.append(i)
         starts.append(n)
         n += occ.size
-        cols_out.append(occ + wx0)
-        rows_out.append((lab.shape[0] - 1 + wy0) - on[:, occ].argmax(axis=0))
+        cols_out.append(occ + cx0)
+        rows_out.append((on.shape[0] - 1 + cy0) - low[occ])
     if not cols_out:
         none = np.zeros(0, np.int64)
         return none, none, none, none
@@ -288,7 +300,7 @@ class FootLocator:
         # index of each blob's nearest envelope point (the last one on ties)
         on_near = r_env == np.repeat(near, np.diff(starts, append=len(r_env)))
         i_near = np.maximum.reduceat(np.where(on_near, np.arange(len(r_env)), -1), starts)
-        az = np.linalg.norm(gc, axis=1, keepdims=True)
+        az = np.sqrt(np.add.reduce(gc * gc, axis=1, keepdims=True))  # np.linalg.norm's sum
         # a centroid mapped behind the camera (taller than the camera) gives no azimuth: use
         # the nearest envelope point's
         bad = ~np.isfinite(az[:, 0]) | (az[:, 0] < 1e-9) | (np.einsum(
@@ -302,7 +314,7 @@ class FootLocator:
         if occ is not None:
             r_probe = np.maximum(near[None, :] - _PROBES[:, None], 0.0)  # (probes, B)
             probes = (geo.nadir + r_probe[..., None] * unit[None]).reshape(-1, 2)
-            unseen = occ.occupied_at(probes) | occ.sight_blocked(probes, geo.nadir, geo.height)
+            unseen = occ.unseen(probes, geo.nadir, geo.height)
             hidden = unseen.reshape(len(HIDDEN_PROBE_M), B).any(axis=0)
             if hidden.any():
                 start = occ.hidden_span(geo.nadir, unit[hidden], near[hidden], geo.height)

@@ -48,7 +48,7 @@ class Occluders:
     resolution: float
     origin: tuple[float, float]
     height_m: float = 1.0
-    _ringed: np.ndarray = field(init=False, repr=False, compare=False)
+    _ringed_flat: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         occ = np.asarray(self.occupied, dtype=bool)
@@ -60,7 +60,7 @@ class Occluders:
             raise OccluderError(f"occluder height_m must be > 0 m, got {self.height_m}")
         object.__setattr__(self, "occupied", occ)
         # the map with a ring of free cells: a point outside it is looked up in the ring
-        object.__setattr__(self, "_ringed", np.pad(occ, 1))
+        object.__setattr__(self, "_ringed_flat", np.pad(occ, 1).ravel())
 
     def _cells(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         rows, cols = self.occupied.shape
@@ -69,7 +69,7 @@ class Occluders:
         # the ring's index for points outside (np.clip is slower on small arrays)
         r = np.minimum(np.maximum(r, -1), rows) + 1
         c = np.minimum(np.maximum(c, -1), cols) + 1
-        return self._ringed[r, c]
+        return self._ringed_flat[r * (cols + 2) + c]
 
     def occupied_at(self, xy: np.ndarray) -> np.ndarray:
         """(...) bool: ground points (..., 2) inside an occupied cell (outside the map: False)."""
@@ -85,6 +85,16 @@ class Occluders:
         that part is sampled at half a cell, end point included (a ground point inside a box
         is looked at through the box).
         """
+        return self._sight(xy, nadir, cam_height, max_steps, False)
+
+    def unseen(self, xy: np.ndarray, nadir: np.ndarray, cam_height: float,
+               max_steps: int = 2048) -> np.ndarray:
+        """(n,) bool: ground points ``xy`` (n, 2) in an occupied cell or whose line of sight is
+        blocked (``occupied_at`` | ``sight_blocked``, their cells looked up at once)."""
+        return self._sight(xy, nadir, cam_height, max_steps, True)
+
+    def _sight(self, xy: np.ndarray, nadir: np.ndarray, cam_height: float, max_steps: int,
+               own_cell: bool) -> np.ndarray:
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         if xy.shape[0] == 0:
             return np.zeros(0, dtype=bool)
@@ -96,9 +106,14 @@ class Occluders:
         run = float(np.hypot(d[:, 0], d[:, 1]).max()) * (1.0 - s0)
         n = int(min(max(np.ceil(run / (0.5 * self.resolution)), 1), max_steps))
         s = s0 + (1.0 - s0) * np.arange(1, n + 1) / n  # (n,), ends at the ground point
-        qx = nadir[0, 0] + s[None, :] * d[:, :1]
-        qy = nadir[0, 1] + s[None, :] * d[:, 1:]
-        return np.asarray(self._cells(qx, qy).any(axis=1))  # (n,): numpy types any() as maybe a scalar
+        q = np.empty((xy.shape[0], n + own_cell, 2))
+        np.multiply(s[None, :], d[:, :1], out=q[:, :n, 0])
+        np.multiply(s[None, :], d[:, 1:], out=q[:, :n, 1])
+        q[:, :n] += nadir[0]
+        if own_cell:
+            q[:, n] = xy
+        # (n,): numpy types any() as maybe a scalar
+        return np.asarray(self._cells(q[..., 0], q[..., 1]).any(axis=1))
 
     def hidden_span(self, nadir: np.ndarray, unit: np.ndarray, r_near: np.ndarray,
                     cam_height: float) -> np.ndarray:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import itertools
 
+import cv2
 import numpy as np
 
 JOIN_SHORT = 0.8  # a part shorter than this × a person at its own foot point is not a person
@@ -34,13 +35,30 @@ SPLIT_SEARCH = 0.3  # of a person's width: a cut's valley is searched this far f
 MAX_SIDE_BY_SIDE = 4
 
 
-def _tight(part: np.ndarray, x0: int, y0: int) -> tuple[tuple[int, int, int, int], np.ndarray] | None:
-    rows = np.flatnonzero(part.any(axis=1))
-    if rows.size == 0:
+_BOX3 = np.ones(3) / 3  # the column profile's smoothing
+
+
+def _counts(mask: np.ndarray, axis: int) -> np.ndarray:
+    """Foreground pixels per column (``axis`` 0) or per row (1) of a mask, int32."""
+    c = cv2.reduce((mask > 0).view(np.uint8), axis, cv2.REDUCE_SUM, dtype=cv2.CV_32S)
+    return c[0] if axis == 0 else c[:, 0]
+
+
+def _median(v: np.ndarray) -> float:
+    """``np.median`` of a non-empty integer array (the same value, without its overhead)."""
+    s = np.sort(v)
+    k = s.size // 2
+    return float(s[k]) if s.size % 2 else (float(s[k - 1]) + float(s[k])) / 2.0
+
+
+def _tight(sub: np.ndarray, x0: int, y0: int) -> tuple[tuple[int, int, int, int], np.ndarray] | None:
+    """The tight box (image coordinates) and mask of the foreground of ``sub``, a part of a
+    mask whose corner is at (``x0``, ``y0``)."""
+    c0, r0, w, h = cv2.boundingRect(sub)
+    if w == 0:
         return None
-    cols = np.flatnonzero(part.any(axis=0))
-    r0, r1, c0, c1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
-    return (x0 + c0, y0 + r0, x0 + c1, y0 + r1), np.ascontiguousarray(part[r0:r1, c0:c1])
+    return (x0 + c0, y0 + r0, x0 + c0 + w, y0 + r0 + h), np.ascontiguousarray(
+        sub[r0:r0 + h, c0:c0 + w])
 
 
 def join_split_parts(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
@@ -117,9 +135,10 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
     with np.errstate(invalid="ignore"):
         maybe = np.isfinite(width_px) & (w > ratio * width_px)  # a box narrower has no wide rows
     body = np.zeros(B)
-    for j in np.flatnonzero(maybe):
-        c = (masks[j] > 0).sum(axis=1)
-        body[j] = float(np.median(c[c > 0])) if c.any() else 0.0
+    for j in np.flatnonzero(maybe).tolist():
+        c = _counts(masks[j], 1)
+        c = c[c > 0]
+        body[j] = _median(c) if c.size else 0.0
     with np.errstate(invalid="ignore"):
         wide = (np.isfinite(width_px) & (width_px > 0) & (body > ratio * width_px)
                 & (h >= SPLIT_MIN_HEIGHT * e))
@@ -137,7 +156,7 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
             source.append(i)
             continue
         n = int(np.clip(round(body[i] / width_px[i]), 2, MAX_SIDE_BY_SIDE))
-        profile = np.convolve((m > 0).sum(axis=0).astype(np.float64), np.ones(3) / 3, "same")
+        profile = np.convolve(_counts(m, 0).astype(np.float64), _BOX3, "same")
         reach = max(1, int(SPLIT_SEARCH * width_px[i]))
         cuts = [0]
         for k in range(1, n):
@@ -148,9 +167,7 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
             cuts.append(lo + int(np.argmin(profile[lo:hi + 1])))
         cuts.append(int(w[i]))
         for c0, c1 in itertools.pairwise(cuts):
-            part = np.zeros_like(m)
-            part[:, c0:c1] = m[:, c0:c1]
-            t = _tight(part, x0, y0)
+            t = _tight(m[:, c0:c1], x0 + c0, y0)
             if t is not None:
                 out_box.append(t[0])
                 out_mask.append(t[1])

@@ -21,6 +21,7 @@ known error, see bench/merged_blobs.py). An upper part that lands within
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from darkpath.edge.calibration import CameraIntrinsics, distort_points
@@ -97,13 +98,11 @@ def split_stacked(bbox: np.ndarray, masks: list[np.ndarray], expected_px: np.nda
         upper, lower = m[:cut - y0], m[cut - y0:]
         parts = []
         for part, oy in ((lower, cut), (upper, y0)):
-            rows = np.flatnonzero(part.any(axis=1))
-            cols = np.flatnonzero(part.any(axis=0))
-            if rows.size == 0:
+            c0, r0, w, h = cv2.boundingRect(part)  # the part's tight box
+            if w == 0:
                 break
-            r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-            parts.append(((x0 + int(c0), oy + int(r0), x0 + int(c1), oy + int(r1)),
-                          np.ascontiguousarray(part[r0:r1, c0:c1])))
+            parts.append(((x0 + c0, oy + r0, x0 + c0 + w, oy + r0 + h),
+                          np.ascontiguousarray(part[r0:r0 + h, c0:c0 + w])))
         if len(parts) < 2:
             continue
         (out_box[i], out_mask[i]), (ub, um) = parts

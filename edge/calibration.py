@@ -23,6 +23,8 @@ DistortionModel = Literal["standard", "fisheye"]
 # iterate undistortion to convergence: the default leaves ~0.6 px in wide-angle corners
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
 _EYE3 = np.eye(3)
+_ZERO3 = np.zeros(3)
+_DIAG2 = np.array([0, 1])  # K[_DIAG2, _DIAG2]: the focal lengths
 
 
 class CalibrationError(ValueError):
@@ -308,12 +310,13 @@ def distort_points(pixels_undistorted: np.ndarray, intrinsics: CameraIntrinsics)
     """Inverse of ``undistort_points`` (undistorted pixels → raw pixels), for tests and sims."""
     p = np.asarray(pixels_undistorted, dtype=np.float64).reshape(-1, 2)
     K, D = intrinsics.camera_matrix, intrinsics.distortion
-    norm = (p - K[:2, 2]) / np.array([K[0, 0], K[1, 1]])
-    obj = np.concatenate([norm, np.ones((len(p), 1))], axis=1).reshape(-1, 1, 3)
+    norm = (p - K[:2, 2]) / K[_DIAG2, _DIAG2]
     if intrinsics.model == "fisheye":
         out = cv2.fisheye.distortPoints(norm.reshape(-1, 1, 2), K, D)
     else:
-        out, _ = cv2.projectPoints(obj, np.zeros(3), np.zeros(3), K, D)
+        obj = np.ones((len(p), 1, 3))
+        obj[:, 0, :2] = norm
+        out, _ = cv2.projectPoints(obj, _ZERO3, _ZERO3, K, D)
     return out.reshape(-1, 2)
 
 

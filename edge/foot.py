@@ -142,21 +142,21 @@ def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndar
         if ry1 <= ry0 or rx1 <= rx0:
             continue
         m = masks[i][ry0 - y0:ry1 - y0, rx0 - x0:rx1 - x0] > 0
-        own = lab[ry0 - cy0:ry1 - cy0, rx0 - cx0:rx1 - cx0][m]
-        if not own.any():
-            continue
         keep = np.zeros(max(k, 256), np.uint8)
-        keep[own] = 255
+        keep[lab[ry0 - cy0:ry1 - cy0, rx0 - cx0:rx1 - cx0][m]] = 255
         keep[0] = 0
-        kept = np.flatnonzero(keep[:k])
+        kept = keep[:k].nonzero()[0]
+        if kept.size == 0:
+            continue
+        # upside down (the lowest row first), contiguous
         if kept.size == k - 1:  # every part touches the blob: they are the foreground
-            on = win[::-1] > 0
+            on = cv2.flip(win, 0) > 0
         elif kept.size == 1:
-            on = lab[::-1] == kept[0]
+            on = cv2.flip(lab, 0) == kept[0]
         else:
             on = (cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256 else keep[lab])[::-1] > 0
         low = on.argmax(axis=0)  # the lowest kept pixel of each column (0 in empty ones)
-        occ = np.flatnonzero(on[low, np.arange(on.shape[1])])
+        occ = on[low, np.arange(on.shape[1])].nonzero()[0]
         blobs.append(i)
         starts.append(n)
         n += occ.size

@@ -72,8 +72,7 @@ def join_split_parts(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
     bb = np.asarray(bbox, np.int64).reshape(-1, 4)
     B = bb.shape[0]
     h = bb[:, 3] - bb[:, 1]
-    with np.errstate(invalid="ignore"):
-        short = np.isfinite(e) & (h < JOIN_SHORT * e)
+    short = np.isfinite(e) & (h < JOIN_SHORT * e)  # (comparing with NaN does not warn)
     if B < 2 or not short.any():
         return bbox, list(masks), np.zeros(B, bool)
     boxes = [tuple(int(v) for v in b) for b in bb]
@@ -135,7 +134,7 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
     with np.errstate(invalid="ignore"):
         maybe = np.isfinite(width_px) & (w > ratio * width_px)  # a box narrower has no wide rows
     body = np.zeros(B)
-    for j in np.flatnonzero(maybe).tolist():
+    for j in maybe.nonzero()[0].tolist():
         c = _counts(masks[j], 1)
         c = c[c > 0]
         body[j] = _median(c) if c.size else 0.0
@@ -155,7 +154,7 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
             out_mask.append(m)
             source.append(i)
             continue
-        n = int(np.clip(round(body[i] / width_px[i]), 2, MAX_SIDE_BY_SIDE))
+        n = min(max(round(body[i] / width_px[i]), 2), MAX_SIDE_BY_SIDE)
         profile = np.convolve(_counts(m, 0).astype(np.float64), _BOX3, "same")
         reach = max(1, int(SPLIT_SEARCH * width_px[i]))
         cuts = [0]

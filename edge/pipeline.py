@@ -365,9 +365,8 @@ class EdgePipeline:
                 self.counts["joined"] += n0 - len(masks)
         flags = np.where(joined, FLAG_JOINED, 0).astype(np.uint8)
         h = blobs.bbox[:, 3] - blobs.bbox[:, 1]
-        with np.errstate(invalid="ignore"):
-            # only a blob this tall can be split sideways (edge/person.py)
-            tall_enough = bool((h >= SPLIT_MIN_HEIGHT * e).any())
+        # only a blob this tall can be split sideways (edge/person.py)
+        tall_enough = bool((h >= SPLIT_MIN_HEIGHT * e).any())
         if p.split_width_ratio > 0 and tall_enough:
             n1 = len(blobs)
             assert self.locator.geometry is not None and self._H_inv is not None

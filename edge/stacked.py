@@ -39,7 +39,8 @@ def person_pixel_height(geometry: CameraGeometry, H: np.ndarray,
     at ``foot_px`` (B, 2) raw pixels: the foot row minus the row of the point ``height_m``
     above the ground point (x ~ λ H⁻¹ g + h · v, v the vertical vanishing point). ``H_inv``:
     H's inverse, when the caller keeps it."""
-    g = np.column_stack([ground, np.ones(ground.shape[0])])
+    g = np.ones((ground.shape[0], 3))
+    g[:, :2] = ground
     Hi = np.linalg.inv(H) if H_inv is None else H_inv
     head = geometry.scale * (g @ Hi.T) + height_m * geometry.vertical_vp[None, :]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -57,10 +58,15 @@ def person_pixel_width(geometry: CameraGeometry, H_inv: np.ndarray,
     shoulders (3/4 of ``height_m``), whichever is longer (a camera above sees the shoulders
     nearer than the feet)."""
     away = ground - geometry.nadir
-    n = np.linalg.norm(away, axis=1, keepdims=True)
-    across = np.stack([-away[:, 1], away[:, 0]], axis=1) / np.where(n > 0, n, 1.0)
-    ends = np.concatenate([ground - 0.5 * width_m * across, ground + 0.5 * width_m * across])
-    g = np.column_stack([ends, np.ones(ends.shape[0])])
+    n = np.sqrt(np.add.reduce(away * away, axis=1, keepdims=True))  # np.linalg.norm's sum
+    across = np.empty_like(away)
+    np.negative(away[:, 1], out=across[:, 0])
+    across[:, 1] = away[:, 0]
+    across /= np.where(n > 0, n, 1.0)
+    half = 0.5 * width_m * across
+    ends = np.concatenate([ground - half, ground + half])
+    g = np.ones((ends.shape[0], 3))
+    g[:, :2] = ends
     base = geometry.scale * (g @ H_inv.T)
     B = ground.shape[0]
     # the ends at the feet and at the shoulders, distorted in one call
@@ -69,9 +75,11 @@ def person_pixel_width(geometry: CameraGeometry, H_inv: np.ndarray,
         x = x[:, :2] / x[:, 2:3]
     if intrinsics is not None:
         x = distort_points(x, intrinsics)
-    feet, shoulders = x[:2 * B], x[2 * B:]
-    return np.maximum(np.linalg.norm(feet[:B] - feet[B:], axis=1),
-                      np.linalg.norm(shoulders[:B] - shoulders[B:], axis=1))
+    # the segment's length at the feet (first B) and at the shoulders (last B)
+    d = x.reshape(2, 2, B, 2)
+    d = d[:, 0] - d[:, 1]
+    length = np.sqrt(np.add.reduce(d * d, axis=2))  # np.linalg.norm's sum
+    return np.maximum(length[0], length[1])
 
 
 def split_stacked(bbox: np.ndarray, masks: list[np.ndarray], expected_px: np.ndarray,

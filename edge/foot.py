@@ -216,15 +216,21 @@ class FootLocator:
         assert self.H is not None  # callers check
         return image_to_ground(self.H, undistort_points(raw, self.intrinsics))
 
+    def prepare(self, shape: tuple[int, int]) -> None:
+        """Make the lower edges' undistortion table for images of ``shape`` (rows, cols) now,
+        not at the first blob located (where it would delay that frame)."""
+        if self.H is not None and self.intrinsics is not None and (
+                self._edges is None or self._edges.shape != shape):
+            self._edges = PixelEdgeUndistortion(self.intrinsics, shape)
+
     def _ground_with_edges(self, raw: np.ndarray, cols: np.ndarray, rows: np.ndarray,
                            shape: tuple[int, int] | None) -> np.ndarray:
         """``_ground`` of ``raw`` (N, 2) then of the lower edge centres (raw (col, row + ½), as
         lower envelopes are) of pixels ``cols``, ``rows`` (P,), in one batch; the edges'
         undistortion looked up in a table made for an image of ``shape`` once it is known."""
         assert self.H is not None  # callers check
-        if self.intrinsics is not None and shape is not None and (
-                self._edges is None or self._edges.shape != shape):
-            self._edges = PixelEdgeUndistortion(self.intrinsics, shape)
+        if shape is not None:
+            self.prepare(shape)
         if self._edges is None:
             edges = np.stack([cols.astype(np.float64), rows + 0.5], axis=1)
             return self._ground(np.concatenate([raw, edges]))

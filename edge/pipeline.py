@@ -237,6 +237,8 @@ class EdgePipeline:
             raise ValueError(f"frame must be gray (H, W) or BGR (H, W, 3), got {frame.shape}")
         t1 = time.perf_counter()
         tm["convert"] = t1 - t0
+        if self.frames == 0:
+            self.locator.prepare(img.shape[:2])  # its tables, while the background trains
         self.frames += 1
         fg = self.model.apply(img)
         t2 = time.perf_counter()

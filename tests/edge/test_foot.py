@@ -141,3 +141,53 @@ def test_bad_foot_parameters_are_named() -> None:
         FootConfig(axis="middle")
     with pytest.raises(ValueError, match="half_depth_m"):
         FootConfig(half_depth_m=-0.1)
+
+
+def _extensions_whole_window(bbox: np.ndarray, masks: list[np.ndarray],
+                             raw_fg: np.ndarray) -> list[np.ndarray]:
+    """shadow_extensions' rule, closing and labelling each blob's whole window: per blob, the
+    (col, row) of the lowest kept pixel of each column."""
+    out = []
+    Hh, Ww = raw_fg.shape
+    for (x0, y0, x1, y1), m in zip(bbox.tolist(), masks, strict=True):
+        if y1 + 2 >= Hh or cv2.countNonZero(raw_fg[y1:y1 + 2, x0:x1]) < 2:
+            out.append(np.zeros((0, 2), np.int64))
+            continue
+        pad = max(2, (x1 - x0) // 4)
+        wx0, wx1, wy0 = max(x0 - pad, 0), min(x1 + pad, Ww), max(y1 - 2, y0)
+        wy1 = min(y1 + (y1 - y0) + 1, Hh)
+        win = cv2.morphologyEx(raw_fg[wy0:wy1, wx0:wx1], cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+        _k, lab = cv2.connectedComponents(win, connectivity=8)
+        own = set(np.unique(lab[:y1 - wy0, x0 - wx0:x1 - wx0][m[wy0 - y0:] > 0]).tolist()) - {0}
+        kept = np.isin(lab, list(own))
+        cols = np.flatnonzero(kept.any(axis=0))
+        rows = np.array([np.flatnonzero(kept[:, c]).max() for c in cols], np.int64)
+        out.append(np.stack([cols + wx0, rows + wy0], axis=1))
+    return out
+
+
+def test_shadow_extensions_equal_closing_and_labelling_the_whole_window() -> None:
+    from darkpath.edge.foot import shadow_extensions
+
+    rng = np.random.default_rng(11)
+    for _ in range(30):
+        raw = (rng.random((120, 160)) < 0.04).astype(np.uint8) * 255  # noise, some of it near
+        bbox, masks = [], []
+        for _ in range(3):
+            x0, y0 = int(rng.integers(0, 130)), int(rng.integers(0, 80))
+            w, h = int(rng.integers(6, 30)), int(rng.integers(6, 35))
+            x1, y1 = min(x0 + w, 160), min(y0 + h, 118)
+            raw[y0:y1, x0:x1] = 255
+            legs = int(rng.integers(0, 25))  # foreground continuing below, with a gap or not
+            gap = int(rng.integers(0, 2))
+            raw[min(y1 + gap, 119):min(y1 + gap + legs, 120), x0 + 1:max(x0 + 2, x1 - 2)] = 255
+            bbox.append((x0, y0, x1, y1))
+        bb = np.asarray(bbox, np.int64)
+        masks = [raw[y0:y1, x0:x1].copy() for x0, y0, x1, y1 in bbox]
+        cols, rows, blobs, starts = shadow_extensions(bb, masks, raw)
+        want = _extensions_whole_window(bb, masks, raw)
+        assert blobs.tolist() == [i for i, w in enumerate(want) if len(w)]
+        ends = np.append(starts, len(cols))
+        for j, i in enumerate(blobs.tolist()):
+            got = np.stack([cols[ends[j]:ends[j + 1]], rows[ends[j]:ends[j + 1]]], axis=1)
+            assert np.array_equal(got, want[i])

@@ -112,3 +112,15 @@ def test_sight_lines_and_hidden_span() -> None:
     assert exit_r - 0.05 <= start <= exit_r + 0.06
     with pytest.raises(OccluderError, match="height_m"):
         Occluders(_grid(), RES, (0.0, 0.0), 0.0)
+
+
+def test_unseen_is_occupied_or_sight_blocked() -> None:
+    occ = Occluders(_grid(), RES, (0.0, 0.0), BOX_H)
+    rng = np.random.default_rng(5)
+    pts = np.concatenate([rng.uniform(-1.0, 11.0, (400, 2)),  # some outside the map
+                          rng.uniform((2.3, 2.8), (3.7, 4.6), (200, 2))])  # at and behind the box
+    nadir = CAM[:2]
+    want = occ.occupied_at(pts) | occ.sight_blocked(pts, nadir, CAM[2])
+    assert want.any() and not want.all()
+    assert np.array_equal(occ.unseen(pts, nadir, CAM[2]), want)
+    assert occ.unseen(np.zeros((0, 2)), nadir, CAM[2]).shape == (0,)

@@ -111,7 +111,8 @@ def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]) -> tuple[np.ndarray, 
 
 
 def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndarray,
-                      reach: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      reach: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                   np.ndarray]:
     """Lower envelopes of each blob's raw-foreground region (before shadow removal).
 
     Per blob, in a window of the box widened by a quarter of its width each side and extended
@@ -219,8 +220,9 @@ class FootLocator:
     def prepare(self, shape: tuple[int, int]) -> None:
         """Make the lower edges' undistortion table for images of ``shape`` (rows, cols) now,
         not at the first blob located (where it would delay that frame)."""
-        if self.H is not None and self.intrinsics is not None and (
-                self._edges is None or self._edges.shape != shape):
+        if self.geometry is None or self.intrinsics is None or self.params.axis == "box":
+            return  # no lower envelopes are located
+        if self._edges is None or self._edges.shape != shape:
             self._edges = PixelEdgeUndistortion(self.intrinsics, shape)
 
     def _ground_with_edges(self, raw: np.ndarray, cols: np.ndarray, rows: np.ndarray,
@@ -321,7 +323,7 @@ class FootLocator:
             r_probe = np.maximum(near[None, :] - _PROBES[:, None], 0.0)  # (probes, B)
             probes = (geo.nadir + r_probe[..., None] * unit[None]).reshape(-1, 2)
             unseen = occ.unseen(probes, geo.nadir, geo.height)
-            hidden = unseen.reshape(len(HIDDEN_PROBE_M), B).any(axis=0)
+            hidden = np.asarray(unseen.reshape(len(HIDDEN_PROBE_M), B).any(axis=0))
             if hidden.any():
                 start = occ.hidden_span(geo.nadir, unit[hidden], near[hidden], geo.height)
                 f = self.params.hidden_fraction

@@ -135,9 +135,9 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
         maybe = np.isfinite(width_px) & (w > ratio * width_px)  # a box narrower has no wide rows
     body = np.zeros(B)
     for j in maybe.nonzero()[0].tolist():
-        c = _counts(masks[j], 1)
-        c = c[c > 0]
-        body[j] = _median(c) if c.size else 0.0
+        rc = _counts(masks[j], 1)
+        rc = rc[rc > 0]
+        body[j] = _median(rc) if rc.size else 0.0
     with np.errstate(invalid="ignore"):
         wide = (np.isfinite(width_px) & (width_px > 0) & (body > ratio * width_px)
                 & (h >= SPLIT_MIN_HEIGHT * e))
@@ -154,7 +154,7 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
             out_mask.append(m)
             source.append(i)
             continue
-        n = min(max(round(body[i] / width_px[i]), 2), MAX_SIDE_BY_SIDE)
+        n = min(max(round(float(body[i] / width_px[i])), 2), MAX_SIDE_BY_SIDE)
         profile = np.convolve(_counts(m, 0).astype(np.float64), _BOX3, "same")
         reach = max(1, int(SPLIT_SEARCH * width_px[i]))
         cuts = [0]

@@ -106,11 +106,11 @@ def split_stacked(bbox: np.ndarray, masks: list[np.ndarray], expected_px: np.nda
         upper, lower = m[:cut - y0], m[cut - y0:]
         parts = []
         for part, oy in ((lower, cut), (upper, y0)):
-            c0, r0, w, h = cv2.boundingRect(part)  # the part's tight box
-            if w == 0:
+            c0, r0, pw, ph = cv2.boundingRect(part)  # the part's tight box
+            if pw == 0:
                 break
-            parts.append(((x0 + c0, oy + r0, x0 + c0 + w, oy + r0 + h),
-                          np.ascontiguousarray(part[r0:r0 + h, c0:c0 + w])))
+            parts.append(((x0 + c0, oy + r0, x0 + c0 + pw, oy + r0 + ph),
+                          np.ascontiguousarray(part[r0:r0 + ph, c0:c0 + pw])))
         if len(parts) < 2:
             continue
         (out_box[i], out_mask[i]), (ub, um) = parts

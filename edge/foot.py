@@ -81,14 +81,15 @@ class CameraGeometry:
                    scale=float(lam))
 
 
-def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray,
-                                                                      np.ndarray, np.ndarray]:
+def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Centroids (B, 2) and lower envelopes: the lowest foreground pixel of each occupied column
-    as columns (P,) and rows (P,) int64, and each blob's first point index (B,), in one pass
-    over the masks (raw pixel coordinates)."""
+    as columns (P,) and rows (P,) int64, each blob's first point index and point count (B,), in
+    one pass over the masks (raw pixel coordinates)."""
     B = len(masks)
     cen = np.empty((B, 2))
     starts = np.empty(B, np.int64)
+    counts = np.empty(B, np.int64)
     cols_out, rows_out, n = [], [], 0
     for i, (m, (x0, y0)) in enumerate(zip(masks, np.asarray(bbox, np.int64)[:, :2].tolist(),
                                                    strict=True)):
@@ -102,12 +103,13 @@ def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]) -> tuple[np.ndarray, 
         cen[i, 1] = float(y0) + float(rows @ np.arange(h)) / tot
         occ = np.flatnonzero(cols)
         starts[i] = n
+        counts[i] = occ.size
         n += occ.size
         cols_out.append(occ + x0)
         rows_out.append((h - 1 + y0) - on[::-1].argmax(axis=0)[occ])
     if not cols_out:
-        return cen, np.zeros(0, np.int64), np.zeros(0, np.int64), starts
-    return cen, np.concatenate(cols_out), np.concatenate(rows_out), starts
+        return cen, np.zeros(0, np.int64), np.zeros(0, np.int64), starts, counts
+    return cen, np.concatenate(cols_out), np.concatenate(rows_out), starts, counts
 
 
 def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndarray,
@@ -262,14 +264,14 @@ class FootLocator:
             if self.H is None or B == 0:
                 return FootResult(foot, np.full((B, 2), np.nan), cut)
             return FootResult(foot, self._shift_image_up(foot), cut)
-        cen, env_cols, env_rows, starts = blob_shapes(bbox, masks)
+        cen, env_cols, env_rows, starts, counts = blob_shapes(bbox, masks)
         if self.H is None or self.geometry is None:
             foot = np.stack([cen[:, 0], bb[:, 3] - 0.5], axis=1)
             if self.H is None:
                 return FootResult(foot, np.full((B, 2), np.nan), cut)
             return FootResult(foot, self._shift_image_up(foot), cut)
-        foot, ground, hidden = self._radial(cen, env_cols, env_rows, starts, bbox, masks,
-                                            raw_fg)
+        foot, ground, hidden = self._radial(cen, env_cols, env_rows, starts, counts, bbox,
+                                            masks, raw_fg)
         return FootResult(foot, ground, hidden | cut)
 
     def _shift_image_up(self, foot: np.ndarray) -> np.ndarray:
@@ -283,7 +285,7 @@ class FootLocator:
         return g0 + self.params.half_depth_m * up / np.where(n > 0, n, 1.0)
 
     def _radial(self, cen: np.ndarray, env_cols: np.ndarray, env_rows: np.ndarray,
-                starts: np.ndarray, bbox: np.ndarray, masks: list[np.ndarray],
+                starts: np.ndarray, counts: np.ndarray, bbox: np.ndarray, masks: list[np.ndarray],
                 raw_fg: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         geo = self.geometry
         assert geo is not None
@@ -293,8 +295,10 @@ class FootLocator:
         if raw_fg is not None and p.shadow_reach_m > 0:
             b_cols, b_rows, b_blobs, b_starts = shadow_extensions(bbox, masks, raw_fg)
         P = len(env_cols)
-        g = self._ground_with_edges(cen, np.concatenate([env_cols, b_cols]),
-                                    np.concatenate([env_rows, b_rows]),
+        if b_blobs.size:
+            env_cols, env_rows = (np.concatenate([env_cols, b_cols]),
+                                  np.concatenate([env_rows, b_rows]))
+        g = self._ground_with_edges(cen, env_cols, env_rows,
                                     None if raw_fg is None else raw_fg.shape[:2]) - geo.nadir
         gc, ge = g[:B], g[B:B + P]
         r_env = np.hypot(ge[:, 0], ge[:, 1])
@@ -306,7 +310,7 @@ class FootLocator:
             legs = near[b_blobs] - nb > p.shadow_reach_m
             near[b_blobs[legs]] = nb[legs]
         # index of each blob's nearest envelope point (the last one on ties)
-        on_near = r_env == np.repeat(near, np.diff(starts, append=len(r_env)))
+        on_near = r_env == np.repeat(near, counts)
         i_near = np.maximum.reduceat(np.where(on_near, np.arange(len(r_env)), -1), starts)
         az = np.sqrt(np.add.reduce(gc * gc, axis=1, keepdims=True))  # np.linalg.norm's sum
         # a centroid mapped behind the camera (taller than the camera) gives no azimuth: use

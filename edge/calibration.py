@@ -23,6 +23,8 @@ DistortionModel = Literal["standard", "fisheye"]
 # iterate undistortion to convergence: the default leaves ~0.6 px in wide-angle corners
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
 _EYE3 = np.eye(3)
+_ZERO3 = np.zeros(3)
+_DIAG2 = np.array([0, 1])  # K[_DIAG2, _DIAG2]: the focal lengths
 
 
 class CalibrationError(ValueError):
@@ -285,37 +287,36 @@ class PixelEdgeUndistortion:
     computed once for an image size: the points of lower envelopes are looked up, not solved
     again each frame (the solver treats each point alone, so the values are the same)."""
 
+    ROWS_PER_BLOCK = 32  # solved a block of rows at a time: no image-sized temporaries
+
     def __init__(self, intrinsics: CameraIntrinsics, shape: tuple[int, int]) -> None:
         h, w = shape
-        xs, ys = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h) + 0.5)
-        grid = np.stack([xs.ravel(), ys.ravel()], axis=1)
         self.shape = (h, w)
-        self.table = undistort_points(grid, intrinsics).reshape(h, w, 2)
+        self.table = np.empty((h, w, 2))
+        xs = np.arange(w, dtype=np.float64)
+        for r0 in range(0, h, self.ROWS_PER_BLOCK):
+            r1 = min(r0 + self.ROWS_PER_BLOCK, h)
+            grid = np.stack([np.tile(xs, r1 - r0), np.repeat(np.arange(r0, r1) + 0.5, w)],
+                            axis=1)
+            self.table[r0:r1] = undistort_points(grid, intrinsics).reshape(r1 - r0, w, 2)
 
-    def lookup(self, pixels: np.ndarray) -> np.ndarray | None:
-        """Undistorted ``pixels`` (N, 2), or None when one is not a lower edge centre in the
-        image."""
-        if pixels.shape[0] == 0:
-            return np.zeros((0, 2))
-        x, y = pixels[:, 0], pixels[:, 1] - 0.5
-        c, r = x.astype(np.int64), y.astype(np.int64)
-        h, w = self.shape
-        if not ((c == x).all() and (r == y).all() and c.min() >= 0 and c.max() < w
-                and r.min() >= 0 and r.max() < h):
-            return None
-        return self.table[r, c]
+    def lookup(self, cols: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """(N, 2) undistorted lower edge centres of pixels (``cols``, ``rows``) (N,) int, inside
+        the image."""
+        return self.table[rows, cols]
 
 
 def distort_points(pixels_undistorted: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
     """Inverse of ``undistort_points`` (undistorted pixels → raw pixels), for tests and sims."""
     p = np.asarray(pixels_undistorted, dtype=np.float64).reshape(-1, 2)
     K, D = intrinsics.camera_matrix, intrinsics.distortion
-    norm = (p - K[:2, 2]) / np.array([K[0, 0], K[1, 1]])
-    obj = np.concatenate([norm, np.ones((len(p), 1))], axis=1).reshape(-1, 1, 3)
+    norm = (p - K[:2, 2]) / K[_DIAG2, _DIAG2]
     if intrinsics.model == "fisheye":
         out = cv2.fisheye.distortPoints(norm.reshape(-1, 1, 2), K, D)
     else:
-        out, _ = cv2.projectPoints(obj, np.zeros(3), np.zeros(3), K, D)
+        obj = np.ones((len(p), 1, 3))
+        obj[:, 0, :2] = norm
+        out, _ = cv2.projectPoints(obj, _ZERO3, _ZERO3, K, D)
     return out.reshape(-1, 2)
 
 

@@ -237,6 +237,8 @@ class EdgePipeline:
             raise ValueError(f"frame must be gray (H, W) or BGR (H, W, 3), got {frame.shape}")
         t1 = time.perf_counter()
         tm["convert"] = t1 - t0
+        if self.frames == 0:
+            self.locator.prepare(img.shape[:2])  # its tables, while the background trains
         self.frames += 1
         fg = self.model.apply(img)
         t2 = time.perf_counter()
@@ -365,9 +367,8 @@ class EdgePipeline:
                 self.counts["joined"] += n0 - len(masks)
         flags = np.where(joined, FLAG_JOINED, 0).astype(np.uint8)
         h = blobs.bbox[:, 3] - blobs.bbox[:, 1]
-        with np.errstate(invalid="ignore"):
-            # only a blob this tall can be split sideways (edge/person.py)
-            tall_enough = bool((h >= SPLIT_MIN_HEIGHT * e).any())
+        # only a blob this tall can be split sideways (edge/person.py)
+        tall_enough = bool((h >= SPLIT_MIN_HEIGHT * e).any())
         if p.split_width_ratio > 0 and tall_enough:
             n1 = len(blobs)
             assert self.locator.geometry is not None and self._H_inv is not None

@@ -1,7 +1,8 @@
 """Nearest-neighbour hard gating of one camera frame's measurements to the filters (section 4).
 
 The gate. Filter k predicts a measurement with covariance S_k = Σ_k + σ_m² I, Σ_k the
-covariance of its particles. Measurement z is inside the gate of filter k when its Mahalanobis
+covariance of its particles (with the edge's per-blob ground covariance R_m, S_mk = Σ_k + R_m:
+a far person's blob, uncertain along its camera's ray, is gated along that ray). Measurement z is inside the gate of filter k when its Mahalanobis
 distance sqrt((z − μ_k)ᵀ S_k⁻¹ (z − μ_k)) is at most ``sigmas`` (1.5: the paper's "within
 1.5 standard deviations"), or when its plain distance |z − μ_k| is at most ``floor_m``. The
 floor keeps a compact filter from starving: with a tight cloud S_k → σ_m² I, and a 2-D 1.5σ
@@ -123,12 +124,21 @@ def optimal_assign(cost: np.ndarray) -> np.ndarray:
 
 
 def gated_distances(z: np.ndarray, mean: np.ndarray, cov: np.ndarray,
-                    params: GateParams = GateParams()) -> np.ndarray:
+                    params: GateParams = GateParams(),
+                    zcov: np.ndarray | None = None) -> np.ndarray:
     """(M, K) distances |z − μ_k| inside the gate of the module docstring, inf outside:
-    distance_matrices and the gate in one compiled pass (no (M, K, 2) temporaries)."""
+    distance_matrices and the gate in one compiled pass (no (M, K, 2) temporaries). With
+    ``zcov`` (M, 2, 2), each measurement's own covariance R_m takes σ_m² I's place in S."""
     z, mean, cov = _checked(z, mean, cov)
     cost = np.empty((z.shape[0], mean.shape[0]))
-    kernels.gated_cost(z, mean, cov, float(params.sigma) ** 2, params.sigmas, params.floor_m, cost)
+    if zcov is None:
+        kernels.gated_cost(z, mean, cov, float(params.sigma) ** 2, params.sigmas, params.floor_m,
+                           cost)
+        return cost
+    zcov = np.ascontiguousarray(zcov, dtype=np.float64)
+    if zcov.shape != (z.shape[0], 2, 2):
+        raise FusionInputError(f"zcov must be ({z.shape[0]}, 2, 2), got {zcov.shape}")
+    kernels.gated_cost_each(z, zcov, mean, cov, params.sigmas, params.floor_m, cost)
     return cost
 
 
@@ -140,12 +150,14 @@ def associate(
     marker: np.ndarray | None = None,
     belief: np.ndarray | None = None,
     marking: MarkerParams = MarkerParams(),
+    zcov: np.ndarray | None = None,
 ) -> np.ndarray:
     """Assign one camera frame's measurements ``z`` (M, 2) to filters (``mean`` (K, 2),
     ``cov`` (K, 2, 2)). With ``marker`` (M,) scores in [0, 1] and ``belief`` (K,) that each
-    filter is a friendly, the marker term of the module docstring (``marking``) is added. Returns (M,)
+    filter is a friendly, the marker term of the module docstring (``marking``) is added.
+    ``zcov`` (M, 2, 2): each measurement's covariance (None: σ_m² I). Returns (M,)
     filter index per measurement, -1 for unassociated."""
-    cost = gated_distances(z, mean, cov, params)
+    cost = gated_distances(z, mean, cov, params, zcov)
     if marker is not None and belief is not None and marking.weight_m > 0:
         marker = np.asarray(marker, dtype=np.float64).reshape(-1)
         belief = np.asarray(belief, dtype=np.float64).reshape(-1)
@@ -176,8 +188,9 @@ class Associator:
         return friendly.belief(slots, self.marking.min_marked) if self.marking.weight_m > 0 else None
 
     def __call__(self, z: np.ndarray, marker: np.ndarray, mean: np.ndarray, vel: np.ndarray,
-                 cov: np.ndarray, lag: np.ndarray, belief: np.ndarray | None) -> np.ndarray:
+                 cov: np.ndarray, lag: np.ndarray, belief: np.ndarray | None,
+                 zcov: np.ndarray | None = None) -> np.ndarray:
         """(M,) filter index per measurement of ``z`` (M, 2), -1: left over."""
         if np.any(lag != 0):
             mean = mean + vel * lag[:, None]
-        return associate(z, mean, cov, self.gate, marker, belief, self.marking)
+        return associate(z, mean, cov, self.gate, marker, belief, self.marking, zcov)

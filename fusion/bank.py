@@ -209,13 +209,14 @@ class ParticleBank:
         self,
         slots: np.ndarray,
         z: np.ndarray,
-        sigma: float,
+        sigma: float | np.ndarray,
         lag: np.ndarray | None = None,
         resample: bool = False,
         ess_fraction: float = 1.0,
         u: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Weight filters ``slots`` by one measurement each, ``z`` (k, 2), with eq. 20; a slot
+        """Weight filters ``slots`` by one measurement each, ``z`` (k, 2), with eq. 20 (noise
+        σ² I, or each measurement's own covariance when ``sigma`` is a (k, 2, 2) array); a slot
         listed more than once takes its measurements one after the other (sequential Bayes).
         With ``resample``, each filter is then resampled systematically (P points (j + u)/P on
         its cumulative weights) from the weights of the same pass over its particles, with the
@@ -237,14 +238,33 @@ class ParticleBank:
         u = _NO_UNIFORMS if u is None else np.ascontiguousarray(u, dtype=np.float64)
         if u.shape[0] not in (0, k):
             raise FusionInputError(f"u must have one value per row ({k}), got {u.shape[0]}")
-        var = float(sigma) ** 2
+        prec, log_norm = _precisions(sigma, k)
         out = np.empty(k)
         flags = np.empty((2, k), dtype=np.bool_)
-        kernels.update(self._s, self.log_weight, self.uniform, slots, z, lag, 0.5 / var,
-                       _LOG_2PI + math.log(var), out, resample, u, self.stream, float(ess_fraction),
+        kernels.update(self._s, self.log_weight, self.uniform, slots, z, lag, prec, log_norm,
+                       out, resample, u, self.stream, float(ess_fraction),
                        flags[0], flags[1], self.mean, self.cov, self.vel)
         self.log_marginal[slots] = out
         return out
+
+
+def _precisions(sigma: float | np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """½ R⁻¹ as (k, 3) rows (xx, xy, yy) and log(2π sqrt(det R)) (k,) of the measurement
+    noise: σ² I for a scalar ``sigma``, else each row's (k, 2, 2) covariance."""
+    if np.ndim(sigma) == 0:
+        var = float(sigma) ** 2
+        prec = np.zeros((k, 3))
+        prec[:, 0] = prec[:, 2] = 0.5 / var
+        return prec, np.full(k, _LOG_2PI + math.log(var))
+    r = np.asarray(sigma, dtype=np.float64)
+    if r.shape != (k, 2, 2):
+        raise FusionInputError(f"measurement covariances must be ({k}, 2, 2), got {r.shape}")
+    a, b, c = r[:, 0, 0], 0.5 * (r[:, 0, 1] + r[:, 1, 0]), r[:, 1, 1]
+    det = a * c - b * b
+    if not (np.all(a > 0) and np.all(det > 0)):
+        raise FusionInputError("measurement covariances must be positive definite")
+    prec = np.column_stack([c, -b, a]) * (0.5 / det)[:, None]
+    return prec, _LOG_2PI + 0.5 * np.log(det)
 
 
 def spread_of(cov: np.ndarray) -> np.ndarray:

@@ -59,6 +59,9 @@ _EPOCHS = 2  # epochs remembered per camera (a restart may overlap its last batc
 _RATE = 0.1  # of the period and lateness averages
 _MARGIN_S = 0.002  # a camera's wait beyond its learned lateness
 AHEAD_S = 1.0  # a camera whose batches lead the site clock by more is flagged
+# a measurement covariance's standard deviations must lie within these (metres)
+COV_MIN_M = 0.01
+COV_MAX_M = 20.0
 
 
 @dataclass(frozen=True)
@@ -72,6 +75,7 @@ class Batch:
     marker: np.ndarray  # (M,) friendly marker score in [0, 1]
     hidden: np.ndarray | None = None  # (M,) bool: foot hidden (edge/occluders.py); None: none
     epoch: int = 0
+    cov: np.ndarray | None = None  # (M, 2, 2) ground covariance, m² (edge/ground_noise.py); None: σ_m² I
 
 
 class _RateBuckets:
@@ -276,11 +280,30 @@ class Feeder:
         return clock - (0.0 if math.isnan(self._offset) else self._offset)
 
 
+def checked_cov(cov: object, m: int) -> np.ndarray | None:
+    """``cov`` as (m, 2, 2) float64 covariances, symmetric and positive definite with standard
+    deviations within [COV_MIN_M, COV_MAX_M] (an eigenvalue check), or None when anything is off."""
+    try:
+        r = np.array(cov, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if r.shape != (m, 2, 2) or not np.isfinite(r).all():
+        return None
+    a, b, c = r[:, 0, 0], r[:, 0, 1], r[:, 1, 1]
+    if np.any(np.abs(b - r[:, 1, 0]) > 1e-9 * (np.abs(a) + np.abs(c))):
+        return None
+    half, mid = np.sqrt(0.25 * (a - c) ** 2 + b * b), 0.5 * (a + c)
+    if m and (float((mid - half).min()) < COV_MIN_M**2 or float((mid + half).max()) > COV_MAX_M**2):
+        return None
+    return r
+
+
 def parse_batch(
     camera: object, seq: object, t: object, xy: object, marker: object = None,
-    hidden: object = None, epoch: object = 0,
+    hidden: object = None, epoch: object = 0, cov: object = None,
 ) -> Batch | int:
-    """A checked Batch, or the number of measurements (0 if unknown) of a malformed one."""
+    """A checked Batch, or the number of measurements (0 if unknown) of a malformed one
+    (``cov``, the measurements' ground covariances, is checked by ``checked_cov``)."""
     try:
         arr = np.array(xy, dtype=np.float64)  # a copy: the caller may reuse its buffer
     except (TypeError, ValueError):
@@ -327,4 +350,9 @@ def parse_batch(
         hid = hid.astype(bool)
         if not hid.any():
             hid = None
-    return Batch(camera, int(seq), tf, arr, mk, hid, int(epoch))
+    r = None
+    if cov is not None:
+        r = checked_cov(cov, m)
+        if r is None:
+            return m
+    return Batch(camera, int(seq), tf, arr, mk, hid, int(epoch), r)

@@ -240,8 +240,8 @@ def update(
     slots: np.ndarray,
     z: np.ndarray,
     lag: np.ndarray,
-    inv2var: float,
-    log_norm: float,
+    prec: np.ndarray,
+    log_norm: np.ndarray,
     out: np.ndarray,
     resample: bool,
     u: np.ndarray,
@@ -254,9 +254,10 @@ def update(
     vel: np.ndarray,
 ) -> None:
     """Eq. 20 for measurement h on filter slots[h], in order (a filter listed twice takes
-    both, one after the other): lw += −Δm²/2σ² − log(2πσ²), Δm from the particles moved by
-    velocity × lag[h] (D = 4); renormalise. ``out[h]`` = log marginal likelihood
-    log Σ_i w_i N(z_h; x_i, σ² I). ``last[h]`` is set where h is its filter's last
+    both, one after the other): lw += −½ Δmᵀ R_h⁻¹ Δm − log(2π sqrt(det R_h)), Δm from the
+    particles moved by velocity × lag[h] (D = 4); renormalise. ``prec[h]`` holds ½ R_h⁻¹ as
+    (xx, xy, yy) and ``log_norm[h]`` log(2π sqrt(det R_h)) (R = σ² I: ½σ⁻², 0, ½σ⁻² and
+    log(2πσ²)). ``out[h]`` = log marginal likelihood log Σ_i w_i N(z_h; x_i, R_h). ``last[h]`` is set where h is its filter's last
     measurement; there, with ``resample``, the filter is resampled (systematically,
     from the weights of this pass, with u[h] if given, else a uniform from ``st``;
     ``done[h]`` says whether it was), and its moments go to the filter's slot row of mean,
@@ -284,6 +285,11 @@ def update(
         row = lw[f]
         flat_row = uniform[f]
         sure = resample and last[h] and ess_fraction >= 1.0  # will resample: lw is reset
+        qxx = prec[h, 0]
+        qxy = 2.0 * prec[h, 1]
+        qyy = prec[h, 2]
+        ln = log_norm[h]
+        round_ = qxy == 0.0 and qxx == qyy
         m = -np.inf
         for i in range(p):
             px = s[0, f, i]
@@ -293,7 +299,11 @@ def update(
                 py += s[3, f, i] * lg
             dx = px - zx
             dy = py - zy
-            v = (flat if flat_row else row[i]) - inv2var * (dx * dx + dy * dy) - log_norm
+            if round_:
+                q = qxx * (dx * dx + dy * dy)
+            else:
+                q = qxx * dx * dx + qxy * dx * dy + qyy * dy * dy
+            v = (flat if flat_row else row[i]) - q - ln
             if not sure:
                 row[i] = v
             w[i] = v
@@ -346,6 +356,34 @@ def gated_cost(
         c = cov[k, 1, 1] + var
         det = a * c - b * b
         for m in range(z.shape[0]):
+            dx = z[m, 0] - mean[k, 0]
+            dy = z[m, 1] - mean[k, 1]
+            d2 = dx * dx + dy * dy
+            if d2 <= f2 or (c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) <= g2 * det:
+                cost[m, k] = math.sqrt(d2)
+            else:
+                cost[m, k] = np.inf
+
+
+@njit(**_OPTS)
+def gated_cost_each(
+    z: np.ndarray,
+    zcov: np.ndarray,
+    mean: np.ndarray,
+    cov: np.ndarray,
+    gate_sigmas: float,
+    floor_m: float,
+    cost: np.ndarray,
+) -> None:
+    """gated_cost with each measurement's own covariance: S_mk = Σ_k + R_m (``zcov`` (M, 2, 2))."""
+    g2 = gate_sigmas * gate_sigmas
+    f2 = floor_m * floor_m
+    for k in range(mean.shape[0]):
+        for m in range(z.shape[0]):
+            a = cov[k, 0, 0] + zcov[m, 0, 0]
+            b = 0.5 * (cov[k, 0, 1] + cov[k, 1, 0] + zcov[m, 0, 1] + zcov[m, 1, 0])
+            c = cov[k, 1, 1] + zcov[m, 1, 1]
+            det = a * c - b * b
             dx = z[m, 0] - mean[k, 0]
             dy = z[m, 1] - mean[k, 1]
             d2 = dx * dx + dy * dy
@@ -557,6 +595,7 @@ def warm_up(dtype: type | np.dtype = np.float32) -> None:
     if not _warm:
         two = np.zeros((2, 2))
         gated_cost(two, two, np.zeros((2, 2, 2)), 1.0, 1.0, 1.0, np.zeros((2, 2)))
+        gated_cost_each(two, np.ones((2, 2, 2)), two, np.zeros((2, 2, 2)), 1.0, 1.0, np.zeros((2, 2)))
         optimal_assign(two, np.zeros(2, dtype=np.int64))
         radius_components(two, 1.0, np.zeros(2, dtype=np.int64))
         duplicates(two, two, np.arange(2, dtype=np.int64), 1.0, 1.0, np.zeros(2, dtype=np.bool_))
@@ -570,5 +609,5 @@ def warm_up(dtype: type | np.dtype = np.float32) -> None:
     m, c, v = np.zeros((2, 2)), np.zeros((2, 2, 2)), np.zeros((2, 2))
     predict(s, lw, uni, sl, np.ones(2), 0.1, np.ones(3, dtype=dtype), st, m, c, v)
     moments(s, lw, uni, sl, m, c, v, True)
-    update(s, lw, uni, sl, np.zeros((2, 2)), np.zeros(2), 1.0, 0.0, np.zeros(2), True,
+    update(s, lw, uni, sl, np.zeros((2, 2)), np.zeros(2), np.ones((2, 3)), np.zeros(2), np.zeros(2), True,
            np.zeros(0), st, 1.0, flags, flags.copy(), m, c, v)

@@ -123,14 +123,16 @@ class Tracker:
         foot_hidden: np.ndarray | None = None,
         epoch: int = 0,
         arrival: float | None = None,
+        ground_cov: np.ndarray | None = None,
     ) -> bool:
         """Hand one camera frame to the feeder: ``xy`` (M, 2) ground metres, ``marker`` (M,)
         scores in [0, 1] (None: zeros), ``foot_hidden`` (M,) bool (None: none hidden), the
-        camera's ``epoch``, and when it arrived on the caller's clock (None: at ``t``).
+        camera's ``epoch``, when it arrived on the caller's clock (None: at ``t``) and
+        ``ground_cov`` (M, 2, 2) each measurement's covariance (None: σ_m² I).
         Returns False (and counts why) when the batch is dropped."""
         c = self.counters
         c["batches_in"] += 1
-        parsed = parse_batch(camera, seq, t, xy, marker, foot_hidden, epoch)
+        parsed = parse_batch(camera, seq, t, xy, marker, foot_hidden, epoch, ground_cov)
         batch = None if isinstance(parsed, int) else parsed
         m = parsed if isinstance(parsed, int) else parsed.xy.shape[0]
         if batch is not None:
@@ -231,14 +233,15 @@ class Tracker:
             if b.xy.shape[0] == 0:
                 continue
             lag = b.t - bank.time[slots] if bank.dim == 4 else np.zeros(slots.shape[0])
-            assign = self.associator(b.xy, b.marker, mean, vel, cov, lag, belief)
+            assign = self.associator(b.xy, b.marker, mean, vel, cov, lag, belief, b.cov)
             hidden_hits = self.updater.add(store, b, assign, slots, lag, frame.lml)
             c["measurements_associated"] += int(np.count_nonzero(assign >= 0)) - hidden_hits
             c["measurements_explained"] += hidden_hits
             miss = assign < 0
             if np.any(miss):
                 frame.left.append(Batch(b.camera, b.seq, b.t, b.xy[miss], b.marker[miss],
-                                        None if b.hidden is None else b.hidden[miss], b.epoch))
+                                        None if b.hidden is None else b.hidden[miss], b.epoch,
+                                        None if b.cov is None else b.cov[miss]))
         self.updater.apply(store, frame.lml)
 
     def _end_frame(self, frame: _Frame) -> None:

@@ -7,6 +7,8 @@ also resamples each updated filter once. A blob whose feet its camera could not 
 explained by it (not left for initiation), counts as a detection for the τ rule and for
 coasting, and weights the filter only with ``HiddenParams.sigma_m`` (0: not at all), so it
 cannot drag a filter that another camera sees away from that camera's measurement.
+A measurement that carries its own ground covariance (Batch.cov, edge/ground_noise.py) weights
+its filter with it in eq. 20 instead of σ_m² I.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ class Updater:
         self._filters: list[np.ndarray] = []
         self._z: list[np.ndarray] = []
         self._lag: list[np.ndarray] = []
+        self._cov: list[np.ndarray | None] = []
 
     def add(self, store: TrackStore, b: Batch, assign: np.ndarray, slots: np.ndarray,
             lag: np.ndarray, frame_lml: np.ndarray) -> int:
@@ -45,6 +48,7 @@ class Updater:
             self._filters.append(fs)
             self._z.append(b.xy[hit])
             self._lag.append(lag[a])
+            self._cov.append(None if b.cov is None else b.cov[hit])
             store.rows.last_update[fs] = np.maximum(store.rows.last_update[fs], b.t)
             store.friendly.update(fs, b.marker[hit])
         return n_hidden
@@ -68,8 +72,13 @@ class Updater:
         if not self._filters:
             return 0
         fs = np.concatenate(self._filters)
-        lml = store.bank.update(fs, np.concatenate(self._z), self.sigma, np.concatenate(self._lag),
+        noise: float | np.ndarray = self.sigma
+        if any(c is not None for c in self._cov):
+            iso = self.sigma**2 * np.eye(2)
+            noise = np.concatenate([np.broadcast_to(iso, (f.shape[0], 2, 2)) if c is None else c
+                                    for f, c in zip(self._filters, self._cov, strict=True)])
+        lml = store.bank.update(fs, np.concatenate(self._z), noise, np.concatenate(self._lag),
                                 True, self.ess_fraction)
         np.maximum.at(frame_lml, fs, lml)
-        self._filters, self._z, self._lag = [], [], []
+        self._filters, self._z, self._lag, self._cov = [], [], [], []
         return int(fs.shape[0])

@@ -36,7 +36,8 @@ class NobodyAssociates(Associator):
         self.calls = 0
 
     def __call__(self, z: np.ndarray, marker: np.ndarray, mean: np.ndarray, vel: np.ndarray,
-                 cov: np.ndarray, lag: np.ndarray, belief: np.ndarray | None) -> np.ndarray:
+                 cov: np.ndarray, lag: np.ndarray, belief: np.ndarray | None,
+                 zcov: np.ndarray | None = None) -> np.ndarray:
         self.calls += 1
         return np.full(z.shape[0], -1, dtype=np.int64)
 

@@ -29,6 +29,7 @@ from darkpath.edge.calibration import (
 )
 from darkpath.edge.foot import FootLocator, FootResult, box_bottom_centres
 from darkpath.edge.ghosts import ghost_blobs, same_place
+from darkpath.edge.ground_noise import blob_covariance
 from darkpath.edge.marker import marker_evidence, marker_scores
 from darkpath.edge.occluders import Occluders
 from darkpath.edge.person import SPLIT_MIN_HEIGHT, join_split_parts, plausible, split_side_by_side
@@ -63,6 +64,7 @@ class BlobArrays:
     area_m2: np.ndarray  # (B,) float64
     marker: np.ndarray  # (B,) float32 in [0, 1]
     foot_hidden: np.ndarray | None = None  # (B,) bool, edge/occluders.py; None: all False
+    ground_cov: np.ndarray | None = None  # (B, 2, 2) m², edge/ground_noise.py; None: not known
 
     def __post_init__(self) -> None:
         if self.foot_hidden is None:
@@ -80,7 +82,7 @@ class BlobArrays:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def select(self, keep: np.ndarray) -> BlobArrays:
-        return BlobArrays(**{k: v[keep] for k, v in self.as_dict().items()})
+        return BlobArrays(**{k: None if v is None else v[keep] for k, v in self.as_dict().items()})
 
 
 @dataclass
@@ -304,8 +306,12 @@ class EdgePipeline:
         t6 = time.perf_counter()
         tm["marker"] = t6 - t5
         tm["total"] = t6 - t0
+        cov, H, geo = None, self.params.homography, self.locator.geometry
+        if geo is not None and H is not None and self._H_inv is not None and self.params.foot.noise_ratio:
+            cov = blob_covariance(self.params.foot, geo, H, self._H_inv, self.params.intrinsics,
+                                  foot, ground, hidden)
         return BlobArrays(ground_xy=ground, bbox=bbox, foot_px=foot, area_px=area_px,
-                          area_m2=area_m2, marker=marker, foot_hidden=hidden)
+                          area_m2=area_m2, marker=marker, foot_hidden=hidden, ground_cov=cov)
 
     def _absorb_ghosts(self, blobs: Blobs) -> Blobs:
         """Ghost blobs (edge/ghosts.py) become background and are dropped."""

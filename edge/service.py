@@ -37,7 +37,7 @@ def blob_batch(site: str, camera: str, epoch: int, seq: int, t: float, size: tup
         site=site, camera=camera, epoch=epoch, seq=seq, t=t, image_size=size,
         ground_xy=blobs.ground_xy, bbox=blobs.bbox, foot_px=blobs.foot_px,
         area_px=blobs.area_px, area_m2=blobs.area_m2, marker=blobs.marker,
-        foot_hidden=blobs.foot_hidden,
+        foot_hidden=blobs.foot_hidden, ground_cov=blobs.ground_cov,
         state=state if state in ("training", "running", "calibrating") else "running",
     )
 

@@ -2,14 +2,15 @@
 
 The gate. Filter k predicts a measurement with covariance S_k = Σ_k + σ_m² I, Σ_k the
 covariance of its particles (with the edge's per-blob ground covariance R_m, S_mk = Σ_k + R_m:
-a far person's blob, uncertain along its camera's ray, is gated along that ray). Measurement z is inside the gate of filter k when its Mahalanobis
-distance sqrt((z − μ_k)ᵀ S_k⁻¹ (z − μ_k)) is at most ``sigmas`` (1.5: the paper's "within
-1.5 standard deviations"), or when its plain distance |z − μ_k| is at most ``floor_m``. The
-floor keeps a compact filter from starving: with a tight cloud S_k → σ_m² I, and a 2-D 1.5σ
-gate holds only 1 − exp(−1.125) ≈ 68 % of the filter's own measurements, so a filter would
-lose a third of its person's measurements and die. The default floor, 1.25 m, was chosen by
-measurement on the ETH/UCY walkers at 2.5 Hz (tests/fusion/test_eth_ucy.py): MOTA rose from
-about 0.68 (floor 0.5 m) to 0.94 (1.25 m); nearest-mean assignment keeps neighbours apart.
+a far person's blob, uncertain along its camera's ray, is gated along that ray). Measurement z
+is inside the gate of filter k when its Mahalanobis distance sqrt((z − μ_k)ᵀ S_k⁻¹ (z − μ_k))
+is at most ``sigmas`` (1.5: the paper's "within 1.5 standard deviations"), or when its plain
+distance |z − μ_k| is at most ``floor_m``. The floor keeps a compact filter from starving: with
+a tight cloud S_k → σ_m² I, and a 2-D 1.5σ gate holds only 1 − exp(−1.125) ≈ 68 % of the
+filter's own measurements, so a filter would lose a third of its person's measurements and die.
+The default floor, 1.25 m, was chosen by measurement on the ETH/UCY walkers at 2.5 Hz
+(tests/fusion/test_eth_ucy.py): MOTA rose from about 0.68 (floor 0.5 m) to 0.94 (1.25 m);
+nearest-mean assignment keeps neighbours apart.
 
 The assignment. Each measurement goes to at most one filter (hard), one whose gate holds it,
 by distance to the filter mean. Within one camera frame a filter takes at most one measurement

@@ -257,11 +257,11 @@ def update(
     both, one after the other): lw += −½ Δmᵀ R_h⁻¹ Δm − log(2π sqrt(det R_h)), Δm from the
     particles moved by velocity × lag[h] (D = 4); renormalise. ``prec[h]`` holds ½ R_h⁻¹ as
     (xx, xy, yy) and ``log_norm[h]`` log(2π sqrt(det R_h)) (R = σ² I: ½σ⁻², 0, ½σ⁻² and
-    log(2πσ²)). ``out[h]`` = log marginal likelihood log Σ_i w_i N(z_h; x_i, R_h). ``last[h]`` is set where h is its filter's last
-    measurement; there, with ``resample``, the filter is resampled (systematically,
-    from the weights of this pass, with u[h] if given, else a uniform from ``st``;
-    ``done[h]`` says whether it was), and its moments go to the filter's slot row of mean,
-    cov, vel (capacity rows each)."""
+    log(2πσ²)). ``out[h]`` = log marginal likelihood log Σ_i w_i N(z_h; x_i, R_h).
+    ``last[h]`` is set where h is its filter's last measurement; there, with ``resample``,
+    the filter is resampled (systematically, from the weights of this pass, with u[h] if
+    given, else a uniform from ``st``; ``done[h]`` says whether it was), and its moments go
+    to the filter's slot row of mean, cov, vel (capacity rows each)."""
     p = s.shape[2]
     k = slots.shape[0]
     four = s.shape[0] == 4
@@ -299,10 +299,7 @@ def update(
                 py += s[3, f, i] * lg
             dx = px - zx
             dy = py - zy
-            if round_:
-                q = qxx * (dx * dx + dy * dy)
-            else:
-                q = qxx * dx * dx + qxy * dx * dy + qyy * dy * dy
+            q = qxx * (dx * dx + dy * dy) if round_ else qxx * dx * dx + qxy * dx * dy + qyy * dy * dy
             v = (flat if flat_row else row[i]) - q - ln
             if not sure:
                 row[i] = v

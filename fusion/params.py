@@ -120,6 +120,9 @@ class HiddenParams:
     # farther from everyone, such a leftover may start a track (a person entering with his
     # feet cut by the image border); False: only seen feet start tracks
     start_tracks: bool = False
+    # such a blob that carries its edge's ground covariance (long along the camera's ray when the
+    # feet are hidden, edge/ground_noise.py) weights its track with it; False: presence only
+    weigh_with_cov: bool = True
 
     def __post_init__(self) -> None:
         _non_negative(self, "sigma_m", "explain_m")

@@ -8,7 +8,8 @@ explained by it (not left for initiation), counts as a detection for the τ rule
 coasting, and weights the filter only with ``HiddenParams.sigma_m`` (0: not at all), so it
 cannot drag a filter that another camera sees away from that camera's measurement.
 A measurement that carries its own ground covariance (Batch.cov, edge/ground_noise.py) weights
-its filter with it in eq. 20 instead of σ_m² I.
+its filter with it in eq. 20 instead of σ_m² I; a hidden-feet one too (its covariance is long
+along the ray, so it pulls only across it) unless ``HiddenParams.weigh_with_cov`` is off.
 """
 
 from __future__ import annotations
@@ -57,7 +58,11 @@ class Updater:
                 lag: np.ndarray, frame_lml: np.ndarray) -> int:
         store.rows.last_update[fs] = np.maximum(store.rows.last_update[fs], b.t)
         store.friendly.update(fs, b.marker[hid])
-        if self.hidden.sigma_m > 0:
+        if b.cov is not None and self.hidden.weigh_with_cov:
+            lml = store.bank.update(fs, b.xy[hid], b.cov[hid], lag, resample=True,
+                                    ess_fraction=self.ess_fraction)
+            np.maximum.at(frame_lml, fs, np.maximum(lml, self.floor))
+        elif self.hidden.sigma_m > 0:
             lml = store.bank.update(fs, b.xy[hid], self.hidden.sigma_m, lag, resample=True,
                                     ess_fraction=self.ess_fraction)
             np.maximum.at(frame_lml, fs, np.maximum(lml, self.floor))

@@ -107,6 +107,9 @@ class BlobBatch(Message):
     foot_hidden: NDArray | None = Field(
         None, description="(B,) bool: the blob's feet are hidden (behind an obstacle or below the "
         "frame); its ground point is a guess (edge/occluders.py). Absent: none hidden")
+    ground_cov: NDArray | None = Field(
+        None, description="(B,2,2) m²: each ground point's covariance (edge/ground_noise.py); "
+        "fusion checks it (finite, positive definite, bounded). Absent: fusion.gate.sigma")
     state: Literal["training", "running", "calibrating"] = "running"
 
     @model_validator(mode="after")
@@ -122,6 +125,8 @@ class BlobBatch(Message):
             if self.foot_hidden.dtype.kind not in "bui":
                 raise ValueError(f"foot_hidden must be bool, got dtype {self.foot_hidden.dtype}")
             self.foot_hidden = self.foot_hidden.astype(bool)
+        if self.ground_cov is not None:
+            self._rows(n, {"ground_cov": (2, 2)})
         return self
 
     def __len__(self) -> int:

@@ -218,3 +218,18 @@ def test_blob_batch_foot_hidden_is_optional_and_round_trips() -> None:
         BlobBatch(**base, foot_hidden=np.array([True]))
     with pytest.raises(ValueError, match="foot_hidden"):
         BlobBatch(**base, foot_hidden=np.array([0.5, 1.0]))
+
+
+def test_blob_batch_ground_cov_is_optional_and_round_trips() -> None:
+    base = dict(site="s", camera="c", seq=0, t=1.0, image_size=(640, 480),
+                ground_xy=np.zeros((2, 2)), bbox=np.zeros((2, 4)), foot_px=np.zeros((2, 2)),
+                area_px=np.ones(2), area_m2=np.ones(2), marker=np.zeros(2))
+    assert decode(encode(BlobBatch(**base)), BlobBatch).ground_cov is None
+    R = np.stack([0.04 * np.eye(2), np.array([[1.0, 0.3], [0.3, 0.2]])])
+    b = decode(encode(BlobBatch(**base, ground_cov=R)), BlobBatch)
+    assert b.ground_cov is not None
+    np.testing.assert_array_equal(b.ground_cov, R)
+    with pytest.raises(ValueError, match="ground_cov"):
+        BlobBatch(**base, ground_cov=R[:1])
+    with pytest.raises(ValueError, match="ground_cov"):
+        BlobBatch(**base, ground_cov=np.zeros((2, 3)))

@@ -1,7 +1,7 @@
 """bench/ground_noise.py: the edge's per-blob ground covariance (edge/ground_noise.py) on a run.
 
-    python bench/ground_noise.py RUN --blobs BLOBS.csv [--ratio 0.05] [--hidden-ratio 0.5]
-        [--floor 0.1] [--set gate.sigma=0.3]
+    python bench/ground_noise.py RUN --blobs BLOBS.csv [--ratio 0.1] [--hidden-ratio 0.5]
+        [--floor 0.2] [--set gate.sigma=0.3]
 
 RUN is a `darkpath sim run` folder, BLOBS its `darkpath replay --blobs-csv` file (foot pixel
 u, v and ground x, y per blob). For each blob the covariance is computed from the camera's
@@ -102,9 +102,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("run", type=Path)
     ap.add_argument("--blobs", type=Path, required=True)
-    ap.add_argument("--ratio", type=float, default=0.05)
+    ap.add_argument("--ratio", type=float, default=0.1)
     ap.add_argument("--hidden-ratio", type=float, default=0.5)
-    ap.add_argument("--floor", type=float, default=0.1)
+    ap.add_argument("--floor", type=float, default=0.2)
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.NAME=VALUE")
     ap.add_argument("--skip-base", action="store_true", help="do not run the tracker without R")
     a = ap.parse_args()

@@ -119,6 +119,13 @@ cameras:                          # one entry per camera; `darkpath edge --camer
                                   # clothing: legs like the floor), joined (0: off)
       split_width_ratio: 1.7      # a full-height blob wider than this many person widths:
                                   # people side by side, cut at the column profile (0: off)
+      noise_ratio: 0.1            # a foot point's image error as a fraction of a person's pixel
+                                  # height there, mapped through H into a ground covariance sent
+                                  # with each blob (long along the camera's ray, growing with
+                                  # distance; edge/ground_noise.py); 0: none sent (fusion then
+                                  # uses fusion.gate.sigma)
+      hidden_noise_ratio: 0.5     # the same for the foot row when the feet are hidden
+      noise_floor_m: 0.2          # added to every blob's ground std: footprint, calibration
     marker:                       # the guards' marker colour, OpenCV HSV (H 0-179), per camera
       hsv_lower: [5, 150, 120]
       hsv_upper: [22, 255, 255]
@@ -147,10 +154,13 @@ fusion:                           # the tracker's settings (fusion/params.py); o
                                   # keeps the track alive)
     explain_m: 2.0                # a foot-hidden blob this close to a track (or to a seen-foot
                                   # blob) does not start a track (0: off)
-    start_tracks: false           # true: a foot-hidden blob far from everyone may start a track
+    weigh_with_cov: true          # a foot-hidden blob that carries the edge's ground covariance
+                                  # (long along the ray) moves its track with it (false: presence)
+    start_tracks: true            # true: a foot-hidden blob far from everyone may start a track
                                   # (a person entering with his feet cut by the image border);
-                                  # false: only seen feet start tracks (guesses behind desks and
-                                  # walls land metres off and start false ones)
+                                  # false: only seen feet start tracks (set false when the edge
+                                  # sends no covariance, e.g. no intrinsics: then guesses behind
+                                  # desks land metres off and start false ones)
   initiation:
     window: 3                     # K of N frames: N
     hits: 2                       # K

@@ -23,9 +23,10 @@ from darkpath.fusion.params import GateParams
 
 
 def refine_history(hist: HistoryRing, slots: np.ndarray, t: float, z: np.ndarray, gate: GateParams,
-                   tolerance_s: float) -> int:
+                   tolerance_s: float, zcov: np.ndarray | None = None) -> int:
     """Refine the samples of ``slots`` nearest capture time ``t`` with measurements ``z``
-    (M, 2); returns how many measurements refined one."""
+    (M, 2), of covariances ``zcov`` (M, 2, 2) when known (gated with them, combined with their
+    mean variance in σ_m²'s place); returns how many measurements refined one."""
     if slots.shape[0] == 0 or z.shape[0] == 0:
         return 0
     valid = np.arange(hist.length)[None, :] < hist.count[slots, None]
@@ -36,14 +37,15 @@ def refine_history(hist: HistoryRing, slots: np.ndarray, t: float, z: np.ndarray
         return 0
     s, j = slots[near], j[near]
     xy, spread = hist.data[s, j, 1:3], hist.data[s, j, 3]
-    d = gated_distances(z, xy, spread[:, None, None] ** 2 * np.eye(2), gate)  # (M, k)
+    d = gated_distances(z, xy, spread[:, None, None] ** 2 * np.eye(2), gate, zcov)  # (M, k)
     cols = np.arange(d.shape[1])
     m = np.argmin(d, axis=0)  # each sample's nearest measurement
     pair = np.isfinite(d[m, cols]) & (np.argmin(d, axis=1)[m] == cols)
     if not pair.any():
         return 0
     s, j, m, xy, spread = s[pair], j[pair], m[pair], xy[pair], spread[pair]
-    var, var_m = spread**2, gate.sigma**2
+    var = spread**2
+    var_m = gate.sigma**2 if zcov is None else 0.5 * (zcov[m, 0, 0] + zcov[m, 1, 1])
     k = var / (var + var_m)
     hist.data[s, j, 1:3] = xy + k[:, None] * (z[m] - xy)
     hist.data[s, j, 3] = np.sqrt(var * var_m / (var + var_m))

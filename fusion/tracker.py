@@ -194,7 +194,7 @@ class Tracker:
         used = 0
         for b in late:
             used += refine_history(self.store.hist, slots, b.t, b.xy, self.params.gate,
-                                   0.5 * self.params.frame_s)
+                                   0.5 * self.params.frame_s, b.cov)
         self.counters["batches_to_history"] += len(late)
         self.counters["measurements_to_history"] += used
 

@@ -257,13 +257,13 @@ class FootConfig(_Edge):
         1.7, ge=0, description="a blob wider than this many person widths is people side by side "
         "and is cut at its column profile's valleys; 0: off")
     noise_ratio: float = Field(
-        0.05, ge=0, le=1, description="a foot point's image error, as a fraction of a person's "
+        0.1, ge=0, le=1, description="a foot point's image error, as a fraction of a person's "
         "pixel height there; mapped through the homography into a ground covariance sent with "
         "each blob (edge/ground_noise.py); 0: none sent (fusion uses fusion.gate.sigma)")
     hidden_noise_ratio: float = Field(
         0.5, ge=0, le=2, description="the same, of the foot row when the feet are hidden")
     noise_floor_m: float = Field(
-        0.1, ge=0.01, le=2, description="ground error the image cannot show (footprint, "
+        0.2, ge=0.01, le=2, description="ground error the image cannot show (footprint, "
         "calibration), added to every blob's ground covariance")
 
     @field_validator("split_width_ratio", "stack_ratio")

@@ -91,9 +91,9 @@ def test_the_floor_is_added_and_the_image_part_is_capped() -> None:
 def test_blob_covariance_follows_the_foot_section() -> None:
     ground = np.array([[0.5, 7.0]])
     px = _pixels(ground)
-    R = blob_covariance(FootConfig(noise_ratio=0.1, noise_floor_m=0.2), GEO, H, np.linalg.inv(H),
+    R = blob_covariance(FootConfig(noise_ratio=0.07, noise_floor_m=0.15), GEO, H, np.linalg.inv(H),
                         None, px, ground, np.array([False]))
-    np.testing.assert_allclose(R, _cov(ground, ratio=0.1, floor=0.2))
+    np.testing.assert_allclose(R, _cov(ground, ratio=0.07, floor=0.15))
 
 
 def _pipe(foot: FootConfig) -> EdgePipeline:

@@ -124,7 +124,7 @@ def test_a_person_entering_with_hidden_feet_far_from_everyone_starts_a_track() -
     assert tr.counters["tracks_started"] == 2
 
 
-def test_by_default_only_seen_feet_start_tracks() -> None:
+def test_with_start_tracks_off_only_seen_feet_start_tracks() -> None:
     reported, tr = _entering(start_tracks=False)
     assert not reported
     assert tr.counters["tracks_started"] == 1  # the guard's

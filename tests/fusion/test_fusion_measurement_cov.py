@@ -101,3 +101,19 @@ def test_two_cameras_rays_pin_a_person_down() -> None:
     without = np.mean([_run(False, s) for s in range(2)])
     assert with_cov < 0.25
     assert with_cov < 0.6 * without
+
+
+def test_a_late_measurement_refines_the_past_by_its_own_covariance() -> None:
+    from darkpath.fusion.history import HistoryRing
+    from darkpath.fusion.late import refine_history
+
+    def refined(zcov: np.ndarray | None) -> np.ndarray:
+        ring = HistoryRing(4, 1)
+        ring.push(np.array([0]), np.array([1.0]), np.array([[0.0, 0.0]]), np.array([0.5]))
+        n = refine_history(ring, np.array([0]), 1.0, np.array([[0.6, 0.0]]), GateParams(), 0.05, zcov)
+        assert n == 1
+        return ring.get(0)[-1]
+
+    sure, vague = refined(np.array([0.01 * np.eye(2)])), refined(np.array([4.0 * np.eye(2)]))
+    assert sure[1] > 0.55 and vague[1] < 0.1  # a sure measurement takes the sample, a vague one not
+    assert sure[3] < vague[3]

@@ -94,9 +94,10 @@ def test_hidden_feet_beyond_the_gate_start_no_ghost_beside_the_person() -> None:
     assert len(_ghost_run(1.6, explain_m=0.0, start_tracks=True)) == 2
     assert len(_ghost_run(1.6, start_tracks=True)) == 1
     assert len(_ghost_run(1.9, start_tracks=True)) == 1
-    # by default hidden feet start nothing, however far from the person their guess lands
-    assert len(_ghost_run(4.0)) == 1
-    assert len(_ghost_run(4.0, start_tracks=True)) == 2
+    # with start_tracks off hidden feet start nothing, however far from the person their
+    # guess lands; on (the default), one beyond explain_m does
+    assert len(_ghost_run(4.0, start_tracks=False)) == 1
+    assert len(_ghost_run(4.0)) == 2
 
 
 def _entering(start_tracks: bool) -> tuple[set[int], Tracker]:

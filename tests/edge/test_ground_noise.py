@@ -110,7 +110,7 @@ def test_the_pipeline_sends_a_covariance_per_blob_unless_turned_off() -> None:
     frame = person._frame(np.random.default_rng(1), [person._person((3.0, 4.0))])
     pipe = _pipe(FootConfig())
     blobs = pipe.process(frame)
-    assert len(blobs) == 1 and blobs.ground_cov is not None
+    assert len(blobs) == 1 and blobs.ground_cov is not None and blobs.foot_hidden is not None
     geo = pipe.locator.geometry
     assert geo is not None
     want = blob_covariance(FootConfig(), geo, person.H, np.linalg.inv(person.H),
@@ -118,6 +118,7 @@ def test_the_pipeline_sends_a_covariance_per_blob_unless_turned_off() -> None:
                            blobs.ground_xy, blobs.foot_hidden)
     np.testing.assert_allclose(blobs.ground_cov, want)
     assert np.all(np.linalg.eigvalsh(blobs.ground_cov) > 0)
-    assert blobs.select(np.array([False])).ground_cov.shape == (0, 2, 2)
+    none = blobs.select(np.array([False])).ground_cov
+    assert none is not None and none.shape == (0, 2, 2)
     off = _pipe(FootConfig(noise_ratio=0)).process(frame)
     assert len(off) == 1 and off.ground_cov is None

@@ -303,13 +303,13 @@ class EdgePipeline:
         else:
             marker = np.zeros(len(masks), np.float32)
         self.last_flags = flags | np.where(hidden, FLAG_HIDDEN, 0).astype(np.uint8)
-        t6 = time.perf_counter()
-        tm["marker"] = t6 - t5
-        tm["total"] = t6 - t0
         cov, H, geo = None, self.params.homography, self.locator.geometry
         if geo is not None and H is not None and self._H_inv is not None and self.params.foot.noise_ratio:
             cov = blob_covariance(self.params.foot, geo, H, self._H_inv, self.params.intrinsics,
                                   foot, ground, hidden)
+        t6 = time.perf_counter()
+        tm["marker"] = t6 - t5
+        tm["total"] = t6 - t0
         return BlobArrays(ground_xy=ground, bbox=bbox, foot_px=foot, area_px=area_px,
                           area_m2=area_m2, marker=marker, foot_hidden=hidden, ground_cov=cov)
 

@@ -26,18 +26,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from office_loss import _params, score
 
-from darkpath.edge.calibration import undistort_points
 from darkpath.edge.configure import edge_params
 from darkpath.edge.foot import CameraGeometry
-from darkpath.edge.ground_noise import ground_covariance
-from darkpath.edge.stacked import person_pixel_height
+from darkpath.edge.ground_noise import blob_covariance
 from darkpath.fusion.params import TrackerParams
 from darkpath.fusion.tracker import Tracker
-from darkpath.schemas.config import load_site
+from darkpath.schemas.config import FootConfig, load_site
 
 
 def covariances(run: Path, blobs: pd.DataFrame, ratio: float, hidden_ratio: float,
-                floor: float, height_m: float = 1.7) -> np.ndarray:
+                floor: float) -> np.ndarray:
+    """Each blob's covariance as its camera's edge computes it (edge/ground_noise.py)."""
     site = load_site(run / "site.yaml", check_files=False)
     R = np.full((len(blobs), 2, 2), np.nan)
     for name, cam in site.cameras.items():
@@ -50,9 +49,9 @@ def covariances(run: Path, blobs: pd.DataFrame, ratio: float, hidden_ratio: floa
         geo = CameraGeometry.from_homography(H, ep.intrinsics.camera_matrix)
         raw = blobs[["u", "v"]].to_numpy()[sel]
         ground = blobs[["x", "y"]].to_numpy()[sel]
-        e = person_pixel_height(geo, H, ep.intrinsics, raw, ground, height_m)
-        R[sel] = ground_covariance(H, undistort_points(raw, ep.intrinsics), e,
-                                   blobs.hidden.to_numpy()[sel], ratio, hidden_ratio, floor)
+        foot = FootConfig(noise_ratio=ratio, hidden_noise_ratio=hidden_ratio, noise_floor_m=floor)
+        R[sel] = blob_covariance(foot, geo, H, np.linalg.inv(H), ep.intrinsics, raw, ground,
+                                 blobs.hidden.to_numpy()[sel])
     return R
 
 

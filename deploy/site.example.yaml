@@ -156,11 +156,10 @@ fusion:                           # the tracker's settings (fusion/params.py); o
                                   # blob) does not start a track (0: off)
     weigh_with_cov: true          # a foot-hidden blob that carries the edge's ground covariance
                                   # (long along the ray) moves its track with it (false: presence)
-    start_tracks: true            # true: a foot-hidden blob far from everyone may start a track
+    start_tracks: false           # true: a foot-hidden blob far from everyone may start a track
                                   # (a person entering with his feet cut by the image border);
-                                  # false: only seen feet start tracks (set false when the edge
-                                  # sends no covariance, e.g. no intrinsics: then guesses behind
-                                  # desks land metres off and start false ones)
+                                  # false: only seen feet start tracks (guesses behind desks and
+                                  # walls land metres off and start false ones)
   initiation:
     window: 3                     # K of N frames: N
     hits: 2                       # K

@@ -118,9 +118,8 @@ class HiddenParams:
     # such a leftover this near a track or a seen leftover starts no track; 0: off
     explain_m: float = 2.0
     # farther from everyone, such a leftover may start a track (a person entering with his
-    # feet cut by the image border, a far one only ever seen over a desk); False: only seen
-    # feet start tracks (better when the edge sends no ground covariance: no intrinsics)
-    start_tracks: bool = True
+    # feet cut by the image border); False: only seen feet start tracks
+    start_tracks: bool = False
     # such a blob that carries its edge's ground covariance (long along the camera's ray when the
     # feet are hidden, edge/ground_noise.py) weights its track with it; False: presence only
     weigh_with_cov: bool = True

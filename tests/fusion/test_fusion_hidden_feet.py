@@ -94,10 +94,9 @@ def test_hidden_feet_beyond_the_gate_start_no_ghost_beside_the_person() -> None:
     assert len(_ghost_run(1.6, explain_m=0.0, start_tracks=True)) == 2
     assert len(_ghost_run(1.6, start_tracks=True)) == 1
     assert len(_ghost_run(1.9, start_tracks=True)) == 1
-    # with start_tracks off hidden feet start nothing, however far from the person their
-    # guess lands; on (the default), one beyond explain_m does
-    assert len(_ghost_run(4.0, start_tracks=False)) == 1
-    assert len(_ghost_run(4.0)) == 2
+    # by default hidden feet start nothing, however far from the person their guess lands
+    assert len(_ghost_run(4.0)) == 1
+    assert len(_ghost_run(4.0, start_tracks=True)) == 2
 
 
 def _entering(start_tracks: bool) -> tuple[set[int], Tracker]:
@@ -125,7 +124,7 @@ def test_a_person_entering_with_hidden_feet_far_from_everyone_starts_a_track() -
     assert tr.counters["tracks_started"] == 2
 
 
-def test_with_start_tracks_off_only_seen_feet_start_tracks() -> None:
+def test_by_default_only_seen_feet_start_tracks() -> None:
     reported, tr = _entering(start_tracks=False)
     assert not reported
     assert tr.counters["tracks_started"] == 1  # the guard's

@@ -64,7 +64,7 @@ def frames(limit: int):
 
 def encode(b: BlobArrays) -> bytes:
     return msgpack.packb({k: (v.dtype.str, list(v.shape), v.tobytes())
-                          for k, v in b.as_dict().items()})
+                          for k, v in b.as_dict().items() if v is not None})
 
 
 def bench_occluders() -> Occluders:

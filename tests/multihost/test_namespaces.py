@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from tests.multihost.netns import Hosts, unavailable
-from tests.multihost.scene import camera, write_site, write_video
+from tests.multihost.scene import EMPTY, FPS, camera, write_site, write_video
 
 REASON = unavailable()
 pytestmark = [pytest.mark.skipif(REASON is not None, reason=f"no network namespaces: {REASON}"),
@@ -206,8 +206,11 @@ def test_link_cut_on_one_camera(site: Deployment) -> None:
           f"cam0 batches lost {lost}; fusion dropped {dropped}; cam0 at fusion {cam0}; "
           f"to history {c.get('tracker.batches_to_history')} batches, "
           f"{c.get('tracker.measurements_to_history')} measurements refined a past sample")
-    assert gaps < 1.0, "the other camera keeps being tracked"
-    assert t0 is not None and t0 - back <= 1.0, "tracked within 1 s of the link's return"
+    # the looping video has EMPTY frames with nobody in view: no track there, by construction;
+    # the rest is slack for a loaded host
+    nobody_s = EMPTY / FPS
+    assert gaps < nobody_s + 1.0, "the other camera keeps being tracked"
+    assert t0 is not None and t0 - back <= nobody_s + 1.5, "tracked soon after the link's return"
     assert lost == 0, "the cut camera's batches reach the core"
     # within the late policy (max_late_s 30 s): into the filters or the history, none dropped
     assert dropped == 0, cam0

@@ -130,7 +130,7 @@ def main() -> None:
     a = ap.parse_args()
     if a.max_k is None:
         a.max_k = 0 if a.sets else 4
-    weight = {} if a.equal_weights else None
+    weight: dict[str, float] | None = {} if a.equal_weights else None
     seeds = tuple(int(s) for s in a.seeds.split(","))
     sets = family_sets(a.runs, ("plan", "dash"), seeds, a.n, "arena")
     fams: dict[str, dict[str, Group]] = {

@@ -333,6 +333,16 @@ def update(
     stream.store(st, s0, s1, s2, s3)
 
 
+@njit(inline="always")
+def _gate_cost(dx: float, dy: float, a: float, b: float, c: float, f2: float, g2: float) -> float:
+    """|(dx, dy)| when it lies within the floor (f2 its square) or within gate g (g2 = g²)
+    under S = [[a, b], [b, c]] (dᵀ S⁻¹ d <= g², multiplied through by det S), else inf."""
+    d2 = dx * dx + dy * dy
+    if d2 <= f2 or (c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) <= g2 * (a * c - b * b):
+        return math.sqrt(d2)
+    return np.inf
+
+
 @njit(**_OPTS)
 def gated_cost(
     z: np.ndarray,
@@ -351,15 +361,8 @@ def gated_cost(
         a = cov[k, 0, 0] + var
         b = 0.5 * (cov[k, 0, 1] + cov[k, 1, 0])
         c = cov[k, 1, 1] + var
-        det = a * c - b * b
         for m in range(z.shape[0]):
-            dx = z[m, 0] - mean[k, 0]
-            dy = z[m, 1] - mean[k, 1]
-            d2 = dx * dx + dy * dy
-            if d2 <= f2 or (c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) <= g2 * det:
-                cost[m, k] = math.sqrt(d2)
-            else:
-                cost[m, k] = np.inf
+            cost[m, k] = _gate_cost(z[m, 0] - mean[k, 0], z[m, 1] - mean[k, 1], a, b, c, f2, g2)
 
 
 @njit(**_OPTS)
@@ -380,14 +383,7 @@ def gated_cost_each(
             a = cov[k, 0, 0] + zcov[m, 0, 0]
             b = 0.5 * (cov[k, 0, 1] + cov[k, 1, 0] + zcov[m, 0, 1] + zcov[m, 1, 0])
             c = cov[k, 1, 1] + zcov[m, 1, 1]
-            det = a * c - b * b
-            dx = z[m, 0] - mean[k, 0]
-            dy = z[m, 1] - mean[k, 1]
-            d2 = dx * dx + dy * dy
-            if d2 <= f2 or (c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) <= g2 * det:
-                cost[m, k] = math.sqrt(d2)
-            else:
-                cost[m, k] = np.inf
+            cost[m, k] = _gate_cost(z[m, 0] - mean[k, 0], z[m, 1] - mean[k, 1], a, b, c, f2, g2)
 
 
 @njit(**_OPTS)

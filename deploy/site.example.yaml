@@ -190,7 +190,7 @@ scorer:
   calibration: null               # JSON from `darkpath scorer calibrate --runs DIR` (labelled
                                   # runs) or `--simulate N --site S` (simulated on this map);
                                   # null: the default prior (cross-family validated)
-  threshold: 0.5                  # covert-score threshold when no calibration is given
+  threshold: null                 # covert-score threshold; null: the calibration's own (the default prior's without one)
   alert_margin: 0.05              # hysteresis around the threshold
   min_track_s: 8.0                # no verdict on tracks younger than this
   intercept_lookahead_s: 3.0      # intercept target: where the intruder will be this far ahead

@@ -408,7 +408,9 @@ class ScorerConfig(_Section):
     proximity_d_max_m: float = Field(10.0, gt=0)
     dark_path_alpha: float = Field(4.0, ge=0)
     calibration: Path | None = Field(None, description="JSON from `darkpath scorer calibrate`")
-    threshold: float = Field(0.5, ge=0, le=1)
+    threshold: float | None = Field(
+        None, ge=0, le=1,
+        description="covert-score threshold; null: the calibration's own (the default prior's without one)")
     alert_margin: float = Field(0.05, ge=0, le=0.5)
     min_track_s: float = Field(8.0, ge=0)
     intercept_lookahead_s: float = Field(3.0, ge=0)
@@ -724,7 +726,9 @@ def summary(cfg: SiteConfig) -> str:
     tuned = ", ".join(f"{k}={v}" for k, v in _changed(f, TrackerParams(), "")) or "tracker defaults"
     lines.append(f"  fusion: {tuned}")
     s = cfg.scorer
-    thr = f"calibration {s.calibration}" if s.calibration else f"threshold {s.threshold:g}"
+    thr = f"calibration {s.calibration}" if s.calibration else "the default prior"
+    if s.threshold is not None:
+        thr += f", threshold {s.threshold:g}"
     lines.append(f"  scorer: FOV {s.fov_deg:g}°, roles by {s.role_rule}, {thr}")
     r = cfg.robot
     goal = r.namespace.strip("/") + "/" + r.goal_topic if r.namespace else r.goal_topic

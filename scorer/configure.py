@@ -38,11 +38,10 @@ def online_params(cfg: ScorerConfig) -> OnlineParams:
 
 
 def calibration(cfg: ScorerConfig) -> Calibration:
-    """The calibrated classifier if the site names one, else the default prior with the
-    site's threshold."""
-    if cfg.calibration is not None:
-        return Calibration.load(cfg.calibration)
-    return replace(Calibration.default(), threshold=cfg.threshold)
+    """The calibrated classifier if the site names one, else the default prior; the site's
+    threshold, where set, replaces its own."""
+    cal = Calibration.load(cfg.calibration) if cfg.calibration is not None else Calibration.default()
+    return cal if cfg.threshold is None else replace(cal, threshold=cfg.threshold)
 
 
 def site_grid_and_visibility(

@@ -6,7 +6,8 @@ neither is scored) and prints per-track metrics (scorer.metrics: every cue, with
 covert score, verdict and each feature's contribution to the score as JSON. Missing metrics
 (e.g. sentry visibility with no guard) are null and listed under ``missing``; a track too
 short to score has verdict ``insufficient``. Without a site or --calibration the default
-prior scores (scorer.classifier.Calibration.default). Bad input (a file of one row per
+prior scores (scorer.classifier.Calibration.default); with --site, the site's calibration
+and ``scorer.threshold`` as the scorer service uses them. Bad input (a file of one row per
 track, guards only, times going backwards within a track, a map not containing the tracks)
 is a one-line error naming the file and the track.
 """
@@ -42,16 +43,17 @@ def run(args: argparse.Namespace) -> int:
     params = MetricParams()
     cal_path = args.calibration
     cache = args.cache
+    scorer_cfg = None
     if args.site is not None:
         from darkpath.common import site_or_exit
         from darkpath.scorer.configure import metric_params
 
         site = site_or_exit(args.site, cameras=())
         map_path = Path(site.require_map("score").path)
-        sc = site.scorer
-        params = metric_params(sc)
-        cal_path = cal_path or sc.calibration
-        cache = cache or sc.visibility_cache
+        scorer_cfg = site.scorer
+        params = metric_params(scorer_cfg)
+        cal_path = cal_path or scorer_cfg.calibration
+        cache = cache or scorer_cfg.visibility_cache
     else:
         map_path = args.map
     cache = cache or map_path.parent / ".darkpath-cache"
@@ -60,7 +62,12 @@ def run(args: argparse.Namespace) -> int:
         if not grid.free.any():
             raise MapError(f"{map_path}: the map has no free cells")
         tracks = read_tracks_csv(args.tracks)
-        cal = Calibration.load(cal_path) if cal_path else Calibration.default()
+        if args.calibration is None and scorer_cfg is not None:
+            from darkpath.scorer.configure import calibration
+
+            cal = calibration(scorer_cfg)  # as the scorer service: the site's threshold too
+        else:
+            cal = Calibration.load(cal_path) if cal_path else Calibration.default()
         vis = load_or_build_general_visibility(grid, cache, _progress)
         results = score_tracks(grid, tracks, normalised_visibility(vis), cal, params,
                                where=str(args.tracks))

@@ -207,3 +207,31 @@ def test_score_short_track_is_insufficient_and_scores_explain_themselves(site, t
               "open_stop_fraction", "cover_fraction", "watched_stop_contrast",
               "sight_contingency", "cover_stop_share"):
         assert k in out[2]["metrics"]
+
+
+def test_score_with_a_site_uses_the_threshold_the_scorer_service_uses(site, tmp_path, capsys):
+    """One threshold for offline and live: the default prior's own unless the site sets one."""
+    import yaml
+
+    from darkpath.schemas.config import load_site
+    from darkpath.scorer.classifier import Calibration
+    from darkpath.scorer.configure import calibration
+
+    folder, grid = site
+    t, xy = walk(dark_path(grid, START, GOAL, hall_vhat(grid), 6.0).xy, 0.8, 0.2)
+    csv = write_tracks(tmp_path / "tracks.csv", [[f"{a:.2f}", 2, f"{p[0]:.3f}", f"{p[1]:.3f}", ""]
+                                                 for a, p in zip(t, xy, strict=True)])
+    prior = Calibration.default().threshold
+    for threshold, expected in ((None, prior), (0.97, 0.97)):
+        data = {"site": "s", "map": {"path": str(folder / "map.yaml")},
+                "scorer": {"visibility_cache": str(tmp_path / "cache")}}
+        if threshold is not None:
+            data["scorer"]["threshold"] = threshold
+        path = tmp_path / f"site-{threshold}.yaml"
+        path.write_text(yaml.safe_dump(data))
+        assert calibration(load_site(path, cameras=()).scorer).threshold == expected
+        assert cli(score_cmd, ["score", "--site", str(path), "--tracks", str(csv)]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["threshold"] == expected
+        tr = out["tracks"][0]
+        assert tr["verdict"] == ("covert" if tr["covert_score"] >= expected else "overt")

@@ -223,10 +223,10 @@ def test_score_with_a_site_uses_the_threshold_the_scorer_service_uses(site, tmp_
                                                  for a, p in zip(t, xy, strict=True)])
     prior = Calibration.default().threshold
     for threshold, expected in ((None, prior), (0.97, 0.97)):
-        data = {"site": "s", "map": {"path": str(folder / "map.yaml")},
-                "scorer": {"visibility_cache": str(tmp_path / "cache")}}
+        scorer: dict[str, object] = {"visibility_cache": str(tmp_path / "cache")}
         if threshold is not None:
-            data["scorer"]["threshold"] = threshold
+            scorer["threshold"] = threshold
+        data = {"site": "s", "map": {"path": str(folder / "map.yaml")}, "scorer": scorer}
         path = tmp_path / f"site-{threshold}.yaml"
         path.write_text(yaml.safe_dump(data))
         assert calibration(load_site(path, cameras=()).scorer).threshold == expected

@@ -35,8 +35,10 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import pandas as pd
+from office_loss import parse_setting
 from scipy.optimize import linear_sum_assignment
 
 from darkpath.edge.configure import edge_params
@@ -72,12 +74,8 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
     for name, cam in site.cameras.items():
         params = edge_params(cam, site)
         for s in sets:
-            key, value = s.split("=", 1)
-            section, field = key.split(".")
-            sub = getattr(params, section)
-            kind = type(getattr(sub, field))
-            v = value.lower() == "true" if kind is bool else kind(value)
-            params.__dict__[section] = sub.model_copy(update={field: v})
+            section, field, v = parse_setting(s, params)
+            params.__dict__[section] = getattr(params, section).model_copy(update={field: v})
         pipe = EdgePipeline(params)
         bgp = params.background
         window = bgp.train_frames * bgp.train_stride

@@ -40,15 +40,19 @@ from darkpath.fusion.tracker import Tracker
 MATCH_M = 1.0
 
 
+def parse_setting(s: str, root: object) -> tuple[str, str, object]:
+    """A ``--set SECTION.NAME=VALUE``: (section, name, VALUE as the type of root.SECTION.NAME)."""
+    key, value = s.split("=", 1)
+    section, name = key.split(".")
+    kind = type(getattr(getattr(root, section), name))
+    return section, name, value.lower() == "true" if kind is bool else kind(value)
+
+
 def _params(sets: list[str]) -> TrackerParams:
     p = TrackerParams()
     for s in sets:
-        key, value = s.split("=", 1)
-        section, name = key.split(".")
-        sub = getattr(p, section)
-        kind = type(getattr(sub, name))
-        v = value.lower() == "true" if kind is bool else kind(value)
-        p = dataclasses.replace(p, **{section: dataclasses.replace(sub, **{name: v})})
+        section, name, v = parse_setting(s, p)
+        p = dataclasses.replace(p, **{section: dataclasses.replace(getattr(p, section), **{name: v})})
     return p
 
 

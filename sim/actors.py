@@ -17,6 +17,7 @@ from darkpath.sim.body import Appearance
 from darkpath.sim.planning import (
     chaikin,
     inflate,
+    main_region,
     nearest_free,
     path_is_clear,
     resample,
@@ -232,13 +233,15 @@ def _doubles_back(loop: np.ndarray, step: float = 0.25, max_turn: float = 2.0) -
 def make_beat(grid: OccupancyGrid, rng: np.random.Generator, speed: float,
               n_waypoints: int | None = None, extent: tuple | None = None) -> Beat:
     """A closed beat through 4-6 waypoints spread around the site centre (by angle, at 40-80 %
-    of the half-extents), joined by natural routes, walked either way round. The loop must
+    of the half-extents, snapped into the main region), joined by natural routes, walked either
+    way round. The loop must
     enclose the site centre and span at least half the site each way, so the beat crosses the
     open floor rather than hugging one wall (up to 30 draws; the last one otherwise)."""
     x0, x1, y0, y1 = extent or grid.extent
     centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
     g = inflate(grid, ROUTE_CLEARANCE + 0.15)
     safe = inflate(grid, BODY_RADIUS)
+    reach = main_region(inflate(grid, ROUTE_CLEARANCE))
     for _ in range(30):
         k = n_waypoints or int(rng.integers(4, 7))
         base = rng.uniform(0, 2 * np.pi)
@@ -247,7 +250,7 @@ def make_beat(grid: OccupancyGrid, rng: np.random.Generator, speed: float,
             ang = base + 2 * np.pi * (i + rng.uniform(-0.2, 0.2)) / k
             rad = rng.uniform(0.4, 0.8)
             off = np.array([(x1 - x0) / 2 * np.cos(ang), (y1 - y0) / 2 * np.sin(ang)])
-            wps.append(nearest_free(g, centre + rad * off))
+            wps.append(nearest_free(g, centre + rad * off, within=reach))
         if rng.random() < 0.5:
             wps = wps[::-1]
         legs = [_route(grid, wps[i], wps[(i + 1) % k])[:-1] for i in range(k)]
@@ -279,7 +282,8 @@ def guard_actor(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fp
     """A guard who walks in from ``door``, joins the beat and patrols it at a nearly constant
     speed, repeating; sometimes stops for a few seconds (the deviation a covert intruder must
     re-plan for). ``route``: the beat's closed loop (K, 2) metres (a site's own), else one is
-    generated. info: beat, t_join, phase (arc length on the beat per frame, nan before)."""
+    generated. info: beat, t_join, phase (arc length on the beat per frame, nan before),
+    join_phase (where he joins it)."""
     rng = np.random.default_rng(seed)
     speed = float(rng.uniform(1.0, 1.25))
     beat = make_beat(grid, rng, speed, extent=extent) if route is None else beat_from_loop(route, speed)
@@ -309,8 +313,8 @@ def guard_actor(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fp
     tr = Track.empty(n_frames)
     _fill_motion(tr, k0, pos, fps, np.zeros(n_walk, bool))
     t_join = (k0 + int(np.argmax(~on_entry))) / fps if (~on_entry).any() else np.inf
-    info = {"beat": beat, "t_join": t_join, "phase": phase, "pauses": pauses,
-            "speed": speed}
+    info = {"beat": beat, "t_join": t_join, "phase": phase, "join_phase": float(beat.arc[j]),
+            "pauses": pauses, "speed": speed}
     return Actor(actor_id, "guard", seed, person_appearance(rng, guard=True), tr,
                  float(rng.uniform(0.82, 0.9)), info)
 
@@ -321,7 +325,8 @@ def standing_guard(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int,
     rng = np.random.default_rng(seed)
     g = inflate(grid, 0.6)
     x0, x1, y0, y1 = grid.extent
-    p = nearest_free(g, np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)]))
+    p = nearest_free(g, np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)]),
+                     within=main_region(inflate(grid, ROUTE_CLEARANCE)))
     head = float(np.arctan2((y0 + y1) / 2 - p[1], (x0 + x1) / 2 - p[0]))
     tr = Track.empty(n_frames)
     k0 = round(t_enter * fps)
@@ -375,7 +380,8 @@ def stander(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fps: f
     at a free spot for ``stand_s`` seconds, then walks off to a random side and leaves."""
     rng = np.random.default_rng(seed)
     x0, x1, y0, y1 = grid.extent
-    p = nearest_free(inflate(grid, 0.6), np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)]))
+    p = nearest_free(inflate(grid, 0.6), np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)]),
+                     within=main_region(inflate(grid, ROUTE_CLEARANCE)))
     names = sorted(sides)
     q0, q1 = (np.asarray(v, float) for v in sides[names[int(rng.integers(len(names)))]])
     away = overt_intruder(actor_id, seed, grid, n_frames, fps, p, q0 + rng.uniform() * (q1 - q0),

@@ -27,7 +27,7 @@ expected to stand where he is, looking the same way, for ``hold_s`` seconds befo
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -42,7 +42,7 @@ from darkpath.sim.actors import (
     _fill_motion,
     person_appearance,
 )
-from darkpath.sim.planning import PlanningError, general_visibility_hat, inflate
+from darkpath.sim.planning import PlanningError, general_visibility_hat, inflate, shortest_path
 
 __all__ = ["CovertParams", "covert_intruder", "plan_covert"]
 
@@ -218,7 +218,7 @@ def covert_intruder(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int
     def guard_phase(t: float) -> float:
         k = min(max(round(t * fps), 0), n_frames - 1)
         v = phase[k]
-        return float(v) if np.isfinite(v) else float(np.nanmin(phase))
+        return float(v) if np.isfinite(v) else float(guard.info["join_phase"])
 
     def guard_stopped(t: float) -> bool:
         k1 = min(max(round(t * fps), 0), n_frames - 1)
@@ -229,8 +229,18 @@ def covert_intruder(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int
     plan_t0 = t_enter
     phase0 = guard_phase(plan_t0)
     hold = 0.0
-    plan, k = plan_covert(coarse, expo, p, sc, gc, phase0,
-                          enter_window=int(p.enter_window_s / p.dt))
+    try:
+        plan, k = plan_covert(coarse, expo, p, sc, gc, phase0,
+                              enter_window=int(p.enter_window_s / p.dt))
+    except PlanningError:
+        # a goal too far to creep to within the horizon (a large floor): allow twice the
+        # time to creep the shortest route, for the waits on the way
+        route = shortest_path(inflate(grid, BODY_RADIUS + 0.05), coarse.centres[sc],
+                              coarse.centres[gc])
+        creep_s = float(np.sum(np.linalg.norm(np.diff(route, axis=0), axis=1))) / p.speed
+        p = replace(p, horizon_s=max(1.5 * p.horizon_s, 2.0 * creep_s))
+        plan, k = plan_covert(coarse, expo, p, sc, gc, phase0,
+                              enter_window=int(p.enter_window_s / p.dt))
     k = min(k + 1, len(plan) - 1)  # outside at step k, through the door at the next step
     cells = [plan[k]]
     times = [plan_t0 + k * p.dt]

@@ -19,6 +19,7 @@ import yaml
 
 from darkpath.scorer.grid import save_map
 from darkpath.sim.actors import (
+    ROUTE_CLEARANCE,
     Actor,
     companion,
     guard_actor,
@@ -31,7 +32,7 @@ from darkpath.sim.actors import (
 from darkpath.sim.covert import CovertParams, covert_intruder
 from darkpath.sim.dash import dash_intruder, stroller
 from darkpath.sim.exposure import exposure
-from darkpath.sim.planning import inflate, nearest_free
+from darkpath.sim.planning import inflate, main_region, nearest_free
 from darkpath.sim.render import FLOOR_GREY, CameraRenderer, Tape, floor_texture
 from darkpath.sim.sites import GUARD_HSV_LOWER, GUARD_HSV_UPPER, Site, camera_sees, site_by_name
 
@@ -66,7 +67,8 @@ def _start_goal(site: Site, rng: np.random.Generator) -> tuple[np.ndarray, np.nd
     """START, GOAL and the guard's door, drawn the same way whatever the run's label. Arena:
     START and GOAL are entry points on opposite walls (doors on the middle half of the wall,
     not in a corner pocket), so any route between them crosses the floor; the guard's door is
-    on one of the other two walls. Office: two free cells far apart, and a random door."""
+    on one of the other two walls. Office: two free cells far apart, and a random door, all in
+    the floor's main region (a route joins any two of them)."""
     safe = inflate(site.grid, 0.45)
     if site.sides:
         pairs = [("left", "right"), ("right", "left"), ("bottom", "top"), ("top", "bottom")]
@@ -78,7 +80,7 @@ def _start_goal(site: Site, rng: np.random.Generator) -> tuple[np.ndarray, np.nd
 
         others = [s for s in site.sides if s not in (a, b)]
         return on(a), on(b), on(others[int(rng.integers(len(others)))])
-    free = np.argwhere(safe.free)
+    free = np.argwhere(safe.free & main_region(inflate(site.grid, ROUTE_CLEARANCE)))
     pts = safe.cell_to_world(free)
     for _ in range(200):
         s, g = pts[rng.integers(len(pts), size=2)]
@@ -188,8 +190,10 @@ def simulate(site: Site, *, label: str, seed: int, duration_s: float | None = No
     t_guard = float(rng.uniform(2.8, 3.6))
     guard = guard_actor(1, seed * 10 + 1, st.grid, n_max, fps, door, t_guard,
                         extent=st.extent, route=beat)
-    # the paper's protocol: the guard is already patrolling his beat when the intruder enters
-    t_int = min(guard.info["t_join"], n_max / fps) + float(rng.uniform(2.0, 6.0))
+    # the paper's protocol: the guard is already patrolling his beat when the intruder enters;
+    # but by mid-run at the latest, so that a short run on a large floor (a long walk to the
+    # beat) still has its labelled intruder
+    t_int = min(guard.info["t_join"], 0.5 * n_max / fps) + float(rng.uniform(2.0, 6.0))
     if family == "dash":
         maker = dash_intruder if label == "covert" else stroller
         args = (guard,) if label == "covert" else ()

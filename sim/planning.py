@@ -9,7 +9,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from darkpath.scorer.dark_path import normalised_visibility
-from darkpath.scorer.grid import OccupancyGrid
+from darkpath.scorer.grid import OccupancyGrid, free_components
 from darkpath.scorer.visibility import general_visibility, line_of_sight
 from darkpath.sim.sites import clearance
 
@@ -18,6 +18,7 @@ __all__ = [
     "chaikin",
     "general_visibility_hat",
     "inflate",
+    "main_region",
     "nearest_free",
     "path_is_clear",
     "resample",
@@ -35,9 +36,20 @@ def inflate(grid: OccupancyGrid, radius: float) -> OccupancyGrid:
     return OccupancyGrid(clearance(grid) < radius, grid.resolution, grid.origin)
 
 
-def nearest_free(grid: OccupancyGrid, xy: np.ndarray) -> np.ndarray:
-    """The free cell centre nearest to ``xy`` (world metres)."""
-    free = np.argwhere(grid.free)
+def main_region(grid: OccupancyGrid) -> np.ndarray:
+    """bool (rows, cols): the grid's largest free region, where a route from any cell reaches
+    every other (a room closed off, or a pocket behind furniture, is outside it)."""
+    labels = free_components(grid)
+    if not (labels > 0).any():
+        raise PlanningError("the map has no free cell")
+    return labels == int(np.argmax(np.bincount(labels[labels > 0].ravel())))
+
+
+def nearest_free(grid: OccupancyGrid, xy: np.ndarray, within: np.ndarray | None = None
+                 ) -> np.ndarray:
+    """The free cell centre nearest to ``xy`` (world metres); with ``within`` (bool, the grid's
+    shape), the nearest that is also inside it."""
+    free = np.argwhere(grid.free if within is None else grid.free & within)
     if len(free) == 0:
         raise PlanningError("the map has no free cell")
     centres = grid.cell_to_world(free)

@@ -24,11 +24,11 @@ from darkpath.scorer.classifier import (
     feature_matrix,
     seen_features,
 )
-from darkpath.scorer.grid import OccupancyGrid, free_components
+from darkpath.scorer.grid import OccupancyGrid
 from darkpath.scorer.metrics import GuardTrack, MetricParams, map_context, track_metrics
 from darkpath.sim import planning
 from darkpath.sim.experiment import FAMILIES, LABELS, simulate
-from darkpath.sim.planning import PlanningError
+from darkpath.sim.planning import PlanningError, main_region
 from darkpath.sim.sites import Site
 
 __all__ = ["calibration_path", "simulate_calibration", "site_from_grid"]
@@ -42,9 +42,7 @@ def site_from_grid(grid: OccupancyGrid, name: str = "site") -> Site:
     """A Site made of a map alone (no cameras, no boxes): enough to simulate trajectories.
     Only the largest free region is walked (the rest becomes occupied): people cannot reach
     a closed-off room, and the generator draws start, goal and beat inside one region."""
-    labels = free_components(grid)
-    counts = np.bincount(labels[labels > 0].ravel())
-    main = OccupancyGrid(labels != int(np.argmax(counts)), grid.resolution, grid.origin)
+    main = OccupancyGrid(~main_region(grid), grid.resolution, grid.origin)
     return Site(name, main.extent, [], main, [], np.zeros((0, 2)))
 
 

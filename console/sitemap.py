@@ -130,7 +130,7 @@ def from_shapes(doc: Any, source: Path) -> SiteMap:
     try:
         polygons = [np.asarray(p, float) for p in doc.get("polygons") or []]
         circles = [list(map(float, c)) for c in doc.get("circles") or []]
-        grid = rasterize_obstacles(extent, res, polygons, lines, circles)  # type: ignore[arg-type]
+        grid = rasterize_obstacles(extent, res, polygons, lines, circles)
     except (TypeError, ValueError) as exc:
         raise MapError(f"{source}: {exc}") from None
     return SiteMap(np.where(grid.occupied, OCCUPIED, FREE).astype(np.int8), grid.resolution, grid.origin)

@@ -9,6 +9,7 @@ The PGM on disk has row 0 at the top, as map_server expects; load/save flip it.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -205,8 +206,8 @@ def rasterize_obstacles(
     extent: tuple[float, float, float, float],
     resolution: float,
     polygons: list[np.ndarray] | tuple = (),
-    lines: list[tuple[float, float, float, float, float]] | np.ndarray | tuple = (),
-    circles: list[tuple[float, float, float]] | np.ndarray | tuple = (),
+    lines: Sequence[Sequence[float]] | np.ndarray = (),
+    circles: Sequence[Sequence[float]] | np.ndarray = (),
 ) -> OccupancyGrid:
     """An occupancy grid covering ``extent`` = (x_min, x_max, y_min, y_max) metres.
 

@@ -206,7 +206,7 @@ class ScorerService(Service):
                 self.publish_intercept(tid, last_t, xy, score)
 
     def answer_visibility(self, query: zenoh.Query) -> None:
-        params = dict(query.parameters)
+        params = dict(query.parameters)  # type: ignore[call-overload]  # zenoh's stub: Parameters.__iter__ -> list, not an iterator
         vis = self.general_vis
         top = int(vis.max()) if vis.size else 0
         if "x" in params or "y" in params:

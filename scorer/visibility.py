@@ -189,8 +189,11 @@ def general_visibility_bruteforce(grid: OccupancyGrid) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 
 
+_LineTables = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
 @njit(cache=True)
-def _line_tables(occ: np.ndarray):
+def _line_tables(occ: np.ndarray) -> _LineTables:
     """Per line (row of ``occ``): free-cell prefix sums, next obstacle / next free both ways."""
     nl, n = occ.shape
     pre = np.zeros((nl, n + 1), dtype=np.int32)
@@ -486,10 +489,11 @@ def _sentry_kernel(occ, occ_t, rt, ct, r0, c0, gx, gy, hx, hy, cos_half, range2,
             )  # fmt: skip
 
 
-_TABLES: dict[str, tuple] = {}
+_SweepTables = tuple[np.ndarray, np.ndarray, _LineTables, _LineTables]
+_TABLES: dict[str, _SweepTables] = {}
 
 
-def _sweep_tables(grid: OccupancyGrid) -> tuple:
+def _sweep_tables(grid: OccupancyGrid) -> _SweepTables:
     """Line tables of a grid (rows and columns), cached by content for repeated guards."""
     key = grid.digest()
     tables = _TABLES.get(key)

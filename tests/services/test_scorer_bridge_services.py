@@ -12,6 +12,7 @@ import numpy as np
 import yaml
 import zenoh
 from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.stores.ros2_jazzy import geometry_msgs__msg__PoseStamped as PoseStamped
 
 from darkpath.bridge.cdr import encode_pose_stamped
 from darkpath.bus.session import open_session
@@ -53,7 +54,9 @@ def track_set(site: str, seq: int, t: float, ids: list[int], xy: np.ndarray, vel
 
 
 def first_reply(z: zenoh.Session, selector: str) -> object:
-    return decode(next(iter(z.get(selector, timeout=3))).ok.payload.to_bytes())
+    reply = next(iter(z.get(selector, timeout=3)))
+    assert reply.ok is not None, (selector, reply.err)
+    return decode(reply.ok.payload.to_bytes())
 
 
 class Collector:
@@ -133,12 +136,14 @@ def test_scorer_roles_alerts_intercepts_and_bridge_goals(tmp_path: Path) -> None
     assert targets and all(tg.track_id == 2 for tg in targets)
     # goals: CDR PoseStamped for the alerted track's target, rate limited to 2 Hz
     msg = TS.deserialize_cdr(goals[0], "geometry_msgs/msg/PoseStamped")
+    assert isinstance(msg, PoseStamped)
     assert msg.header.frame_id == "map"
     assert math.hypot(msg.pose.position.x - targets[0].x, msg.pose.position.y - targets[0].y) < 1e-6
     assert len(goals) <= 2 * (len(targets) + 1)
     assert isinstance(vis_all, VisibilityMapReply) and vis_all.visibility.shape == (40, 50)
     assert vis_all.visibility[15, 15] == -1 and vis_all.max_value > 0
-    assert isinstance(vis_pt, VisibilityPointReply) and vis_pt.value and 0 < vis_pt.normalized <= 1
+    assert isinstance(vis_pt, VisibilityPointReply) and vis_pt.value
+    assert vis_pt.normalized is not None and 0 < vis_pt.normalized <= 1
     assert outside and outside[0].err is not None
     # the operator made track 2 a guard: its alert is cleared
     assert any(a.state == "cleared" and a.track_id == 2 for a in alerts)

@@ -7,6 +7,7 @@ import argparse
 import math
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
@@ -64,7 +65,7 @@ def _frame(value: int = 128) -> np.ndarray:
     return np.full((480, 640, 3), value, np.uint8)
 
 
-def _count_near(img_bgr: np.ndarray, rgb: tuple[float, float, float], tol: int = 12) -> int:
+def _count_near(img_bgr: np.ndarray, rgb: Sequence[float], tol: int = 12) -> int:
     target = np.array([rgb[2], rgb[1], rgb[0]]) * 255
     return int(np.all(np.abs(img_bgr.astype(int) - target) <= tol, axis=2).sum())
 
@@ -102,10 +103,14 @@ def test_guard_fov_faces_the_velocity_and_handles_still_off_map_and_obstacle_gua
 
 
 def test_ellipse_is_two_sigma_along_the_principal_axes() -> None:
-    w, h, ang = _ellipse_axes(np.diag([0.04, 0.01]))
+    axes = _ellipse_axes(np.diag([0.04, 0.01]))
+    assert axes is not None
+    w, h, ang = axes
     assert w == pytest.approx(0.8) and h == pytest.approx(0.4) and ang % 180 == pytest.approx(0.0)
     c = np.array([[0.05, 0.04], [0.04, 0.05]])  # major axis along the diagonal, variances 0.09, 0.01
-    w, h, ang = _ellipse_axes(c)
+    axes = _ellipse_axes(c)
+    assert axes is not None
+    w, h, ang = axes
     assert w == pytest.approx(4 * 0.3) and h == pytest.approx(4 * 0.1) and ang % 180 == pytest.approx(45)
     assert _ellipse_axes(np.full((2, 2), np.nan)) is None
 
@@ -127,6 +132,7 @@ def test_render_snapshot_draws_roles_obstacles_and_the_guard_fov(tmp_path: Path)
     still = render_snapshot(tmp_path / "still.png", frames, _grid(obstacle=False),
                             _tracks(guard_velocity=(0.0, 0.0)))
     img2 = cv2.imread(str(still))
+    assert img2 is not None
     # the 1.5 m x 2 m obstacle covers thousands of pixels; the empty map only the legend's swatch
     assert dark > 4000 and _count_near(img2, (OBSTACLE_GREY,) * 3, tol=6) < dark / 5
     # a moving guard's FOV tints a large part of the map; a still guard has none drawn
@@ -135,7 +141,8 @@ def test_render_snapshot_draws_roles_obstacles_and_the_guard_fov(tmp_path: Path)
 
 def test_render_snapshot_handles_no_cameras_no_tracks_and_bad_input(tmp_path: Path) -> None:
     out = render_snapshot(tmp_path / "empty.png", {}, _grid(), TrackView.empty(), dpi=50)
-    assert cv2.imread(str(out)).shape == (325, 650, 3)
+    img = cv2.imread(str(out))
+    assert img is not None and img.shape == (325, 650, 3)
     gray = CameraView(np.full((48, 64), 90, np.uint8), np.zeros((0, 4)), np.zeros((0, 2)))
     off_map = _tracks(k=4)
     off_map.mean[0] = (40.0, 40.0)  # a guard estimated off the map: no FOV, no failure
@@ -174,10 +181,10 @@ W, H, FPS, STATIC, MOVING = 640, 480, 15.0, 40, 30
 
 def _write_video(path: Path) -> None:
     rng = np.random.default_rng(7)
-    base = rng.normal(0, 1, (H // 16, W // 16)).astype(np.float32)
-    base = cv2.resize(base, (W, H), interpolation=cv2.INTER_CUBIC)
-    base = 125 + 30 * base / (np.abs(base).max() + 1e-6)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), FPS, (W, H))
+    coarse = rng.normal(0, 1, (H // 16, W // 16)).astype(np.float32)
+    fine = cv2.resize(coarse, (W, H), interpolation=cv2.INTER_CUBIC)
+    base = 125 + 30 * fine / (np.abs(fine).max() + 1e-6)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"MJPG"), FPS, (W, H))
     assert writer.isOpened()
     for k in range(STATIC + MOVING):
         f = base + rng.normal(0, 2.0, base.shape).astype(np.float32)

@@ -204,10 +204,10 @@ class Beat:
     length: float
     speed: float
 
-    def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def at(self, s: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Position (N, 2) and heading (N,) at arc length(s) s (wrapped); the heading is the
         direction of motion there (the tangent, as the guard's track heading)."""
-        s = np.mod(np.atleast_1d(np.asarray(s, float)), self.length)
+        wrapped = np.mod(np.atleast_1d(np.asarray(s, float)), self.length)
         pts = np.concatenate([self.points, self.points[:1]])
         arc = np.append(self.arc, self.length)
 
@@ -215,8 +215,8 @@ class Beat:
             q = np.mod(q, self.length)
             return np.stack([np.interp(q, arc, pts[:, 0]), np.interp(q, arc, pts[:, 1])], -1)
 
-        d = xy_at(s + 0.06) - xy_at(s - 0.06)
-        return xy_at(s), np.arctan2(d[:, 1], d[:, 0])
+        d = xy_at(wrapped + 0.06) - xy_at(wrapped - 0.06)
+        return xy_at(wrapped), np.arctan2(d[:, 1], d[:, 0])
 
 
 def _doubles_back(loop: np.ndarray, step: float = 0.25, max_turn: float = 2.0) -> bool:

@@ -13,6 +13,7 @@ import argparse
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import TypedDict
 
 from darkpath.common import CommandError, print_json
 
@@ -47,6 +48,16 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
+class _Row(TypedDict):
+    run: str
+    label: str
+    mean_sentry_proximity: float | None
+    mean_general_visibility: float | None
+    dark_path_conformity: float | None
+    covert_score: float
+    predicted: str
+
+
 def run(args: argparse.Namespace) -> int:
     if args.cross_family:
         return run_cross_family(args)
@@ -63,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         res = run_experiment(args.runs, out, cal)
     except (MapError, TracksError, CalibrationError) as exc:
         raise CommandError(str(exc)) from None
-    rows = []
+    rows: list[_Row] = []
     for r, s, p in zip(res.results, res.scores, res.predicted_covert, strict=True):
         m = r.metrics
         rows.append(

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
+from darkpath.sim.actors import Actor
 from darkpath.sim.experiment import LABELS, ExperimentError, make_run, simulate
 from darkpath.sim.exposure import exposure, exposure_from_truth
 from darkpath.sim.planning import general_visibility_hat
@@ -23,7 +24,7 @@ def test_covert_runs_less_exposed_than_overt_median():
     run. START and GOAL are drawn the same way for both labels: doors on opposite walls."""
     site = arena()
     vhat = general_visibility_hat(site.grid)
-    figs = {"covert": [], "overt": []}
+    figs: dict[str, list[dict]] = {"covert": [], "overt": []}
     for i in range(16):
         label = LABELS[i % 2]
         sc = simulate(site, label=label, seed=i + 1)
@@ -47,9 +48,9 @@ def test_covert_runs_less_exposed_than_overt_median():
 
 
 def _on_segment(xy: np.ndarray, p: tuple, q: tuple, tol: float = 0.15) -> bool:
-    p, q = np.asarray(p, float), np.asarray(q, float)
-    u = np.clip(np.dot(xy - p, q - p) / np.dot(q - p, q - p), 0, 1)
-    return bool(np.linalg.norm(p + u * (q - p) - xy) < tol)
+    a, b = np.asarray(p, float), np.asarray(q, float)
+    u = np.clip(np.dot(xy - a, b - a) / np.dot(b - a, b - a), 0, 1)
+    return bool(np.linalg.norm(a + u * (b - a) - xy) < tol)
 
 
 @pytest.fixture(scope="module")
@@ -169,16 +170,16 @@ def test_dash_family_hides_differently_and_speeds_overlap():
 
     site = arena()
     vhat = general_visibility_hat(site.grid)
-    mean = {"covert": [], "overt": []}
-    cover = {"covert": [], "overt": []}
-    drawn = {"covert": [], "overt": []}
-    contrast = {"covert": [], "overt": []}
+    mean: dict[str, list[float]] = {"covert": [], "overt": []}
+    cover: dict[str, list[float]] = {"covert": [], "overt": []}
+    drawn: dict[str, list[float]] = {"covert": [], "overt": []}
+    contrast: dict[str, list[float]] = {"covert": [], "overt": []}
     for i in range(20):
         label = LABELS[i % 2]
         sc = simulate(site, label=label, seed=300 + i, family="dash")
         assert not sc.intruder.track.crouched.any()  # nobody crouches in this family
 
-        def samples(actor, n=sc.n_frames):
+        def samples(actor: Actor, n: int = sc.n_frames) -> tuple[np.ndarray, np.ndarray]:
             k = np.flatnonzero(actor.track.present[:n])[::3]
             return k / 15.0, np.stack([actor.track.x[k], actor.track.y[k]], 1)
 

@@ -173,7 +173,6 @@ def _eval(train: list[np.ndarray], test: list[np.ndarray], gts: list[np.ndarray]
     m = BackgroundModel(BackgroundConfig(train_frames=len(train), d_mode=d_mode, color=colour,
                                          update_rate=0.0))
     m.fit(np.stack(train))
-    agg = np.zeros(3)
     tp = fp = fn = 0.0
     for f, g in zip(test, gts, strict=True):
         fg = m.foreground(m.compensate_gain(f)) > 0
@@ -181,8 +180,7 @@ def _eval(train: list[np.ndarray], test: list[np.ndarray], gts: list[np.ndarray]
         fp += np.count_nonzero(fg & ~g)
         fn += np.count_nonzero(~fg & g)
     p, r = tp / max(tp + fp, 1), tp / max(tp + fn, 1)
-    agg[:] = p, r, 2 * p * r / max(p + r, 1e-9)
-    return tuple(agg)
+    return p, r, 2 * p * r / max(p + r, 1e-9)
 
 
 def _moving(frames_: list[np.ndarray], rng: np.random.Generator, colour: bool):
@@ -235,9 +233,9 @@ def models_real() -> dict[str, tuple[float, float, float]]:
         tp = fp = fn = 0
         for f, g in zip(test, gts, strict=True):
             fg = sub.apply(f) > 200
-            tp += np.count_nonzero(fg & g)
-            fp += np.count_nonzero(fg & ~g)
-            fn += np.count_nonzero(~fg & g)
+            tp += int(np.count_nonzero(fg & g))
+            fp += int(np.count_nonzero(fg & ~g))
+            fn += int(np.count_nonzero(~fg & g))
         p, r = tp / max(tp + fp, 1), tp / max(tp + fn, 1)
         out[name] = (p, r, 2 * p * r / max(p + r, 1e-9))
     return out
@@ -247,18 +245,20 @@ def dmode_sim(colour: bool) -> dict[str, tuple[float, float, float]]:
     """A textured floor; noise σ 1.5 (dark) to 4 (bright), a flickering lamp, JPEG coding."""
     rng = np.random.default_rng(1)
     C = 3 if colour else 1
-    tex = rng.normal(0, 1, (60, 80, C)).astype(np.float32)
-    tex = cv2.resize(tex, SIZE, interpolation=cv2.INTER_CUBIC).reshape(480, 640, C)
+    coarse = rng.normal(0, 1, (60, 80, C)).astype(np.float32)
+    tex = cv2.resize(coarse, SIZE, interpolation=cv2.INTER_CUBIC).reshape(480, 640, C)
     base = np.clip(120 + 40 * tex / np.abs(tex).max(), 0, 255)
     base[:, :200] *= 0.5  # a dim part of the room
     sigma = 1.5 + 2.5 * (base / 255.0)
-    frames_ = []
+    frames_: list[np.ndarray] = []
     for i in range(70):
         f = base + rng.normal(0, 1, base.shape) * sigma
         f[40:120, 500:600] += 10 * np.sin(i * 1.3)  # a flickering lamp / monitor
         f = np.clip(np.rint(f), 0, 255).astype(np.uint8).squeeze()
         _ok, buf = cv2.imencode(".jpg", f, [cv2.IMWRITE_JPEG_QUALITY, 85])
-        frames_.append(cv2.imdecode(buf, cv2.IMREAD_COLOR if colour else cv2.IMREAD_GRAYSCALE))
+        decoded = cv2.imdecode(buf, cv2.IMREAD_COLOR if colour else cv2.IMREAD_GRAYSCALE)
+        assert decoded is not None, "OpenCV decodes the JPEG it just encoded"
+        frames_.append(decoded)
     test, gts = _moving(frames_[40:], rng, colour)
     return {d: _eval(frames_[:40], test, gts, d, colour) for d in ("global", "pixel")}
 

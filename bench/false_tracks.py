@@ -78,7 +78,7 @@ def edge_blobs(run: Path, tag: str) -> dict[str, np.ndarray]:
     z.update({k: np.concatenate(v) for k, v in body.items()})
     z["cams"] = np.array(cams)
     z["fusion"] = np.array(json.dumps(dataclasses.asdict(site.fusion)))
-    np.savez(out, **z)
+    np.savez(out, allow_pickle=True, **z)  # the default, named so **z cannot stand for it
     return z
 
 
@@ -90,8 +90,10 @@ class SpyAssociator(Associator):
         self.assoc, self.where = assoc, where
         self.tracker: Tracker | None = None
 
-    def __call__(self, z, marker, mean, vel, cov, lag, belief):
-        a = super().__call__(z, marker, mean, vel, cov, lag, belief)
+    def __call__(self, z: np.ndarray, marker: np.ndarray, mean: np.ndarray, vel: np.ndarray,
+                 cov: np.ndarray, lag: np.ndarray, belief: np.ndarray | None,
+                 zcov: np.ndarray | None = None) -> np.ndarray:
+        a = super().__call__(z, marker, mean, vel, cov, lag, belief, zcov)
         k = self.where.get(id(z))
         if k is not None and self.tracker is not None:
             ids = self.tracker.store.rows.ids[self.tracker.bank.slots()]
@@ -179,9 +181,10 @@ def analyse(run: Path, z: dict[str, np.ndarray], tracks: np.ndarray, assoc: np.n
         ok = (~fp) & (nd[:, 0] == pid)
         ids, cnt = np.unique(tracks[ok, 1], return_counts=True)
         main[pid] = ids[cnt >= 0.1 * cnt.sum()].astype(int).tolist() if cnt.size else []
+    false_tracks: list[dict] = []
     out = {"run": run.name, "mota": round(m["mota"], 3), "fp": int(m["num_false_positives"]),
            "miss": int(m["num_misses"]), "ids": int(np.unique(tracks[:, 1]).size),
-           "false_tracks": []}
+           "false_tracks": false_tracks}
     for tid in np.unique(tracks[fp, 1]).astype(int).tolist():
         rows = fp & (tracks[:, 1] == tid)
         own = tracks[:, 1] == tid
@@ -221,7 +224,7 @@ def analyse(run: Path, z: dict[str, np.ndarray], tracks: np.ndarray, assoc: np.n
             rec["bbox_h_med"] = int(np.median(z["bbox"][mine, 3] - z["bbox"][mine, 1]))
             rec["bbox_w_med"] = int(np.median(z["bbox"][mine, 2] - z["bbox"][mine, 0]))
             rec["t_meas"] = [round(float(bt[mine].min()), 2), round(float(bt[mine].max()), 2)]
-        out["false_tracks"].append(rec)
+        false_tracks.append(rec)
     return out
 
 

@@ -53,12 +53,14 @@ def cache_batches(run: Path) -> Path:
     rows = []
     push = rep.tracker.push
 
-    def spy(camera, seq, t, xy, marker=None, hidden=None):
+    def spy(camera: str, seq: int, t: float, xy: np.ndarray, marker: np.ndarray | None = None,
+            foot_hidden: np.ndarray | None = None, epoch: int = 0, arrival: float | None = None,
+            ground_cov: np.ndarray | None = None) -> bool:
         n = np.asarray(xy).shape[0]
-        hid = np.zeros(n, bool) if hidden is None else np.asarray(hidden, bool)
+        hid = np.zeros(n, bool) if foot_hidden is None else np.asarray(foot_hidden, bool)
         rows.append((camera, seq, t, np.asarray(xy, float).copy(), np.asarray(marker, float).copy(),
                      hid.copy()))
-        return push(camera, seq, t, xy, marker, hidden)
+        return push(camera, seq, t, xy, marker, foot_hidden, epoch, arrival, ground_cov)
 
     rep.tracker.push = spy  # type: ignore[method-assign]
     t0 = time.perf_counter()
@@ -97,7 +99,7 @@ def drive(tracker: Tracker, z, on_cycle, hidden: bool = True, push=None) -> None
         on_cycle(end, tracker.cycle(end))
 
 
-def track(run: Path, tracker: Tracker | None = None, **over) -> np.ndarray:
+def track(run: Path, tracker: Tracker | None = None, **over: object) -> np.ndarray:
     z = np.load(cache_batches(run))
     if tracker is None:
         tracker = Tracker(fusion_params(json.loads(str(z["fusion"])), over))
@@ -111,8 +113,9 @@ def track(run: Path, tracker: Tracker | None = None, **over) -> np.ndarray:
     return np.array(rows, float).reshape(-1, 4)
 
 
-def load_truth(run: Path):
-    rows, vis = [], {}
+def load_truth(run: Path) -> tuple[np.ndarray, dict[tuple[int, int], int]]:
+    rows = []
+    vis: dict[tuple[int, int], int] = {}
     with open(run / "truth.csv") as f:
         for r in csv.DictReader(f):
             rows.append((float(r["t"]), int(r["actor_id"]), float(r["x"]), float(r["y"])))
@@ -157,7 +160,7 @@ def analyse(run: Path, tracks: np.ndarray, label: str = "") -> dict:
     persons = {}
     for pid in np.unique(truth[:, 1]).astype(int):
         sel = truth[truth[:, 1] == pid]
-        ids = []
+        matched: list[int] = []
         for t, _, x, y in sel:
             j = np.searchsorted(tr_t, t)
             best = -1
@@ -169,17 +172,18 @@ def analyse(run: Path, tracks: np.ndarray, label: str = "") -> dict:
                     d = np.hypot(rr[:, 2] - x, rr[:, 3] - y)
                     if d.size and d.min() < 1.0:
                         best = int(rr[np.argmin(d), 1])
-            ids.append(best)
-        ids = np.array(ids)
+            matched.append(best)
+        ids = np.array(matched)
         frames = np.round(sel[:, 0] * fps).astype(int)
         visible = np.array([vis.get((int(f), pid), 0) for f in frames], bool)
         # gaps: runs of -1 between matched frames, and id changes
         breaks = []
-        last_id, last_k = None, None
+        last_id: int | None = None
+        last_k: int | None = None
         for k in range(len(ids)):
             if ids[k] < 0:
                 continue
-            if last_id is not None and ids[k] != last_id:
+            if last_id is not None and last_k is not None and ids[k] != last_id:
                 gap = slice(last_k + 1, k)
                 breaks.append({"t": round(float(sel[last_k, 0]), 2),
                                "gap_s": round((k - last_k - 1) / fps, 2),
@@ -227,7 +231,7 @@ if __name__ == "__main__":
         if a.edge_errors:
             print(json.dumps({"run": run.name, "edge": EDGE, "errors": edge_errors(run)}))
             continue
-        res = analyse(run, track(run, **over), json.loads((run / "run.json").read_text())["label"])
+        res = analyse(run, track(run, None, **over), json.loads((run / "run.json").read_text())["label"])
         if a.brief:
             for p in res["persons"].values():
                 p["breaks"] = len(p["breaks"])

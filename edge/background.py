@@ -258,7 +258,7 @@ class BackgroundModel:
             self._refresh()
         return True
 
-    def _absorbed_planes(self) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+    def _absorbed_planes(self) -> tuple[tuple[np.ndarray, ...], dict[str, np.ndarray]] | None:
         """The model's values where it absorbed something since the first fit (a ghost, a
         stopped object): the strided refit's samples are older than that knowledge."""
         if self._absorbed is None or not self._absorbed.any():
@@ -318,6 +318,7 @@ class BackgroundModel:
         np.subtract(np.add(self._m_off, self._Dk, out=hi), half, out=hi)
 
     def _refresh(self) -> None:
+        assert self.mean is not None and self._lo_off is not None and self._hi_off is not None
         self.lower = cv2.add(self.mean, self._lo_off, dtype=cv2.CV_8U)
         self.upper = cv2.add(self.mean, self._hi_off, dtype=cv2.CV_8U)
         ref = self.mean[self._grid].reshape(-1)
@@ -339,6 +340,7 @@ class BackgroundModel:
     # ------------------------------------------------------------------ per frame
     def in_band(self, frame: np.ndarray) -> np.ndarray:
         """uint8 mask, 255 where every channel lies inside its band (background)."""
+        assert self.lower is not None and self.upper is not None, "the model is trained"
         return in_range_all(frame, self.lower, self.upper)
 
     def foreground(self, frame: np.ndarray) -> np.ndarray:
@@ -405,6 +407,7 @@ class BackgroundModel:
         band restarts there at the image's typical width (N = M = I_b, D the median of D(x)):
         the band learned there belonged to the object that stood there, not to what it
         uncovered (a person's sway widens D where he stood); band upkeep then fits N and M."""
+        assert self.mean is not None
         np.copyto(self.mean, frame, where=where if frame.ndim == 2 else where[..., None])
         self._n_off[where] = 0.0
         self._m_off[where] = 0.0
@@ -428,6 +431,7 @@ class BackgroundModel:
         # colour planes as one (H, W·C) plane, the mask repeated per channel: no temporaries
         # beyond two float planes, the offsets updated in place
         f = frame.reshape(h, w * c).astype(np.float32)
+        assert self.mean is not None
         mean = self.mean.reshape(h, w * c)
         n_off, m_off = self._n_off.reshape(h, w * c), self._m_off.reshape(h, w * c)
         on = bg if c == 1 else cv2.merge([bg] * c).reshape(h, w * c)
@@ -438,8 +442,8 @@ class BackgroundModel:
         cv2.bitwise_and(high, on, dst=high)
         # N: +step·q on background pixels, −step where below; M the mirror image
         cv2.add(n_off, step * q, dst=n_off, mask=on)
-        cv2.subtract(n_off, step, dst=n_off, mask=low)
-        cv2.subtract(m_off, step * q, dst=m_off, mask=on)
+        cv2.subtract(n_off, step, dst=n_off, mask=low)  # type: ignore[call-overload]  # cv2 stub: no scalar src2
+        cv2.subtract(m_off, step * q, dst=m_off, mask=on)  # type: ignore[call-overload]  # cv2 stub: no scalar src2
         cv2.add(m_off, step, dst=m_off, mask=high)
         cv2.min(n_off, 0.0, dst=n_off)
         cv2.max(m_off, 0.0, dst=m_off)
@@ -465,6 +469,7 @@ class BackgroundModel:
             return False
         # how long each pixel has been foreground, sampled at the upkeep frames
         run = self._fg_run
+        assert run is not None and self.mean is not None
         cv2.add(run, p.update_every, dst=run, mask=fg)
         cv2.subtract(run, run, dst=run, mask=bg)
         changed = False
@@ -475,7 +480,7 @@ class BackgroundModel:
         if p.band_step > 0:
             self._track_band(frame, bg)
             changed = True
-        absorb = cv2.compare(run, self.absorb_frames, cv2.CMP_GE)
+        absorb = cv2.compare(run, self.absorb_frames, cv2.CMP_GE)  # type: ignore[call-overload]  # cv2 stub: no scalar src2
         if cv2.countNonZero(absorb):
             self._relearn(frame, absorb > 0)
             cv2.subtract(run, run, dst=run, mask=absorb)

@@ -23,7 +23,7 @@ from darkpath.bus.credentials import camera_identity
 from darkpath.bus.service import Service
 from darkpath.edge.backlog import Backlog
 from darkpath.edge.configure import edge_params
-from darkpath.edge.pipeline import EdgePipeline
+from darkpath.edge.pipeline import BlobArrays, EdgePipeline
 from darkpath.edge.sources import FrameSource, SourceError, open_source
 from darkpath.schemas import keys
 from darkpath.schemas.codec import encode
@@ -59,7 +59,7 @@ class EdgeService(Service):
                              "correct its foot points", "no map in the site file" if site.map is None
                              else f"map {site.map.path} is not on this host")
         self.source: FrameSource | None = None
-        self._latest: tuple[int, float, np.ndarray, np.ndarray | None, object] | None = None
+        self._latest: tuple[int, float, np.ndarray, np.ndarray | None, BlobArrays] | None = None
         self._lock = threading.Lock()
         self._frame_times: deque[float] = deque(maxlen=60)
         self._blob_counts: deque[int] = deque(maxlen=60)
@@ -90,7 +90,7 @@ class EdgeService(Service):
 
     def _work(self) -> None:
         assert self.source is not None and self.stopping is not None
-        size = tuple(self.cam.image_size)
+        size = self.cam.image_size
         seq = 0
         try:
             for frame in self.source:
@@ -166,7 +166,8 @@ class EdgeService(Service):
         if not ok:
             raise ValueError("JPEG encoding failed")
         mask_png = None
-        if str(dict(query.parameters).get("mask", "0")) in ("1", "true") and mask is not None:
+        params = dict(query.parameters)  # type: ignore[call-overload]  # zenoh's stub: Parameters.__iter__ -> list
+        if str(params.get("mask", "0")) in ("1", "true") and mask is not None:
             ok, png = cv2.imencode(".png", mask.astype(np.uint8) * 255 if mask.dtype == bool else mask)
             mask_png = png.tobytes() if ok else None
         reply = EdgeFrame(site=self.site.site, camera=self.camera, seq=seq, t=t, jpeg=jpeg.tobytes(),

@@ -26,7 +26,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, NamedTuple, Protocol
+from typing import Any, Literal, NamedTuple, Protocol, TypeGuard
 
 import cv2
 import numpy as np
@@ -45,7 +45,7 @@ class SourceError(ValueError):
 
 
 class Frame(NamedTuple):
-    index: int
+    index: int  # type: ignore[assignment]  # the frame number; shadows the method tuple.index
     capture_time: float
     image: np.ndarray
 
@@ -77,7 +77,7 @@ class Capture(Protocol):
 Opener = Callable[[Any], Capture]
 
 
-def _good(img: np.ndarray | None, expect_shape: tuple[int, ...] | None) -> bool:
+def _good(img: np.ndarray | None, expect_shape: tuple[int, ...] | None) -> TypeGuard[np.ndarray]:
     if img is None or not isinstance(img, np.ndarray) or img.size == 0 or img.dtype != np.uint8:
         return False
     return expect_shape is None or img.shape == expect_shape

@@ -4,7 +4,9 @@ calibration. Per map (arena, office) and scenario (``speed``: the hider slower a
 ``matched``: overt walkers as slow as the hider), N covert and N overt runs go into one
 tracks CSV (run k's times shifted by k·10000 s, so that each run's guard is only on site in
 its own run; guards ``role=guard``), then the command's covert scores give the ROC AUC;
-single cues' AUC (higher = covert) are printed beside it for reference.
+single cues' AUC (higher = covert) are printed beside it for reference. The tracks CSV writer
+(run_rows, track_rows, write_tracks) and the scoring (score_runs) serve
+bench/held_out_family4.py and bench/real_walkers.py too.
 
     python bench/held_out.py --out /tmp/held --n 10 --seed 0
 """
@@ -17,6 +19,8 @@ import json
 import os
 import subprocess
 import sys
+from collections.abc import Collection, Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,35 +34,94 @@ CUES = ("slow_fraction", "duration_s", "moving_speed", "mean_sentry_proximity",
         "mean_general_visibility", "time_in_view_fraction", "gaze_contingency",
         "sight_contingency", "cover_stop_share", "cover_fraction", "watched_stop_contrast")
 SITES = {"arena": ("arena", 0, 240.0), "office": ("office", 5, 500.0)}
+RUN_SHIFT_S = 10000.0  # run k's times shifted by k·RUN_SHIFT_S: its guard on site in it only
+EVERY = 2  # every second sample of a simulated run: 5 Hz, as the project's tracks
+
+Row = list[object]
 
 
-def write_runs(out: Path, site: str, scenario: str, n: int, seed: int) -> tuple[Path, Path, dict]:
+def _row(t: float, track_id: int, xy: np.ndarray, role: str = "") -> Row:
+    return [f"{t:.2f}", track_id, f"{xy[0]:.3f}", f"{xy[1]:.3f}", role]
+
+
+def run_rows(k: int, t: np.ndarray, guard_id: int, guard: np.ndarray,
+             people: Sequence[tuple[int, np.ndarray]]) -> list[Row]:
+    """Tracks CSV rows of simulated run ``k`` (times ``t`` (N,) s, positions (N, 2) m, NaN
+    where absent): at every EVERY-th sample the guard's row (role guard), then each person's
+    (track id, positions) where present; times shifted by k·RUN_SHIFT_S."""
+    t0 = RUN_SHIFT_S * k
+    rows = []
+    for j in range(0, len(t), EVERY):
+        rows.append(_row(t0 + t[j], guard_id, guard[j], "guard"))
+        rows += [_row(t0 + t[j], pid, xy[j]) for pid, xy in people if np.isfinite(xy[j, 0])]
+    return rows
+
+
+def track_rows(track_id: int, t: np.ndarray, xy: np.ndarray) -> list[Row]:
+    """Tracks CSV rows of one person's track: times ``t`` (N,) s as they are, ``xy`` (N, 2) m."""
+    return [_row(ti, track_id, p) for ti, p in zip(t, xy, strict=True)]
+
+
+def write_tracks(path: Path, rows: Iterable[Row]) -> Path:
+    """The tracks CSV `darkpath score --tracks` reads: t, track_id, x, y, role."""
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", "track_id", "x", "y", "role"])
+        w.writerows(rows)
+    return path
+
+
+@dataclass
+class Scored:
+    """`darkpath score`'s rows, and of those with a covert score: is the track covert, and
+    its score."""
+
+    rows: list[dict]
+    scored: list[dict]
+    covert: np.ndarray
+    score: np.ndarray
+
+    @property
+    def auc(self) -> float:
+        return roc_auc(self.score, self.covert)
+
+    @property
+    def verdicts_right(self) -> float:
+        return float(np.mean([(r["verdict"] == "covert") == yi
+                              for r, yi in zip(self.scored, self.covert, strict=True)]))
+
+
+def score_runs(map_path: Path, tracks: Path, covert_ids: Collection[int]) -> Scored:
+    """`darkpath score --map M.yaml --tracks F.csv` as a new user runs it (no site, no
+    calibration); ``covert_ids`` the covert tracks' ids."""
+    res = subprocess.run([sys.executable, "-m", "darkpath", "score", "--map", str(map_path),
+                          "--tracks", str(tracks)], capture_output=True, text=True,
+                         env=os.environ.copy(), check=True)
+    rows = json.loads(res.stdout)["tracks"]
+    scored = [r for r in rows if r["covert_score"] is not None]
+    return Scored(rows, scored, np.array([int(r["track_id"]) in covert_ids for r in scored]),
+                  np.array([r["covert_score"] for r in scored]))
+
+
+def write_runs(out: Path, site: str, scenario: str, n: int, seed: int
+               ) -> tuple[Path, Path, dict[int, str]]:
     name, site_seed, max_s = SITES[site]
     st = site_by_name(name, site_seed)
     d = out / f"{site}-{scenario}"
     d.mkdir(parents=True, exist_ok=True)
     map_path = save_map(st.grid, d / "map.yaml")
     floor = _Floor(st.grid)
-    labels = {}
-    path = d / "tracks.csv"
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["t", "track_id", "x", "y", "role"])
-        k = 0
-        for i in range(n):
-            for label in ("covert", "overt"):
-                run = simulate_social(st.grid, label, scenario, seed * 1000 + i, max_s, floor)
-                t0 = 10000.0 * k
-                gid, sid = 2 * k + 1, 2 * k + 2
-                every = 2  # 5 Hz, as the project's tracks
-                for j in range(0, len(run.t), every):
-                    w.writerow([f"{t0 + run.t[j]:.2f}", gid, f"{run.guard[j, 0]:.3f}",
-                                f"{run.guard[j, 1]:.3f}", "guard"])
-                    if np.isfinite(run.subject[j, 0]):
-                        w.writerow([f"{t0 + run.t[j]:.2f}", sid, f"{run.subject[j, 0]:.3f}",
-                                    f"{run.subject[j, 1]:.3f}", ""])
-                labels[sid] = label
-                k += 1
+    labels: dict[int, str] = {}
+    rows: list[Row] = []
+    k = 0
+    for i in range(n):
+        for label in ("covert", "overt"):
+            run = simulate_social(st.grid, label, scenario, seed * 1000 + i, max_s, floor)
+            gid, sid = 2 * k + 1, 2 * k + 2
+            rows += run_rows(k, run.t, gid, run.guard, [(sid, run.subject)])
+            labels[sid] = label
+            k += 1
+    path = write_tracks(d / "tracks.csv", rows)
     (d / "labels.json").write_text(json.dumps(labels))
     return map_path, path, labels
 
@@ -79,22 +142,16 @@ def main() -> None:
                 labels = {int(k): v for k, v in json.loads((d / "labels.json").read_text()).items()}
             else:
                 map_path, tracks, labels = write_runs(a.out, site, scenario, a.n, a.seed)
-            res = subprocess.run([sys.executable, "-m", "darkpath", "score", "--map", str(map_path),
-                                  "--tracks", str(tracks)], capture_output=True, text=True,
-                                 env=os.environ.copy(), check=True)
-            rows = json.loads(res.stdout)["tracks"]
-            scored = [r for r in rows if r["covert_score"] is not None]
-            y = np.array([labels[r["track_id"]] == "covert" for r in scored])
-            s = np.array([r["covert_score"] for r in scored])
-            right = np.mean([(r["verdict"] == "covert") == yi for r, yi in zip(scored, y, strict=True)])
+            sc = score_runs(map_path, tracks, {t for t, lab in labels.items() if lab == "covert"})
             cues = []
             for c in CUES:
-                x = np.array([np.nan if r["metrics"].get(c) is None else r["metrics"][c] for r in scored])
+                x = np.array([np.nan if r["metrics"].get(c) is None else r["metrics"][c]
+                              for r in sc.scored])
                 ok = np.isfinite(x)
-                cues.append(f"{c} {roc_auc(x[ok], y[ok]):.2f}")
-            print(f"{site:<6} {scenario:<7} default prior AUC {roc_auc(s, y):.3f}, verdicts right "
-                  f"{right:.2f} ({len(scored)} of {len(rows)} scored) | {', '.join(cues)}",
-                  flush=True)
+                cues.append(f"{c} {roc_auc(x[ok], sc.covert[ok]):.2f}")
+            print(f"{site:<6} {scenario:<7} default prior AUC {sc.auc:.3f}, verdicts right "
+                  f"{sc.verdicts_right:.2f} ({len(sc.scored)} of {len(sc.rows)} scored) | "
+                  f"{', '.join(cues)}", flush=True)
 
 
 if __name__ == "__main__":

@@ -15,15 +15,15 @@ covert scores give the ROC AUC.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
-import os
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.held_out import Row, run_rows, score_runs, write_tracks
 from darkpath.scorer.experiment import roc_auc
 from darkpath.scorer.grid import save_map
 from darkpath.scorer.visibility import sentry_proximity_pairs
@@ -49,43 +49,28 @@ def write_runs(out: Path, site: str, scenario: str, n: int, seed: int
     map_path = save_map(st.grid, d / "map.yaml")
     world = World(st.grid)
     labels: dict[int, dict] = {}
-    path = d / "tracks.csv"
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["t", "track_id", "x", "y", "role"])
-        next_id = 1
-        for k, (i, label) in enumerate((i, lab) for i in range(n) for lab in ("covert", "overt")):
-            run = simulate_patrol_world(st.grid, label, scenario, seed * 1000 + i, max_s, world)
-            t0 = 10000.0 * k
-            people = [run.subject] + [run.companions[:, c] for c in range(run.companions.shape[1])]
-            gid, ids = next_id, list(range(next_id + 1, next_id + 1 + len(people)))
-            next_id += 1 + len(people)
-            for j in range(0, len(run.t), 2):  # 5 Hz, as the project's tracks
-                ts = f"{t0 + run.t[j]:.2f}"
-                w.writerow([ts, gid, f"{run.guard[j, 0]:.3f}", f"{run.guard[j, 1]:.3f}", "guard"])
-                for pid, xy in zip(ids, people, strict=True):
-                    if np.isfinite(xy[j, 0]):
-                        w.writerow([ts, pid, f"{xy[j, 0]:.3f}", f"{xy[j, 1]:.3f}", ""])
-            for c, (pid, xy) in enumerate(zip(ids, people, strict=True)):
-                labels[pid] = {"label": label, "kind": run.kind if c == 0 else "companion",
-                               "run": k, "in_view": _in_view(st.grid, run, xy)}
+    rows: list[Row] = []
+    next_id = 1
+    for k, (i, label) in enumerate((i, lab) for i in range(n) for lab in ("covert", "overt")):
+        run = simulate_patrol_world(st.grid, label, scenario, seed * 1000 + i, max_s, world)
+        people = [run.subject] + [run.companions[:, c] for c in range(run.companions.shape[1])]
+        gid, ids = next_id, list(range(next_id + 1, next_id + 1 + len(people)))
+        next_id += 1 + len(people)
+        rows += run_rows(k, run.t, gid, run.guard, list(zip(ids, people, strict=True)))
+        for c, (pid, xy) in enumerate(zip(ids, people, strict=True)):
+            labels[pid] = {"label": label, "kind": run.kind if c == 0 else "companion",
+                           "run": k, "in_view": _in_view(st.grid, run, xy)}
+    path = write_tracks(d / "tracks.csv", rows)
     (d / "labels.json").write_text(json.dumps(labels, indent=1))
     return map_path, path, labels
 
 
 def score(map_path: Path, tracks: Path, labels: dict[int, dict]) -> str:
-    res = subprocess.run([sys.executable, "-m", "darkpath", "score", "--map", str(map_path),
-                          "--tracks", str(tracks)], capture_output=True, text=True,
-                         env=os.environ.copy(), check=True)
-    rows = json.loads(res.stdout)["tracks"]
-    scored = [r for r in rows if r["covert_score"] is not None]
-    y = np.array([labels[int(r["track_id"])]["label"] == "covert" for r in scored])
-    s = np.array([r["covert_score"] for r in scored])
-    right = np.mean([(r["verdict"] == "covert") == yi for r, yi in zip(scored, y, strict=True)])
-    lone = np.array([labels[int(r["track_id"])]["kind"] != "companion" for r in scored])
-    return (f"default prior AUC {roc_auc(s, y):.3f} (one track per run: "
-            f"{roc_auc(s[lone], y[lone]):.3f}), verdicts right {right:.2f} "
-            f"({len(scored)} of {len(rows)} scored)")
+    sc = score_runs(map_path, tracks, {t for t, v in labels.items() if v["label"] == "covert"})
+    lone = np.array([labels[int(r["track_id"])]["kind"] != "companion" for r in sc.scored])
+    return (f"default prior AUC {sc.auc:.3f} (one track per run: "
+            f"{roc_auc(sc.score[lone], sc.covert[lone]):.3f}), verdicts right "
+            f"{sc.verdicts_right:.2f} ({len(sc.scored)} of {len(sc.rows)} scored)")
 
 
 def main() -> None:

@@ -19,17 +19,16 @@ as bench/held_out.py does (map.yaml, tracks.csv, labels.json), so bench/lofo.py 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
-import os
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt, label
 
-from darkpath.scorer.experiment import roc_auc
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.held_out import RUN_SHIFT_S, Row, run_rows, score_runs, track_rows, write_tracks
 from darkpath.scorer.grid import OccupancyGrid, save_map
 from darkpath.sim.social import _Floor, simulate_social
 
@@ -78,39 +77,23 @@ def write_scene(out: Path, scene: str, runs: int, seed: int, min_s: float, walk_
     rng = np.random.default_rng(seed)
     sims = [simulate_social(grid, "covert", "matched", seed * 1000 + i, max_s, floor)
             for i in range(runs)]
-    labels = {}
-    path = d / "tracks.csv"
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["t", "track_id", "x", "y", "role"])
-        next_id = 1
-        for k, run in enumerate(sims):
-            t0 = 10000.0 * k
-            for j in range(0, len(run.t), 2):  # 5 Hz, as the project's tracks
-                w.writerow([f"{t0 + run.t[j]:.2f}", next_id, f"{run.guard[j, 0]:.3f}",
-                            f"{run.guard[j, 1]:.3f}", "guard"])
-                if np.isfinite(run.subject[j, 0]):
-                    w.writerow([f"{t0 + run.t[j]:.2f}", next_id + 1, f"{run.subject[j, 0]:.3f}",
-                                f"{run.subject[j, 1]:.3f}", ""])
-            labels[next_id + 1] = "covert"
-            next_id += 2
-        for j, (tw, xy) in enumerate(walkers.values()):
-            k = j % runs
-            span = sims[k].t[-1] - (tw[-1] - tw[0]) - 2.0
-            start = 10000.0 * k + 2.0 + rng.uniform(0.0, max(span - 2.0, 0.0))
-            for ti, (x, y) in zip(tw - tw[0] + start, xy, strict=True):
-                w.writerow([f"{ti:.2f}", next_id, f"{x:.3f}", f"{y:.3f}", ""])
-            labels[next_id] = "overt"
-            next_id += 1
+    labels: dict[int, str] = {}
+    rows: list[Row] = []
+    next_id = 1
+    for k, run in enumerate(sims):
+        rows += run_rows(k, run.t, next_id, run.guard, [(next_id + 1, run.subject)])
+        labels[next_id + 1] = "covert"
+        next_id += 2
+    for j, (tw, xy) in enumerate(walkers.values()):
+        k = j % runs
+        span = sims[k].t[-1] - (tw[-1] - tw[0]) - 2.0
+        start = RUN_SHIFT_S * k + 2.0 + rng.uniform(0.0, max(span - 2.0, 0.0))
+        rows += track_rows(next_id, tw - tw[0] + start, xy)
+        labels[next_id] = "overt"
+        next_id += 1
+    path = write_tracks(d / "tracks.csv", rows)
     (d / "labels.json").write_text(json.dumps(labels))
     return map_path, path, labels
-
-
-def score(map_path: Path, tracks: Path) -> list[dict]:
-    res = subprocess.run([sys.executable, "-m", "darkpath", "score", "--map", str(map_path),
-                          "--tracks", str(tracks)], capture_output=True, text=True,
-                         env=os.environ.copy(), check=True)
-    return json.loads(res.stdout)["tracks"]
 
 
 def main() -> None:
@@ -128,11 +111,10 @@ def main() -> None:
     for scene in a.scenes.split(","):
         map_path, tracks, labels = write_scene(a.out, scene, a.runs, a.seed, a.min_s, a.walk_m,
                                                a.max_s)
-        rows = [r for r in score(map_path, tracks) if r["covert_score"] is not None]
-        y = np.array([labels[r["track_id"]] == "covert" for r in rows])
-        s = np.array([r["covert_score"] for r in rows])
-        alarm = np.array([r["verdict"] == "covert" for r in rows])
-        print(f"{scene:<9} default prior AUC {roc_auc(s, y):.3f}; false alarms on real walkers "
+        sc = score_runs(map_path, tracks, {t for t, lab in labels.items() if lab == "covert"})
+        y = sc.covert
+        alarm = np.array([r["verdict"] == "covert" for r in sc.scored])
+        print(f"{scene:<9} default prior AUC {sc.auc:.3f}; false alarms on real walkers "
               f"{alarm[~y].mean():.3f} ({alarm[~y].sum()} of {(~y).sum()}), hiders caught "
               f"{alarm[y].mean():.2f} ({alarm[y].sum()} of {y.sum()})", flush=True)
 

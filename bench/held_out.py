@@ -5,7 +5,7 @@ calibration. Per map (arena, office) and scenario (``speed``: the hider slower a
 tracks CSV (run k's times shifted by k·10000 s, so that each run's guard is only on site in
 its own run; guards ``role=guard``), then the command's covert scores give the ROC AUC;
 single cues' AUC (higher = covert) are printed beside it for reference. The tracks CSV writer
-(run_rows, track_rows, write_tracks) and the scoring (score_runs) serve
+(run_rows, track_rows, write_tracks, save_scene) and the scoring (score_runs) serve
 bench/held_out_family4.py and bench/real_walkers.py too.
 
     python bench/held_out.py --out /tmp/held --n 10 --seed 0
@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from darkpath.scorer.experiment import roc_auc
-from darkpath.scorer.grid import save_map
+from darkpath.scorer.grid import OccupancyGrid, save_map
 from darkpath.sim.sites import site_by_name
 from darkpath.sim.social import SCENARIOS, _Floor, simulate_social
 
@@ -71,6 +71,17 @@ def write_tracks(path: Path, rows: Iterable[Row]) -> Path:
     return path
 
 
+def save_scene(d: Path, grid: OccupancyGrid, rows: Iterable[Row], labels: dict,
+               indent: int | None = None) -> tuple[Path, Path]:
+    """A scene folder as `darkpath score` and bench/lofo.py read it: map.yaml / map.pgm,
+    tracks.csv and labels.json (track id -> label); the map's and the tracks' paths."""
+    d.mkdir(parents=True, exist_ok=True)
+    map_path = save_map(grid, d / "map.yaml")
+    path = write_tracks(d / "tracks.csv", rows)
+    (d / "labels.json").write_text(json.dumps(labels, indent=indent))
+    return map_path, path
+
+
 @dataclass
 class Scored:
     """`darkpath score`'s rows, and of those with a covert score: is the track covert, and
@@ -107,9 +118,6 @@ def write_runs(out: Path, site: str, scenario: str, n: int, seed: int
                ) -> tuple[Path, Path, dict[int, str]]:
     name, site_seed, max_s = SITES[site]
     st = site_by_name(name, site_seed)
-    d = out / f"{site}-{scenario}"
-    d.mkdir(parents=True, exist_ok=True)
-    map_path = save_map(st.grid, d / "map.yaml")
     floor = _Floor(st.grid)
     labels: dict[int, str] = {}
     rows: list[Row] = []
@@ -121,8 +129,7 @@ def write_runs(out: Path, site: str, scenario: str, n: int, seed: int
             rows += run_rows(k, run.t, gid, run.guard, [(sid, run.subject)])
             labels[sid] = label
             k += 1
-    path = write_tracks(d / "tracks.csv", rows)
-    (d / "labels.json").write_text(json.dumps(labels))
+    map_path, path = save_scene(out / f"{site}-{scenario}", st.grid, rows, labels)
     return map_path, path, labels
 
 

@@ -15,7 +15,6 @@ covert scores give the ROC AUC.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -23,14 +22,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.held_out import Row, run_rows, score_runs, write_tracks
+from bench.held_out import SITES, Row, run_rows, save_scene, score_runs
 from darkpath.scorer.experiment import roc_auc
-from darkpath.scorer.grid import save_map
 from darkpath.scorer.visibility import sentry_proximity_pairs
 from darkpath.sim.patrol_world import FOV, SCENARIOS, World, simulate_patrol_world
 from darkpath.sim.sites import site_by_name
-
-SITES = {"arena": ("arena", 0, 240.0), "office": ("office", 5, 500.0)}
 
 
 def _in_view(grid, run, xy: np.ndarray) -> float:
@@ -44,9 +40,6 @@ def write_runs(out: Path, site: str, scenario: str, n: int, seed: int
     """Writes <out>/<site>-<scenario>/{map.yaml, map.pgm, tracks.csv, labels.json}."""
     name, site_seed, max_s = SITES[site]
     st = site_by_name(name, site_seed)
-    d = out / f"{site}-{scenario}"
-    d.mkdir(parents=True, exist_ok=True)
-    map_path = save_map(st.grid, d / "map.yaml")
     world = World(st.grid)
     labels: dict[int, dict] = {}
     rows: list[Row] = []
@@ -60,8 +53,7 @@ def write_runs(out: Path, site: str, scenario: str, n: int, seed: int
         for c, (pid, xy) in enumerate(zip(ids, people, strict=True)):
             labels[pid] = {"label": label, "kind": run.kind if c == 0 else "companion",
                            "run": k, "in_view": _in_view(st.grid, run, xy)}
-    path = write_tracks(d / "tracks.csv", rows)
-    (d / "labels.json").write_text(json.dumps(labels, indent=1))
+    map_path, path = save_scene(out / f"{site}-{scenario}", st.grid, rows, labels, indent=1)
     return map_path, path, labels
 
 

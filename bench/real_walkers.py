@@ -19,7 +19,6 @@ as bench/held_out.py does (map.yaml, tracks.csv, labels.json), so bench/lofo.py 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -28,8 +27,8 @@ from scipy.ndimage import distance_transform_edt, label
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.held_out import RUN_SHIFT_S, Row, run_rows, score_runs, track_rows, write_tracks
-from darkpath.scorer.grid import OccupancyGrid, save_map
+from bench.held_out import RUN_SHIFT_S, Row, run_rows, save_scene, score_runs, track_rows
+from darkpath.scorer.grid import OccupancyGrid
 from darkpath.sim.social import _Floor, simulate_social
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "eth_ucy"
@@ -70,9 +69,6 @@ def write_scene(out: Path, scene: str, runs: int, seed: int, min_s: float, walk_
                 max_s: float) -> tuple[Path, Path, dict]:
     walkers = {k: v for k, v in read_walkers(scene).items() if v[0][-1] - v[0][0] >= min_s}
     grid = walked_floor(walkers, walk_m)
-    d = out / scene
-    d.mkdir(parents=True, exist_ok=True)
-    map_path = save_map(grid, d / "map.yaml")
     floor = _Floor(grid)
     rng = np.random.default_rng(seed)
     sims = [simulate_social(grid, "covert", "matched", seed * 1000 + i, max_s, floor)
@@ -91,8 +87,7 @@ def write_scene(out: Path, scene: str, runs: int, seed: int, min_s: float, walk_
         rows += track_rows(next_id, tw - tw[0] + start, xy)
         labels[next_id] = "overt"
         next_id += 1
-    path = write_tracks(d / "tracks.csv", rows)
-    (d / "labels.json").write_text(json.dumps(labels))
+    map_path, path = save_scene(out / scene, grid, rows, labels)
     return map_path, path, labels
 
 

@@ -37,6 +37,7 @@ the centroid stands for the vertical, the foot pixel is that column at the box b
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -81,6 +82,18 @@ class CameraGeometry:
                    scale=float(lam))
 
 
+# row + 1 of each row: the lowest pixel of a column is the largest of these over its pixels
+_ROW_NUMBERS = np.arange(1, 65536, dtype=np.uint16)[:, None]
+
+
+def _lowest(on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The occupied columns of a bool (h, w) mask (h < 65536) and the row of the lowest
+    foreground pixel of each, int64."""
+    low = cv2.reduce(np.multiply(on, _ROW_NUMBERS[:on.shape[0]]), 0, cv2.REDUCE_MAX)[0]
+    occ = np.flatnonzero(low)
+    return occ, low[occ].astype(np.int64) - 1
+
+
 def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Centroids (B, 2) and lower envelopes: the lowest foreground pixel of each occupied column
@@ -93,20 +106,18 @@ def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]
     cols_out, rows_out, n = [], [], 0
     for i, (m, (x0, y0)) in enumerate(zip(masks, np.asarray(bbox, np.int64)[:, :2].tolist(),
                                                    strict=True)):
-        h, w = m.shape
-        on = m > 0
-        # per column and per row counts (cv2 sums 0/1 bytes much faster than numpy sums bools)
-        cols = cv2.reduce(on.view(np.uint8), 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[0]
-        rows = cv2.reduce(on.view(np.uint8), 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
-        tot = float(cv2.countNonZero(m))
-        cen[i, 0] = float(x0) + float(cols @ np.arange(w)) / tot
-        cen[i, 1] = float(y0) + float(rows @ np.arange(h)) / tot
-        occ = np.flatnonzero(cols)
+        # a binary image's moments are integer sums (exact in float64): the pixel count and
+        # the sums of the columns and rows of its pixels
+        mo = cv2.moments(m, True)
+        tot = mo["m00"]
+        cen[i, 0] = float(x0) + mo["m10"] / tot
+        cen[i, 1] = float(y0) + mo["m01"] / tot
+        occ, low = _lowest(m > 0)
         starts[i] = n
         counts[i] = occ.size
         n += occ.size
         cols_out.append(occ + x0)
-        rows_out.append((h - 1 + y0) - on[::-1].argmax(axis=0)[occ])
+        rows_out.append(low + y0)
     if not cols_out:
         return cen, np.zeros(0, np.int64), np.zeros(0, np.int64), starts, counts
     return cen, np.concatenate(cols_out), np.concatenate(rows_out), starts, counts
@@ -151,20 +162,18 @@ def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndar
         kept = keep[:k].nonzero()[0]
         if kept.size == 0:
             continue
-        # upside down (the lowest row first), contiguous
         if kept.size == k - 1:  # every part touches the blob: they are the foreground
-            on = cv2.flip(win, 0) > 0
+            on = win > 0
         elif kept.size == 1:
-            on = cv2.flip(lab, 0) == kept[0]
+            on = lab == kept[0]
         else:
-            on = (cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256 else keep[lab])[::-1] > 0
-        low = on.argmax(axis=0)  # the lowest kept pixel of each column (0 in empty ones)
-        occ = on[low, np.arange(on.shape[1])].nonzero()[0]
+            on = (cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256 else keep[lab]) > 0
+        occ, low = _lowest(on)
         blobs.append(i)
         starts.append(n)
         n += occ.size
         cols_out.append(occ + cx0)
-        rows_out.append((on.shape[0] - 1 + cy0) - low[occ])
+        rows_out.append(low + cy0)
     if not cols_out:
         none = np.zeros(0, np.int64)
         return none, none, none, none
@@ -189,7 +198,6 @@ class FootResult:
 
 # how far nearer than a blob's near edge the floor is tested for being seen (metres)
 HIDDEN_PROBE_M = (0.05, 0.15)
-_PROBES = np.asarray(HIDDEN_PROBE_M)
 
 
 class FootLocator:
@@ -312,29 +320,44 @@ class FootLocator:
         # index of each blob's nearest envelope point (the last one on ties)
         on_near = r_env == np.repeat(near, counts)
         i_near = np.maximum.reduceat(np.where(on_near, np.arange(len(r_env)), -1), starts)
-        az = np.sqrt(np.add.reduce(gc * gc, axis=1, keepdims=True))  # np.linalg.norm's sum
-        # a centroid mapped behind the camera (taller than the camera) gives no azimuth: use
-        # the nearest envelope point's
-        bad = ~np.isfinite(az[:, 0]) | (az[:, 0] < 1e-9) | (np.einsum(
-            "ij,ij->i", gc, ge[i_near]) <= 0)
-        unit = np.where(bad[:, None], ge[i_near] / np.maximum(near[:, None], 1e-12),
-                        gc / np.where(az > 0, az, 1.0))
-        edge = geo.nadir + near[:, None] * unit
+        # the rest is a few numbers per blob: plain floats (the same operations, in the same
+        # order, as numpy's on (B,) arrays, which cost more in calls than in arithmetic)
+        nx, ny = geo.nadir.tolist()
+        hd = p.half_depth_m
+        near_l = near.tolist()
+        units, edges, r_centres = [], [], []
+        for (cx, cy), (ex, ey), r in zip(gc.tolist(), ge[i_near].tolist(), near_l, strict=True):
+            az = math.sqrt(cx * cx + cy * cy)
+            # a centroid mapped behind the camera (taller than the camera) gives no azimuth:
+            # use the nearest envelope point's
+            if not math.isfinite(az) or az < 1e-9 or cx * ex + cy * ey <= 0:
+                d = max(r, 1e-12)
+                ux, uy = ex / d, ey / d
+            else:
+                ux, uy = cx / az, cy / az
+            units.append((ux, uy))
+            edges.append((nx + r * ux, ny + r * uy))
+            r_centres.append(r + hd)
         hidden = np.zeros(B, dtype=bool)
-        r_centre = near + self.params.half_depth_m
         occ = self.occluders
         if occ is not None:
-            r_probe = np.maximum(near[None, :] - _PROBES[:, None], 0.0)  # (probes, B)
-            probes = (geo.nadir + r_probe[..., None] * unit[None]).reshape(-1, 2)
+            # (probes, B): each probe range for every blob, the first probe's first
+            probes = np.array([(nx + rp * ux, ny + rp * uy) for d in HIDDEN_PROBE_M
+                               for rp, (ux, uy) in zip((max(r - d, 0.0) for r in near_l), units,
+                                                       strict=True)]).reshape(-1, 2)
             unseen = occ.unseen(probes, geo.nadir, geo.height)
             hidden = np.asarray(unseen.reshape(len(HIDDEN_PROBE_M), B).any(axis=0))
             if hidden.any():
+                unit = np.array(units)
                 start = occ.hidden_span(geo.nadir, unit[hidden], near[hidden], geo.height)
-                f = self.params.hidden_fraction
-                r_centre[hidden] = (1 - f) * start + f * near[hidden] + self.params.half_depth_m
-        ground = geo.nadir + r_centre[:, None] * unit
+                f = p.hidden_fraction
+                for i, s in zip(np.flatnonzero(hidden).tolist(),
+                                ((1 - f) * start + f * near[hidden]).tolist(), strict=True):
+                    r_centres[i] = s + hd
+        ground = np.array([(nx + rc * ux, ny + rc * uy)
+                           for rc, (ux, uy) in zip(r_centres, units, strict=True)]).reshape(-1, 2)
         assert self._Hinv is not None  # set with H, which a geometry needs
-        foot = image_to_ground(self._Hinv, edge)
+        foot = image_to_ground(self._Hinv, np.array(edges).reshape(-1, 2))
         if self.intrinsics is not None:
             foot = distort_points(foot, self.intrinsics)
         return foot, ground, hidden

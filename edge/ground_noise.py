@@ -18,6 +18,8 @@ The tracker uses R in its gate and in eq. 20 in place of σ_m² I (fusion/associ
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from darkpath.edge.calibration import CameraIntrinsics, undistort_points
@@ -30,21 +32,23 @@ from darkpath.schemas.config import FootConfig
 MAX_SD_M = 10.0
 
 
-def _jacobian_terms(H: np.ndarray, pixels_undistorted: np.ndarray) -> tuple[np.ndarray, ...]:
-    """J's entries (B,) each: ∂x/∂u, ∂x/∂v, ∂y/∂u, ∂y/∂v of (x, y) = H(u, v)."""
-    u, v = pixels_undistorted[:, 0], pixels_undistorted[:, 1]
-    w = H[2, 0] * u + H[2, 1] * v + H[2, 2]
-    x = (H[0, 0] * u + H[0, 1] * v + H[0, 2]) / w
-    y = (H[1, 0] * u + H[1, 1] * v + H[1, 2]) / w
-    return ((H[0, 0] - x * H[2, 0]) / w, (H[0, 1] - x * H[2, 1]) / w,
-            (H[1, 0] - y * H[2, 0]) / w, (H[1, 1] - y * H[2, 1]) / w)
+def _jacobian_row(H: np.ndarray, u: float, v: float) -> tuple[float, float, float, float]:
+    """J's entries ∂x/∂u, ∂x/∂v, ∂y/∂u, ∂y/∂v of (x, y) = H(u, v) at one undistorted pixel,
+    NaN where the pixel is on the horizon (w = 0)."""
+    (h00, h01, h02), (h10, h11, h12), (h20, h21, h22) = H.tolist()
+    w = h20 * u + h21 * v + h22
+    if w == 0.0:
+        return (math.nan,) * 4
+    x = (h00 * u + h01 * v + h02) / w
+    y = (h10 * u + h11 * v + h12) / w
+    return (h00 - x * h20) / w, (h01 - x * h21) / w, (h10 - y * h20) / w, (h11 - y * h21) / w
 
 
 def homography_jacobian(H: np.ndarray, pixels_undistorted: np.ndarray) -> np.ndarray:
     """(B, 2, 2) Jacobians ∂(x, y)/∂(u, v) of the ground point (x, y) = H(u, v) at each pixel."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xu, xv, yu, yv = _jacobian_terms(H, pixels_undistorted)
-    return np.stack([np.stack([xu, xv], -1), np.stack([yu, yv], -1)], 1)
+    return np.array([_jacobian_row(H, u, v) for u, v in
+                     np.asarray(pixels_undistorted, np.float64).reshape(-1, 2).tolist()]
+                    ).reshape(-1, 2, 2)
 
 
 def ground_covariance(H: np.ndarray, pixels_undistorted: np.ndarray, person_px: np.ndarray,
@@ -54,33 +58,41 @@ def ground_covariance(H: np.ndarray, pixels_undistorted: np.ndarray, person_px: 
     person's pixel height ``person_px`` (B,) at each and whether its feet are hidden (B,), by
     the module docstring's rule. The image part is capped at MAX_SD_M (its shape kept) and is
     MAX_SD_M² I where it cannot be computed (no person height, a point on the horizon)."""
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        xu, xv, yu, yv = _jacobian_terms(H, pixels_undistorted)
-        e = np.abs(np.asarray(person_px, dtype=np.float64))
-        su2 = (noise_ratio * e) ** 2
-        sv2 = np.where(np.asarray(hidden, bool), hidden_noise_ratio**2, noise_ratio**2) * e * e
+    big = MAX_SD_M**2
+    f2 = floor_m**2
+    s_seen, s_hidden = noise_ratio**2, hidden_noise_ratio**2
+    out = []
+    # a few blobs a frame: plain floats
+    for (u, v), e, hid in zip(np.asarray(pixels_undistorted, np.float64).reshape(-1, 2).tolist(),
+                              np.asarray(person_px, np.float64).tolist(),
+                              np.asarray(hidden, bool).tolist(), strict=True):
+        xu, xv, yu, yv = _jacobian_row(H, u, v)
+        e = abs(e)
+        su = noise_ratio * e
+        su2 = su * su
+        sv2 = (s_hidden if hid else s_seen) * e * e
         a = su2 * xu * xu + sv2 * xv * xv  # J diag(su², sv²) Jᵀ
         b = su2 * xu * yu + sv2 * xv * yv
         c = su2 * yu * yu + sv2 * yv * yv
-        bad = ~(np.isfinite(a) & np.isfinite(b) & np.isfinite(c))
-        top = 0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b)
-        k = np.minimum(1.0, MAX_SD_M**2 / np.maximum(top, 1e-300))
-    big = MAX_SD_M**2
-    f2 = floor_m**2
-    R = np.empty((a.shape[0], 2, 2))
-    R[:, 0, 0] = np.where(bad, big, k * a) + f2
-    R[:, 1, 1] = np.where(bad, big, k * c) + f2
-    R[:, 0, 1] = R[:, 1, 0] = np.where(bad, 0.0, k * b)
-    return R
+        if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+            out.append((big + f2, 0.0, 0.0, big + f2))
+            continue
+        d = a - c
+        top = 0.5 * (a + c) + math.sqrt(0.25 * (d * d) + b * b)
+        k = min(1.0, big / max(top, 1e-300))
+        out.append((k * a + f2, k * b, k * b, k * c + f2))
+    return np.array(out, np.float64).reshape(-1, 2, 2)
 
 
 def blob_covariance(foot: FootConfig, geometry: CameraGeometry, H: np.ndarray,
                     H_inv: np.ndarray, intrinsics: CameraIntrinsics | None, foot_px: np.ndarray,
-                    ground: np.ndarray, hidden: np.ndarray) -> np.ndarray:
+                    ground: np.ndarray, hidden: np.ndarray,
+                    undistorted: np.ndarray | None = None) -> np.ndarray:
     """(B, 2, 2) ground covariances of one frame's blobs (raw foot pixels ``foot_px``, their
     ground points, hidden flags) with the ``foot`` section's ratios and floor. The person's
-    height is taken in undistorted pixels, those H maps."""
-    und = undistort_points(foot_px, intrinsics)
+    height is taken in undistorted pixels, those H maps (``undistorted``: ``foot_px``
+    undistorted, when the caller has them)."""
+    und = undistort_points(foot_px, intrinsics) if undistorted is None else undistorted
     e = person_pixel_height(geometry, H, None, und, ground, foot.person_height_m, H_inv)
     return ground_covariance(H, und, e, hidden, foot.noise_ratio, foot.hidden_noise_ratio,
                              foot.noise_floor_m)

@@ -287,7 +287,7 @@ class EdgePipeline:
             blobs, located, _ = self._split_stacked(blobs, located, fg, rows, e)
             flags = np.concatenate([flags, np.full(len(blobs) - n0, FLAG_STACKED, np.uint8)])
         foot, ground, hidden = located.foot_px, located.ground, located.hidden
-        area_m2 = self.ground_area(foot, blobs.area_px)
+        area_m2, foot_und = self._ground_area(foot, blobs.area_px)
         keep = None
         if self.params.homography is not None and self.params.blobs.min_area_m2 > 0:
             keep = area_m2 >= self.params.blobs.min_area_m2
@@ -298,6 +298,7 @@ class EdgePipeline:
         if keep is not None and not keep.all():
             bbox, area_px, foot = bbox[keep], area_px[keep], foot[keep]
             ground, area_m2, hidden, flags = ground[keep], area_m2[keep], hidden[keep], flags[keep]
+            foot_und = None if foot_und is None else foot_und[keep]
             masks = [m for m, k in zip(masks, keep, strict=True) if k]
         if colour_in and len(masks):
             fraction = marker_scores(frame, bbox, masks, self.params.marker)
@@ -308,7 +309,7 @@ class EdgePipeline:
         cov, H, geo = None, self.params.homography, self.locator.geometry
         if geo is not None and H is not None and self._H_inv is not None and self.params.foot.noise_ratio:
             cov = blob_covariance(self.params.foot, geo, H, self._H_inv, self.params.intrinsics,
-                                  foot, ground, hidden)
+                                  foot, ground, hidden, foot_und)
         t6 = time.perf_counter()
         tm["marker"] = t6 - t5
         tm["total"] = t6 - t0
@@ -443,11 +444,17 @@ class EdgePipeline:
         The ground area of a pixel is |det J| of raw pixel → undistorted → ground at the foot,
         by finite differences over one pixel (undistortion included).
         """
+        return self._ground_area(foot_px, area_px)[0]
+
+    def _ground_area(self, foot_px: np.ndarray, area_px: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray | None]:
+        """``ground_area`` and the foot pixels undistorted (None without H)."""
         B = foot_px.shape[0]
         H = self.params.homography
         if H is None or B == 0:
-            return np.full(B, np.nan)
+            return np.full(B, np.nan), None
         pts = np.concatenate([foot_px, foot_px + _DU, foot_px + _DV])
-        g = image_to_ground(H, undistort_points(pts, self.params.intrinsics))
+        und = undistort_points(pts, self.params.intrinsics)
+        g = image_to_ground(H, und)
         gu, gv = g[B:2 * B] - g[:B], g[2 * B:] - g[:B]
-        return area_px * np.abs(gu[:, 0] * gv[:, 1] - gu[:, 1] * gv[:, 0])
+        return area_px * np.abs(gu[:, 0] * gv[:, 1] - gu[:, 1] * gv[:, 0]), und[:B]

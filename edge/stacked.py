@@ -21,6 +21,8 @@ known error, see bench/merged_blobs.py). An upper part that lands within
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -57,17 +59,18 @@ def person_pixel_width(geometry: CameraGeometry, H_inv: np.ndarray,
     image length of a ``width_m`` segment across the line of sight, at the feet and at the
     shoulders (3/4 of ``height_m``), whichever is longer (a camera above sees the shoulders
     nearer than the feet)."""
-    away = ground - geometry.nadir
-    n = np.sqrt(np.add.reduce(away * away, axis=1, keepdims=True))  # np.linalg.norm's sum
-    across = np.empty_like(away)
-    np.negative(away[:, 1], out=across[:, 0])
-    across[:, 1] = away[:, 0]
-    across /= np.where(n > 0, n, 1.0)
-    half = 0.5 * width_m * across
-    ends = np.concatenate([ground - half, ground + half])
-    g = np.ones((ends.shape[0], 3))
-    g[:, :2] = ends
-    base = geometry.scale * (g @ H_inv.T)
+    nx, ny = geometry.nadir.tolist()
+    hw = 0.5 * width_m
+    lo, hi = [], []
+    # a few blobs a frame: the segment's ends in plain floats
+    for gx, gy in np.asarray(ground, np.float64).reshape(-1, 2).tolist():
+        ax, ay = gx - nx, gy - ny
+        n = math.sqrt(ax * ax + ay * ay)
+        d = n if n > 0 else 1.0
+        hx, hy = hw * (-ay / d), hw * (ax / d)  # half the width, across the line of sight
+        lo.append((gx - hx, gy - hy, 1.0))
+        hi.append((gx + hx, gy + hy, 1.0))
+    base = geometry.scale * (np.array(lo + hi, np.float64).reshape(-1, 3) @ H_inv.T)
     B = ground.shape[0]
     # the ends at the feet and at the shoulders, distorted in one call
     x = np.concatenate([base + h * geometry.vertical_vp[None, :] for h in (0.0, 0.75 * height_m)])

@@ -82,18 +82,6 @@ class CameraGeometry:
                    scale=float(lam))
 
 
-# row + 1 of each row: the lowest pixel of a column is the largest of these over its pixels
-_ROW_NUMBERS = np.arange(1, 65536, dtype=np.uint16)[:, None]
-
-
-def _lowest(on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The occupied columns of a bool (h, w) mask (h < 65536) and the row of the lowest
-    foreground pixel of each, int64."""
-    low = cv2.reduce(np.multiply(on, _ROW_NUMBERS[:on.shape[0]]), 0, cv2.REDUCE_MAX)[0]
-    occ = np.flatnonzero(low)
-    return occ, low[occ].astype(np.int64) - 1
-
-
 def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Centroids (B, 2) and lower envelopes: the lowest foreground pixel of each occupied column
@@ -106,18 +94,20 @@ def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]
     cols_out, rows_out, n = [], [], 0
     for i, (m, (x0, y0)) in enumerate(zip(masks, np.asarray(bbox, np.int64)[:, :2].tolist(),
                                                    strict=True)):
-        # a binary image's moments are integer sums (exact in float64): the pixel count and
-        # the sums of the columns and rows of its pixels
-        mo = cv2.moments(m, True)
-        tot = mo["m00"]
-        cen[i, 0] = float(x0) + mo["m10"] / tot
-        cen[i, 1] = float(y0) + mo["m01"] / tot
-        occ, low = _lowest(m > 0)
+        h, w = m.shape
+        on = m > 0
+        # per column and per row counts (cv2 sums 0/1 bytes much faster than numpy sums bools)
+        cols = cv2.reduce(on.view(np.uint8), 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[0]
+        rows = cv2.reduce(on.view(np.uint8), 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
+        tot = float(cv2.countNonZero(m))
+        cen[i, 0] = float(x0) + float(cols @ np.arange(w)) / tot
+        cen[i, 1] = float(y0) + float(rows @ np.arange(h)) / tot
+        occ = np.flatnonzero(cols)
         starts[i] = n
         counts[i] = occ.size
         n += occ.size
         cols_out.append(occ + x0)
-        rows_out.append(low + y0)
+        rows_out.append((h - 1 + y0) - on[::-1].argmax(axis=0)[occ])
     if not cols_out:
         return cen, np.zeros(0, np.int64), np.zeros(0, np.int64), starts, counts
     return cen, np.concatenate(cols_out), np.concatenate(rows_out), starts, counts
@@ -162,18 +152,20 @@ def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndar
         kept = keep[:k].nonzero()[0]
         if kept.size == 0:
             continue
+        # upside down (the lowest row first), contiguous
         if kept.size == k - 1:  # every part touches the blob: they are the foreground
-            on = win > 0
+            on = cv2.flip(win, 0) > 0
         elif kept.size == 1:
-            on = lab == kept[0]
+            on = cv2.flip(lab, 0) == kept[0]
         else:
-            on = (cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256 else keep[lab]) > 0
-        occ, low = _lowest(on)
+            on = (cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256 else keep[lab])[::-1] > 0
+        low = on.argmax(axis=0)  # the lowest kept pixel of each column (0 in empty ones)
+        occ = on[low, np.arange(on.shape[1])].nonzero()[0]
         blobs.append(i)
         starts.append(n)
         n += occ.size
         cols_out.append(occ + cx0)
-        rows_out.append(low + cy0)
+        rows_out.append((on.shape[0] - 1 + cy0) - low[occ])
     if not cols_out:
         none = np.zeros(0, np.int64)
         return none, none, none, none

@@ -54,6 +54,7 @@ from darkpath.edge.occluders import Occluders
 from darkpath.schemas.config import FootConfig
 
 _K3 = np.ones((3, 3), np.uint8)
+_CW = cv2.ROTATE_90_CLOCKWISE
 
 
 @dataclass(frozen=True)
@@ -152,20 +153,21 @@ def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndar
         kept = keep[:k].nonzero()[0]
         if kept.size == 0:
             continue
-        # upside down (the lowest row first), contiguous
+        # turned clockwise: each column a row, the lowest pixel first
         if kept.size == k - 1:  # every part touches the blob: they are the foreground
-            on = cv2.flip(win, 0) > 0
+            on = cv2.rotate(win, _CW) > 0
         elif kept.size == 1:
-            on = cv2.flip(lab, 0) == kept[0]
+            on = cv2.rotate(lab, _CW) == kept[0]
         else:
-            on = (cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256 else keep[lab])[::-1] > 0
-        low = on.argmax(axis=0)  # the lowest kept pixel of each column (0 in empty ones)
-        occ = on[low, np.arange(on.shape[1])].nonzero()[0]
+            on = cv2.rotate(cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256
+                            else keep[lab], _CW) > 0
+        low = on.argmax(axis=1)  # the lowest kept pixel of each column (0 in empty ones)
+        occ = on[np.arange(on.shape[0]), low].nonzero()[0]
         blobs.append(i)
         starts.append(n)
         n += occ.size
         cols_out.append(occ + cx0)
-        rows_out.append((on.shape[0] - 1 + cy0) - low[occ])
+        rows_out.append((on.shape[1] - 1 + cy0) - low[occ])
     if not cols_out:
         none = np.zeros(0, np.int64)
         return none, none, none, none

@@ -177,8 +177,9 @@ def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndar
 
 def box_bottom_centres(bbox: np.ndarray) -> np.ndarray:
     """Bottom centre of each box (B, 2) float64, in continuous pixel coordinates."""
-    b = np.asarray(bbox, dtype=np.float64).reshape(-1, 4)
-    return np.stack([(b[:, 0] + b[:, 2] - 1.0) * 0.5, b[:, 3] - 0.5], axis=1)
+    b = np.asarray(bbox, dtype=np.float64).reshape(-1, 4).tolist()
+    return np.array([((x0 + x1 - 1.0) * 0.5, y1 - 0.5) for x0, _, x1, y1 in b],
+                    np.float64).reshape(-1, 2)
 
 
 @dataclass(frozen=True)

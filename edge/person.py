@@ -131,16 +131,15 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
     # a blob's width is the median of its rows' pixel counts: a person seen off the image's
     # centre leans (verticals meet at the vertical vanishing point), which widens his box
     # but not his rows
-    with np.errstate(invalid="ignore"):
-        maybe = np.isfinite(width_px) & (w > ratio * width_px)  # a box narrower has no wide rows
+    # (comparisons with NaN do not warn: no np.errstate needed)
+    maybe = np.isfinite(width_px) & (w > ratio * width_px)  # a box narrower has no wide rows
     body = np.zeros(B)
     for j in maybe.nonzero()[0].tolist():
         rc = _counts(masks[j], 1)
         rc = rc[rc > 0]
         body[j] = _median(rc) if rc.size else 0.0
-    with np.errstate(invalid="ignore"):
-        wide = (np.isfinite(width_px) & (width_px > 0) & (body > ratio * width_px)
-                & (h >= SPLIT_MIN_HEIGHT * e))
+    wide = (np.isfinite(width_px) & (width_px > 0) & (body > ratio * width_px)
+            & (h >= SPLIT_MIN_HEIGHT * e))
     if ratio <= 0 or not wide.any():
         return bbox, list(masks), np.arange(B)
     out_box: list[tuple[int, int, int, int]] = []
@@ -181,8 +180,7 @@ def plausible(bbox: np.ndarray, e: np.ndarray, min_fraction: float,
     ``e`` tall; ``exempt`` blobs (hidden or cut foot, e unknown) are kept."""
     bb = np.asarray(bbox, np.int64).reshape(-1, 4)
     h = (bb[:, 3] - bb[:, 1]).astype(np.float64)
-    with np.errstate(invalid="ignore"):
-        ok = h >= min_fraction * e
+    ok = h >= min_fraction * e  # (comparing with NaN does not warn)
     ok |= exempt | ~np.isfinite(e)
     # a short part with another blob just above it in the same columns is what is left of a
     # person whose upper body merged with someone else's blob: its foot point is his

@@ -455,6 +455,10 @@ class EdgePipeline:
             return np.full(B, np.nan), None
         pts = np.concatenate([foot_px, foot_px + _DU, foot_px + _DV])
         und = undistort_points(pts, self.params.intrinsics)
-        g = image_to_ground(H, und)
-        gu, gv = g[B:2 * B] - g[:B], g[2 * B:] - g[:B]
-        return area_px * np.abs(gu[:, 0] * gv[:, 1] - gu[:, 1] * gv[:, 0]), und[:B]
+        g = image_to_ground(H, und).tolist()
+        area = []
+        for a, (x, y), (xu, yu), (xv, yv) in zip(np.asarray(area_px).tolist(), g[:B],
+                                                 g[B:2 * B], g[2 * B:], strict=True):
+            gu, gv = (xu - x, yu - y), (xv - x, yv - y)
+            area.append(a * abs(gu[0] * gv[1] - gu[1] * gv[0]))
+        return np.array(area, np.float64), und[:B]

@@ -93,8 +93,7 @@ def split_stacked(bbox: np.ndarray, masks: list[np.ndarray], expected_px: np.nda
     bb = np.asarray(bbox, np.int64).reshape(-1, 4)
     h = bb[:, 3] - bb[:, 1]
     e = np.asarray(expected_px, np.float64)
-    with np.errstate(invalid="ignore"):
-        tall = np.flatnonzero(np.isfinite(e) & (e > 0) & (h > ratio * e))
+    tall = np.flatnonzero(np.isfinite(e) & (e > 0) & (h > ratio * e))  # (NaN compares quietly)
     if tall.size == 0:
         return bbox, list(masks), np.arange(bb.shape[0])
     out_box = [tuple(int(v) for v in b) for b in bb]

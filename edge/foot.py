@@ -162,7 +162,7 @@ def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndar
             on = cv2.rotate(cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256
                             else keep[lab], _CW) > 0
         low = on.argmax(axis=1)  # the lowest kept pixel of each column (0 in empty ones)
-        occ = on[np.arange(on.shape[0]), low].nonzero()[0]
+        occ = np.flatnonzero(on.any(axis=1))
         blobs.append(i)
         starts.append(n)
         n += occ.size

@@ -49,6 +49,8 @@ class Occluders:
     origin: tuple[float, float]
     height_m: float = 1.0
     _ringed_flat: np.ndarray = field(init=False, repr=False, compare=False)
+    _origin_xy: np.ndarray = field(init=False, repr=False, compare=False)
+    _last_cr: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         occ = np.asarray(self.occupied, dtype=bool)
@@ -61,20 +63,20 @@ class Occluders:
         object.__setattr__(self, "occupied", occ)
         # the map with a ring of free cells: a point outside it is looked up in the ring
         object.__setattr__(self, "_ringed_flat", np.pad(occ, 1).ravel())
+        object.__setattr__(self, "_origin_xy", np.array(self.origin, np.float64))
+        object.__setattr__(self, "_last_cr", np.array(occ.shape[::-1], np.int64))
 
-    def _cells(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        rows, cols = self.occupied.shape
-        c = np.floor((x - self.origin[0]) / self.resolution).astype(np.int64)
-        r = np.floor((y - self.origin[1]) / self.resolution).astype(np.int64)
+    def _cells(self, xy: np.ndarray) -> np.ndarray:
+        """The cells of ground points (..., 2), both coordinates at once."""
+        cr = np.floor((xy - self._origin_xy) / self.resolution).astype(np.int64)
         # the ring's index for points outside (np.clip is slower on small arrays)
-        r = np.minimum(np.maximum(r, -1), rows) + 1
-        c = np.minimum(np.maximum(c, -1), cols) + 1
-        return self._ringed_flat[r * (cols + 2) + c]
+        cr = np.minimum(np.maximum(cr, -1), self._last_cr)
+        return self._ringed_flat[(cr[..., 1] + 1) * (self.occupied.shape[1] + 2) + cr[..., 0] + 1]
 
     def occupied_at(self, xy: np.ndarray) -> np.ndarray:
         """(...) bool: ground points (..., 2) inside an occupied cell (outside the map: False)."""
         xy = np.asarray(xy, dtype=np.float64)
-        return self._cells(xy[..., 0], xy[..., 1])
+        return self._cells(xy)
 
     def sight_blocked(self, xy: np.ndarray, nadir: np.ndarray, cam_height: float,
                       max_steps: int = 2048) -> np.ndarray:
@@ -107,13 +109,12 @@ class Occluders:
         n = int(min(max(np.ceil(run / (0.5 * self.resolution)), 1), max_steps))
         s = s0 + (1.0 - s0) * np.arange(1, n + 1) / n  # (n,), ends at the ground point
         q = np.empty((xy.shape[0], n + own_cell, 2))
-        np.multiply(s[None, :], d[:, :1], out=q[:, :n, 0])
-        np.multiply(s[None, :], d[:, 1:], out=q[:, :n, 1])
+        np.multiply(s[None, :, None], d[:, None, :], out=q[:, :n])
         q[:, :n] += nadir[0]
         if own_cell:
             q[:, n] = xy
         # (n,): numpy types any() as maybe a scalar
-        return np.asarray(self._cells(q[..., 0], q[..., 1]).any(axis=1))
+        return np.asarray(self._cells(q).any(axis=1))
 
     def hidden_span(self, nadir: np.ndarray, unit: np.ndarray, r_near: np.ndarray,
                     cam_height: float) -> np.ndarray:

@@ -24,7 +24,6 @@ DistortionModel = Literal["standard", "fisheye"]
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
 _EYE3 = np.eye(3)
 _ZERO3 = np.zeros(3)
-_DIAG2 = np.array([0, 1])  # K[_DIAG2, _DIAG2]: the focal lengths
 
 
 class CalibrationError(ValueError):
@@ -308,15 +307,16 @@ class PixelEdgeUndistortion:
 
 def distort_points(pixels_undistorted: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
     """Inverse of ``undistort_points`` (undistorted pixels → raw pixels), for tests and sims."""
-    p = np.asarray(pixels_undistorted, dtype=np.float64).reshape(-1, 2)
+    p = np.asarray(pixels_undistorted, dtype=np.float64).reshape(-1, 2).tolist()
     K, D = intrinsics.camera_matrix, intrinsics.distortion
-    norm = (p - K[:2, 2]) / K[_DIAG2, _DIAG2]
+    (fx, _, cx), (_, fy, cy), _ = K.tolist()
+    # normalised image coordinates, in plain floats (a few points a call)
     if intrinsics.model == "fisheye":
+        norm = np.array([((u - cx) / fx, (v - cy) / fy) for u, v in p], np.float64)
         out = cv2.fisheye.distortPoints(norm.reshape(-1, 1, 2), K, D)
     else:
-        obj = np.ones((len(p), 1, 3))
-        obj[:, 0, :2] = norm
-        out, _ = cv2.projectPoints(obj, _ZERO3, _ZERO3, K, D)
+        obj = np.array([((u - cx) / fx, (v - cy) / fy, 1.0) for u, v in p], np.float64)
+        out, _ = cv2.projectPoints(obj.reshape(-1, 1, 3), _ZERO3, _ZERO3, K, D)
     return out.reshape(-1, 2)
 
 

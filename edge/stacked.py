@@ -66,8 +66,8 @@ def person_pixel_width(geometry: CameraGeometry, H_inv: np.ndarray,
     for gx, gy in np.asarray(ground, np.float64).reshape(-1, 2).tolist():
         ax, ay = gx - nx, gy - ny
         n = math.sqrt(ax * ax + ay * ay)
-        d = n if n > 0 else 1.0
-        hx, hy = hw * (-ay / d), hw * (ax / d)  # half the width, across the line of sight
+        nn = n if n > 0 else 1.0
+        hx, hy = hw * (-ay / nn), hw * (ax / nn)  # half the width, across the line of sight
         lo.append((gx - hx, gy - hy, 1.0))
         hi.append((gx + hx, gy + hy, 1.0))
     base = geometry.scale * (np.array(lo + hi, np.float64).reshape(-1, 3) @ H_inv.T)

@@ -56,8 +56,51 @@ def _overlap(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     return ix * iy / max((box[2] - box[0]) * (box[3] - box[1]), 1)
 
 
+MISS_CLASSES = ("unsegmented", "dropped", "taken", "merged", "part", "off", "off_hidden")
+UNSEGMENTED_FILL = 0.15  # of a person's box, foreground
+
+
+def miss_class(person: object, b: object, hit: np.ndarray, seen: pd.DataFrame,
+               fg: np.ndarray) -> tuple:
+    """Why a person the camera sees has no blob within 1 m: (class, his pixel height, the
+    foreground fill of his box, the distance to the nearest blob's ground point, and of the
+    blob over him (-1, 0, 0 if none): its height, how far his top is below its top and its
+    bottom below his).
+
+    unsegmented: under UNSEGMENTED_FILL of his box is foreground; dropped: it is, but no blob
+    overlaps his box (too small, not a person, above the horizon); taken: a blob within 1 m
+    went to another person; merged: the blob over him also covers another person the camera
+    sees; part: the blob over him is under 0.6 of his height (a split part); off / off_hidden:
+    a blob covers him but its ground point is over 1 m away (its foot seen / hidden).
+    """
+    x0, y0, x1, y1 = (round(v) for v in (person.x0, person.y0, person.x1, person.y1))
+    h = max(y1 - y0, 1)
+    roi = fg[max(y0, 0):max(y1, 0), max(x0, 0):max(x1, 0)]
+    fill = float(np.count_nonzero(roi)) / max(roi.size, 1)
+    dist = float(np.hypot(b.ground_xy[:, 0] - person.x, b.ground_xy[:, 1] - person.y).min()) \
+        if len(b.bbox) else np.inf
+    if dist <= MATCH_M:
+        return "taken", h, fill, dist, -1, 0, 0
+    if fill < UNSEGMENTED_FILL:
+        return "unsegmented", h, fill, dist, -1, 0, 0
+    box = np.array([x0, y0, x1, y1], np.float64)
+    bb = b.bbox.astype(np.float64)
+    ov = _overlap(box, bb) if len(bb) else np.zeros(0)
+    if not (ov > 0.2).any():
+        return "dropped", h, fill, dist, -1, 0, 0
+    j = int(np.argmax(ov))
+    shape = (int(bb[j, 3] - bb[j, 1]), int(y0 - bb[j, 1]), int(bb[j, 3] - y1))
+    others = seen[(seen.actor_id != person.actor_id)][["x0", "y0", "x1", "y1"]].to_numpy()
+    if len(others) and (_overlap(bb[j], others) > 0.2).any():
+        return "merged", h, fill, dist, *shape
+    if bb[j, 3] - bb[j, 1] < 0.6 * h:
+        return "part", h, fill, dist, *shape
+    return ("off_hidden" if bool(np.asarray(b.foot_hidden)[j]) else "off"), h, fill, dist, *shape
+
+
 def camera_rows(run: Path, sets: list[str], dump: Path | None,
-                log: list[tuple] | None = None, misses: list[tuple] | None = None) -> list[dict]:
+                log: list[tuple] | None = None, misses: list[tuple] | None = None,
+                cameras: list[str] | None = None) -> list[dict]:
     site = load_site(run / "site.yaml")
     truth = pd.read_csv(run / "truth.csv")
     tc = pd.read_csv(run / "truth_camera.csv").merge(
@@ -72,6 +115,8 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
         moved[int(a)] = int(d.frame.to_numpy()[np.argmax(away)]) if away.any() else 1 << 30
     out = []
     for name, cam in site.cameras.items():
+        if cameras and name not in cameras:
+            continue
         params = edge_params(cam, site)
         for s in sets:
             section, field, v = parse_setting(s, params)
@@ -108,8 +153,10 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
             fn += int((~hit).sum())
             tp_s += int((hit & still).sum())
             fn_s += int((~hit & still).sum())
-            if misses is not None:
-                misses.extend((run.name, name, f, int(a)) for a in ids[~hit])
+            if misses is not None and pipe.foreground is not None:
+                misses.extend((run.name, name, f, int(a), *miss_class(r, b, hit, seen, pipe.foreground))
+                              for k, (a, r) in enumerate(zip(ids, seen.itertuples(), strict=True))
+                              if not hit[k])
             now = seen[["x0", "y0", "x1", "y1"]].to_numpy()
             u = d[d.visible == 0]
             unseen = u[["x0", "y0", "x1", "y1"]].to_numpy()
@@ -135,6 +182,9 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
                 dump.mkdir(parents=True, exist_ok=True)
                 img = cv2.cvtColor(fr.image, cv2.COLOR_GRAY2BGR) if fr.image.ndim == 2 else fr.image.copy()
                 img[fg > 0] = (0.5 * img[fg > 0] + (0, 0, 127)).astype(np.uint8)
+                for (x0, y0, x1, y1), ok in zip(now, hit, strict=True):  # the people seen
+                    cv2.rectangle(img, (int(x0), int(y0)), (int(x1), int(y1)),
+                                  (255, 255, 255) if ok else (0, 0, 255), 1)
                 for j, (x0, y0, x1, y1) in enumerate(b.bbox):
                     cv2.rectangle(img, (int(x0), int(y0)), (int(x1), int(y1)),
                                   (0, 255, 0) if matched[j] else (255, 0, 255), 1)
@@ -159,13 +209,17 @@ def main() -> int:
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.NAME=VALUE")
     ap.add_argument("--dump", type=Path, default=None)
     ap.add_argument("--false-csv", type=Path, default=None, help="every false blob, one a line")
+    ap.add_argument("--camera", action="append", default=[], help="only these cameras")
     a = ap.parse_args()
     log: list[tuple] | None = [] if a.false_csv else None
     misses: list[tuple] | None = [] if a.false_csv else None
-    rows = [r for run in a.runs for r in camera_rows(run, a.set, a.dump, log, misses)]
+    rows = [r for run in a.runs for r in camera_rows(run, a.set, a.dump, log, misses, a.camera)]
     if a.false_csv is not None and misses is not None:
-        pd.DataFrame(misses, columns=["run", "camera", "frame", "actor_id"]).to_csv(
-            a.false_csv.with_suffix(".misses.csv"), index=False)
+        m = pd.DataFrame(misses, columns=["run", "camera", "frame", "actor_id", "class", "h",
+                                          "fill", "dist", "blob_h", "top_gap", "foot_gap"])
+        m.to_csv(a.false_csv.with_suffix(".misses.csv"), index=False)
+        print("misses by class (share):", "  ".join(
+            f"{c} {v:.3f}" for c, v in m["class"].value_counts(normalize=True).items()))
     if a.false_csv is not None and log is not None:
         pd.DataFrame(log, columns=["run", "camera", "frame", "class", "x0", "y0", "x1", "y1",
                                    "area_px", "hidden"]).to_csv(a.false_csv, index=False)

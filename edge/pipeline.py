@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from darkpath.edge.background import ProgressFn, State, background_model
+from darkpath.edge.behind import cut_sides, raised_sides
 from darkpath.edge.blobs import BlobExtractor, Blobs
 from darkpath.edge.calibration import (
     CalibrationError,
@@ -34,7 +35,13 @@ from darkpath.edge.marker import marker_evidence, marker_scores
 from darkpath.edge.occluders import Occluders
 from darkpath.edge.person import SPLIT_MIN_HEIGHT, join_split_parts, plausible, split_side_by_side
 from darkpath.edge.shadows import ShadowFilter
-from darkpath.edge.stacked import person_pixel_height, person_pixel_width, split_stacked
+from darkpath.edge.stacked import (
+    MIN_HEAD,
+    head_ground,
+    person_pixel_height,
+    person_pixel_width,
+    split_stacked,
+)
 from darkpath.schemas.config import (
     BackgroundConfig,
     BlobConfig,
@@ -173,7 +180,7 @@ class EdgePipeline:
 
     STAGES = ("convert", "segment", "shadow", "blobs", "ground", "marker", "total")
     COUNTS = ("above_horizon", "ghosts", "joined", "split_side_by_side", "not_a_person",
-              "too_small_m2")
+              "too_small_m2", "behind")
 
     def __init__(self, params: EdgeParams | None = None,
                  progress: ProgressFn | None = None) -> None:
@@ -282,6 +289,9 @@ class EdgePipeline:
         e = None
         if self.locator.geometry is not None and len(blobs):
             blobs, located, flags, e = self._person_model(blobs, located, raw_fg, rows)
+            if self.params.foot.behind_lift_m > 0 and len(blobs):
+                blobs, located, flags, e = self._split_behind(blobs, located, flags, e,
+                                                              raw_fg, rows)
         if self.params.foot.stack_ratio > 0 and self.locator.geometry is not None and len(blobs):
             n0 = len(blobs)
             blobs, located, _ = self._split_stacked(blobs, located, fg, rows, e)
@@ -411,6 +421,43 @@ class EdgePipeline:
                 flags, e = flags[ok], e[ok]
         return blobs, located, flags, e
 
+    def _split_behind(self, blobs: Blobs, located: FootResult, flags: np.ndarray,
+                      e: np.ndarray, raw_fg: np.ndarray | None, rows: int
+                      ) -> tuple[Blobs, FootResult, np.ndarray, np.ndarray]:
+        """edge/behind.py: the side of a blob whose feet are higher, cut off as a person
+        behind, where it lands at least STACK_MIN_GAP_M from the rest."""
+        p = self.params.foot
+        assert self.locator.geometry is not None and self._H_inv is not None
+        width = person_pixel_width(self.locator.geometry, self._H_inv, self.params.intrinsics,
+                                   located.ground, p.person_width_m, p.person_height_m)
+        sides = raised_sides(blobs.bbox, blobs.masks, p.behind_lift_m * e / p.person_height_m,
+                             width)
+        if not sides:
+            return blobs, located, flags, e
+        bbox, masks, src, is_side = cut_sides(blobs.bbox, blobs.masks, sides)
+        cand = self.locator.locate_all(bbox[is_side], [m for m, s in zip(masks, is_side,
+                                                                           strict=True) if s],
+                                       raw_fg, rows)
+        far = np.hypot(*(cand.ground - located.ground[src[is_side]]).T) >= STACK_MIN_GAP_M
+        sides = [sd for sd, ok in zip(sides, far, strict=True) if ok]
+        if not sides:
+            return blobs, located, flags, e
+        bbox, masks, src, is_side = cut_sides(blobs.bbox, blobs.masks, sides)
+        blobs = _rebuild(bbox, masks)
+        changed = np.zeros(src.size, bool)
+        changed[src[is_side]] = True
+        changed |= is_side
+        idx = np.flatnonzero(changed)
+        parts = self.locator.locate_all(blobs.bbox[idx], [blobs.masks[i] for i in idx],
+                                        raw_fg, rows)
+        located = FootResult(*(getattr(located, k)[src] for k in ("foot_px", "ground", "hidden")))
+        for k in ("foot_px", "ground", "hidden"):
+            getattr(located, k)[idx] = getattr(parts, k)
+        e = e[src]
+        e[idx] = self._pixel_heights(parts)
+        self.counts["behind"] += len(sides)
+        return blobs, located, flags[src] | np.where(changed, FLAG_SPLIT, 0).astype(np.uint8), e
+
     def _split_stacked(self, blobs: Blobs, located: FootResult, fg: np.ndarray, rows: int,
                        e: np.ndarray | None = None) -> tuple[Blobs, FootResult, np.ndarray]:
         """Blobs of two people one behind the other, cut in two (edge/stacked.py), and their
@@ -428,6 +475,19 @@ class EdgePipeline:
                                       fg if self.params.shadow.enabled else None, rows)
         # an upper part has the near person below it: no legs-lost-as-shadow search there
         up = self.locator.locate_all(bbox[B:], masks[B:], None, rows)
+        # an upper part that reaches down to the near person has its feet behind him: the far
+        # person stands where a person_height_m tall one with his head at its top would
+        behind = np.flatnonzero(bbox[B:, 3] >= bbox[source[B:], 1])
+        if behind.size:
+            assert self.locator.geometry is not None and self.params.homography is not None
+            head = np.empty((behind.size, 2))
+            for j, i in enumerate(behind.tolist()):
+                top = masks[B + i][:max(2, round(MIN_HEAD * e[source[B + i]]))]
+                cols = np.flatnonzero(top.any(axis=0))
+                head[j] = bbox[B + i, 0] + cols.mean(), bbox[B + i, 1] - 0.5
+            foot_px, ground = head_ground(self.locator.geometry, self.params.homography,
+                                          self.params.intrinsics, head, p.person_height_m)
+            up.foot_px[behind], up.ground[behind], up.hidden[behind] = foot_px, ground, True
         # a second person is farther along the ray than the near one by at least a body depth;
         # an upper part that lands on the near person is his own head or a raised arm
         gap = np.hypot(*(up.ground - low.ground[source[B:]]).T)

@@ -24,11 +24,12 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from darkpath.edge.calibration import CameraIntrinsics, distort_points
+from darkpath.edge.calibration import CameraIntrinsics, distort_points, undistort_points
 from darkpath.edge.foot import CameraGeometry
 
 HEAD_MARGIN = 0.08  # of a person's pixel height: hair, a raised head, box slack
-MIN_PART = 0.25  # each part at least this fraction of a person's pixel height tall
+MIN_PART = 0.25  # the lower part at least this fraction of a person's pixel height tall
+MIN_HEAD = 0.1  # the upper part at least this fraction (a head)
 
 
 def person_pixel_height(geometry: CameraGeometry, H: np.ndarray,
@@ -48,6 +49,26 @@ def person_pixel_height(geometry: CameraGeometry, H: np.ndarray,
     if intrinsics is not None:
         head = distort_points(head, intrinsics)
     return foot_px[:, 1] - head[:, 1]
+
+
+def head_ground(geometry: CameraGeometry, H: np.ndarray, intrinsics: CameraIntrinsics | None,
+                head_px: np.ndarray, height_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where a ``height_m`` person whose head top images at ``head_px`` (B, 2) raw pixels
+    stands: his foot pixel (B, 2, raw) and ground point (B, 2). ``person_pixel_height``
+    inverted: k x̃ = λ H⁻¹ g̃ + h v, so g̃ = H (k x̃ − h v) / λ with k such that g̃'s w is 1."""
+    x = np.ones((head_px.shape[0], 3))
+    x[:, :2] = undistort_points(np.asarray(head_px, np.float64), intrinsics)
+    v = geometry.vertical_vp
+    Hx = x @ H.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = (geometry.scale + height_m * (H[2] @ v)) / Hx[:, 2]
+        foot = k[:, None] * x - height_m * v[None, :]
+        g = foot @ H.T
+        ground = g[:, :2] / g[:, 2:3]
+        foot_px = foot[:, :2] / foot[:, 2:3]
+    if intrinsics is not None:
+        foot_px = distort_points(foot_px, intrinsics)
+    return foot_px, ground
 
 
 def person_pixel_width(geometry: CameraGeometry, H_inv: np.ndarray,
@@ -100,7 +121,7 @@ def split_stacked(bbox: np.ndarray, masks: list[np.ndarray], expected_px: np.nda
     for i in tall.tolist():
         x0, y0, _, y1 = out_box[i]
         cut = round(y1 - (1.0 + HEAD_MARGIN) * e[i])  # absolute row: first row of the lower part
-        if cut - y0 < MIN_PART * e[i] or y1 - cut < MIN_PART * e[i]:
+        if cut - y0 < MIN_HEAD * e[i] or y1 - cut < MIN_PART * e[i]:
             continue
         m = masks[i]
         upper, lower = m[:cut - y0], m[cut - y0:]

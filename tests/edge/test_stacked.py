@@ -7,7 +7,7 @@ import pytest
 
 from darkpath.edge.calibration import CameraIntrinsics
 from darkpath.edge.foot import CameraGeometry, FootLocator
-from darkpath.edge.stacked import person_pixel_height, split_stacked
+from darkpath.edge.stacked import head_ground, person_pixel_height, split_stacked
 from darkpath.schemas.config import FootConfig
 from tests.edge.test_foot import CAM, K, _blob, _cylinder_mask, _homography, _pose
 
@@ -52,6 +52,24 @@ def test_a_person_behind_another_gets_his_own_ground_point() -> None:
     assert np.linalg.norm(g[1] - NEAR) > np.linalg.norm(far - NEAR) - 0.2
     d = g[1] - NEAR
     assert abs(float(RAY[0] * d[1] - RAY[1] * d[0])) < 0.3  # on the same ray
+
+
+def test_the_far_person_stands_where_his_head_says() -> None:
+    """His feet hidden by the near one, his head top and the person model place him."""
+    R = _pose()
+    loc = _locator(R)
+    assert loc.geometry is not None and loc.H is not None
+    for gap in (1.0, 2.0, 3.0):
+        far = NEAR + gap * RAY
+        bbox, masks = _blob(_cylinder_mask(R, tuple(NEAR), 0.15, 1.7)
+                            | _cylinder_mask(R, tuple(far), 0.15, 1.7))
+        cols = np.flatnonzero(masks[0][:2].any(axis=0))
+        head = np.array([[bbox[0, 0] + cols.mean(), bbox[0, 1] - 0.5]])
+        foot_px, g = head_ground(loc.geometry, loc.H, loc.intrinsics, head, 1.7)
+        assert np.linalg.norm(g[0] - far) < 0.25, gap
+        # and the round trip: a person standing there has his head top at that pixel
+        e = person_pixel_height(loc.geometry, loc.H, loc.intrinsics, foot_px, g, 1.7)
+        assert foot_px[0, 1] - e[0] == pytest.approx(head[0, 1], abs=1e-6)
 
 
 def test_one_person_is_not_split() -> None:

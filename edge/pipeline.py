@@ -180,7 +180,7 @@ class EdgePipeline:
 
     STAGES = ("convert", "segment", "shadow", "blobs", "ground", "marker", "total")
     COUNTS = ("above_horizon", "ghosts", "joined", "split_side_by_side", "not_a_person",
-              "too_small_m2", "behind")
+              "too_small_m2", "behind", "feet_in_view")
 
     def __init__(self, params: EdgeParams | None = None,
                  progress: ProgressFn | None = None) -> None:
@@ -285,7 +285,7 @@ class EdgePipeline:
         flags = np.zeros(len(blobs), np.uint8)
         if self.params.homography is not None and len(blobs):
             blobs = self._below_horizon(blobs)
-        located = self.locator.locate_all(blobs.bbox, blobs.masks, raw_fg, rows)
+        located = self._locate(blobs.bbox, blobs.masks, raw_fg, rows)
         e = None
         if self.locator.geometry is not None and len(blobs):
             blobs, located, flags, e = self._person_model(blobs, located, raw_fg, rows)
@@ -355,6 +355,36 @@ class EdgePipeline:
         self.counts["above_horizon"] += int(np.count_nonzero(~ok))
         return _select(blobs, ok)
 
+    def _locate(self, bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndarray | None,
+                rows: int | None) -> FootResult:
+        """edge/foot.py's foot points; a blob flagged hidden behind an obstacle that is as tall
+        as a ``seen_height_m`` person standing at its near edge shows the whole person: its
+        feet are in view (the map's obstacles have no heights, and a low box far in front
+        casts a long unseen stretch at ``occluder_height_m``), and it is located as seen."""
+        r = self.locator.locate_all(bbox, masks, raw_fg, rows)
+        p = self.params.foot
+        geo, H = self.locator.geometry, self.params.homography
+        if geo is None or H is None or p.seen_height_m <= 0 or not r.hidden.any():
+            return r
+        bb = np.asarray(bbox, np.int64).reshape(-1, 4)
+        i = np.flatnonzero(r.hidden & ((bb[:, 3] < rows) if rows is not None else True))
+        if i.size == 0:
+            return r
+        edge = image_to_ground(H, undistort_points(r.foot_px[i], self.params.intrinsics))
+        e = person_pixel_height(geo, H, self.params.intrinsics, r.foot_px[i], edge,
+                                p.seen_height_m, self._H_inv)
+        with np.errstate(invalid="ignore"):
+            seen = (bb[i, 3] - bb[i, 1]) >= e
+        if not seen.any():
+            return r
+        i, edge = i[seen], edge[seen]
+        away = edge - geo.nadir
+        away /= np.maximum(np.hypot(away[:, 0], away[:, 1]), 1e-12)[:, None]
+        r.ground[i] = edge + p.half_depth_m * away
+        r.hidden[i] = False
+        self.counts["feet_in_view"] += int(i.size)
+        return r
+
     def _pixel_heights(self, located: FootResult) -> np.ndarray:
         """A person's pixel height at each located blob's foot (NaN where the foot is hidden)."""
         assert self.locator.geometry is not None and self.params.homography is not None
@@ -378,7 +408,7 @@ class EdgePipeline:
                                                    p.join_gap_m * e / p.person_height_m)
             if len(masks) != n0:
                 blobs = _rebuild(bbox, masks)
-                located = self.locator.locate_all(blobs.bbox, blobs.masks, raw_fg, rows)
+                located = self._locate(blobs.bbox, blobs.masks, raw_fg, rows)
                 e = self._pixel_heights(located)
                 self.counts["joined"] += n0 - len(masks)
         flags = np.where(joined, FLAG_JOINED, 0).astype(np.uint8)
@@ -399,7 +429,7 @@ class EdgePipeline:
                 split = np.bincount(src, minlength=n1)[src] > 1
                 # only the parts are located again; the other blobs keep their foot points
                 idx = np.flatnonzero(split)
-                parts = self.locator.locate_all(blobs.bbox[idx], [blobs.masks[i] for i in idx],
+                parts = self._locate(blobs.bbox[idx], [blobs.masks[i] for i in idx],
                                                 raw_fg, rows)
                 located = FootResult(*(getattr(located, k)[src] for k in ("foot_px", "ground",
                                                                           "hidden")))
@@ -435,7 +465,7 @@ class EdgePipeline:
         if not sides:
             return blobs, located, flags, e
         bbox, masks, src, is_side = cut_sides(blobs.bbox, blobs.masks, sides)
-        cand = self.locator.locate_all(bbox[is_side], [m for m, s in zip(masks, is_side,
+        cand = self._locate(bbox[is_side], [m for m, s in zip(masks, is_side,
                                                                            strict=True) if s],
                                        raw_fg, rows)
         far = np.hypot(*(cand.ground - located.ground[src[is_side]]).T) >= STACK_MIN_GAP_M
@@ -448,7 +478,7 @@ class EdgePipeline:
         changed[src[is_side]] = True
         changed |= is_side
         idx = np.flatnonzero(changed)
-        parts = self.locator.locate_all(blobs.bbox[idx], [blobs.masks[i] for i in idx],
+        parts = self._locate(blobs.bbox[idx], [blobs.masks[i] for i in idx],
                                         raw_fg, rows)
         located = FootResult(*(getattr(located, k)[src] for k in ("foot_px", "ground", "hidden")))
         for k in ("foot_px", "ground", "hidden"):
@@ -471,10 +501,10 @@ class EdgePipeline:
             return blobs, located, np.arange(len(blobs))
         area = np.array([cv2.countNonZero(m) for m in masks], np.int32)
         B = len(blobs)
-        low = self.locator.locate_all(bbox[:B], masks[:B],
+        low = self._locate(bbox[:B], masks[:B],
                                       fg if self.params.shadow.enabled else None, rows)
         # an upper part has the near person below it: no legs-lost-as-shadow search there
-        up = self.locator.locate_all(bbox[B:], masks[B:], None, rows)
+        up = self._locate(bbox[B:], masks[B:], None, rows)
         # an upper part that reaches down to the near person has its feet behind him: the far
         # person stands where a person_height_m tall one with his head at its top would
         behind = np.flatnonzero(bbox[B:, 3] >= bbox[source[B:], 1])

@@ -256,6 +256,10 @@ class FootConfig(_Edge):
     split_width_ratio: float = Field(
         1.7, ge=0, description="a blob wider than this many person widths is people side by side "
         "and is cut at its column profile's valleys; 0: off")
+    seen_height_m: float = Field(
+        1.55, ge=0, le=2.5, description="a blob flagged foot-hidden behind an obstacle that is at "
+        "least as tall as a person this tall standing at its near edge has its feet in view, and "
+        "is located as seen (the map's obstacles have no heights); 0: off")
     behind_lift_m: float = Field(
         0.5, ge=0, le=1.5, description="a side of a blob, at least 0.6 person widths wide, whose "
         "lowest pixels are where a person's body is this high above the blob's foot row is a "

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 MIN_RUN = 0.6  # of a person's pixel width at the blob: the raised side's least width
+AXIS_SLACK = 0.25  # of a person's pixel width: a side off the near one's vertical by more
 
 
 def lowest_rows(mask: np.ndarray) -> np.ndarray:
@@ -50,6 +51,31 @@ def raised_sides(bbox: np.ndarray, masks: list[np.ndarray], lift_px: np.ndarray,
         if w - right >= need and right > left:
             out.append((i, right, w))
     return out
+
+
+def side_bottoms(bbox: np.ndarray, masks: list[np.ndarray], sides: list[tuple[int, int, int]]
+                 ) -> np.ndarray:
+    """(S, 2) raw pixels: each side's bottom centre (its centre column, its lowest row)."""
+    bb = np.asarray(bbox, np.int64).reshape(-1, 4)
+    out = np.empty((len(sides), 2))
+    for k, (i, c0, c1) in enumerate(sides):
+        low = lowest_rows(masks[i][:, c0:c1])
+        out[k] = bb[i, 0] + 0.5 * (c0 + c1 - 1), bb[i, 1] + low.max() + 0.5
+    return out
+
+
+def off_axis(foot_u: np.ndarray, vertical_vp: np.ndarray, bottom_u: np.ndarray,
+             half_width: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """(S,) bool: a side whose bottom centre ``bottom_u`` (S, 2, undistorted pixels) lies off
+    the near person's vertical — the line from his foot ``foot_u`` (S, 2) to the vertical
+    vanishing point — by more than the side's ``half_width`` plus ``AXIS_SLACK`` × a person's
+    ``width`` (S,): a body beside his, not his own body leaning (off the image's centre a
+    person's verticals lean, and his upper body rises over one side of his feet)."""
+    v = vertical_vp[:2] - foot_u * vertical_vp[2]  # direction from the foot towards the vp
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (bottom_u[:, 1] - foot_u[:, 1]) / v[:, 1]
+        x_axis = foot_u[:, 0] + t * v[:, 0]
+        return np.abs(bottom_u[:, 0] - x_axis) > half_width + AXIS_SLACK * width
 
 
 def cut_sides(bbox: np.ndarray, masks: list[np.ndarray], sides: list[tuple[int, int, int]]

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from darkpath.edge.background import ProgressFn, State, background_model
-from darkpath.edge.behind import cut_sides, raised_sides
+from darkpath.edge.behind import cut_sides, off_axis, raised_sides, side_bottoms
 from darkpath.edge.blobs import BlobExtractor, Blobs
 from darkpath.edge.calibration import (
     CalibrationError,
@@ -462,6 +462,15 @@ class EdgePipeline:
                                    located.ground, p.person_width_m, p.person_height_m)
         sides = raised_sides(blobs.bbox, blobs.masks, p.behind_lift_m * e / p.person_height_m,
                              width)
+        if sides:
+            i = np.array([sd[0] for sd in sides])
+            half = np.array([0.5 * (sd[2] - sd[1]) for sd in sides])
+            K = self.params.intrinsics
+            apart = off_axis(undistort_points(located.foot_px[i], K),
+                             self.locator.geometry.vertical_vp,
+                             undistort_points(side_bottoms(blobs.bbox, blobs.masks, sides), K),
+                             half, width[i])
+            sides = [sd for sd, ok in zip(sides, apart, strict=True) if ok]
         if not sides:
             return blobs, located, flags, e
         bbox, masks, src, is_side = cut_sides(blobs.bbox, blobs.masks, sides)

@@ -110,8 +110,13 @@ cameras:                          # one entry per camera; `darkpath edge --camer
                                   # to the site's tallest furniture, 0 turns the test off
       hidden_fraction: 0.5        # a hidden foot is put this far along the floor the camera
                                   # cannot see behind the obstacle
+      seen_height_m: 1.55         # a blob flagged hidden that is as tall as a person this tall
+                                  # at its near edge shows the whole person: feet in view,
+                                  # located as seen (0: off)
       stack_ratio: 1.6            # a blob taller than this x a person's image height at its foot
-                                  # point holds two people one behind the other: cut (0: off)
+                                  # point holds two people one behind the other: cut (0: off);
+                                  # an upper part that reaches the near one is placed where a
+                                  # person with his head at its top stands
       person_height_m: 1.7        # a standing person's height (0.5-2.5 m): the person model
       person_width_m: 0.5         # a person's width, arms in
       min_height_m: 0.6           # a blob shorter than a person this tall at its foot: dropped

@@ -13,8 +13,10 @@ taller than ``stack_ratio`` × e holds a second person above the first in the im
 at the near person's expected head row (with a margin of ``HEAD_MARGIN`` × e above it). The part
 above the cut is a blob of its own, located like any other (no legs-lost-as-shadow search: the
 near person is below it): its lower envelope is the far person's feet where they show above the
-near person's head; where the near person hides them it is the cut, which maps beyond him (a
-known error, see bench/merged_blobs.py). An upper part that lands within
+near person's head. Where the near person hides them (the part reaches down to the cut), the
+cut would map beyond him: the far person is placed instead where a ``person_height_m`` person
+whose head top is the part's top stands (``head_ground``; flagged foot-hidden: his height is
+not known). An upper part that lands within
 ``STACK_MIN_GAP_M`` of the lower one is the near person's own head or raised arm and is dropped
 (edge/pipeline.py). The part below is the near person.
 """

@@ -19,7 +19,6 @@ import cv2
 import numpy as np
 
 from darkpath.edge.background import ProgressFn, State, background_model
-from darkpath.edge.behind import cut_sides, off_axis, raised_sides, side_bottoms
 from darkpath.edge.blobs import BlobExtractor, Blobs
 from darkpath.edge.calibration import (
     CalibrationError,
@@ -180,7 +179,7 @@ class EdgePipeline:
 
     STAGES = ("convert", "segment", "shadow", "blobs", "ground", "marker", "total")
     COUNTS = ("above_horizon", "ghosts", "joined", "split_side_by_side", "not_a_person",
-              "too_small_m2", "behind", "feet_in_view")
+              "too_small_m2", "feet_in_view")
 
     def __init__(self, params: EdgeParams | None = None,
                  progress: ProgressFn | None = None) -> None:
@@ -289,9 +288,6 @@ class EdgePipeline:
         e = None
         if self.locator.geometry is not None and len(blobs):
             blobs, located, flags, e = self._person_model(blobs, located, raw_fg, rows)
-            if self.params.foot.behind_lift_m > 0 and len(blobs):
-                blobs, located, flags, e = self._split_behind(blobs, located, flags, e,
-                                                              raw_fg, rows)
         if self.params.foot.stack_ratio > 0 and self.locator.geometry is not None and len(blobs):
             n0 = len(blobs)
             blobs, located, _ = self._split_stacked(blobs, located, fg, rows, e)
@@ -450,52 +446,6 @@ class EdgePipeline:
                 located = FootResult(located.foot_px[ok], located.ground[ok], located.hidden[ok])
                 flags, e = flags[ok], e[ok]
         return blobs, located, flags, e
-
-    def _split_behind(self, blobs: Blobs, located: FootResult, flags: np.ndarray,
-                      e: np.ndarray, raw_fg: np.ndarray | None, rows: int
-                      ) -> tuple[Blobs, FootResult, np.ndarray, np.ndarray]:
-        """edge/behind.py: the side of a blob whose feet are higher, cut off as a person
-        behind, where it lands at least STACK_MIN_GAP_M from the rest."""
-        p = self.params.foot
-        assert self.locator.geometry is not None and self._H_inv is not None
-        width = person_pixel_width(self.locator.geometry, self._H_inv, self.params.intrinsics,
-                                   located.ground, p.person_width_m, p.person_height_m)
-        sides = raised_sides(blobs.bbox, blobs.masks, p.behind_lift_m * e / p.person_height_m,
-                             width)
-        if sides:
-            i = np.array([sd[0] for sd in sides])
-            half = np.array([0.5 * (sd[2] - sd[1]) for sd in sides])
-            K = self.params.intrinsics
-            apart = off_axis(undistort_points(located.foot_px[i], K),
-                             self.locator.geometry.vertical_vp,
-                             undistort_points(side_bottoms(blobs.bbox, blobs.masks, sides), K),
-                             half, width[i])
-            sides = [sd for sd, ok in zip(sides, apart, strict=True) if ok]
-        if not sides:
-            return blobs, located, flags, e
-        bbox, masks, src, is_side = cut_sides(blobs.bbox, blobs.masks, sides)
-        cand = self._locate(bbox[is_side], [m for m, s in zip(masks, is_side,
-                                                                           strict=True) if s],
-                                       raw_fg, rows)
-        far = np.hypot(*(cand.ground - located.ground[src[is_side]]).T) >= STACK_MIN_GAP_M
-        sides = [sd for sd, ok in zip(sides, far, strict=True) if ok]
-        if not sides:
-            return blobs, located, flags, e
-        bbox, masks, src, is_side = cut_sides(blobs.bbox, blobs.masks, sides)
-        blobs = _rebuild(bbox, masks)
-        changed = np.zeros(src.size, bool)
-        changed[src[is_side]] = True
-        changed |= is_side
-        idx = np.flatnonzero(changed)
-        parts = self._locate(blobs.bbox[idx], [blobs.masks[i] for i in idx],
-                                        raw_fg, rows)
-        located = FootResult(*(getattr(located, k)[src] for k in ("foot_px", "ground", "hidden")))
-        for k in ("foot_px", "ground", "hidden"):
-            getattr(located, k)[idx] = getattr(parts, k)
-        e = e[src]
-        e[idx] = self._pixel_heights(parts)
-        self.counts["behind"] += len(sides)
-        return blobs, located, flags[src] | np.where(changed, FLAG_SPLIT, 0).astype(np.uint8), e
 
     def _split_stacked(self, blobs: Blobs, located: FootResult, fg: np.ndarray, rows: int,
                        e: np.ndarray | None = None) -> tuple[Blobs, FootResult, np.ndarray]:

@@ -260,10 +260,6 @@ class FootConfig(_Edge):
         1.55, ge=0, le=2.5, description="a blob flagged foot-hidden behind an obstacle that is at "
         "least as tall as a person this tall standing at its near edge has its feet in view, and "
         "is located as seen (the map's obstacles have no heights); 0: off")
-    behind_lift_m: float = Field(
-        0.5, ge=0, le=1.5, description="a side of a blob, at least 0.6 person widths wide, whose "
-        "lowest pixels are where a person's body is this high above the blob's foot row is a "
-        "second person behind the first, and is cut off (edge/behind.py); 0: off")
     noise_ratio: float = Field(
         0.1, ge=0, le=1, description="a foot point's image error, as a fraction of a person's "
         "pixel height there; mapped through the homography into a ground covariance sent with "

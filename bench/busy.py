@@ -1,6 +1,7 @@
 """bench/busy: the edge's recall and false blobs on rendered runs, each false blob explained.
 
-    python bench/busy.py RUN [RUN ...] [--set background.NAME=VALUE] [--dump DIR]
+    python bench/busy.py RUN [RUN ...] [--set SECTION.NAME=VALUE] [--dump DIR]
+                         [--false-csv FILE] [--camera NAME]
 
 RUN is a `darkpath sim run` folder. Each camera's video goes through its own EdgePipeline
 (the site's settings, or ``--set`` overrides of the background section); the blobs' ground
@@ -22,7 +23,10 @@ blobs per frame and the false blobs per class
 per frame; then the totals over the runs, also without the "hidden" class (those blobs are
 people, found within 1 m, whom bench/office_loss.py counts as false because truth_camera.csv
 calls them not visible: foot pixel behind a box, or less than half the body drawn).
-``--dump`` writes the mask of every 30th frame; ``--false-csv`` every false blob and miss.
+``--dump`` writes the mask of every 30th frame (people seen: white boxes, red if missed);
+``--false-csv`` every false blob, and beside it (``.misses.csv``) every miss with its class
+(``miss_class``: unsegmented, dropped, taken, merged, part, off, off_hidden) and prints the
+classes' shares; ``--camera`` runs only the cameras named.
 """
 
 from __future__ import annotations

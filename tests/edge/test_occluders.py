@@ -9,6 +9,7 @@ import pytest
 from darkpath.edge.calibration import CameraIntrinsics
 from darkpath.edge.foot import FootLocator
 from darkpath.edge.occluders import OccluderError, Occluders
+from darkpath.edge.pipeline import EdgeParams, EdgePipeline
 from darkpath.schemas.config import FootConfig
 from tests.edge.test_foot import CAM, K, _blob, _cylinder_mask, _homography, _pose, _project
 
@@ -124,3 +125,30 @@ def test_unseen_is_occupied_or_sight_blocked() -> None:
     assert want.any() and not want.all()
     assert np.array_equal(occ.unseen(pts, nadir, CAM[2]), want)
     assert occ.unseen(np.zeros((0, 2)), nadir, CAM[2]).shape == (0,)
+
+
+def _pipeline(seen_height_m: float) -> EdgePipeline:
+    return EdgePipeline(EdgeParams(
+        intrinsics=CameraIntrinsics(K, np.zeros(5)), homography=_homography(_pose()),
+        foot=FootConfig(half_depth_m=0.15, seen_height_m=seen_height_m),
+        occluders=Occluders(_grid(), RES, (0.0, 0.0), BOX_H)))
+
+
+def test_a_whole_person_behind_a_box_lower_than_the_map_says_is_located_as_seen() -> None:
+    """The map has no heights: a box lower than occluder_height_m "hides" floor the camera
+    sees. A blob as tall as a person at its near edge shows his feet: not hidden, not moved."""
+    R = _pose()
+    far = (3.0, 5.2)  # behind the box, inside its unseen stretch at BOX_H
+    bbox, masks = _blob(_cylinder_mask(R, far, 0.15, 1.7))
+    flagged = _pipeline(0.0)._locate(bbox, masks, None, 480)
+    assert flagged.hidden[0] and np.linalg.norm(flagged.ground[0] - far) > 0.4
+    pipe = _pipeline(1.55)
+    r = pipe._locate(bbox, masks, None, 480)
+    assert not r.hidden[0]
+    assert np.linalg.norm(r.ground[0] - far) < 0.15
+    assert pipe.counts["feet_in_view"] == 1
+    # his legs behind the box: the blob is short for a person there, still hidden
+    mask = _cylinder_mask(R, PERSON, 0.15, 1.7)
+    mask[_box_image(R)] = 0
+    bbox, masks = _blob(mask)
+    assert pipe._locate(bbox, masks, None, 480).hidden[0]

@@ -34,7 +34,13 @@ from darkpath.edge.marker import marker_evidence, marker_scores
 from darkpath.edge.occluders import Occluders
 from darkpath.edge.person import SPLIT_MIN_HEIGHT, join_split_parts, plausible, split_side_by_side
 from darkpath.edge.shadows import ShadowFilter
-from darkpath.edge.stacked import person_pixel_height, person_pixel_width, split_stacked
+from darkpath.edge.stacked import (
+    MIN_HEAD,
+    head_ground,
+    person_pixel_height,
+    person_pixel_width,
+    split_stacked,
+)
 from darkpath.schemas.config import (
     BackgroundConfig,
     BlobConfig,
@@ -173,7 +179,7 @@ class EdgePipeline:
 
     STAGES = ("convert", "segment", "shadow", "blobs", "ground", "marker", "total")
     COUNTS = ("above_horizon", "ghosts", "joined", "split_side_by_side", "not_a_person",
-              "too_small_m2")
+              "too_small_m2", "feet_in_view")
 
     def __init__(self, params: EdgeParams | None = None,
                  progress: ProgressFn | None = None) -> None:
@@ -278,7 +284,7 @@ class EdgePipeline:
         flags = np.zeros(len(blobs), np.uint8)
         if self.params.homography is not None and len(blobs):
             blobs = self._below_horizon(blobs)
-        located = self.locator.locate_all(blobs.bbox, blobs.masks, raw_fg, rows)
+        located = self._locate(blobs.bbox, blobs.masks, raw_fg, rows)
         e = None
         if self.locator.geometry is not None and len(blobs):
             blobs, located, flags, e = self._person_model(blobs, located, raw_fg, rows)
@@ -346,6 +352,36 @@ class EdgePipeline:
         self.counts["above_horizon"] += int(np.count_nonzero(~ok))
         return _select(blobs, ok)
 
+    def _locate(self, bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndarray | None,
+                rows: int | None) -> FootResult:
+        """edge/foot.py's foot points; a blob flagged hidden behind an obstacle that is as tall
+        as a ``seen_height_m`` person standing at its near edge shows the whole person: its
+        feet are in view (the map's obstacles have no heights, and a low box far in front
+        casts a long unseen stretch at ``occluder_height_m``), and it is located as seen."""
+        r = self.locator.locate_all(bbox, masks, raw_fg, rows)
+        p = self.params.foot
+        geo, H = self.locator.geometry, self.params.homography
+        if geo is None or H is None or p.seen_height_m <= 0 or not r.hidden.any():
+            return r
+        bb = np.asarray(bbox, np.int64).reshape(-1, 4)
+        i = np.flatnonzero(r.hidden & ((bb[:, 3] < rows) if rows is not None else True))
+        if i.size == 0:
+            return r
+        edge = image_to_ground(H, undistort_points(r.foot_px[i], self.params.intrinsics))
+        e = person_pixel_height(geo, H, self.params.intrinsics, r.foot_px[i], edge,
+                                p.seen_height_m, self._H_inv)
+        with np.errstate(invalid="ignore"):
+            seen = (bb[i, 3] - bb[i, 1]) >= e
+        if not seen.any():
+            return r
+        i, edge = i[seen], edge[seen]
+        away = edge - geo.nadir
+        away /= np.maximum(np.hypot(away[:, 0], away[:, 1]), 1e-12)[:, None]
+        r.ground[i] = edge + p.half_depth_m * away
+        r.hidden[i] = False
+        self.counts["feet_in_view"] += int(i.size)
+        return r
+
     def _pixel_heights(self, located: FootResult) -> np.ndarray:
         """A person's pixel height at each located blob's foot (NaN where the foot is hidden)."""
         assert self.locator.geometry is not None and self.params.homography is not None
@@ -369,7 +405,7 @@ class EdgePipeline:
                                                    p.join_gap_m * e / p.person_height_m)
             if len(masks) != n0:
                 blobs = _rebuild(bbox, masks)
-                located = self.locator.locate_all(blobs.bbox, blobs.masks, raw_fg, rows)
+                located = self._locate(blobs.bbox, blobs.masks, raw_fg, rows)
                 e = self._pixel_heights(located)
                 self.counts["joined"] += n0 - len(masks)
         flags = np.where(joined, FLAG_JOINED, 0).astype(np.uint8)
@@ -390,7 +426,7 @@ class EdgePipeline:
                 split = np.bincount(src, minlength=n1)[src] > 1
                 # only the parts are located again; the other blobs keep their foot points
                 idx = np.flatnonzero(split)
-                parts = self.locator.locate_all(blobs.bbox[idx], [blobs.masks[i] for i in idx],
+                parts = self._locate(blobs.bbox[idx], [blobs.masks[i] for i in idx],
                                                 raw_fg, rows)
                 located = FootResult(*(getattr(located, k)[src] for k in ("foot_px", "ground",
                                                                           "hidden")))
@@ -425,10 +461,23 @@ class EdgePipeline:
             return blobs, located, np.arange(len(blobs))
         area = np.array([cv2.countNonZero(m) for m in masks], np.int32)
         B = len(blobs)
-        low = self.locator.locate_all(bbox[:B], masks[:B],
+        low = self._locate(bbox[:B], masks[:B],
                                       fg if self.params.shadow.enabled else None, rows)
         # an upper part has the near person below it: no legs-lost-as-shadow search there
-        up = self.locator.locate_all(bbox[B:], masks[B:], None, rows)
+        up = self._locate(bbox[B:], masks[B:], None, rows)
+        # an upper part that reaches down to the near person has its feet behind him: the far
+        # person stands where a person_height_m tall one with his head at its top would
+        behind = np.flatnonzero(bbox[B:, 3] >= bbox[source[B:], 1])
+        if behind.size:
+            assert self.locator.geometry is not None and self.params.homography is not None
+            head = np.empty((behind.size, 2))
+            for j, i in enumerate(behind.tolist()):
+                top = masks[B + i][:max(2, round(MIN_HEAD * e[source[B + i]]))]
+                cols = np.flatnonzero(top.any(axis=0))
+                head[j] = bbox[B + i, 0] + cols.mean(), bbox[B + i, 1] - 0.5
+            foot_px, ground = head_ground(self.locator.geometry, self.params.homography,
+                                          self.params.intrinsics, head, p.person_height_m)
+            up.foot_px[behind], up.ground[behind], up.hidden[behind] = foot_px, ground, True
         # a second person is farther along the ray than the near one by at least a body depth;
         # an upper part that lands on the near person is his own head or a raised arm
         gap = np.hypot(*(up.ground - low.ground[source[B:]]).T)

@@ -13,8 +13,10 @@ taller than ``stack_ratio`` × e holds a second person above the first in the im
 at the near person's expected head row (with a margin of ``HEAD_MARGIN`` × e above it). The part
 above the cut is a blob of its own, located like any other (no legs-lost-as-shadow search: the
 near person is below it): its lower envelope is the far person's feet where they show above the
-near person's head; where the near person hides them it is the cut, which maps beyond him (a
-known error, see bench/merged_blobs.py). An upper part that lands within
+near person's head. Where the near person hides them (the part reaches down to the cut), the
+cut would map beyond him: the far person is placed instead where a ``person_height_m`` person
+whose head top is the part's top stands (``head_ground``; flagged foot-hidden: his height is
+not known). An upper part that lands within
 ``STACK_MIN_GAP_M`` of the lower one is the near person's own head or raised arm and is dropped
 (edge/pipeline.py). The part below is the near person.
 """
@@ -26,11 +28,12 @@ import math
 import cv2
 import numpy as np
 
-from darkpath.edge.calibration import CameraIntrinsics, distort_points
+from darkpath.edge.calibration import CameraIntrinsics, distort_points, undistort_points
 from darkpath.edge.foot import CameraGeometry
 
 HEAD_MARGIN = 0.08  # of a person's pixel height: hair, a raised head, box slack
-MIN_PART = 0.25  # each part at least this fraction of a person's pixel height tall
+MIN_PART = 0.25  # the lower part at least this fraction of a person's pixel height tall
+MIN_HEAD = 0.1  # the upper part at least this fraction (a head)
 
 
 def person_pixel_height(geometry: CameraGeometry, H: np.ndarray,
@@ -50,6 +53,26 @@ def person_pixel_height(geometry: CameraGeometry, H: np.ndarray,
     if intrinsics is not None:
         head = distort_points(head, intrinsics)
     return foot_px[:, 1] - head[:, 1]
+
+
+def head_ground(geometry: CameraGeometry, H: np.ndarray, intrinsics: CameraIntrinsics | None,
+                head_px: np.ndarray, height_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where a ``height_m`` person whose head top images at ``head_px`` (B, 2) raw pixels
+    stands: his foot pixel (B, 2, raw) and ground point (B, 2). ``person_pixel_height``
+    inverted: k x̃ = λ H⁻¹ g̃ + h v, so g̃ = H (k x̃ − h v) / λ with k such that g̃'s w is 1."""
+    x = np.ones((head_px.shape[0], 3))
+    x[:, :2] = undistort_points(np.asarray(head_px, np.float64), intrinsics)
+    v = geometry.vertical_vp
+    Hx = x @ H.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = (geometry.scale + height_m * (H[2] @ v)) / Hx[:, 2]
+        foot = k[:, None] * x - height_m * v[None, :]
+        g = foot @ H.T
+        ground = g[:, :2] / g[:, 2:3]
+        foot_px = foot[:, :2] / foot[:, 2:3]
+    if intrinsics is not None:
+        foot_px = distort_points(foot_px, intrinsics)
+    return foot_px, ground
 
 
 def person_pixel_width(geometry: CameraGeometry, H_inv: np.ndarray,
@@ -102,7 +125,7 @@ def split_stacked(bbox: np.ndarray, masks: list[np.ndarray], expected_px: np.nda
     for i in tall.tolist():
         x0, y0, _, y1 = out_box[i]
         cut = round(y1 - (1.0 + HEAD_MARGIN) * e[i])  # absolute row: first row of the lower part
-        if cut - y0 < MIN_PART * e[i] or y1 - cut < MIN_PART * e[i]:
+        if cut - y0 < MIN_HEAD * e[i] or y1 - cut < MIN_PART * e[i]:
             continue
         m = masks[i]
         upper, lower = m[:cut - y0], m[cut - y0:]

@@ -34,6 +34,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -46,7 +47,7 @@ from office_loss import parse_setting
 from scipy.optimize import linear_sum_assignment
 
 from darkpath.edge.configure import edge_params
-from darkpath.edge.pipeline import EdgePipeline
+from darkpath.edge.pipeline import BlobArrays, EdgePipeline
 from darkpath.edge.sources import open_source
 from darkpath.schemas.config import load_site
 
@@ -64,7 +65,7 @@ MISS_CLASSES = ("unsegmented", "dropped", "taken", "merged", "part", "off", "off
 UNSEGMENTED_FILL = 0.15  # of a person's box, foreground
 
 
-def miss_class(person: object, b: object, hit: np.ndarray, seen: pd.DataFrame,
+def miss_class(person: Any, b: BlobArrays, hit: np.ndarray, seen: pd.DataFrame,
                fg: np.ndarray) -> tuple:
     """Why a person the camera sees has no blob within 1 m: (class, his pixel height, the
     foreground fill of his box, the distance to the nearest blob's ground point, and of the

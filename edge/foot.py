@@ -190,6 +190,9 @@ class FootResult:
 # how far nearer than a blob's near edge the floor is tested for being seen (metres)
 HIDDEN_PROBE_M = (0.05, 0.15)
 _PROBES = np.asarray(HIDDEN_PROBE_M)
+FEET_SEEN = 0.8  # of a person's pixel height at the near edge: a blob this tall stands on it
+TALLEST = 1.15  # of person_height_m: the tallest person the hidden-foot bound allows for
+_BOUND_STEPS = 24
 
 
 class FootLocator:
@@ -274,6 +277,54 @@ class FootLocator:
                                             masks, raw_fg)
         return FootResult(foot, ground, hidden | cut)
 
+    def _rows_at(self, ground: np.ndarray, height_m: float) -> np.ndarray:
+        """(...) raw image rows of the points ``height_m`` above ground points (..., 2)."""
+        geo = self.geometry
+        assert geo is not None and self._Hinv is not None
+        g = np.ones((*ground.shape[:-1], 3))
+        g[..., :2] = ground
+        x = geo.scale * (g @ self._Hinv.T) + height_m * geo.vertical_vp
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = x[..., :2] / x[..., 2:3]
+        flat = x.reshape(-1, 2)
+        if self.intrinsics is not None:
+            flat = distort_points(flat, self.intrinsics)
+        return flat[:, 1].reshape(ground.shape[:-1])
+
+    def _standing_bound(self, top: np.ndarray, unit: np.ndarray, start: np.ndarray,
+                        end: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What a blob's top row says of a foot the occluders call hidden (n blobs), whose
+        hidden floor runs from ``start`` to ``end`` on its ray (edge/occluders.py).
+
+        A blob standing on free floor at its near edge ``near`` (end = near) whose image
+        reaches ``top`` (its box's top row) and is at least ``FEET_SEEN`` of a person there
+        tall has its feet in view (``seen``): one hidden behind an obstacle is cut by it and
+        looks shorter. Otherwise he stands nearer, where no one taller than ``TALLEST``
+        persons has his head below ``top`` (for a blob cut by the top row, his head is above
+        the image): the hidden stretch starts no nearer; a stretch left empty is no hidden
+        stretch. Returns that start (n,) and ``seen`` (n,) bool.
+        """
+        geo = self.geometry
+        assert geo is not None
+        h = self.params.person_height_m
+        edge = geo.nadir + near[:, None] * unit
+        foot_row = self._rows_at(edge, 0.0)
+        head_row = self._rows_at(edge, h)
+        on_floor = end >= near
+        seen = on_floor & (foot_row - top >= FEET_SEEN * (foot_row - head_row))
+        tall = TALLEST * h
+        if tall >= geo.height:  # a head as high as the camera: no bound from the image
+            return start, seen
+        s = np.linspace(0.0, 1.0, _BOUND_STEPS)
+        r = start[:, None] + (end - start)[:, None] * s[None, :]  # (n, k), toward end
+        rows = self._rows_at(geo.nadir + r[..., None] * unit[:, None, :], tall)
+        # a farther head is higher in the image: the first range whose head reaches the top
+        ok = rows <= top[:, None]
+        first = np.where(ok.any(axis=1), np.argmax(ok, axis=1), _BOUND_STEPS - 1)
+        bound = r[np.arange(len(near)), first]
+        seen |= on_floor & (start < end) & (bound >= end)
+        return np.maximum(start, bound), seen
+
     def _shift_image_up(self, foot: np.ndarray) -> np.ndarray:
         """Ground of the foot pixel, moved by the half-depth along image-up's ground direction."""
         B = foot.shape[0]
@@ -329,9 +380,14 @@ class FootLocator:
             unseen = occ.unseen(probes, geo.nadir, geo.height)
             hidden = np.asarray(unseen.reshape(len(HIDDEN_PROBE_M), B).any(axis=0))
             if hidden.any():
-                start = occ.hidden_span(geo.nadir, unit[hidden], near[hidden], geo.height)
+                idx = np.flatnonzero(hidden)
+                start, end = occ.hidden_span(geo.nadir, unit[idx], near[idx], geo.height)
+                start, seen = self._standing_bound(np.asarray(bbox)[idx, 1], unit[idx], start,
+                                                   end, near[idx])
+                hidden[idx[seen]] = False
+                idx, start, end = idx[~seen], start[~seen], end[~seen]
                 f = self.params.hidden_fraction
-                r_centre[hidden] = (1 - f) * start + f * near[hidden] + self.params.half_depth_m
+                r_centre[idx] = (1 - f) * start + f * end + self.params.half_depth_m
         ground = geo.nadir + r_centre[:, None] * unit
         assert self._Hinv is not None  # set with H, which a geometry needs
         foot = image_to_ground(self._Hinv, edge)

@@ -16,7 +16,8 @@ obstacle's image: its **foot is hidden**; so is a blob cut by the image's bottom
 
 Where a hidden foot can be: on the blob's ground ray from the nadir, at most at the near edge
 the ray gives (``r_near``) and no nearer than the far side of the obstacle — the stretch of
-free floor this camera cannot see, ending at ``r_near``. ``hidden_span`` returns that stretch;
+free floor this camera cannot see, ending at ``r_near`` (or, when ``r_near`` lies inside another
+obstacle, at that obstacle's near side). ``hidden_span`` returns that stretch;
 the locator puts the footprint centre ``hidden_fraction`` of the way along it (default half:
 the least worst guess without a height prior, which crouching people defeat) and flags the
 blob, so the fusion takes it as presence rather than as a position. On rendered arena runs
@@ -116,30 +117,36 @@ class Occluders:
         return np.asarray(self._cells(q[..., 0], q[..., 1]).any(axis=1))
 
     def hidden_span(self, nadir: np.ndarray, unit: np.ndarray, r_near: np.ndarray,
-                    cam_height: float) -> np.ndarray:
-        """(n,) range where the free floor the camera cannot see, ending at ``r_near`` on each
-        ground ray ``nadir + r · unit`` (unit (n, 2)), begins (nearer the camera). The stretch
-        ends at the first ground point toward the camera that is occupied or seen; it is at
-        most r_near · h_o / h_cam long (the shadow of an obstacle that high)."""
+                    cam_height: float) -> tuple[np.ndarray, np.ndarray]:
+        """(start, end), each (n,): the ranges on each ground ray ``nadir + r · unit`` (unit
+        (n, 2)) between which lies the free floor the camera cannot see, ending at ``r_near``.
+        A near edge inside an obstacle (a ray over one obstacle's top that lands on another) is
+        first moved toward the camera past it (``end``); the stretch then runs toward the
+        camera to the first ground point that is occupied or seen (``start``); it is at most
+        end · h_o / h_cam long (the shadow of an obstacle that high)."""
         unit = np.asarray(unit, dtype=np.float64).reshape(-1, 2)
         r_near = np.asarray(r_near, dtype=np.float64).reshape(-1)
         n = r_near.shape[0]
         if n == 0:
-            return np.zeros(0)
+            return np.zeros(0), np.zeros(0)
         nadir = np.asarray(nadir, dtype=np.float64).reshape(2)
-        longest = r_near * min(self.height_m / cam_height, 1.0)
         step = 0.5 * self.resolution
+        k0 = int(min(np.ceil(r_near.max() / step), 4096)) + 1
+        r0 = r_near[:, None] - np.arange(k0) * step  # (n, k0), from r_near toward the camera
+        inside = self.occupied_at(nadir + r0[..., None] * unit[:, None, :]) & (r0 > 0)
+        lead = np.where(inside.all(axis=1), k0, np.argmin(inside, axis=1))
+        end = np.maximum(r_near - lead * step, 0.0)
+        longest = end * min(self.height_m / cam_height, 1.0)
         k = int(min(np.ceil(longest.max() / step), 2048)) + 1
-        back = np.arange(1, k + 1) * step  # (k,) distance nearer than r_near
-        r = r_near[:, None] - back[None, :]  # (n, k)
+        back = np.arange(1, k + 1) * step  # (k,) distance nearer than end
+        r = end[:, None] - back[None, :]  # (n, k)
         pts = nadir + r[..., None] * unit[:, None, :]
         free_hidden = ~self.occupied_at(pts)
         blocked = self.sight_blocked(pts.reshape(-1, 2), nadir, cam_height).reshape(n, k)
         free_hidden &= blocked & (r > 0)
         # the first sample (toward the camera) that is occupied or seen ends the stretch
         stop = np.where(free_hidden.all(axis=1), k, np.argmin(free_hidden, axis=1))
-        start = r_near - np.minimum(stop * step, longest)
-        return np.maximum(start, 0.0)
-
+        start = end - np.minimum(stop * step, longest)
+        return np.maximum(start, 0.0), end
 
 __all__ = ["OccluderError", "Occluders"]

@@ -107,7 +107,8 @@ def test_sight_lines_and_hidden_span() -> None:
     u = np.array([[2.9, 4.4]]) - nadir
     r_far = np.linalg.norm(u)
     u /= r_far
-    start = occ.hidden_span(nadir, u, np.array([r_far]), h)[0]
+    start, end = (v[0] for v in occ.hidden_span(nadir, u, np.array([r_far]), h))
+    assert end == r_far  # the near edge is on free floor
     exit_r = max(r for r in np.arange(0, r_far, 0.01) if occ.occupied_at(nadir + r * u[0]))
     assert exit_r - 0.05 <= start <= exit_r + 0.06
     with pytest.raises(OccluderError, match="height_m"):

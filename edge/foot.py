@@ -277,8 +277,8 @@ class FootLocator:
                                             masks, raw_fg)
         return FootResult(foot, ground, hidden | cut)
 
-    def _rows_at(self, ground: np.ndarray, height_m: float) -> np.ndarray:
-        """(...) raw image rows of the points ``height_m`` above ground points (..., 2)."""
+    def image_at(self, ground: np.ndarray, height_m: float) -> np.ndarray:
+        """(..., 2) raw pixels of the points ``height_m`` above ground points (..., 2)."""
         geo = self.geometry
         assert geo is not None and self._Hinv is not None
         g = np.ones((*ground.shape[:-1], 3))
@@ -289,7 +289,7 @@ class FootLocator:
         flat = x.reshape(-1, 2)
         if self.intrinsics is not None:
             flat = distort_points(flat, self.intrinsics)
-        return flat[:, 1].reshape(ground.shape[:-1])
+        return flat.reshape(x.shape)
 
     def _standing_bound(self, top: np.ndarray, unit: np.ndarray, start: np.ndarray,
                         end: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -308,8 +308,8 @@ class FootLocator:
         assert geo is not None
         h = self.params.person_height_m
         edge = geo.nadir + near[:, None] * unit
-        foot_row = self._rows_at(edge, 0.0)
-        head_row = self._rows_at(edge, h)
+        foot_row = self.image_at(edge, 0.0)[:, 1]
+        head_row = self.image_at(edge, h)[:, 1]
         on_floor = end >= near
         seen = on_floor & (foot_row - top >= FEET_SEEN * (foot_row - head_row))
         tall = TALLEST * h
@@ -317,7 +317,7 @@ class FootLocator:
             return start, seen
         s = np.linspace(0.0, 1.0, _BOUND_STEPS)
         r = start[:, None] + (end - start)[:, None] * s[None, :]  # (n, k), toward end
-        rows = self._rows_at(geo.nadir + r[..., None] * unit[:, None, :], tall)
+        rows = self.image_at(geo.nadir + r[..., None] * unit[:, None, :], tall)[..., 1]
         # a farther head is higher in the image: the first range whose head reaches the top
         ok = rows <= top[:, None]
         first = np.where(ok.any(axis=1), np.argmax(ok, axis=1), _BOUND_STEPS - 1)

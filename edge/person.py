@@ -33,6 +33,12 @@ JOIN_OVERLAP = 0.5  # of the narrower part's width, shared columns
 SPLIT_MIN_HEIGHT = 0.6  # of a person's height: only full-height blobs are split sideways
 SPLIT_SEARCH = 0.3  # of a person's width: a cut's valley is searched this far from the even cut
 MAX_SIDE_BY_SIDE = 4
+# two heads (edge/person.py's docstring), in a person's pixel height e or width w at the blob
+HEAD_BAND = 0.3  # of e: a head's top lies this near the blob's top
+HEAD_HALF = 0.25  # of w: a head is the highest point this far either side of it
+NECK = 0.08  # of e: the outline between two heads drops this far below the lower of them
+PART_MIN_WIDTH = 0.3  # of w: each part cut at a neck is at least this wide
+UPRIGHT = 2.0  # e / w at least: seen from above (near a high camera) the head is mid-blob
 
 
 _BOX3 = np.ones(3) / 3  # the column profile's smoothing
@@ -116,11 +122,70 @@ def join_split_parts(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
             [out_masks[i] for i in keep], joined[keep])
 
 
+def _neck_parts(mask: np.ndarray, e: float, w: float, lean: float) -> list[np.ndarray]:
+    """``mask`` cut between heads, or [] when it has no two heads.
+
+    The mask is first sheared upright (``lean``: the image of a vertical at the blob, columns
+    per row downward; people off the image's centre lean) and opened by half a head's width
+    (no arm, hand or speck makes a head). Heads: the highest points of its upper outline
+    within ``HEAD_HALF`` of a person's width either side, in its top ``HEAD_BAND`` of a person,
+    the outline dropping ``NECK`` of a person on both sides within a person's width. Between
+    two heads the outline must drop at least ``NECK`` below the lower head; the cut runs down
+    from that lowest point, upright. Each part must be a full-height body
+    (``SPLIT_MIN_HEIGHT``, not an arm held out) at least ``PART_MIN_WIDTH`` wide.
+    """
+    h, wd = mask.shape
+    off = max(lean, 0.0) * (h - 1)
+    sheared_w = wd + int(np.ceil(abs(lean) * (h - 1))) + 1
+    shear = np.float32([[1.0, -lean, off], [0.0, 1.0, 0.0]])
+    up = cv2.warpAffine(mask, shear, (sheared_w, h), flags=cv2.INTER_NEAREST)
+    half = max(1, round(HEAD_HALF * w))
+    k = max(3, half)
+    on = cv2.morphologyEx(up, cv2.MORPH_OPEN, np.ones((k, k), np.uint8)) > 0
+    filled = on.any(axis=0)
+    top = np.where(filled, on.argmax(axis=0), h).astype(np.float32)
+    low = cv2.erode(top[None, :], np.ones((1, 2 * half + 1), np.uint8),
+                    borderType=cv2.BORDER_REPLICATE)[0]
+    cols = np.flatnonzero(filled & (top == low) & (top <= top.min() + HEAD_BAND * e))
+    if cols.size < 2:
+        return []
+    heads = [int(g.mean()) for g in np.split(cols, np.flatnonzero(np.diff(cols) > half) + 1)]
+    # a head stands out: the outline drops on both sides of it within a person's width
+    # (beyond the blob it has dropped); an arm's top is level with the shoulder beside it
+    reach = 2 * half
+    padded = np.pad(top, reach, constant_values=float(h))
+    drop = NECK * e
+    heads = [a for a in heads
+             if padded[a:a + reach].max() - top[a] >= drop
+             and padded[a + reach + 1:a + 2 * reach + 1].max() - top[a] >= drop]
+    cuts = [0]
+    for a, b in itertools.pairwise(heads):
+        between = top[a:b + 1]
+        if between.max() - max(top[a], top[b]) >= drop:
+            cuts.append(a + int(np.flatnonzero(between == between.max()).mean()))
+    if len(cuts) == 1:
+        return []
+    cuts.append(sheared_w)
+    for c0, c1 in itertools.pairwise(cuts):
+        part = on[:, c0:c1]
+        used = np.flatnonzero(part.any(axis=1))
+        wide = np.flatnonzero(part.any(axis=0))
+        if (used.size == 0 or used[-1] + 1 - used[0] < SPLIT_MIN_HEIGHT * e
+                or wide[-1] + 1 - wide[0] < PART_MIN_WIDTH * w):
+            return []
+    # each pixel's column once sheared upright says which part it is in
+    rows, cols_ = np.mgrid[0:h, 0:wd]
+    side = np.searchsorted(np.asarray(cuts[1:-1]), cols_ - lean * rows + off, side="right")
+    return [np.where(side == n, mask, 0).astype(mask.dtype) for n in range(len(cuts) - 1)]
+
+
 def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
-                       width_px: np.ndarray, ratio: float
+                       width_px: np.ndarray, ratio: float, lean: np.ndarray | None = None
                        ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
     """Cut each blob wider than ``ratio`` × ``width_px`` (a person's pixel width at its foot
-    point, (B,)) into round(width / width_px) parts at its column profile's valleys.
+    point, (B,)) into round(width / width_px) parts at its column profile's valleys, and a
+    narrower one with two heads at the necks between them (``lean`` (B,): the image of a
+    vertical at each blob, columns per row; None: upright).
 
     Returns boxes, masks and each output blob's source index (B',).
     """
@@ -139,9 +204,16 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
         rc = rc[rc > 0]
         body[j] = _median(rc) if rc.size else 0.0
     with np.errstate(invalid="ignore"):
-        wide = (np.isfinite(width_px) & (width_px > 0) & (body > ratio * width_px)
-                & (h >= SPLIT_MIN_HEIGHT * e))
-    if ratio <= 0 or not wide.any():
+        tall = np.isfinite(width_px) & (width_px > 0) & (h >= SPLIT_MIN_HEIGHT * e)
+        wide = tall & (body > ratio * width_px)
+    # not wide enough for two bodies' rows, yet two heads: cut at the necks between them
+    slope = np.zeros(B) if lean is None else np.nan_to_num(np.asarray(lean, np.float64))
+    with np.errstate(invalid="ignore"):
+        two = tall & ~wide & (e >= UPRIGHT * width_px) & (
+            w > (2 * HEAD_HALF + PART_MIN_WIDTH) * width_px)
+    necks = {j: c for j in np.flatnonzero(two).tolist()
+             if (c := _neck_parts(masks[j], float(e[j]), float(width_px[j]), float(slope[j])))}
+    if ratio <= 0 or not (wide.any() or necks):
         return bbox, list(masks), np.arange(B)
     out_box: list[tuple[int, int, int, int]] = []
     out_mask: list[np.ndarray] = []
@@ -149,6 +221,14 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
     for i in range(B):
         x0, y0, x1, y1 = (int(v) for v in bb[i])
         m = masks[i]
+        if i in necks:
+            for part in necks[i]:
+                t = _tight(part, x0, y0)
+                if t is not None:
+                    out_box.append(t[0])
+                    out_mask.append(t[1])
+                    source.append(i)
+            continue
         if not wide[i]:
             out_box.append((x0, y0, x1, y1))
             out_mask.append(m)

@@ -382,8 +382,12 @@ class EdgePipeline:
                                        self.params.intrinsics, located.ground,
                                        p.person_width_m, p.person_height_m)
             width[located.hidden] = np.nan
+            foot_img = self.locator.image_at(located.ground, 0.0)
+            head = self.locator.image_at(located.ground, p.person_height_m) - foot_img
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lean = head[:, 0] / head[:, 1]  # the image of a vertical: columns per row
             bbox, masks, src = split_side_by_side(blobs.bbox, blobs.masks, e, width,
-                                                  p.split_width_ratio)
+                                                  p.split_width_ratio, lean)
             if len(masks) != n1:
                 blobs = _rebuild(bbox, masks)
                 split = np.bincount(src, minlength=n1)[src] > 1

@@ -9,10 +9,12 @@ visible), as bench/office_loss.py section 1 does. Every unmatched blob is put in
 
 - ghost: its box overlaps where a person stood in the first training window (the first
   train_frames × train_stride frames) and no person is in its box now;
-- part: its box overlaps a person the camera sees now (a split part, a foot point too far);
 - hidden: its box overlaps a person in view whom truth counts as not visible (mostly hidden
-  behind an occluder), and its ground point is within 1 m of him: a person found;
-- hidden_far: the same, more than 1 m from him (the hidden foot's guess is off);
+  behind an occluder), and its ground point is within 1 m of him: a person found (even when
+  its box also overlaps someone seen: the hidden one cut from a blob of two);
+- part: its box overlaps a person the camera sees now (a split part, a foot point too far);
+- hidden_far: its box overlaps a person not visible, more than 1 m from him (the hidden
+  foot's guess is off);
 - other: anything else (tape, shadow, noise).
 
 Prints per camera: person-frames, recall, the recall of people who have moved since frame 0
@@ -22,7 +24,8 @@ blobs per frame and the false blobs per class
 per frame; then the totals over the runs, also without the "hidden" class (those blobs are
 people, found within 1 m, whom bench/office_loss.py counts as false because truth_camera.csv
 calls them not visible: foot pixel behind a box, or less than half the body drawn).
-``--dump`` writes the mask of every 30th frame; ``--false-csv`` every false blob and miss.
+``--dump`` writes the mask of every 30th frame; ``--false-csv`` every false blob (with its
+edge/pipeline.py FLAG_* bits) and miss.
 """
 
 from __future__ import annotations
@@ -116,12 +119,15 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
             kinds: dict[int, str] = {}
             for i in map(int, np.flatnonzero(~matched)):
                 box = b.bbox[i].astype(np.float64)
-                if len(now) and _overlap(box, now).max() > 0.2:
+                over_unseen = _overlap(box, unseen) > 0.2 if len(unseen) else np.zeros(0, bool)
+                near_unseen = over_unseen & (np.hypot(u.x.to_numpy() - b.ground_xy[i, 0],
+                                                      u.y.to_numpy() - b.ground_xy[i, 1]) <= MATCH_M)
+                if near_unseen.any():
+                    kinds[i] = "hidden"
+                elif len(now) and _overlap(box, now).max() > 0.2:
                     kinds[i] = "part"
-                elif len(unseen) and _overlap(box, unseen).max() > 0.2:
-                    near = np.hypot(u.x.to_numpy() - b.ground_xy[i, 0],
-                                    u.y.to_numpy() - b.ground_xy[i, 1]).min() <= MATCH_M
-                    kinds[i] = "hidden" if near else "hidden_far"
+                elif over_unseen.any():
+                    kinds[i] = "hidden_far"
                 elif len(early) and _overlap(box, early).max() > 0.3:
                     kinds[i] = "ghost"
                 else:
@@ -129,7 +135,7 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
                 false[kinds[i]] += 1
                 if log is not None:
                     log.append((run.name, name, f, kinds[i], *b.bbox[i], int(b.area_px[i]),
-                                bool(np.asarray(b.foot_hidden)[i])))
+                                bool(np.asarray(b.foot_hidden)[i]), int(pipe.last_flags[i])))
             fg = pipe.foreground
             if dump is not None and f % 30 == 0 and fg is not None:
                 dump.mkdir(parents=True, exist_ok=True)
@@ -168,7 +174,7 @@ def main() -> int:
             a.false_csv.with_suffix(".misses.csv"), index=False)
     if a.false_csv is not None and log is not None:
         pd.DataFrame(log, columns=["run", "camera", "frame", "class", "x0", "y0", "x1", "y1",
-                                   "area_px", "hidden"]).to_csv(a.false_csv, index=False)
+                                   "area_px", "hidden", "flags"]).to_csv(a.false_csv, index=False)
     df = pd.DataFrame(rows)
     pd.set_option("display.width", 160)
     cols = ["run", "camera", "person_frames", "recall", "recall_moved", "still_share",

@@ -125,3 +125,40 @@ def test_unseen_is_occupied_or_sight_blocked() -> None:
     assert want.any() and not want.all()
     assert np.array_equal(occ.unseen(pts, nadir, CAM[2]), want)
     assert occ.unseen(np.zeros((0, 2)), nadir, CAM[2]).shape == (0,)
+
+
+def test_a_whole_person_over_a_box_lower_than_the_occluder_height_stands_on_his_feet() -> None:
+    # the map's one height (BOX_H) over-estimates this box: it hides none of him, though the
+    # floor just in front of his feet is in the shadow a BOX_H box would cast
+    R = _pose()
+    H = _homography(R)
+    mask = _cylinder_mask(R, PERSON, 0.15, 1.7)
+    bbox, masks = _blob(mask)
+    plain, aware = _locators(H)
+    assert aware.occluders is not None
+    probe = np.array(PERSON) - 0.3 * (np.array(PERSON) - CAM[:2]) / np.linalg.norm(
+        np.array(PERSON) - CAM[:2])
+    assert aware.occluders.unseen(probe[None], CAM[:2], CAM[2])[0]
+    r = aware.locate_all(bbox, masks)
+    assert not r.hidden[0]
+    np.testing.assert_allclose(r.ground, plain.locate(bbox, masks)[1])
+
+
+def test_a_near_edge_inside_a_farther_obstacle_ends_the_hidden_floor_before_it() -> None:
+    occ = _grid()
+    far = ((3.3, 3.6), (4.9, 5.3))  # a second box beyond the first, on the same line of sight
+    (x0, x1), (y0, y1) = far
+    occ[int(y0 / RES):int(y1 / RES), int(x0 / RES):int(x1 / RES)] = True
+    o = Occluders(occ, RES, (0.0, 0.0), BOX_H)
+    nadir, h = CAM[:2], CAM[2]
+    target = np.array([3.45, 5.1])  # inside the far box
+    u = (target - nadir) / np.linalg.norm(target - nadir)
+    r_far = float(np.linalg.norm(target - nadir))
+    start, end = (v[0] for v in o.hidden_span(nadir, u[None], np.array([r_far]), h))
+    r = np.arange(0.0, r_far, 0.01)
+    inside = o.occupied_at(nadir + r[:, None] * u)
+    first_exit = r[np.flatnonzero(inside)[0]:][np.argmin(inside[np.flatnonzero(inside)[0]:])]
+    entry = r[(r > first_exit) & inside].min()  # the far box's near side
+    assert entry - 0.06 <= end <= entry + 0.01
+    assert first_exit - 0.06 <= start < end  # the near box's far side
+    assert not o.occupied_at(nadir + 0.5 * (start + end) * u)

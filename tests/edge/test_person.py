@@ -9,6 +9,7 @@ import pytest
 
 from darkpath.edge.calibration import CameraIntrinsics
 from darkpath.edge.pipeline import FLAG_JOINED, FLAG_SPLIT, EdgeParams, EdgePipeline
+from darkpath.edge.stacked import person_pixel_width
 from darkpath.schemas.config import BackgroundConfig
 from tests.edge.test_foot import K, _cylinder_mask, _homography, _pose
 
@@ -125,3 +126,41 @@ def test_ignore_polygons_remove_their_foreground() -> None:
     assert x >= 250 and x + w <= 420  # the person is inside the ignored region
     assert len(p.process(_frame(rng, [m]))) == 0
     assert len(p.process(_frame(rng, [_person((0.5, 6.0))]))) == 1
+
+
+def _headed(centre: tuple[float, float], body: float = 0.2) -> np.ndarray:
+    """A person with a head: a body to 1.45 m and a narrower head to 1.7 m."""
+    return cv2.bitwise_or(_cylinder_mask(R, centre, body, 1.45), _person(centre, 1.4, 1.7, 0.1))
+
+
+def test_two_heads_in_a_blob_too_narrow_for_two_bodies_are_cut_at_the_neck(
+        pipe: EdgePipeline) -> None:
+    rng = np.random.default_rng(7)
+    # shoulder to shoulder across the line of sight: the rows are not two persons wide
+    left, right = (2.8, 4.07), (3.2, 3.93)
+    both = cv2.bitwise_or(_headed(left), _headed(right))
+    n, _ = cv2.connectedComponents(both)
+    assert n == 2
+    rows = np.count_nonzero(both, axis=1)
+    geo = pipe.locator.geometry
+    assert geo is not None
+    width = person_pixel_width(geo, np.linalg.inv(H), None, np.array([[3.0, 4.0]]), 0.5, 1.7)
+    # not wide enough to be cut as people side by side by its rows
+    assert np.median(rows[rows > 0]) < pipe.params.foot.split_width_ratio * width[0]
+    blobs = pipe.process(_frame(rng, [both]))
+    assert len(blobs) == 2, blobs.bbox
+    for truth in (left, right):
+        assert np.linalg.norm(blobs.ground_xy - truth, axis=1).min() < 0.35
+    assert np.all(pipe.last_flags & FLAG_SPLIT)
+
+
+def test_a_hand_raised_beside_the_head_is_no_second_head(pipe: EdgePipeline) -> None:
+    rng = np.random.default_rng(8)
+    centre = (3.0, 4.0)
+    arm = _person((3.0, 3.78), 1.0, 1.8, 0.04)  # a forearm raised above the head, at his side
+    m = cv2.bitwise_or(_headed(centre), arm)
+    assert cv2.connectedComponents(m)[0] == 2
+    blobs = pipe.process(_frame(rng, [m]))
+    assert len(blobs) == 1
+    assert np.linalg.norm(blobs.ground_xy[0] - centre) < 0.3
+    assert pipe.last_flags[0] == 0

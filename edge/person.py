@@ -137,7 +137,7 @@ def _neck_parts(mask: np.ndarray, e: float, w: float, lean: float) -> list[np.nd
     h, wd = mask.shape
     off = max(lean, 0.0) * (h - 1)
     sheared_w = wd + int(np.ceil(abs(lean) * (h - 1))) + 1
-    shear = np.float32([[1.0, -lean, off], [0.0, 1.0, 0.0]])
+    shear = np.array([[1.0, -lean, off], [0.0, 1.0, 0.0]], np.float32)
     up = cv2.warpAffine(mask, shear, (sheared_w, h), flags=cv2.INTER_NEAREST)
     half = max(1, round(HEAD_HALF * w))
     k = max(3, half)
@@ -211,8 +211,9 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
     with np.errstate(invalid="ignore"):
         two = tall & ~wide & (e >= UPRIGHT * width_px) & (
             w > (2 * HEAD_HALF + PART_MIN_WIDTH) * width_px)
-    necks = {j: c for j in np.flatnonzero(two).tolist()
-             if (c := _neck_parts(masks[j], float(e[j]), float(width_px[j]), float(slope[j])))}
+    necks = {j: parts for j in np.flatnonzero(two).tolist()
+             if (parts := _neck_parts(masks[j], float(e[j]), float(width_px[j]),
+                                      float(slope[j])))}
     if ratio <= 0 or not (wide.any() or necks):
         return bbox, list(masks), np.arange(B)
     out_box: list[tuple[int, int, int, int]] = []

@@ -277,6 +277,20 @@ class FootLocator:
                                             masks, raw_fg)
         return FootResult(foot, ground, hidden | cut)
 
+    def image_at(self, ground: np.ndarray, height_m: float) -> np.ndarray:
+        """(..., 2) raw pixels of the points ``height_m`` above ground points (..., 2)."""
+        geo = self.geometry
+        assert geo is not None and self._Hinv is not None
+        g = np.ones((*ground.shape[:-1], 3))
+        g[..., :2] = ground
+        x = geo.scale * (g @ self._Hinv.T) + height_m * geo.vertical_vp
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = x[..., :2] / x[..., 2:3]
+        flat = x.reshape(-1, 2)
+        if self.intrinsics is not None:
+            flat = distort_points(flat, self.intrinsics)
+        return flat.reshape(x.shape)
+
     def _shift_image_up(self, foot: np.ndarray) -> np.ndarray:
         """Ground of the foot pixel, moved by the half-depth along image-up's ground direction."""
         B = foot.shape[0]
@@ -344,10 +358,10 @@ class FootLocator:
             hidden = np.asarray(unseen.reshape(len(HIDDEN_PROBE_M), B).any(axis=0))
             if hidden.any():
                 unit = np.array(units)
-                start = occ.hidden_span(geo.nadir, unit[hidden], near[hidden], geo.height)
+                start, end = occ.hidden_span(geo.nadir, unit[hidden], near[hidden], geo.height)
                 f = p.hidden_fraction
                 for i, s in zip(np.flatnonzero(hidden).tolist(),
-                                ((1 - f) * start + f * near[hidden]).tolist(), strict=True):
+                                ((1 - f) * start + f * end).tolist(), strict=True):
                     r_centres[i] = s + hd
         ground = np.array([(nx + rc * ux, ny + rc * uy)
                            for rc, (ux, uy) in zip(r_centres, units, strict=True)]).reshape(-1, 2)

@@ -108,7 +108,8 @@ def test_sight_lines_and_hidden_span() -> None:
     u = np.array([[2.9, 4.4]]) - nadir
     r_far = np.linalg.norm(u)
     u /= r_far
-    start = occ.hidden_span(nadir, u, np.array([r_far]), h)[0]
+    start, end = (v[0] for v in occ.hidden_span(nadir, u, np.array([r_far]), h))
+    assert end == r_far  # the near edge is on free floor
     exit_r = max(r for r in np.arange(0, r_far, 0.01) if occ.occupied_at(nadir + r * u[0]))
     assert exit_r - 0.05 <= start <= exit_r + 0.06
     with pytest.raises(OccluderError, match="height_m"):
@@ -152,3 +153,23 @@ def test_a_whole_person_behind_a_box_lower_than_the_map_says_is_located_as_seen(
     mask[_box_image(R)] = 0
     bbox, masks = _blob(mask)
     assert pipe._locate(bbox, masks, None, 480).hidden[0]
+
+
+def test_a_near_edge_inside_a_farther_obstacle_ends_the_hidden_floor_before_it() -> None:
+    occ = _grid()
+    far = ((3.3, 3.6), (4.9, 5.3))  # a second box beyond the first, on the same line of sight
+    (x0, x1), (y0, y1) = far
+    occ[int(y0 / RES):int(y1 / RES), int(x0 / RES):int(x1 / RES)] = True
+    o = Occluders(occ, RES, (0.0, 0.0), BOX_H)
+    nadir, h = CAM[:2], CAM[2]
+    target = np.array([3.45, 5.1])  # inside the far box
+    u = (target - nadir) / np.linalg.norm(target - nadir)
+    r_far = float(np.linalg.norm(target - nadir))
+    start, end = (v[0] for v in o.hidden_span(nadir, u[None], np.array([r_far]), h))
+    r = np.arange(0.0, r_far, 0.01)
+    inside = o.occupied_at(nadir + r[:, None] * u)
+    first_exit = r[np.flatnonzero(inside)[0]:][np.argmin(inside[np.flatnonzero(inside)[0]:])]
+    entry = r[(r > first_exit) & inside].min()  # the far box's near side
+    assert entry - 0.06 <= end <= entry + 0.01
+    assert first_exit - 0.06 <= start < end  # the near box's far side
+    assert not o.occupied_at(nadir + 0.5 * (start + end) * u)

@@ -123,7 +123,9 @@ cameras:                          # one entry per camera; `darkpath edge --camer
       join_gap_m: 1.0             # a too-short blob this near above another: one person (split
                                   # clothing: legs like the floor), joined (0: off)
       split_width_ratio: 1.7      # a full-height blob wider than this many person widths:
-                                  # people side by side, cut at the column profile (0: off)
+                                  # people side by side, cut at the column profile; one not
+                                  # that wide but upright with two heads on its outline is
+                                  # cut at the neck between them (0: both off)
       noise_ratio: 0.1            # a foot point's image error as a fraction of a person's pixel
                                   # height there, mapped through H into a ground covariance sent
                                   # with each blob (long along the camera's ray, growing with

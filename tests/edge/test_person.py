@@ -72,13 +72,18 @@ def test_two_people_side_by_side_are_split(pipe: EdgePipeline) -> None:
     rng = np.random.default_rng(2)
     # side by side as seen from the camera: along the image's horizontal at the same range
     left, right = (2.75, 4.06), (3.25, 3.84)
-    a, b = _person(left, radius=0.26), _person(right, radius=0.26)
-    both = cv2.bitwise_or(a, b)
+    both = cv2.bitwise_or(_person(left, radius=0.26), _person(right, radius=0.26))
+    _assert_cut_in_two(pipe, rng, both, (left, right))
+
+
+def _assert_cut_in_two(pipe: EdgePipeline, rng: np.random.Generator, both: np.ndarray,
+                       truths: tuple[tuple[float, float], ...]) -> None:
+    """``both`` is one blob before the person model (they touch) and two people after it."""
     n, _ = cv2.connectedComponents(both)
-    assert n == 2  # they touch: one blob before the person model
+    assert n == 2
     blobs = pipe.process(_frame(rng, [both]))
     assert len(blobs) == 2, blobs.bbox
-    for truth in (left, right):
+    for truth in truths:
         assert np.linalg.norm(blobs.ground_xy - truth, axis=1).min() < 0.35
     assert np.all(pipe.last_flags & FLAG_SPLIT)
 
@@ -139,19 +144,13 @@ def test_two_heads_in_a_blob_too_narrow_for_two_bodies_are_cut_at_the_neck(
     # shoulder to shoulder across the line of sight: the rows are not two persons wide
     left, right = (2.8, 4.07), (3.2, 3.93)
     both = cv2.bitwise_or(_headed(left), _headed(right))
-    n, _ = cv2.connectedComponents(both)
-    assert n == 2
     rows = np.count_nonzero(both, axis=1)
     geo = pipe.locator.geometry
     assert geo is not None
     width = person_pixel_width(geo, np.linalg.inv(H), None, np.array([[3.0, 4.0]]), 0.5, 1.7)
     # not wide enough to be cut as people side by side by its rows
     assert np.median(rows[rows > 0]) < pipe.params.foot.split_width_ratio * width[0]
-    blobs = pipe.process(_frame(rng, [both]))
-    assert len(blobs) == 2, blobs.bbox
-    for truth in (left, right):
-        assert np.linalg.norm(blobs.ground_xy - truth, axis=1).min() < 0.35
-    assert np.all(pipe.last_flags & FLAG_SPLIT)
+    _assert_cut_in_two(pipe, rng, both, (left, right))
 
 
 def test_a_hand_raised_beside_the_head_is_no_second_head(pipe: EdgePipeline) -> None:

@@ -20,11 +20,13 @@ visible), as bench/office_loss.py section 1 does. Every unmatched blob is put in
 
 Prints per camera: person-frames, recall, the recall of people who have moved since frame 0
 (``recall_moved``; a person standing still since the first frame, ``still_share`` of the
-person-frames, is in every training sample: background to any background model), false
-blobs per frame and the false blobs per class
-per frame; then the totals over the runs, also without the "hidden" class (those blobs are
-people, found within 1 m, whom bench/office_loss.py counts as false because truth_camera.csv
-calls them not visible: foot pixel behind a box, or less than half the body drawn).
+person-frames, is in every training sample: background to any background model), the
+recall of those who have moved and are not behind a nearer person (``recall_open``: under
+BEHIND of the box covered by one nearer person's box; truth's visibility rule counts only the
+site's boxes as occluders), false blobs per frame and the false blobs per class per frame;
+then the totals over the runs, also without the "hidden" class (those blobs are people, found
+within 1 m, whom bench/office_loss.py counts as false because truth_camera.csv calls them not
+visible: foot pixel behind a box, or less than half the body drawn).
 ``--dump`` writes the mask of every 30th frame (people seen: white boxes, red if missed);
 ``--false-csv`` every false blob (with its edge/pipeline.py FLAG_* bits), and beside it
 (``.misses.csv``) every miss with its class (``miss_class``: unsegmented, dropped, taken,
@@ -62,6 +64,22 @@ def _overlap(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     ix = np.clip(np.minimum(box[2], boxes[:, 2]) - np.maximum(box[0], boxes[:, 0]), 0, None)
     iy = np.clip(np.minimum(box[3], boxes[:, 3]) - np.maximum(box[1], boxes[:, 1]), 0, None)
     return ix * iy / max((box[2] - box[0]) * (box[3] - box[1]), 1)
+
+
+BEHIND = 0.6  # of a person's box covered by a nearer person's box: "behind someone"
+
+
+def _behind_someone(person: Any, frame_truth: pd.DataFrame) -> bool:
+    """At least BEHIND of his box lies in the box of one person nearer the camera (lower foot
+    in the image), whom the simulator's visibility rule (boxes only) does not count as an
+    occluder."""
+    nearer = frame_truth[(frame_truth.actor_id != person.actor_id)
+                         & (frame_truth.foot_v > person.foot_v)]
+    if not len(nearer):
+        return False
+    box = np.array([person.x0, person.y0, person.x1, person.y1], np.float64)
+    return bool(_overlap(box, nearer[["x0", "y0", "x1", "y1"]].to_numpy(np.float64)).max()
+                >= BEHIND)
 
 
 MISS_CLASSES = ("unsegmented", "dropped", "taken", "merged", "part", "off", "off_hidden")
@@ -135,7 +153,7 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
         g = tc[tc.camera == name]
         early = g[(g.frame < window) & (g.visible == 1)][["x0", "y0", "x1", "y1"]].to_numpy()
         by_frame = {f: d for f, d in g.groupby("frame")}
-        tp = fn = tp_s = fn_s = 0
+        tp = fn = tp_s = fn_s = tp_o = pf_o = 0
         false = dict.fromkeys(CLASSES, 0)
         frames = 0
         for fr in open_source(cam.source, name, fps=cam.fps, pace=False, loop=False):
@@ -161,6 +179,10 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
             fn += int((~hit).sum())
             tp_s += int((hit & still).sum())
             fn_s += int((~hit & still).sum())
+            behind = np.array([_behind_someone(r, d) for r in seen.itertuples()], bool)
+            open_ = ~still & ~behind
+            tp_o += int((hit & open_).sum())
+            pf_o += int(open_.sum())
             if misses is not None and pipe.foreground is not None:
                 misses.extend((run.name, name, f, int(a), *miss_class(r, b, hit, seen, pipe.foreground))
                               for k, (a, r) in enumerate(zip(ids, seen.itertuples(), strict=True))
@@ -209,7 +231,8 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
                     "recall_moved": (tp - tp_s) / max(tp + fn - tp_s - fn_s, 1),
                     "still_share": (tp_s + fn_s) / max(tp + fn, 1), "false/frame": sum(false.values()) / nf,
                     **{c: false[c] / nf for c in CLASSES}, "frames": frames, "tp": tp,
-                    "tp_m": tp - tp_s, "pf_m": tp + fn - tp_s - fn_s,
+                    "recall_open": tp_o / max(pf_o, 1),
+                    "tp_m": tp - tp_s, "pf_m": tp + fn - tp_s - fn_s, "tp_o": tp_o, "pf_o": pf_o,
                     **{f"n_{c}": false[c] for c in CLASSES}})
     return out
 
@@ -236,13 +259,14 @@ def main() -> int:
                                    "area_px", "hidden", "flags"]).to_csv(a.false_csv, index=False)
     df = pd.DataFrame(rows)
     pd.set_option("display.width", 160)
-    cols = ["run", "camera", "person_frames", "recall", "recall_moved", "still_share",
-            "false/frame", *CLASSES]
+    cols = ["run", "camera", "person_frames", "recall", "recall_moved", "recall_open",
+            "still_share", "false/frame", *CLASSES]
     print(df[cols].round(3).to_string(index=False))
     pf, tp, fr = df.person_frames.sum(), df.tp.sum(), df.frames.sum()
     n = {c: df[f"n_{c}"].sum() / max(fr, 1) for c in CLASSES}
     print(f"all: recall {tp / max(pf, 1):.3f} "
-          f"(moved since frame 0: {df.tp_m.sum() / max(df.pf_m.sum(), 1):.3f})  "
+          f"(moved since frame 0: {df.tp_m.sum() / max(df.pf_m.sum(), 1):.3f}; and not "
+          f"{BEHIND:.0%} behind a nearer person: {df.tp_o.sum() / max(df.pf_o.sum(), 1):.3f})  "
           f"false/frame {sum(n.values()):.3f} "
           f"(without hidden: {sum(n.values()) - n['hidden']:.3f})  "
           + "  ".join(f"{c} {v:.3f}" for c, v in n.items()))

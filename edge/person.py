@@ -78,7 +78,7 @@ def join_split_parts(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
     bb = np.asarray(bbox, np.int64).reshape(-1, 4)
     B = bb.shape[0]
     h = bb[:, 3] - bb[:, 1]
-    short = np.isfinite(e) & (h < JOIN_SHORT * e)  # (comparing with NaN does not warn)
+    short = np.isfinite(e) & (h < JOIN_SHORT * e)
     if B < 2 or not short.any():
         return bbox, list(masks), np.zeros(B, bool)
     boxes = [tuple(int(v) for v in b) for b in bb]
@@ -187,16 +187,17 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
     narrower one with two heads at the necks between them (``lean`` (B,): the image of a
     vertical at each blob, columns per row; None: upright).
 
-    Returns boxes, masks and each output blob's source index (B',).
+    Returns boxes, masks and each output blob's source index (B',); ``ratio`` 0: unchanged.
     """
     bb = np.asarray(bbox, np.int64).reshape(-1, 4)
     B = bb.shape[0]
+    if ratio <= 0:
+        return bbox, list(masks), np.arange(B)
     h = bb[:, 3] - bb[:, 1]
     w = bb[:, 2] - bb[:, 0]
     # a blob's width is the median of its rows' pixel counts: a person seen off the image's
     # centre leans (verticals meet at the vertical vanishing point), which widens his box
     # but not his rows
-    # (comparisons with NaN do not warn: no np.errstate needed)
     maybe = np.isfinite(width_px) & (w > ratio * width_px)  # a box narrower has no wide rows
     body = np.zeros(B)
     for j in maybe.nonzero()[0].tolist():
@@ -212,7 +213,7 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
     necks = {j: parts for j in np.flatnonzero(two).tolist()
              if (parts := _neck_parts(masks[j], float(e[j]), float(width_px[j]),
                                       float(slope[j])))}
-    if ratio <= 0 or not (wide.any() or necks):
+    if not (wide.any() or necks):
         return bbox, list(masks), np.arange(B)
     out_box: list[tuple[int, int, int, int]] = []
     out_mask: list[np.ndarray] = []
@@ -260,7 +261,7 @@ def plausible(bbox: np.ndarray, e: np.ndarray, min_fraction: float,
     ``e`` tall; ``exempt`` blobs (hidden or cut foot, e unknown) are kept."""
     bb = np.asarray(bbox, np.int64).reshape(-1, 4)
     h = (bb[:, 3] - bb[:, 1]).astype(np.float64)
-    ok = h >= min_fraction * e  # (comparing with NaN does not warn)
+    ok = h >= min_fraction * e
     ok |= exempt | ~np.isfinite(e)
     # a short part with another blob just above it in the same columns is what is left of a
     # person whose upper body merged with someone else's blob: its foot point is his

@@ -26,6 +26,17 @@ class BlobError(ValueError):
     """Bad blob-extraction input."""
 
 
+def tight_part(sub: np.ndarray, x0: int, y0: int
+               ) -> tuple[tuple[int, int, int, int], np.ndarray] | None:
+    """The tight box (image coordinates) and mask of the foreground of ``sub``, a part of a
+    blob's mask whose corner is at (``x0``, ``y0``); None when ``sub`` is empty."""
+    c0, r0, w, h = cv2.boundingRect(sub)
+    if w == 0:
+        return None
+    return (x0 + c0, y0 + r0, x0 + c0 + w, y0 + r0 + h), np.ascontiguousarray(
+        sub[r0:r0 + h, c0:c0 + w])
+
+
 @dataclass
 class Blobs:
     """Blobs of one frame: tight boxes, pixel areas, and each blob's mask cropped to its box."""

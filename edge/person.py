@@ -27,6 +27,8 @@ import itertools
 import cv2
 import numpy as np
 
+from darkpath.edge.blobs import tight_part
+
 JOIN_SHORT = 0.8  # a part shorter than this × a person at its own foot point is not a person
 JOIN_TALL = 1.25  # joined parts are at most this × a person at the lower part's foot point
 JOIN_OVERLAP = 0.5  # of the narrower part's width, shared columns
@@ -55,16 +57,6 @@ def _median(v: np.ndarray) -> float:
     s = np.sort(v)
     k = s.size // 2
     return float(s[k]) if s.size % 2 else (float(s[k - 1]) + float(s[k])) / 2.0
-
-
-def _tight(sub: np.ndarray, x0: int, y0: int) -> tuple[tuple[int, int, int, int], np.ndarray] | None:
-    """The tight box (image coordinates) and mask of the foreground of ``sub``, a part of a
-    mask whose corner is at (``x0``, ``y0``)."""
-    c0, r0, w, h = cv2.boundingRect(sub)
-    if w == 0:
-        return None
-    return (x0 + c0, y0 + r0, x0 + c0 + w, y0 + r0 + h), np.ascontiguousarray(
-        sub[r0:r0 + h, c0:c0 + w])
 
 
 def join_split_parts(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
@@ -223,7 +215,7 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
         m = masks[i]
         if i in necks:
             for part in necks[i]:
-                t = _tight(part, x0, y0)
+                t = tight_part(part, x0, y0)
                 if t is not None:
                     out_box.append(t[0])
                     out_mask.append(t[1])
@@ -246,7 +238,7 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
             cuts.append(lo + int(np.argmin(profile[lo:hi + 1])))
         cuts.append(int(w[i]))
         for c0, c1 in itertools.pairwise(cuts):
-            t = _tight(m[:, c0:c1], x0 + c0, y0)
+            t = tight_part(m[:, c0:c1], x0 + c0, y0)
             if t is not None:
                 out_box.append(t[0])
                 out_mask.append(t[1])

@@ -25,9 +25,9 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 
+from darkpath.edge.blobs import tight_part
 from darkpath.edge.calibration import CameraIntrinsics, distort_points, undistort_points
 from darkpath.edge.foot import CameraGeometry
 
@@ -116,7 +116,7 @@ def split_stacked(bbox: np.ndarray, masks: list[np.ndarray], expected_px: np.nda
     bb = np.asarray(bbox, np.int64).reshape(-1, 4)
     h = bb[:, 3] - bb[:, 1]
     e = np.asarray(expected_px, np.float64)
-    tall = np.flatnonzero(np.isfinite(e) & (e > 0) & (h > ratio * e))  # (NaN compares quietly)
+    tall = np.flatnonzero(np.isfinite(e) & (e > 0) & (h > ratio * e))
     if tall.size == 0:
         return bbox, list(masks), np.arange(bb.shape[0])
     out_box = [tuple(int(v) for v in b) for b in bb]
@@ -129,16 +129,10 @@ def split_stacked(bbox: np.ndarray, masks: list[np.ndarray], expected_px: np.nda
             continue
         m = masks[i]
         upper, lower = m[:cut - y0], m[cut - y0:]
-        parts = []
-        for part, oy in ((lower, cut), (upper, y0)):
-            c0, r0, pw, ph = cv2.boundingRect(part)  # the part's tight box
-            if pw == 0:
-                break
-            parts.append(((x0 + c0, oy + r0, x0 + c0 + pw, oy + r0 + ph),
-                          np.ascontiguousarray(part[r0:r0 + ph, c0:c0 + pw])))
-        if len(parts) < 2:
+        low, up = tight_part(lower, x0, cut), tight_part(upper, x0, y0)
+        if low is None or up is None:
             continue
-        (out_box[i], out_mask[i]), (ub, um) = parts
+        (out_box[i], out_mask[i]), (ub, um) = low, up
         out_box.append(ub)
         out_mask.append(um)
         source.append(i)

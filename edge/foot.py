@@ -54,7 +54,6 @@ from darkpath.edge.occluders import Occluders
 from darkpath.schemas.config import FootConfig
 
 _K3 = np.ones((3, 3), np.uint8)
-_CW = cv2.ROTATE_90_CLOCKWISE
 
 
 @dataclass(frozen=True)
@@ -81,6 +80,24 @@ class CameraGeometry:
         C = -R.T @ t
         return cls(nadir=C[:2].copy(), vertical_vp=K @ R[:, 2], height=float(abs(C[2])),
                    scale=float(lam))
+
+
+class _RowPlane:
+    """A uint16 plane whose row r holds r + 1, grown to the largest mask seen: its top-left
+    corner, kept where a mask is on, has each column's lowest on row + 1 as its maximum."""
+
+    plane = np.zeros((0, 0), np.uint16)
+
+    @classmethod
+    def lowest(cls, mask: np.ndarray) -> np.ndarray:
+        """(w,) uint16: per column of a uint8 mask (h, w), 1 + the row of its lowest nonzero
+        pixel, 0 where the column is empty (h < 65535)."""
+        h, w = mask.shape
+        if cls.plane.shape[0] < h or cls.plane.shape[1] < w:
+            rows, cols = max(h, cls.plane.shape[0]), max(w, cls.plane.shape[1])
+            cls.plane = np.repeat(np.arange(1, rows + 1, dtype=np.uint16)[:, None], cols, axis=1)
+        rp = cls.plane[:h, :w]
+        return cv2.reduce(cv2.bitwise_and(rp, rp, mask=mask), 0, cv2.REDUCE_MAX)[0]
 
 
 def blob_shapes(bbox: np.ndarray, masks: list[np.ndarray]
@@ -153,21 +170,19 @@ def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndar
         kept = keep[:k].nonzero()[0]
         if kept.size == 0:
             continue
-        # turned clockwise: each column a row, the lowest pixel first
         if kept.size == k - 1:  # every part touches the blob: they are the foreground
-            on = cv2.rotate(win, _CW) > 0
+            on = win
         elif kept.size == 1:
-            on = cv2.rotate(lab, _CW) == kept[0]
+            on = cv2.compare(lab, int(kept[0]), cv2.CMP_EQ)  # type: ignore[call-overload]
         else:
-            on = cv2.rotate(cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256
-                            else keep[lab], _CW) > 0
-        low = on.argmax(axis=1)  # the lowest kept pixel of each column (0 in empty ones)
-        occ = np.flatnonzero(on.any(axis=1))
+            on = cv2.LUT(lab.astype(np.uint8), keep[:256]) if k <= 256 else keep[lab]
+        low = _RowPlane.lowest(on)  # the lowest kept pixel of each column + 1 (0: empty)
+        occ = np.flatnonzero(low)
         blobs.append(i)
         starts.append(n)
         n += occ.size
         cols_out.append(occ + cx0)
-        rows_out.append((on.shape[1] - 1 + cy0) - low[occ])
+        rows_out.append(low[occ].astype(np.int64) + (cy0 - 1))
     if not cols_out:
         none = np.zeros(0, np.int64)
         return none, none, none, none

@@ -382,14 +382,13 @@ class EdgePipeline:
         self.counts["feet_in_view"] += int(i.size)
         return r
 
-    def _pixel_heights(self, located: FootResult) -> np.ndarray:
-        """A person's pixel height at each located blob's foot (NaN where the foot is hidden)."""
-        assert self.locator.geometry is not None and self.params.homography is not None
-        e = person_pixel_height(self.locator.geometry, self.params.homography,
-                                self.params.intrinsics, located.foot_px, located.ground,
-                                self.params.foot.person_height_m, self._H_inv)
+    def _pixel_heights(self, located: FootResult) -> tuple[np.ndarray, np.ndarray]:
+        """A person's pixel height at each located blob's foot (NaN where the foot is hidden)
+        and the raw pixel of his head top (edge/stacked.py's ``person_pixel_height``)."""
+        head = self.locator.image_at(located.ground, self.params.foot.person_height_m)
+        e = located.foot_px[:, 1] - head[:, 1]
         e[located.hidden] = np.nan  # a hidden foot's ground point is a guess: no size test
-        return e
+        return e, head
 
     def _person_model(self, blobs: Blobs, located: FootResult, raw_fg: np.ndarray | None,
                       rows: int) -> tuple[Blobs, FootResult, np.ndarray, np.ndarray]:
@@ -397,7 +396,7 @@ class EdgePipeline:
         cannot be a person. Returns the blobs, their foot points, their flags and a person's
         pixel height at each."""
         p = self.params.foot
-        e = self._pixel_heights(located)
+        e, top = self._pixel_heights(located)
         n0 = len(blobs)
         joined = np.zeros(n0, bool)
         if p.join_gap_m > 0:
@@ -406,7 +405,7 @@ class EdgePipeline:
             if len(masks) != n0:
                 blobs = _rebuild(bbox, masks)
                 located = self._locate(blobs.bbox, blobs.masks, raw_fg, rows)
-                e = self._pixel_heights(located)
+                e, top = self._pixel_heights(located)
                 self.counts["joined"] += n0 - len(masks)
         flags = np.where(joined, FLAG_JOINED, 0).astype(np.uint8)
         h = blobs.bbox[:, 3] - blobs.bbox[:, 1]
@@ -419,8 +418,7 @@ class EdgePipeline:
                                        self.params.intrinsics, located.ground,
                                        p.person_width_m, p.person_height_m)
             width[located.hidden] = np.nan
-            foot_img = self.locator.image_at(located.ground, 0.0)
-            head = self.locator.image_at(located.ground, p.person_height_m) - foot_img
+            head = top - self.locator.image_at(located.ground, 0.0)
             with np.errstate(divide="ignore", invalid="ignore"):
                 lean = head[:, 0] / head[:, 1]  # the image of a vertical: columns per row
             bbox, masks, src = split_side_by_side(blobs.bbox, blobs.masks, e, width,
@@ -437,7 +435,7 @@ class EdgePipeline:
                 for k in ("foot_px", "ground", "hidden"):
                     getattr(located, k)[idx] = getattr(parts, k)
                 e = e[src]
-                e[idx] = self._pixel_heights(parts)
+                e[idx] = self._pixel_heights(parts)[0]
                 flags = flags[src] | np.where(split, FLAG_SPLIT, 0).astype(np.uint8)
                 self.counts["split_side_by_side"] += len(masks) - n1
         if p.min_height_m > 0:
@@ -459,7 +457,7 @@ class EdgePipeline:
         pixel height at each blob, when known."""
         p = self.params.foot
         if e is None:
-            e = self._pixel_heights(located)
+            e = self._pixel_heights(located)[0]
         bbox, masks, source = split_stacked(blobs.bbox, blobs.masks, e, p.stack_ratio)
         if bbox.shape[0] == len(blobs):
             return blobs, located, np.arange(len(blobs))

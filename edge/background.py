@@ -423,7 +423,8 @@ class BackgroundModel:
         self._absorbed |= where
 
     def _track_band(self, frame: np.ndarray, bg: np.ndarray) -> None:
-        """N and M follow the ``band_quantile`` quantiles of the background pixels."""
+        """N and M follow the ``band_quantile`` quantiles of the background pixels (the
+        caller then updates the band's offsets)."""
         p = self.params
         q, step = float(p.band_quantile), float(p.band_step)
         h, w = frame.shape[:2]
@@ -447,7 +448,6 @@ class BackgroundModel:
         cv2.add(m_off, step, dst=m_off, mask=high)
         cv2.min(n_off, 0.0, dst=n_off)
         cv2.max(m_off, 0.0, dst=m_off)
-        self._offsets()
 
     def maintain(self, frame: np.ndarray, fg: np.ndarray, bg: np.ndarray | None = None) -> bool:
         """Slow update, band upkeep, absorption and the retrain trigger; True when a retrain
@@ -482,9 +482,11 @@ class BackgroundModel:
             changed = True
         absorb = cv2.compare(run, self.absorb_frames, cv2.CMP_GE)  # type: ignore[call-overload]  # cv2 stub: no scalar src2
         if cv2.countNonZero(absorb):
-            self._relearn(frame, absorb > 0)
+            self._relearn(frame, absorb > 0)  # its offsets include the band's new N and M
             cv2.subtract(run, run, dst=run, mask=absorb)
             changed = True
+        elif p.band_step > 0:
+            self._offsets()
         if changed:
             self._refresh()
         return False

@@ -199,10 +199,11 @@ def split_side_by_side(bbox: np.ndarray, masks: list[np.ndarray], e: np.ndarray,
     tall = np.isfinite(width_px) & (width_px > 0) & (h >= SPLIT_MIN_HEIGHT * e)
     wide = tall & (body > ratio * width_px)
     # not wide enough for two bodies' rows, yet two heads: cut at the necks between them
-    slope = np.zeros(B) if lean is None else np.nan_to_num(np.asarray(lean, np.float64))
-    two = tall & ~wide & (e >= UPRIGHT * width_px) & (
-        w > (2 * HEAD_HALF + PART_MIN_WIDTH) * width_px)
-    necks = {j: parts for j in np.flatnonzero(two).tolist()
+    two = np.flatnonzero(tall & ~wide & (e >= UPRIGHT * width_px) & (
+        w > (2 * HEAD_HALF + PART_MIN_WIDTH) * width_px)).tolist()
+    slope = (np.zeros(B) if lean is None or not two
+             else np.nan_to_num(np.asarray(lean, np.float64)))
+    necks = {j: parts for j in two
              if (parts := _neck_parts(masks[j], float(e[j]), float(width_px[j]),
                                       float(slope[j])))}
     if not (wide.any() or necks):

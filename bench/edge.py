@@ -6,7 +6,8 @@ Per frame (640×480, real frames of /work/shared/data/bgslibrary_traffic, resize
 segmentation, shadows, morphology, blobs, foot points, undistortion, homography and msgpack
 encoding of the BlobArrays; the anchor is cv2.createBackgroundSubtractorMOG2().apply. Both run
 on the same decoded frame, interleaved, so load from other processes hits both alike. Prints
-the frame-rate ratio for gray and colour (targets ≥ 3× and ≥ 2×).
+the frame-rate ratio for gray and colour (targets ≥ 3× and ≥ 2×), the median and range of the
+ratios of blocks of 50 timed frames, and the time per stage of our step.
 
 Also: the resident memory of an edge process (a child running source → pipeline on a video,
 colour), and the d_mode measurement (per-pixel vs global D, pixel-level F1 on objects with
@@ -80,9 +81,15 @@ IGNORE = [[(0.0, 0.0), (260.0, 0.0), (260.0, 24.0), (0.0, 24.0)],
           [(560.0, 40.0), (639.0, 40.0), (639.0, 200.0), (600.0, 220.0), (560.0, 160.0)]]
 
 
-def bench_speed(n: int, colour: bool) -> tuple[float, float, dict[str, float], float]:
+BLOCK = 50  # timed frames per block of the per-block ratios
+
+
+def bench_speed(n: int, colour: bool
+                ) -> tuple[float, float, dict[str, float], float, list[float]]:
     """The measured step has the ignore polygons, the person model (H and K given), the
-    stacked-blob cut and the hidden-foot test against the map's obstacles."""
+    stacked-blob cut and the hidden-foot test against the map's obstacles. Also returns the
+    ratio MOG2 / ours of each block of ``BLOCK`` timed frames (load that comes and goes hits
+    some blocks, not the whole run)."""
     params = EdgeParams(background=BackgroundConfig(color=colour), intrinsics=K_BENCH,
                         homography=H_BENCH, fps=25.0, occluders=bench_occluders(),
                         ignore=IGNORE)
@@ -92,6 +99,8 @@ def bench_speed(n: int, colour: bool) -> tuple[float, float, dict[str, float], f
     stage = dict.fromkeys(EdgePipeline.STAGES, 0.0)
     timed = 0
     blobs_total = 0
+    blocks: list[float] = []
+    block_mog = block_ours = 0.0
     was_running = False  # the frame that completes training is not timed either
     for f in frames(n):
         img = f if colour else cv2.cvtColor(f, cv2.COLOR_BGR2GRAY)
@@ -108,6 +117,11 @@ def bench_speed(n: int, colour: bool) -> tuple[float, float, dict[str, float], f
         timed += 1
         t_mog += t1 - t0
         t_ours += t2 - t1
+        block_mog += t1 - t0
+        block_ours += t2 - t1
+        if timed % BLOCK == 0:
+            blocks.append(block_mog / block_ours)
+            block_mog = block_ours = 0.0
         blobs_total += len(b)
         for k, v in pipe.timings.items():
             stage[k] += v
@@ -115,7 +129,7 @@ def bench_speed(n: int, colour: bool) -> tuple[float, float, dict[str, float], f
         stage["encode"] += (t2 - t1) - pipe.timings["total"]
         assert len(payload) > 0
     return (t_mog / timed, t_ours / timed, {k: v / timed for k, v in stage.items()},
-            blobs_total / timed)
+            blobs_total / timed, blocks)
 
 
 # ---------------------------------------------------------------- resident memory of an edge
@@ -273,14 +287,17 @@ def main() -> None:
     print(f"bench/edge: {args.frames} real frames at 640x480, one thread "
           f"(cv2 {cv2.__version__})")
     for colour in (False, True):
-        t_mog, t_ours, stage, bpf = bench_speed(args.frames, colour)
+        t_mog, t_ours, stage, bpf, blocks = bench_speed(args.frames, colour)
         name = "colour" if colour else "gray"
         target = 2.0 if colour else 3.0
         ratio = t_mog / t_ours
+        spread = (f"median {np.median(blocks):4.2f}x, range {min(blocks):4.2f}-{max(blocks):4.2f}x"
+                  if blocks else "none")
         print(f"{name:6s}: MOG2.apply {1e3 * t_mog:6.2f} ms ({1 / t_mog:6.1f} fps) | "
               f"edge step {1e3 * t_ours:6.2f} ms ({1 / t_ours:6.1f} fps) | "
               f"ratio {ratio:4.2f}x (target >= {target:.0f}x: "
               f"{'met' if ratio >= target else 'NOT met'}) | {bpf:.1f} blobs/frame")
+        print(f"        per-block ratio ({len(blocks)} blocks of {BLOCK} frames): {spread}")
         print("        stages ms: " + ", ".join(f"{k} {1e3 * v:.3f}" for k, v in stage.items()
                                                 if k != "total"))
     if not args.skip_rss:

@@ -7,7 +7,8 @@ segmentation, shadows, morphology, blobs, foot points, undistortion, homography 
 encoding of the BlobArrays; the anchor is cv2.createBackgroundSubtractorMOG2().apply. Both run
 on the same decoded frame, interleaved, so load from other processes hits both alike. Prints
 the frame-rate ratio for gray and colour (targets ≥ 3× and ≥ 2×), the median and range of the
-ratios of blocks of 50 timed frames, and the time per stage of our step.
+ratios of blocks of 50 timed frames, the ratio of the thread's CPU times (time other processes
+hold the core left out) and the time per stage of our step.
 
 Also: the resident memory of an edge process (a child running source → pipeline on a video,
 colour), and the d_mode measurement (per-pixel vs global D, pixel-level F1 on objects with
@@ -21,6 +22,7 @@ import resource
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -84,18 +86,32 @@ IGNORE = [[(0.0, 0.0), (260.0, 0.0), (260.0, 24.0), (0.0, 24.0)],
 BLOCK = 50  # timed frames per block of the per-block ratios
 
 
-def bench_speed(n: int, colour: bool
-                ) -> tuple[float, float, dict[str, float], float, list[float]]:
+@dataclass
+class Speed:
+    """Per timed frame: MOG2's and our step's wall-clock and thread CPU seconds, our stages,
+    blobs; the wall-clock ratio MOG2 / ours of each block of ``BLOCK`` timed frames."""
+
+    mog: float
+    ours: float
+    mog_cpu: float
+    ours_cpu: float
+    stage: dict[str, float]
+    blobs: float
+    blocks: list[float]
+
+
+def bench_speed(n: int, colour: bool) -> Speed:
     """The measured step has the ignore polygons, the person model (H and K given), the
-    stacked-blob cut and the hidden-foot test against the map's obstacles. Also returns the
-    ratio MOG2 / ours of each block of ``BLOCK`` timed frames (load that comes and goes hits
-    some blocks, not the whole run)."""
+    stacked-blob cut and the hidden-foot test against the map's obstacles. Timed by the wall
+    clock (the ratio) and by this thread's CPU time (which leaves out the time other
+    processes hold the core); per block of frames too (load that comes and goes hits some
+    blocks, not the whole run)."""
     params = EdgeParams(background=BackgroundConfig(color=colour), intrinsics=K_BENCH,
                         homography=H_BENCH, fps=25.0, occluders=bench_occluders(),
                         ignore=IGNORE)
     pipe = EdgePipeline(params)
     mog = cv2.createBackgroundSubtractorMOG2()
-    t_ours = t_mog = 0.0
+    t_ours = t_mog = c_ours = c_mog = 0.0
     stage = dict.fromkeys(EdgePipeline.STAGES, 0.0)
     timed = 0
     blobs_total = 0
@@ -104,12 +120,12 @@ def bench_speed(n: int, colour: bool
     was_running = False  # the frame that completes training is not timed either
     for f in frames(n):
         img = f if colour else cv2.cvtColor(f, cv2.COLOR_BGR2GRAY)
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         mog.apply(img)
-        t1 = time.perf_counter()
+        c1, t1 = time.thread_time(), time.perf_counter()
         b = pipe.process(img)
         payload = encode(b)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.thread_time()
         settled = pipe.state == "running" and not pipe.model.refining
         if not (settled and was_running):
             was_running = settled
@@ -117,6 +133,8 @@ def bench_speed(n: int, colour: bool
         timed += 1
         t_mog += t1 - t0
         t_ours += t2 - t1
+        c_mog += c1 - c0
+        c_ours += c2 - c1
         block_mog += t1 - t0
         block_ours += t2 - t1
         if timed % BLOCK == 0:
@@ -128,8 +146,8 @@ def bench_speed(n: int, colour: bool
         stage.setdefault("encode", 0.0)
         stage["encode"] += (t2 - t1) - pipe.timings["total"]
         assert len(payload) > 0
-    return (t_mog / timed, t_ours / timed, {k: v / timed for k, v in stage.items()},
-            blobs_total / timed, blocks)
+    return Speed(t_mog / timed, t_ours / timed, c_mog / timed, c_ours / timed,
+                 {k: v / timed for k, v in stage.items()}, blobs_total / timed, blocks)
 
 
 # ---------------------------------------------------------------- resident memory of an edge
@@ -287,18 +305,21 @@ def main() -> None:
     print(f"bench/edge: {args.frames} real frames at 640x480, one thread "
           f"(cv2 {cv2.__version__})")
     for colour in (False, True):
-        t_mog, t_ours, stage, bpf, blocks = bench_speed(args.frames, colour)
+        sp = bench_speed(args.frames, colour)
         name = "colour" if colour else "gray"
         target = 2.0 if colour else 3.0
-        ratio = t_mog / t_ours
+        ratio = sp.mog / sp.ours
+        blocks = sp.blocks
         spread = (f"median {np.median(blocks):4.2f}x, range {min(blocks):4.2f}-{max(blocks):4.2f}x"
                   if blocks else "none")
-        print(f"{name:6s}: MOG2.apply {1e3 * t_mog:6.2f} ms ({1 / t_mog:6.1f} fps) | "
-              f"edge step {1e3 * t_ours:6.2f} ms ({1 / t_ours:6.1f} fps) | "
+        print(f"{name:6s}: MOG2.apply {1e3 * sp.mog:6.2f} ms ({1 / sp.mog:6.1f} fps) | "
+              f"edge step {1e3 * sp.ours:6.2f} ms ({1 / sp.ours:6.1f} fps) | "
               f"ratio {ratio:4.2f}x (target >= {target:.0f}x: "
-              f"{'met' if ratio >= target else 'NOT met'}) | {bpf:.1f} blobs/frame")
-        print(f"        per-block ratio ({len(blocks)} blocks of {BLOCK} frames): {spread}")
-        print("        stages ms: " + ", ".join(f"{k} {1e3 * v:.3f}" for k, v in stage.items()
+              f"{'met' if ratio >= target else 'NOT met'}) | {sp.blobs:.1f} blobs/frame")
+        print(f"        per-block ratio ({len(blocks)} blocks of {BLOCK} frames): {spread}; "
+              f"CPU time MOG2 {1e3 * sp.mog_cpu:.2f} / edge {1e3 * sp.ours_cpu:.2f} ms: "
+              f"ratio {sp.mog_cpu / sp.ours_cpu:4.2f}x")
+        print("        stages ms: " + ", ".join(f"{k} {1e3 * v:.3f}" for k, v in sp.stage.items()
                                                 if k != "total"))
     if not args.skip_rss:
         rss = bench_rss()

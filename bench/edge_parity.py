@@ -71,6 +71,7 @@ def child(tree: Path, out: Path, n: int, sites: list[str], caviar: bool) -> None
     spec = importlib.util.spec_from_file_location("bench_edge", ROOT / "bench" / "edge.py")
     assert spec is not None and spec.loader is not None
     bench_edge = importlib.util.module_from_spec(spec)
+    sys.modules["bench_edge"] = bench_edge  # its dataclasses look their module up
     spec.loader.exec_module(bench_edge)
 
     cv2.setNumThreads(1)

@@ -35,6 +35,18 @@ class Camera:
         object.__setattr__(self, "position", np.asarray(self.position, float).reshape(3))
         object.__setattr__(self, "r_max", self._monotonic_radius())
 
+    def resized(self, image_size: tuple[int, int]) -> Camera:
+        """The same camera (pose, field of view, lens) with a sensor of ``image_size`` pixels:
+        K's rows scaled by the width and height ratios (pixel centres kept at integers)."""
+        w, h = image_size
+        if w < 16 or h < 16:
+            raise ValueError(f"image size must be at least 16x16, got {w}x{h}")
+        sx, sy = w / self.image_size[0], h / self.image_size[1]
+        K = self.K.copy()
+        K[0, 0], K[0, 1], K[1, 1] = K[0, 0] * sx, K[0, 1] * sx, K[1, 1] * sy
+        K[0, 2], K[1, 2] = (K[0, 2] + 0.5) * sx - 0.5, (K[1, 2] + 0.5) * sy - 0.5
+        return Camera(self.name, K, self.dist, self.R, self.position, (int(w), int(h)))
+
     @property
     def t(self) -> np.ndarray:
         return -self.R @ self.position

@@ -44,17 +44,23 @@ LABELS = ("covert", "overt")
 FAMILIES = ("plan", "dash")
 MAX_DURATION_S = 90.0
 MAX_DURATION_S_LARGE = 180.0  # generated offices: longer routes
-_renderers: dict[tuple[str, str], tuple[Site, list[CameraRenderer]]] = {}
+_renderers: dict[tuple[str, str, tuple[int, int] | None],
+                 tuple[Site, list[CameraRenderer]]] = {}
 
 
 class ExperimentError(ValueError):
     """Bad arguments to the experiment generator."""
 
 
-def _site_and_renderers(name: str, site_seed: int) -> tuple[Site, list[CameraRenderer]]:
-    key = (name, str(site_seed))
+def _site_and_renderers(name: str, site_seed: int, image_size: tuple[int, int] | None = None
+                        ) -> tuple[Site, list[CameraRenderer]]:
+    """The site and a renderer per camera; ``image_size`` (width, height): every camera's
+    sensor resized to it (same view, ``Camera.resized``), None: the site's own."""
+    key = (name, str(site_seed), image_size)
     if key not in _renderers:
         site = site_by_name(name, site_seed)
+        if image_size is not None:
+            site = replace(site, cameras=[c.resized(image_size) for c in site.cameras])
         obstacles = [b for b in site.boxes if b.kind != "scenery"]
         tex = floor_texture(site.extent, obstacles, site.markers, seed=site_seed)
         rends = [CameraRenderer(c, site.boxes, tex, site.extent, seed=site_seed * 31 + i)
@@ -236,19 +242,21 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
              walkers: int = 0, standing_guards: int = 0, robots: int = 0,
              progress: Callable[[float], None] | None = None, render: bool = True,
              family: str = "plan", tape: Tape | None = None, floor_trousers: bool = False,
-             pairs: int = 0, standers: int = 0) -> Path:
+             pairs: int = 0, standers: int = 0,
+             image_size: tuple[int, int] | None = None) -> Path:
     """Write one run folder: a patrolling guard and a ``label`` (covert | overt) intruder (the
     second entity to enter), optionally walkers, standing guards and robots. ``duration_s``
     None: the run ends 2.5 s after the intruder reaches the goal. ``render`` False writes the
     ground truth, map and run.json only (no videos, no truth_camera.csv): enough to score the
     true trajectories. ``tape``: a fluttering distractor (sim/render.py);
     ``floor_trousers``: every walker's trousers the floor's grey (a person split in two by the
-    background); ``pairs``, ``standers``: see ``simulate``. Returns ``out_dir``."""
+    background); ``pairs``, ``standers``: see ``simulate``; ``image_size`` (width, height):
+    every camera's frames at that size (same view), None: the site's. Returns ``out_dir``."""
     if label not in LABELS:
         raise ExperimentError(f"label must be one of {LABELS}, got {label!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    st, renderers = _site_and_renderers(site, site_seed)
+    st, renderers = _site_and_renderers(site, site_seed, image_size)
     sc = simulate(st, label=label, seed=seed, duration_s=duration_s, fps=fps, walkers=walkers,
                   standing_guards=standing_guards, robots=robots, family=family, pairs=pairs,
                   standers=standers)

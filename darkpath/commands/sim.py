@@ -44,6 +44,9 @@ def add_parser(sub) -> None:
     r.add_argument("--standers", type=int, default=0,
                    help="people in view from the first frame who stand 4-14 s, then leave "
                         "(a background trained on a busy scene)")
+    r.add_argument("--image-size", default=None, metavar="W,H",
+                   help="every camera's frames at W x H pixels, same view (default: the "
+                        "site's, 640,480)")
     p.set_defaults(func=run)
 
 
@@ -70,12 +73,22 @@ def run(args: argparse.Namespace) -> int:
                 except ValueError:
                     raise ExperimentError(f"--tape {args.tape!r}: expected X0,Y0,X1,Y1 metres") from None
                 tape = Tape((x0, y0, 1.2), (x1, y1, 1.2), seed=args.seed)
+            size = None
+            if args.image_size:
+                try:
+                    w, h = (int(v) for v in args.image_size.split(","))
+                except ValueError:
+                    raise ExperimentError(f"--image-size {args.image_size!r}: expected W,H "
+                                          "pixels") from None
+                if w < 16 or h < 16:
+                    raise ExperimentError(f"--image-size {args.image_size!r}: at least 16,16")
+                size = (w, h)
             paths = [make_run(args.out, site=args.site, label=args.label, seed=args.seed,
                               duration_s=args.duration, fps=args.fps, site_seed=args.site_seed,
                               walkers=args.walkers, standing_guards=args.standing_guards,
                               robots=args.robots, progress=show, family=args.family, tape=tape,
                               floor_trousers=args.floor_trousers, pairs=args.pairs,
-                              standers=args.standers)]
+                              standers=args.standers, image_size=size)]
             sys.stderr.write("\n")
     except (ExperimentError, ValueError) as exc:
         print(f"darkpath sim: {exc}", file=sys.stderr)

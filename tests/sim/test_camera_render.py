@@ -123,3 +123,19 @@ def test_people_have_realistic_size(site, renderers):
     pole = foot[0, 1] - top[0, 1]
     box_h = truth.bbox[0, 3] - truth.bbox[0, 1]
     assert 0.85 * pole < box_h < 1.25 * pole
+
+
+def test_resized_camera_sees_the_same_view_at_the_new_size(site):
+    for cam in site.cameras:
+        big = cam.resized((768, 576))
+        assert big.image_size == (768, 576)
+        pts = np.concatenate([_ground_points_in_view(site, cam), np.full((60, 1), 0.6)], 1)
+        uv, valid = cam.project(pts)
+        uv_big, valid_big = big.project(pts)
+        assert valid.all() and valid_big.all()
+        # a pixel's area scales: its centre (u + 0.5) moves by the size ratio
+        assert np.abs((uv_big + 0.5) - (uv + 0.5) * 1.2).max() < 1e-6
+        inside = cam.in_image(uv, margin=2)
+        assert inside.any() and big.in_image(uv_big[inside]).all()
+    with pytest.raises(ValueError, match="16x16"):
+        site.cameras[0].resized((8, 480))

@@ -30,8 +30,7 @@ def test_edge_finds_the_marked_people_with_few_false_blobs() -> None:
 
 def test_a_short_training_window_learns_the_people_into_the_band() -> None:
     """One sample per frame (a 1.6 s window, people in it) against the default strided one."""
-    short = EdgePipeline(EdgeParams(background=BackgroundConfig(train_s=1.6, train_stride=1),
-                                    fps=25.0))
+    short = EdgePipeline(EdgeParams(background=BackgroundConfig(train_stride=1), fps=25.0))
     sc = score_clip(lambda f: short.process(f).foot_px)
     default = EdgePipeline(EdgeParams(fps=25.0))
     sc2 = score_clip(lambda f: default.process(f).foot_px)

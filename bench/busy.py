@@ -9,7 +9,7 @@ points are matched one to one within 1 m to the people the camera sees (truth_ca
 visible), as bench/office_loss.py section 1 does. Every unmatched blob is put in one class:
 
 - ghost: its box overlaps where a person stood in the first training window (the first
-  train_s × train_stride seconds) and no person is in its box now;
+  train_frames × train_stride frames) and no person is in its box now;
 - hidden: its box overlaps a person in view whom truth counts as not visible (mostly hidden
   behind an occluder), and its ground point is within 1 m of him: a person found (even when
   its box also overlaps someone seen: the hidden one cut from a blob of two);
@@ -51,7 +51,6 @@ import pandas as pd
 from office_loss import parse_setting
 from scipy.optimize import linear_sum_assignment
 
-from darkpath.edge.background import train_frames
 from darkpath.edge.configure import edge_params
 from darkpath.edge.pipeline import BlobArrays, EdgePipeline
 from darkpath.edge.sources import open_source
@@ -150,7 +149,7 @@ def camera_rows(run: Path, sets: list[str], dump: Path | None,
             params.__dict__[section] = getattr(params, section).model_copy(update={field: v})
         pipe = EdgePipeline(params)
         bgp = params.background
-        window = train_frames(bgp, params.fps) * bgp.train_stride
+        window = bgp.train_frames * bgp.train_stride
         g = tc[tc.camera == name]
         early = g[(g.frame < window) & (g.visible == 1)][["x0", "y0", "x1", "y1"]].to_numpy()
         by_frame = {f: d for f, d in g.groupby("frame")}

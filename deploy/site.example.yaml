@@ -61,9 +61,9 @@ cameras:                          # one entry per camera; `darkpath edge --camer
       - {pixel: [130, 105], ground: [1.0, 7.0]}
     background:
       model: w4                   # w4 (the paper's band rule), mog2 or knn (OpenCV's)
-      train_s: 2.7                # a first model from the frames of the first 2.7 s (40 at 15 fps;
-                                  # people may walk and stand meanwhile), then ...
-      train_stride: 3             # ... fitted again from every 3rd frame of the first 8.1 s, a
+      train_frames: 40            # training samples per pixel (people may walk and stand meanwhile):
+                                  # a first model from the first 40 frames, then ...
+      train_stride: 3             # ... fitted again from every 3rd of the first 120 frames, a
                                   # window that outlasts a passer-by (1: no second fit)
       k: 4.0                      # band width in units of D (PAPER.md §1)
       d_mode: pixel               # pixel (per-pixel D, measured better) or global (median of D(x))

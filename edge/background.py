@@ -7,8 +7,7 @@ while the model trains does not widen the band. W4 measures "near" in standard d
 people walking through inflate (a pixel covered a third of the time has a σ of tens of grey
 levels); here it is ``reject_sigma`` robust sigmas, 1.4826 × the median absolute deviation,
 which stays the sensor's noise while the background is seen in more than half the samples. A
-first model comes from the frames of the first ``train_s`` seconds (``train_frames``), so
-detection starts as early at any frame rate; the
+first model comes from the first ``train_frames`` frames, so detection starts early; the
 model is then fitted again from every ``train_stride``-th frame of a window ``train_stride``
 times as long, which outlasts a passer-by.
 
@@ -196,7 +195,6 @@ class BackgroundModel:
         self._ref_at = np.zeros(0, np.intp)  # those where I_b > 8
         self.absorb_frames = max(1, round(self.params.absorb_after_s * self.fps))
         self.upkeep_frames = upkeep_frames(self.params, self.fps)
-        self.train_frames = train_frames(self.params, self.fps)
         self._alpha = 1.0 - (1.0 - self.params.update_rate_per_s) ** (self.upkeep_frames / self.fps)
 
     # ------------------------------------------------------------------ training
@@ -226,7 +224,7 @@ class BackgroundModel:
         to its front and the later samples fill the rest.
         """
         frame = self._check(frame)
-        T, stride = self.train_frames, self.params.train_stride
+        T, stride = self.params.train_frames, self.params.train_stride
         if self._shape is None:
             self._shape = frame.shape
         self._n_seen += 1
@@ -537,7 +535,7 @@ class OpenCVBackground:
         self.last_input: np.ndarray | None = None
         self.mean: np.ndarray | None = None
         self._frame_no = 0
-        self._warmup = train_frames(params, self.fps) * params.train_stride
+        self._warmup = params.train_frames * params.train_stride
         self._shape: tuple[int, ...] | None = None
         self.upkeep_frames = upkeep_frames(params, self.fps)
 
@@ -582,11 +580,6 @@ class OpenCVBackground:
         if self.mean is None:
             raise BackgroundError("the model is not trained yet")
         return cv2.convertScaleAbs(self.mean)
-
-
-def train_frames(params: BackgroundConfig, fps: float) -> int:
-    """The first model's ``train_s`` in whole frames at ``fps`` (at least 2)."""
-    return max(2, round(params.train_s * fps))
 
 
 def upkeep_frames(params: BackgroundConfig, fps: float) -> int:

@@ -5,8 +5,8 @@ background model (band rule, or MOG2 / KNN) → the camera's ignore polygons →
 foot is above the horizon dropped → foot points → undistortion → homography (eq. 3) → ground
 point → the person model (edge/person.py: split clothing joined, side-by-side people split,
 blobs too small for a person dropped) and stacked people cut (edge/stacked.py) → ground area →
-friendly-marker score. ``EdgePipeline.process(frame)`` trains itself on the frames of the
-first ``background.train_s`` seconds (state "training"), then runs ("running"); a global retrain after a
+friendly-marker score. ``EdgePipeline.process(frame)`` trains itself on the first
+``train_frames`` frames (state "training"), then runs ("running"); a global retrain after a
 light switch shows as "calibrating". While not running it returns no blobs.
 """
 

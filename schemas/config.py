@@ -168,7 +168,6 @@ class KnnConfig(_Edge):
 # Settings once counted in frames, now in seconds: a frame count means twice the time at half the
 # frame rate (a 7 fps camera adapted half as fast as a 15 fps one).
 BACKGROUND_MOVED = {
-    "train_frames": "(frames) was replaced by train_s (seconds; 40 frames at 15 fps = 2.7)",
     "update_every": "(frames) was replaced by update_every_s (seconds; 8 frames at 15 fps = 0.5)",
     "update_rate": "(per frame) was replaced by update_rate_per_s (per second; 0.02 per frame at "
                    "15 fps = 0.26)",
@@ -180,12 +179,10 @@ class BackgroundConfig(_Edge):
 
     model: Literal["w4", "mog2", "knn"] = Field(
         "w4", description="w4: the paper's band rule (edge/background.py); mog2 / knn: OpenCV's")
-    train_s: float = Field(
-        2.7, gt=0, le=60, description="the first model from the frames of this many seconds "
-        "(at least 2 frames; 40 frames at 15 fps)")
+    train_frames: int = Field(40, ge=2, description="training samples per pixel")
     train_stride: int = Field(
-        3, ge=1, description="after the first model, fit again from every n-th frame of the "
-        "first train_s x n seconds, a window that outlasts a passer-by")
+        3, ge=1, description="after a first model from the first train_frames frames, fit again "
+        "from every n-th frame of the first train_frames x n, a window that outlasts a passer-by")
     k: float = Field(4.0, gt=0, description="band width in units of D (PAPER.md, eq. 1)")
     d_mode: Literal["global", "pixel"] = Field("pixel", description="per-pixel D measured better")
     color: bool = False

@@ -16,13 +16,13 @@ SHADOW = (220, 150, 300, 225)
 
 
 def _pipeline(**bg: object) -> EdgePipeline:
-    params = EdgeParams(background=BackgroundConfig(**{"train_s": 3.0, "train_stride": 1, **bg}),
+    params = EdgeParams(background=BackgroundConfig(**{"train_frames": 30, "train_stride": 1, **bg}),
                         fps=10.0)
     return EdgePipeline(params)
 
 
 def _train(p: EdgePipeline, base: np.ndarray, rng: np.random.Generator, noise: float) -> None:
-    for _ in range(p.model.train_frames):
+    for _ in range(p.params.background.train_frames):
         assert p.state in ("training", "calibrating")
         assert len(p.process(render(base, rng, rect=None, noise=noise))) == 0
     assert p.state == "running"
@@ -74,7 +74,7 @@ def test_shadow_attached_to_the_object_keeps_the_box_tight() -> None:
     blobs = p.process(render(base, rng, rect=rect, shadow=cast, noise=0.7))
     assert len(blobs) == 1
     np.testing.assert_array_equal(blobs.bbox[0], rect)
-    p_off = EdgePipeline(EdgeParams(background=BackgroundConfig(train_s=2.0, train_stride=1),
+    p_off = EdgePipeline(EdgeParams(background=BackgroundConfig(train_frames=30, train_stride=1),
                                     shadow=ShadowConfig(enabled=False)))
     _train(p_off, base, rng, noise=0.7)
     b_off = p_off.process(render(base, rng, rect=rect, shadow=cast, noise=0.7))
@@ -103,7 +103,7 @@ def test_highlight_band_is_configurable() -> None:
     x0, y0, x1, y1 = SHADOW
     lit[y0:y1, x0:x1] *= 1.15
     for gamma, expect in ((1.0, 1), (1.2, 0)):
-        p = EdgePipeline(EdgeParams(background=BackgroundConfig(train_s=2.0, train_stride=1),
+        p = EdgePipeline(EdgeParams(background=BackgroundConfig(train_frames=30, train_stride=1),
                                     shadow=ShadowConfig(gamma=gamma)))
         _train(p, base, rng, noise=0.7)
         assert len(p.process(render(lit, rng, rect=None, noise=0.7))) == expect
@@ -117,7 +117,7 @@ def test_light_switch_triggers_global_retrain() -> None:
     ramp = np.linspace(0.45, 1.6, base.shape[1], dtype=np.float32)[None, :]
     switched = base * ramp  # half the lights off, others brighter: no single gain explains it
     states = []
-    for _ in range(3 + p.model.train_frames):
+    for _ in range(3 + p.params.background.train_frames):
         p.process(render(switched, rng, rect=None, noise=1.0))
         states.append(p.state)
     assert "calibrating" in states[:3]
@@ -169,7 +169,7 @@ def test_slow_local_light_drift_is_followed(rate: float, step: float, expect_cle
 
 
 def test_bad_frames_raise() -> None:
-    m = BackgroundModel(BackgroundConfig(train_s=0.2, train_stride=1))
+    m = BackgroundModel(BackgroundConfig(train_frames=3, train_stride=1))
     with pytest.raises(BackgroundError, match="gray"):
         m.apply(np.zeros((10, 10, 3), np.uint8))
     m.apply(np.zeros((10, 10), np.uint8))
@@ -192,7 +192,7 @@ def test_upkeep_adapts_alike_in_seconds_at_7_and_15_fps() -> None:
     for fps in (7.0, 15.0):
         rng = np.random.default_rng(9)
         base = floor(9)
-        bg = BackgroundConfig(train_s=2.0, train_stride=1, band_step=0.0,
+        bg = BackgroundConfig(train_frames=20, train_stride=1, band_step=0.0,
                               gain_compensation=False)
         p = EdgePipeline(EdgeParams(background=bg, fps=fps))
         assert p.model.upkeep_frames == round(0.5 * fps)
@@ -204,15 +204,3 @@ def test_upkeep_adapts_alike_in_seconds_at_7_and_15_fps() -> None:
         lags[fps] = float(np.median(base + 1.5 * n / fps - p.model.mean))
     assert 2.0 < lags[15.0] < 10.0, lags
     assert abs(lags[7.0] - lags[15.0]) < 0.2 * lags[15.0], lags
-
-
-@pytest.mark.parametrize("fps", [7.0, 15.0, 25.0])
-def test_the_first_model_comes_after_train_s_seconds_at_any_frame_rate(fps: float) -> None:
-    rng = np.random.default_rng(10)
-    base = floor(10)
-    p = EdgePipeline(EdgeParams(background=BackgroundConfig(train_s=2.0, train_stride=1), fps=fps))
-    frames = 0
-    while p.state != "running":
-        p.process(render(base, rng, rect=None, noise=0.7))
-        frames += 1
-    assert frames == p.model.train_frames == round(2.0 * fps)

@@ -51,7 +51,7 @@ def test_robust_training_keeps_the_band_tight_under_heavy_traffic() -> None:
 def test_walkers_and_a_standing_person_through_training() -> None:
     rng = np.random.default_rng(1)
     base = floor(1)
-    bg = BackgroundConfig(train_s=3.0, train_stride=2)
+    bg = BackgroundConfig(train_frames=30, train_stride=2)
     p = EdgePipeline(EdgeParams(background=bg, fps=10.0))
     for i in range(60):
         p.process(_frame(base, rng, [*_walkers(i), STANDING]))

@@ -34,7 +34,7 @@ def test_ghost_of_a_stander_is_removed_and_stays_removed(standing: tuple[int, in
                                                          ) -> None:
     rng = np.random.default_rng(3)
     base = floor(3)
-    bg = BackgroundConfig(train_s=3.0, train_stride=2)
+    bg = BackgroundConfig(train_frames=30, train_stride=2)
     p = EdgePipeline(EdgeParams(background=bg, fps=10.0))
     walker = lambda i: (10 + 3 * i, 160, 26 + 3 * i, 215)  # noqa: E731
     ghost_at = []
@@ -58,7 +58,7 @@ def test_where_a_stander_stood_the_band_is_relearned() -> None:
     near the floor's grey who then stands on the spot is found."""
     rng = np.random.default_rng(4)
     base = floor(4)
-    bg = BackgroundConfig(train_s=3.0, train_stride=2)
+    bg = BackgroundConfig(train_frames=30, train_stride=2)
     p = EdgePipeline(EdgeParams(background=bg, fps=10.0))
     x0, y0, x1, y1 = 150, 80, 170, 150
     for _ in range(LEAVES):

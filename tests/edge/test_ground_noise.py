@@ -97,7 +97,7 @@ def test_blob_covariance_follows_the_foot_section() -> None:
 
 
 def _pipe(foot: FootConfig) -> EdgePipeline:
-    p = EdgePipeline(EdgeParams(background=BackgroundConfig(train_s=1.2, train_stride=1),
+    p = EdgePipeline(EdgeParams(background=BackgroundConfig(train_frames=12, train_stride=1),
                                 intrinsics=CameraIntrinsics(person.K, np.zeros(5)),
                                 homography=person.H, fps=10.0, foot=foot))
     rng = np.random.default_rng(0)

@@ -51,7 +51,7 @@ def test_marker_hue_wraps_around_red() -> None:
 
 
 def _site_camera(H: np.ndarray, intr: CameraIntrinsics | None = None) -> CameraConfig:
-    cam = {"source": "x.avi", "fps": 10.0, "background": {"train_s": 2.0, "train_stride": 1},
+    cam = {"source": "x.avi", "fps": 10.0, "background": {"train_frames": 20, "train_stride": 1},
            "blobs": {"min_area_px": 40, "min_area_m2": 0.05, "morph_kernel": 3},
            "shadow": {"enabled": True},
            "marker": {"hsv_lower": [5, 150, 120], "hsv_upper": [22, 255, 255]}}

@@ -47,7 +47,7 @@ def _person(centre: tuple[float, float], lo: float = 0.0, hi: float = 1.7,
 
 @pytest.fixture()
 def pipe() -> EdgePipeline:
-    p = EdgePipeline(EdgeParams(background=BackgroundConfig(train_s=1.2, train_stride=1),
+    p = EdgePipeline(EdgeParams(background=BackgroundConfig(train_frames=12, train_stride=1),
                                 intrinsics=CameraIntrinsics(K, np.zeros(5)), homography=H,
                                 fps=10.0))
     rng = np.random.default_rng(0)
@@ -120,7 +120,7 @@ def test_a_blob_above_the_horizon_is_dropped_and_counted(pipe: EdgePipeline) -> 
 
 def test_ignore_polygons_remove_their_foreground() -> None:
     poly = [(250.0, 100.0), (420.0, 100.0), (420.0, 479.0), (250.0, 479.0)]
-    p = EdgePipeline(EdgeParams(background=BackgroundConfig(train_s=1.2, train_stride=1),
+    p = EdgePipeline(EdgeParams(background=BackgroundConfig(train_frames=12, train_stride=1),
                                 intrinsics=CameraIntrinsics(K, np.zeros(5)), homography=H,
                                 fps=10.0, ignore=[poly]))
     rng = np.random.default_rng(6)

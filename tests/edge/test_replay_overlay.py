@@ -36,7 +36,7 @@ def test_overlay_video_and_blobs_csv(tmp_path: Path) -> None:
                ((0, H), (0.0, 0.0))]
     cam = {"source": "cam0.avi", "fps": FPS, "image_size": [W, H],
            "ground_points": [{"pixel": list(p), "ground": list(g)} for p, g in corners],
-           "background": {"train_s": 2.0},
+           "background": {"train_frames": 20},
            "mask": {"ignore": [[[0, 0], [120, 0], [120, 16], [0, 16]]]}}
     site = write_minimal_site(folder, 7999, cameras={"cam0": cam})
     overlay, blobs = tmp_path / "o" / "overlay.mp4", tmp_path / "o" / "blobs.csv"

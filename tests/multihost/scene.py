@@ -45,7 +45,7 @@ def camera(source: str, x0: float = 0.0) -> dict[str, Any]:
     return {
         "source": source, "fps": FPS, "pace": True, "loop": True, "image_size": [W, H],
         "ground_points": [{"pixel": list(p), "ground": list(g)} for p, g in corners],
-        "background": {"train_s": (EMPTY - 2) / FPS}, "blobs": {"min_area_px": 40},
+        "background": {"train_frames": EMPTY - 2}, "blobs": {"min_area_px": 40},
         "foot": {"occluder_height_m": 0.0},
     }
 

@@ -217,11 +217,10 @@ def test_systemd_units_run_commands_that_parse() -> None:
 
 def test_background_settings_in_frames_name_their_seconds_replacement(tmp_path: Path) -> None:
     text = problems(write(tmp_path, lambda d: d["cameras"]["cam0"]["background"].update(
-        update_every=8, update_rate=0.02, train_frames=40)))
+        update_every=8, update_rate=0.02)))
     assert "cameras.cam0.background" in text
     assert "background.update_every (frames) was replaced by update_every_s" in text
     assert "background.update_rate (per frame) was replaced by update_rate_per_s" in text
-    assert "background.train_frames (frames) was replaced by train_s" in text
     text = problems(write(tmp_path, lambda d: d["cameras"]["cam0"]["background"].update(
         update_every_s=0.0)))
     assert "cameras.cam0.background.update_every_s" in text

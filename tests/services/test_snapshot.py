@@ -201,7 +201,7 @@ def _camera() -> dict:
     return {
         "source": "cam0.avi", "fps": FPS, "pace": True, "loop": True, "image_size": [W, H],
         "ground_points": [{"pixel": list(p), "ground": list(g)} for p, g in corners],
-        "background": {"train_s": 20 / FPS},
+        "background": {"train_frames": 20},
     }
 
 

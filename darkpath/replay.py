@@ -150,7 +150,7 @@ class SiteReplay:
                     img = cv2.resize(img, tuple(cam.image_size), interpolation=cv2.INTER_AREA)
                 blobs = self.pipelines[name].process(img)
                 self.tracker.push(name, seqs[name], t, blobs.ground_xy, blobs.marker, blobs.foot_hidden,
-                                  ground_cov=blobs.ground_cov)
+                                  ground_cov=blobs.ground_cov, bbox=blobs.bbox)
                 self.last_frames[name] = (img, blobs.bbox)
                 if on_frame is not None:
                     on_frame(t, name, img, self.pipelines[name], blobs)

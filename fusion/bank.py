@@ -205,6 +205,21 @@ class ParticleBank:
                         self._noise_scale, self.stream, self.mean, self.cov, self.vel)
         self.time[slots] += dt
 
+    def reweight(self, slots: np.ndarray, log_lik: np.ndarray) -> None:
+        """Weight filters ``slots`` by a likelihood per particle, ``log_lik`` (k, P), and
+        resample each systematically (one uniform each from the bank's birth stream)."""
+        p = self.n_particles
+        for j, f in enumerate(np.asarray(slots, np.int64).tolist()):
+            lw = self.log_weight[f].astype(np.float64) + log_lik[j]
+            c = np.cumsum(np.exp(lw - lw.max()))
+            idx = np.minimum(np.searchsorted(c, (np.arange(p) + self.rng.random()) * (c[-1] / p)),
+                             p - 1)
+            self._s[:, f, :] = self._s[:, f, idx]
+            self.log_weight[f] = self._uniform_lw
+            self.uniform[f] = True
+        kernels.moments(self._s, self.log_weight, self.uniform, np.asarray(slots, np.int64),
+                        self.mean, self.cov, self.vel, True)
+
     def update(
         self,
         slots: np.ndarray,

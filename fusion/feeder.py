@@ -76,6 +76,7 @@ class Batch:
     hidden: np.ndarray | None = None  # (M,) bool: foot hidden (edge/occluders.py); None: none
     epoch: int = 0
     cov: np.ndarray | None = None  # (M, 2, 2) ground covariance, m² (edge/ground_noise.py); None: σ_m² I
+    bbox: np.ndarray | None = None  # (M, 4) image boxes x0, y0, x1, y1 px (occlusion.py); None: unknown
 
 
 class _RateBuckets:
@@ -300,10 +301,11 @@ def checked_cov(cov: object, m: int) -> np.ndarray | None:
 
 def parse_batch(
     camera: object, seq: object, t: object, xy: object, marker: object = None,
-    hidden: object = None, epoch: object = 0, cov: object = None,
+    hidden: object = None, epoch: object = 0, cov: object = None, bbox: object = None,
 ) -> Batch | int:
     """A checked Batch, or the number of measurements (0 if unknown) of a malformed one
-    (``cov``, the measurements' ground covariances, is checked by ``checked_cov``)."""
+    (``cov``, the measurements' ground covariances, is checked by ``checked_cov``; ``bbox``,
+    their image boxes, must be (M, 4) finite with x0 <= x1, y0 <= y1)."""
     try:
         arr = np.array(xy, dtype=np.float64)  # a copy: the caller may reuse its buffer
     except (TypeError, ValueError):
@@ -355,4 +357,14 @@ def parse_batch(
         r = checked_cov(cov, m)
         if r is None:
             return m
-    return Batch(camera, int(seq), tf, arr, mk, hid, int(epoch), r)
+    box = None
+    if bbox is not None:
+        try:
+            box = np.array(bbox, dtype=np.float64).reshape(-1, 4)
+        except (TypeError, ValueError):
+            return m
+        if box.shape[0] != m or not np.isfinite(box).all():
+            return m
+        if np.any(box[:, 2] < box[:, 0]) or np.any(box[:, 3] < box[:, 1]):
+            return m
+    return Batch(camera, int(seq), tf, arr, mk, hid, int(epoch), r, box)

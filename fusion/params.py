@@ -176,6 +176,33 @@ class DeletionParams:
 
 
 @dataclass(frozen=True)
+class OcclusionParams:
+    """Tracks of people hidden by people (occlusion.py): a track that no camera's blob met, whose
+    predicted ground point lies in some camera's image inside the box of a blob that went to
+    another track, is held (presence for the τ rule and for coasting) instead of deleted."""
+
+    __pydantic_config__ = _STRICT
+
+    # the longest a track is held since its last measurement, seconds; 0: never held
+    hold_s: float = 2.0
+    # the other blob's box widened by this fraction of its width on each side and of its
+    # height below (a person just behind another)
+    box_margin: float = 0.1
+    # a held track's particles whose ground point falls outside that box in that camera are
+    # weighted by this (he is behind the blob, not beside it); 1: the hold moves no particle
+    outside_likelihood: float = 0.05
+    # a track nearer than this to the hiding blob's ground point is not held: the blob is his
+    # own or a duplicate's, he is not behind it
+    min_apart_m: float = 0.75
+    # only a track seen over at least this long is held (a young one may be a ghost)
+    min_age_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        _non_negative(self, "hold_s", "box_margin", "min_apart_m", "min_age_s")
+        _need(self, 0 < self.outside_likelihood <= 1, "outside_likelihood", "in (0, 1]")
+
+
+@dataclass(frozen=True)
 class FeederParams:
     """Time alignment of the cameras' batches (feeder.py)."""
 
@@ -216,6 +243,7 @@ class TrackerParams:
     hidden: HiddenParams = field(default_factory=HiddenParams)
     initiation: InitiationParams = field(default_factory=InitiationParams)
     deletion: DeletionParams = field(default_factory=DeletionParams)
+    occlusion: OcclusionParams = field(default_factory=OcclusionParams)
     feeder: FeederParams = field(default_factory=FeederParams)
     frame_s: float = 1.0 / 15.0  # a "frame" of the paper: the cameras' frame period
     time_slot_s: float = 0.034  # batches this close to a filter's time share its predict

@@ -68,14 +68,16 @@ class FusionService(Service):
                 self.count(f"rejected_by_camera.{keys.camera_of_blobs_key(str(s.key_expr))}")
                 continue
             xy, marker, hidden, cov = batch.ground_xy, batch.marker, batch.foot_hidden, batch.ground_cov
+            bbox: np.ndarray | None = batch.bbox
             inside = self.bounds.inside(xy)
             if not inside.all():  # a camera may see past the map: its other blobs still count
                 self.count("rejected.outside_map", int((~inside).sum()))
                 xy, marker = xy[inside], marker[inside]
                 hidden = None if hidden is None else hidden[inside]
                 cov = None if cov is None else cov[inside]
+                bbox = None if bbox is None else bbox[inside]
             self.tracker.push(batch.camera, batch.seq, batch.t, xy, marker, hidden, batch.epoch,
-                              arrival, cov)
+                              arrival, cov, bbox)
         self.run_cycle()
 
     def intake_problem(self, batch: BlobBatch, key: str) -> str | None:

@@ -42,6 +42,7 @@ from darkpath.fusion.errors import FusionInputError
 from darkpath.fusion.feeder import DROP_REASONS, Batch, Feeder, parse_batch
 from darkpath.fusion.initiation import Initiator, unexplained
 from darkpath.fusion.late import refine_history
+from darkpath.fusion.occlusion import OcclusionHold
 from darkpath.fusion.params import TrackerParams
 from darkpath.fusion.predictor import Predictor
 from darkpath.fusion.store import TrackStore, TrackTable, UnknownTrackError
@@ -62,6 +63,7 @@ COUNTERS = (
     "tracks_started",
     "tracks_deleted",
     "tracks_merged",
+    "tracks_held",
     "births_dropped",
     "cycles",
 )
@@ -90,6 +92,7 @@ class Tracker:
         updater: Updater | None = None,
         deleter: Deleter | None = None,
         initiator: Initiator | None = None,
+        occlusion: OcclusionHold | None = None,
     ) -> None:
         self.params = p = params or TrackerParams()
         f = p.filter
@@ -107,6 +110,7 @@ class Tracker:
                                p.deletion.log_lik_threshold) if updater is None else updater
         self.deleter = Deleter(p.deletion) if deleter is None else deleter
         self.initiator = Initiator(p.initiation, p.gate.sigma) if initiator is None else initiator
+        self.occlusion = occlusion  # None: no camera geometry, nobody is held
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
         self.horizon = -math.inf  # newest capture time processed
         self._frame: _Frame | None = None
@@ -124,15 +128,17 @@ class Tracker:
         epoch: int = 0,
         arrival: float | None = None,
         ground_cov: np.ndarray | None = None,
+        bbox: np.ndarray | None = None,
     ) -> bool:
         """Hand one camera frame to the feeder: ``xy`` (M, 2) ground metres, ``marker`` (M,)
         scores in [0, 1] (None: zeros), ``foot_hidden`` (M,) bool (None: none hidden), the
-        camera's ``epoch``, when it arrived on the caller's clock (None: at ``t``) and
-        ``ground_cov`` (M, 2, 2) each measurement's covariance (None: σ_m² I).
+        camera's ``epoch``, when it arrived on the caller's clock (None: at ``t``),
+        ``ground_cov`` (M, 2, 2) each measurement's covariance (None: σ_m² I) and ``bbox``
+        (M, 4) each blob's image box (None: unknown; the occlusion hold needs it).
         Returns False (and counts why) when the batch is dropped."""
         c = self.counters
         c["batches_in"] += 1
-        parsed = parse_batch(camera, seq, t, xy, marker, foot_hidden, epoch, ground_cov)
+        parsed = parse_batch(camera, seq, t, xy, marker, foot_hidden, epoch, ground_cov, bbox)
         batch = None if isinstance(parsed, int) else parsed
         m = parsed if isinstance(parsed, int) else parsed.xy.shape[0]
         if batch is not None:
@@ -237,11 +243,22 @@ class Tracker:
             hidden_hits = self.updater.add(store, b, assign, slots, lag, frame.lml)
             c["measurements_associated"] += int(np.count_nonzero(assign >= 0)) - hidden_hits
             c["measurements_explained"] += hidden_hits
+            if self.occlusion is not None:
+                pred = mean + vel * lag[:, None] if bank.dim == 4 else mean
+                behind = self.occlusion.hidden(b.camera, b.bbox, b.xy, assign, slots.shape[0], pred)
+                k = np.flatnonzero(behind >= 0)
+                if k.shape[0]:
+                    op = self.occlusion.params
+                    k = k[self.updater.hold(store, slots[k], b.t, op.hold_s, op.min_age_s, frame.lml)]
+                    assert b.bbox is not None
+                    self.occlusion.constrain(bank, slots[k], b.camera, b.bbox[behind[k]], lag[k])
+                    c["tracks_held"] += k.shape[0]
             miss = assign < 0
             if np.any(miss):
                 frame.left.append(Batch(b.camera, b.seq, b.t, b.xy[miss], b.marker[miss],
                                         None if b.hidden is None else b.hidden[miss], b.epoch,
-                                        None if b.cov is None else b.cov[miss]))
+                                        None if b.cov is None else b.cov[miss],
+                                        None if b.bbox is None else b.bbox[miss]))
         self.updater.apply(store, frame.lml)
 
     def _end_frame(self, frame: _Frame) -> None:

@@ -78,13 +78,13 @@ class CameraView:
 
 def box_of(px: np.ndarray, boxes: np.ndarray, margin: float) -> np.ndarray:
     """(n,) index of the first of ``boxes`` (B, 4) x0, y0, x1, y1, widened by ``margin`` of the
-    width on each side and of the height below, that holds pixel ``px`` (n, 2); -1: none."""
+    width on each side, that holds pixel ``px`` (n, 2); -1: none."""
     if boxes.shape[0] == 0 or px.shape[0] == 0:
         return np.full(px.shape[0], -1, np.int64)
     x0, y0, x1, y1 = boxes.T
-    dw, dh = margin * (x1 - x0), margin * (y1 - y0)
+    dw = margin * (x1 - x0)
     u, v = px[:, 0:1], px[:, 1:2]
-    inside = (u >= x0 - dw) & (u <= x1 + dw) & (v >= y0) & (v <= y1 + dh)
+    inside = (u >= x0 - dw) & (u <= x1 + dw) & (v >= y0) & (v <= y1)
     return np.where(inside.any(axis=1), inside.argmax(axis=1), -1)
 
 

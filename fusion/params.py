@@ -185,8 +185,8 @@ class OcclusionParams:
 
     # the longest a track is held since its last measurement, seconds; 0: never held
     hold_s: float = 2.0
-    # the other blob's box widened by this fraction of its width on each side and of its
-    # height below (a person just behind another)
+    # the other blob's box widened by this fraction of its width on each side (a person just
+    # beside the line of sight); its foot row bounds it below (he is behind, not in front)
     box_margin: float = 0.1
     # a held track's particles whose ground point falls outside that box in that camera are
     # weighted by this (he is behind the blob, not beside it); 1: the hold moves no particle

@@ -174,6 +174,14 @@ fusion:                           # the tracker's settings (fusion/params.py); o
     tau: 10                       # deletion window τ (frames)
     log_lik_threshold: -4.0       # weak-likelihood threshold (log of the marginal)
     confirm_hits: 2               # tentative -> confirmed
+  occlusion:                      # people hidden by people (fusion/occlusion.py); the geometry is
+                                  # each camera's own calibration above (no calibration: no hold)
+    hold_s: 2.0                   # a track hidden behind another tracked person's blob is kept (and
+                                  # coasts) this long after its last measurement (0: never held)
+    box_margin: 0.1               # that blob's image box widened by this fraction of its width per side
+    outside_likelihood: 0.05      # weight of a held track's particles outside that box (1: none moved)
+    min_apart_m: 0.75             # a track this near the hiding blob's ground point is not held
+    min_age_s: 2.0                # only tracks seen over at least this long are held
   feeder:
     max_batch_age_s: 2.0          # older blob batches are too old for the filters: they refine
                                   # the tracks' history instead (status tracker.<camera>.to_history)

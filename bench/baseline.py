@@ -65,6 +65,7 @@ def camera_ground_points(mog: cv2.BackgroundSubtractorMOG2, frame: np.ndarray,
     foot = np.column_stack([s[:, 0] + (s[:, 2] - 1) / 2, s[:, 1] + s[:, 3] - 1])
     px = undistort_points(foot, params.intrinsics)
     H = params.homography
+    assert H is not None, "the camera has no homography"
     w = px @ H[2, :2] + H[2, 2]
     return image_to_ground(H, px[w > 0])
 

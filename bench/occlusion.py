@@ -55,12 +55,12 @@ def cache_batches(run: Path) -> Path:
 
     def spy(camera: str, seq: int, t: float, xy: np.ndarray, marker: np.ndarray | None = None,
             foot_hidden: np.ndarray | None = None, epoch: int = 0, arrival: float | None = None,
-            ground_cov: np.ndarray | None = None) -> bool:
+            ground_cov: np.ndarray | None = None, bbox: np.ndarray | None = None) -> bool:
         n = np.asarray(xy).shape[0]
         hid = np.zeros(n, bool) if foot_hidden is None else np.asarray(foot_hidden, bool)
         rows.append((camera, seq, t, np.asarray(xy, float).copy(), np.asarray(marker, float).copy(),
                      hid.copy()))
-        return push(camera, seq, t, xy, marker, foot_hidden, epoch, arrival, ground_cov)
+        return push(camera, seq, t, xy, marker, foot_hidden, epoch, arrival, ground_cov, bbox)
 
     rep.tracker.push = spy  # type: ignore[method-assign]
     t0 = time.perf_counter()

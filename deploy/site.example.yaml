@@ -178,8 +178,9 @@ fusion:                           # the tracker's settings (fusion/params.py); o
     confirm_hits: 2               # tentative -> confirmed
   occlusion:                      # people hidden by people (fusion/occlusion.py); the geometry is
                                   # each camera's own calibration above (no calibration: no hold)
-    hold_s: 2.0                   # a track hidden behind another tracked person's blob is kept (and
-                                  # coasts) this long after its last measurement (0: never held)
+    hold_s: 0.0                   # a track hidden behind another tracked person's blob is kept
+                                  # (coasting, unreported) this long after its last measurement;
+                                  # 0: never held (default: measured, it kept ids but cost MOTA)
     box_margin: 0.1               # that blob's image box widened by this fraction of its width per side
     outside_likelihood: 0.05      # weight of a held track's particles outside that box (1: none moved)
     min_apart_m: 0.75             # a track this near the hiding blob's ground point is not held

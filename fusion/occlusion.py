@@ -10,7 +10,8 @@ of a blob that went to another track (the box widened by ``box_margin``), and it
 ``min_apart_m`` from that blob's ground point (nearer, the blob is rather his own or his
 duplicate's). A confirmed track seen over at least ``min_age_s`` (a young one may be a ghost)
 and measured within the last ``hold_s`` is then *held*: the frame is presence for it, as a
-hidden-feet blob is (updater.py), counting as a detection for the τ rule and for coasting, and
+hidden-feet blob is (updater.py), counting as a detection for the τ rule, but not as a
+measurement: the track coasts (not reported nor scored until measured again), and
 the blob's box is a measurement of where he may be: his particles whose ground point falls
 outside it in that camera are weighted by ``outside_likelihood`` (he is behind the near person,
 not beside him) and the filter is resampled; along the line of sight only the motion model

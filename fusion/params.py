@@ -179,12 +179,13 @@ class DeletionParams:
 class OcclusionParams:
     """Tracks of people hidden by people (occlusion.py): a track that no camera's blob met, whose
     predicted ground point lies in some camera's image inside the box of a blob that went to
-    another track, is held (presence for the τ rule and for coasting) instead of deleted."""
+    another track, is held (presence for the τ rule; it coasts, unreported) instead of deleted."""
 
     __pydantic_config__ = _STRICT
 
-    # the longest a track is held since its last measurement, seconds; 0: never held
-    hold_s: float = 2.0
+    # the longest a track is held since its last measurement, seconds; 0: never held (the
+    # default: on held-out runs the hold kept ids but cost MOTA, bench/RESULTS.md)
+    hold_s: float = 0.0
     # the other blob's box widened by this fraction of its width on each side (a person just
     # beside the line of sight); its foot row bounds it below (he is behind, not in front)
     box_margin: float = 0.1

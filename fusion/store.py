@@ -1,8 +1,7 @@
 """The track store: what the tracker keeps per track beside its particle filter.
 
 One row per bank slot (``ParticleBank`` slot k is track row k): id, status, hit count, start
-time, time of the last associated measurement (and of the last one or occlusion hold,
-occlusion.py), duplicate streak, and for the random walk
+time, time of the last associated measurement, duplicate streak, and for the random walk
 (no velocity state) the reported velocity; with the miss window of the τ rule, the history
 ring, the past ledger and the friendly evidence. ``grow`` follows the bank's capacity for all
 of them at once; ``table`` reads the rows out as a :class:`TrackTable`.
@@ -43,7 +42,7 @@ class TrackTable:
     t: np.ndarray  # (K,) time each filter's state refers to
     age: np.ndarray  # (K,) seconds since the track started
     hits: np.ndarray  # (K,) frames with an associated measurement
-    last_update: np.ndarray  # (K,) capture time of the last associated measurement or hold
+    last_update: np.ndarray  # (K,) capture time of the last associated measurement
     friendly: np.ndarray  # (K,) marker evidence in [0, 1]
     coasting: np.ndarray  # (K,) bool: unseen for more than TRACK_FRESH_S
     # (n, 4) t, track_id, x, y: samples from before confirmation of the tracks reported for
@@ -87,8 +86,7 @@ class _Rows:
     status: np.ndarray
     hits: np.ndarray
     created: np.ndarray
-    last_update: np.ndarray  # the last measurement or occlusion hold (occlusion.py)
-    last_seen: np.ndarray  # the last measurement
+    last_update: np.ndarray
     dup_count: np.ndarray
     walk_velocity: np.ndarray  # random walk only: smoothed finite difference of the mean
     prev_mean: np.ndarray
@@ -98,7 +96,7 @@ class _Rows:
     def zeros(cls, cap: int) -> _Rows:
         z = np.zeros
         return cls(np.full(cap, -1, dtype=np.int64), z(cap, dtype=np.uint8), z(cap, dtype=np.int64),
-                   z(cap), z(cap), z(cap), z(cap, dtype=np.int64), z((cap, 2)), z((cap, 2)), z(cap))
+                   z(cap), z(cap), z(cap, dtype=np.int64), z((cap, 2)), z((cap, 2)), z(cap))
 
     def grow(self, cap: int) -> None:
         for f in fields(self):
@@ -156,7 +154,6 @@ class TrackStore:
         r.status[slots] = np.where(confirmed, TRACK_CONFIRMED, 0)
         r.created[slots] = t
         r.last_update[slots] = t
-        r.last_seen[slots] = t
         r.dup_count[slots] = 0
         r.walk_velocity[slots] = 0.0
         r.prev_mean[slots] = self.bank.mean[slots]

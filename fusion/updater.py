@@ -52,14 +52,12 @@ class Updater:
             self._lag.append(lag[a])
             self._cov.append(None if b.cov is None else b.cov[hit])
             store.rows.last_update[fs] = np.maximum(store.rows.last_update[fs], b.t)
-            store.rows.last_seen[fs] = np.maximum(store.rows.last_seen[fs], b.t)
             store.friendly.update(fs, b.marker[hit])
         return n_hidden
 
     def _hidden(self, store: TrackStore, b: Batch, hid: np.ndarray, fs: np.ndarray,
                 lag: np.ndarray, frame_lml: np.ndarray) -> int:
         store.rows.last_update[fs] = np.maximum(store.rows.last_update[fs], b.t)
-        store.rows.last_seen[fs] = np.maximum(store.rows.last_seen[fs], b.t)
         store.friendly.update(fs, b.marker[hid])
         if b.cov is not None and self.hidden.weigh_with_cov:
             lml = store.bank.update(fs, b.xy[hid], b.cov[hid], lag, resample=True,
@@ -76,14 +74,13 @@ class Updater:
     def hold(self, store: TrackStore, fs: np.ndarray, t: float, hold_s: float, min_age_s: float,
              frame_lml: np.ndarray) -> np.ndarray:
         """Filters ``fs`` possibly hidden by another person at capture time ``t``
-        (occlusion.py): the confirmed ones measured within ``hold_s`` before take presence, as
-        a hidden-feet hit without weight. Returns (len(fs),) bool: held."""
+        (occlusion.py): the confirmed ones measured within ``hold_s`` before take presence for
+        the τ rule, as a hidden-feet hit without weight; they are not updated (they coast, so
+        they are not reported). Returns (len(fs),) bool: held."""
         r = store.rows
-        held = ((r.status[fs] == TRACK_CONFIRMED) & (t - r.last_seen[fs] <= hold_s)
-                & (r.last_seen[fs] - r.created[fs] >= min_age_s))
-        fs = fs[held]
-        r.last_update[fs] = np.maximum(r.last_update[fs], t)
-        np.maximum.at(frame_lml, fs, self.floor)
+        held = ((r.status[fs] == TRACK_CONFIRMED) & (t - r.last_update[fs] <= hold_s)
+                & (r.last_update[fs] - r.created[fs] >= min_age_s))
+        np.maximum.at(frame_lml, fs[held], self.floor)
         return held
 
     def apply(self, store: TrackStore, frame_lml: np.ndarray) -> int:

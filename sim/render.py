@@ -220,7 +220,7 @@ class CameraRenderer:
                 frac[i] = drawn / total if total else 0.0
             foot = np.where(np.isfinite(foot), foot, -1.0)
             fin = fval & cam.in_image(foot)
-            fi = np.clip(np.round(foot).astype(int), [0, 0], [w - 1, h - 1])
+            fi = np.round(np.clip(foot, [0, 0], [w - 1, h - 1])).astype(int)  # a far point overflows int
             foot_dist = np.linalg.norm(ground - cam.position, axis=1)
             foot_clear = self.depth[fi[:, 1], fi[:, 0]] > foot_dist - 0.05
             visible = fin & foot_clear & (frac >= VISIBLE_FRACTION)

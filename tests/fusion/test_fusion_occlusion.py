@@ -43,6 +43,7 @@ def _camera() -> tuple[np.ndarray, np.ndarray]:
 
 P, H = _camera()
 VIEW = CameraView.from_homography(H, LENS, SIZE)
+ON = OcclusionParams(hold_s=2.0)  # off by default
 
 
 def _pixel(x: float, y: float, z: float) -> np.ndarray:
@@ -94,34 +95,37 @@ def _run(params: OcclusionParams, views: dict[str, CameraView] | None = None,
 
 
 def test_the_far_person_is_hidden_for_about_two_seconds() -> None:
-    _, _, hidden_s = _run(OcclusionParams())
+    _, _, hidden_s = _run(ON)
     assert 1.5 <= hidden_s <= 3.0
 
 
 def test_a_far_person_hidden_behind_a_near_one_keeps_his_track_and_id() -> None:
-    ids, tr, _ = _run(OcclusionParams())
+    ids, tr, _ = _run(ON)
     before, after = ids[int(4.0 * FPS) - 25], ids[-1]  # walking at 0.7 m/s, hidden about x = 0
     assert before > 0 and after == before
     assert tr.counters["tracks_held"] > 0
     assert tr.counters["tracks_started"] == 2
+    # while held he coasts: not reported (about 2 s hidden)
+    assert ids[int(2.5 * FPS):].count(-1) >= FPS
 
 
 def test_without_the_hold_the_far_person_gets_a_new_id() -> None:
-    ids, tr, _ = _run(OcclusionParams(hold_s=0.0))
+    assert OcclusionParams().hold_s == 0.0
+    ids, tr, _ = _run(OcclusionParams())
     before, after = ids[int(4.0 * FPS) - 25], ids[-1]
     assert before > 0 and after > 0 and after != before
     assert tr.counters["tracks_held"] == 0
 
 
 def test_a_camera_without_geometry_holds_nobody() -> None:
-    ids, tr, _ = _run(OcclusionParams(), views={})
+    ids, tr, _ = _run(ON, views={})
     assert tr.counters["tracks_held"] == 0
     assert ids[-1] != ids[int(4.0 * FPS) - 25]
 
 
 def test_a_person_who_left_in_the_open_is_deleted() -> None:
     # at x = -1.25, his track 2.5 s old; he would reach A's box 1 s later
-    ids, tr, _ = _run(OcclusionParams(), seconds=5.0, b_leaves_at=2.5)
+    ids, tr, _ = _run(ON, seconds=5.0, b_leaves_at=2.5)
     assert ids[int(2.4 * FPS)] > 0
     assert tr.counters["tracks_held"] == 0
     assert len(tr.table()) == 1  # A's track only

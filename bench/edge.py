@@ -203,7 +203,7 @@ def _objects(rng: np.random.Generator, colour: bool) -> list[np.ndarray]:
 def _eval(train: list[np.ndarray], test: list[np.ndarray], gts: list[np.ndarray],
           d_mode: str, colour: bool) -> tuple[float, float, float]:
     m = BackgroundModel(BackgroundConfig(train_frames=len(train), d_mode=d_mode, color=colour,
-                                         update_rate_per_s=0.0))
+                                         update_rate=0.0))
     m.fit(np.stack(train))
     tp = fp = fn = 0.0
     for f, g in zip(test, gts, strict=True):

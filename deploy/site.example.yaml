@@ -68,13 +68,11 @@ cameras:                          # one entry per camera; `darkpath edge --camer
       k: 4.0                      # band width in units of D (PAPER.md §1)
       d_mode: pixel               # pixel (per-pixel D, measured better) or global (median of D(x))
       color: false                # segment in colour (all channels) instead of gray
-      update_rate_per_s: 0.26     # slow update: I_b moves this fraction of the way to a background
-                                  # pixel's value per second (0.02 per frame at 15 fps)
+      update_rate: 0.02           # per-frame blend of background pixels into the model
       absorb_after_s: 30.0        # a blob still this long becomes background
       retrain_fraction: 0.6       # this much of the frame foreground at once: retrain
       retrain_after_frames: 2     # ... for this many frames in a row
-      update_every_s: 0.5         # upkeep (update, band, ghosts) every 0.5 s (8 frames at 15 fps,
-                                  # 4 at 7 fps): settings in seconds adapt alike at any frame rate
+      update_every: 8             # upkeep (update, band, ghosts) every n frames
       reject_sigma: 2.5           # training: a sample this many robust sigmas (MAD) off the
                                   # pixel's median is a passer-by, not background
       d_floor: 2.0                # D is at least this many grey levels

@@ -31,11 +31,9 @@ where it misses dark objects. Per-pixel D(x) under-estimates the noise only wher
 none, which the floor ``d_floor`` (2 grey levels, so a band of at least ±8) covers. W4's
 global D remains available.
 
-Maintenance (the paper is silent; W4 has pixel and object updates), every ``update_every_s``
-seconds (``upkeep_frames``: whole frames, so the model adapts as fast in time at 7 fps as at
-15 fps), from the pixels classified background only:
-- slow update: I_b ← I_b + α (I − I_b), α the ``update_rate_per_s`` of one upkeep period
-  (the band moves with I_b);
+Maintenance (the paper is silent; W4 has pixel and object updates), every ``update_every``
+frames, from the pixels classified background only:
+- slow update: I_b ← I_b + α (I − I_b) (the band moves with I_b);
 - band upkeep: N and M (kept relative to I_b) go on tracking the ``band_quantile`` low and high
   quantiles of the background pixels, ``band_step`` grey levels at a time (a stochastic quantile
   estimate: N rises by step·q, falls by step·(1 − q) when I < N), so a band trained too wide
@@ -194,8 +192,6 @@ class BackgroundModel:
         self._grid_at = np.zeros(0, np.intp)  # flat indices of the gain grid's samples
         self._ref_at = np.zeros(0, np.intp)  # those where I_b > 8
         self.absorb_frames = max(1, round(self.params.absorb_after_s * self.fps))
-        self.upkeep_frames = upkeep_frames(self.params, self.fps)
-        self._alpha = 1.0 - (1.0 - self.params.update_rate_per_s) ** (self.upkeep_frames / self.fps)
 
     # ------------------------------------------------------------------ training
     @property
@@ -392,8 +388,8 @@ class BackgroundModel:
 
     @property
     def upkeep_now(self) -> bool:
-        """Whether the frame just segmented was an upkeep frame (every ``upkeep_frames``)."""
-        return self.state == "running" and self._frame_no % self.upkeep_frames == 0
+        """Whether the frame just segmented was an upkeep frame (every ``update_every``)."""
+        return self.state == "running" and self._frame_no % self.params.update_every == 0
 
     def absorb(self, region: np.ndarray) -> None:
         """Make the pixels of ``region`` (uint8 mask) background at once: I_b takes the last
@@ -469,16 +465,17 @@ class BackgroundModel:
                 return True
         else:
             self._big_run = 0
-        if self._frame_no % self.upkeep_frames:
+        if self._frame_no % p.update_every:
             return False
         # how long each pixel has been foreground, sampled at the upkeep frames
         run = self._fg_run
         assert run is not None and self.mean is not None
-        cv2.add(run, self.upkeep_frames, dst=run, mask=fg)
+        cv2.add(run, p.update_every, dst=run, mask=fg)
         cv2.subtract(run, run, dst=run, mask=bg)
         changed = False
-        if self._alpha > 0:
-            cv2.accumulateWeighted(frame, self.mean, self._alpha, mask=bg)
+        if p.update_rate > 0:
+            a = 1.0 - (1.0 - p.update_rate) ** p.update_every
+            cv2.accumulateWeighted(frame, self.mean, a, mask=bg)
             changed = True
         if p.band_step > 0:
             self._track_band(frame, bg)
@@ -539,11 +536,10 @@ class OpenCVBackground:
         self._frame_no = 0
         self._warmup = params.train_frames * params.train_stride
         self._shape: tuple[int, ...] | None = None
-        self.upkeep_frames = upkeep_frames(params, self.fps)
 
     @property
     def upkeep_now(self) -> bool:
-        return self.state == "running" and self._frame_no % self.upkeep_frames == 0
+        return self.state == "running" and self._frame_no % self.params.update_every == 0
 
     refining = False
 
@@ -564,7 +560,7 @@ class OpenCVBackground:
             if self.progress is not None:
                 self.progress(self._frame_no, self._warmup)
             return None
-        if self.state != "running" or self._frame_no % self.upkeep_frames == 0:
+        if self.state != "running" or self._frame_no % self.params.update_every == 0:
             self.mean = self.sub.getBackgroundImage().astype(np.float32)
             self.version += 1
         self.state = "running"
@@ -582,11 +578,6 @@ class OpenCVBackground:
         if self.mean is None:
             raise BackgroundError("the model is not trained yet")
         return cv2.convertScaleAbs(self.mean)
-
-
-def upkeep_frames(params: BackgroundConfig, fps: float) -> int:
-    """The upkeep period ``update_every_s`` in whole frames at ``fps`` (at least 1)."""
-    return max(1, round(params.update_every_s * fps))
 
 
 def background_model(params: BackgroundConfig, fps: float = 15.0,

@@ -165,15 +165,6 @@ class KnnConfig(_Edge):
     detect_shadows: bool = Field(True, description="KNN's own shadow test (its shadows are background)")
 
 
-# Settings once counted in frames, now in seconds: a frame count means twice the time at half the
-# frame rate (a 7 fps camera adapted half as fast as a 15 fps one).
-BACKGROUND_MOVED = {
-    "update_every": "(frames) was replaced by update_every_s (seconds; 8 frames at 15 fps = 0.5)",
-    "update_rate": "(per frame) was replaced by update_rate_per_s (per second; 0.02 per frame at "
-                   "15 fps = 0.26)",
-}
-
-
 class BackgroundConfig(_Edge):
     """The background model (edge/background.py): the paper's band rule, trained robustly."""
 
@@ -186,15 +177,11 @@ class BackgroundConfig(_Edge):
     k: float = Field(4.0, gt=0, description="band width in units of D (PAPER.md, eq. 1)")
     d_mode: Literal["global", "pixel"] = Field("pixel", description="per-pixel D measured better")
     color: bool = False
-    update_rate_per_s: float = Field(
-        0.26, ge=0, le=1, description="slow update: the fraction of the way to a background "
-        "pixel's value I_b moves in one second (0.02 per frame at 15 fps)")
+    update_rate: float = Field(0.02, ge=0, le=1, description="per-frame blend of background pixels")
     absorb_after_s: float = Field(30.0, gt=0, description="a blob still this long becomes background")
     retrain_fraction: float = Field(0.6, gt=0, le=1, description="this much foreground at once: retrain")
     retrain_after_frames: int = Field(2, ge=1)
-    update_every_s: float = Field(
-        0.5, gt=0, le=60, description="upkeep (update, band, ghosts) every this many seconds "
-        "(rounded to whole frames, at least every frame; 8 frames at 15 fps)")
+    update_every: int = Field(8, ge=1, description="upkeep (update, band, ghosts) every n frames")
     reject_sigma: float = Field(
         2.5, gt=0, description="training samples farther than this many robust sigmas (MAD) from "
         "the pixel's median are not background")
@@ -210,15 +197,6 @@ class BackgroundConfig(_Edge):
         "background's edge strength in the frame is a ghost and is absorbed (0: off)")
     mog2: Mog2Config = Field(default_factory=Mog2Config)
     knn: KnnConfig = Field(default_factory=KnnConfig)
-
-    @model_validator(mode="before")
-    @classmethod
-    def _in_seconds(cls, v: Any) -> Any:
-        if isinstance(v, dict):
-            gone = [f"background.{k} {BACKGROUND_MOVED[k]}" for k in v if k in BACKGROUND_MOVED]
-            if gone:
-                raise ValueError("; ".join(gone))
-        return v
 
 
 class BlobConfig(_Edge):

@@ -153,12 +153,12 @@ def test_stopped_object_is_absorbed() -> None:
 
 
 @pytest.mark.parametrize(("rate", "step", "expect_clean"),
-                         [(0.4, 0.0, True), (0.0, 2.0, True), (0.0, 0.0, False)])
+                         [(0.05, 0.0, True), (0.0, 2.0, True), (0.0, 0.0, False)])
 def test_slow_local_light_drift_is_followed(rate: float, step: float, expect_clean: bool) -> None:
     """By the slow update of I_b, or by the band upkeep alone; not with both off."""
     rng = np.random.default_rng(8)
     base = floor(8)
-    p = _pipeline(update_rate_per_s=rate, band_step=step, gain_compensation=False)
+    p = _pipeline(update_rate=rate, band_step=step, gain_compensation=False)
     _train(p, base, rng, noise=1.0)
     drift = np.zeros_like(base)
     last = 0
@@ -182,25 +182,3 @@ def test_bad_frames_raise() -> None:
 def test_foot_points_are_bottom_centres() -> None:
     f = foot_points(np.array([[10, 20, 30, 60], [0, 0, 1, 1]]))
     np.testing.assert_allclose(f, [[19.5, 59.5], [0.0, 0.5]])
-
-
-def test_upkeep_adapts_alike_in_seconds_at_7_and_15_fps() -> None:
-    """The slow update is set per second: light drifting at 1.5 grey levels per second leaves the
-    model the same lag behind after 12 s whatever the frame rate (a per-frame rate would leave
-    a 7 fps camera twice as far behind)."""
-    lags = {}
-    for fps in (7.0, 15.0):
-        rng = np.random.default_rng(9)
-        base = floor(9)
-        bg = BackgroundConfig(train_frames=20, train_stride=1, band_step=0.0,
-                              gain_compensation=False)
-        p = EdgePipeline(EdgeParams(background=bg, fps=fps))
-        assert p.model.upkeep_frames == round(0.5 * fps)
-        _train(p, base, rng, noise=1.0)
-        n = round(12 * fps)
-        for i in range(1, n + 1):
-            p.process(render(base + 1.5 * i / fps, rng, rect=None, noise=1.0))
-        assert p.model.mean is not None
-        lags[fps] = float(np.median(base + 1.5 * n / fps - p.model.mean))
-    assert 2.0 < lags[15.0] < 10.0, lags
-    assert abs(lags[7.0] - lags[15.0]) < 0.2 * lags[15.0], lags

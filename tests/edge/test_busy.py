@@ -73,7 +73,7 @@ def test_walkers_and_a_standing_person_through_training() -> None:
         # every walker fully in view is found with a tight box: the band was not widened
         # (one touching the ghost before it is gone is one blob with it)
         for r in rects:
-            if r[0] < 0 or r[2] > W or (k < 4 * p.model.upkeep_frames and r[0] < x1 + 4
+            if r[0] < 0 or r[2] > W or (k < 4 * bg.update_every and r[0] < x1 + 4
                                          and r[2] > x0 - 4 and r[1] < y1 and r[3] > y0):
                 continue
             tight = any(np.abs(b - np.array(r)).max() <= 2 for b in blobs.bbox)
@@ -81,6 +81,6 @@ def test_walkers_and_a_standing_person_through_training() -> None:
             missed += not tight
     assert p.counts["ghosts"] >= 1
     # seen as a ghost at two upkeeps in a row (walkers crossing it may delay that), then gone
-    late = [k for k, g in enumerate(at_ghost) if g and k >= 4 * p.model.upkeep_frames]
+    late = [k for k, g in enumerate(at_ghost) if g and k >= 4 * bg.update_every]
     assert not late, [k for k, g in enumerate(at_ghost) if g]
     assert missed <= 0.05 * (found + missed), (found, missed)

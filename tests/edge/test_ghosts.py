@@ -48,7 +48,7 @@ def test_ghost_of_a_stander_is_removed_and_stays_removed(standing: tuple[int, in
     assert p.counts["ghosts"] >= 1
     # gone within a few upkeeps of his leaving, and the refit (20 of its 30 samples saw him)
     # does not bring it back
-    late = [LEAVES + k for k, g in enumerate(ghost_at) if g and k >= 3 * p.model.upkeep_frames]
+    late = [LEAVES + k for k, g in enumerate(ghost_at) if g and k >= 3 * bg.update_every]
     assert not late, late
 
 

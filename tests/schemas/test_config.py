@@ -213,17 +213,3 @@ def test_systemd_units_run_commands_that_parse() -> None:
                 cmd = line.split("bin/darkpath ", 1)[1].replace("%i", "cam0")
                 argv = cmd.replace("${DARKPATH_SITE}", "/etc/darkpath/site.yaml").split()
                 build_parser().parse_args(argv)
-
-
-def test_background_settings_in_frames_name_their_seconds_replacement(tmp_path: Path) -> None:
-    text = problems(write(tmp_path, lambda d: d["cameras"]["cam0"]["background"].update(
-        update_every=8, update_rate=0.02)))
-    assert "cameras.cam0.background" in text
-    assert "background.update_every (frames) was replaced by update_every_s" in text
-    assert "background.update_rate (per frame) was replaced by update_rate_per_s" in text
-    text = problems(write(tmp_path, lambda d: d["cameras"]["cam0"]["background"].update(
-        update_every_s=0.0)))
-    assert "cameras.cam0.background.update_every_s" in text
-    text = problems(write(tmp_path, lambda d: d["cameras"]["cam0"]["background"].update(
-        update_rate_per_s=1.5)))
-    assert "cameras.cam0.background.update_rate_per_s" in text

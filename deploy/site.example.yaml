@@ -178,7 +178,7 @@ fusion:                           # the tracker's settings (fusion/params.py); o
                                   # each camera's own calibration above (no calibration: no hold)
     hold_s: 0.0                   # a track hidden behind another tracked person's blob is kept
                                   # (coasting, unreported) this long after its last measurement;
-                                  # 0: never held (default: measured, it kept ids but cost MOTA)
+                                  # 0: never held (default: measured, it did not help on average)
     box_margin: 0.1               # that blob's image box widened by this fraction of its width per side
     outside_likelihood: 0.05      # weight of a held track's particles outside that box (1: none moved)
     min_apart_m: 0.75             # a track this near the hiding blob's ground point is not held

@@ -184,7 +184,7 @@ class OcclusionParams:
     __pydantic_config__ = _STRICT
 
     # the longest a track is held since its last measurement, seconds; 0: never held (the
-    # default: on held-out runs the hold kept ids but cost MOTA, bench/RESULTS.md)
+    # default: on held-out runs holding did not help, bench/RESULTS.md)
     hold_s: float = 0.0
     # the other blob's box widened by this fraction of its width on each side (a person just
     # beside the line of sight); its foot row bounds it below (he is behind, not in front)

@@ -208,17 +208,11 @@ class ParticleBank:
     def reweight(self, slots: np.ndarray, log_lik: np.ndarray) -> None:
         """Weight filters ``slots`` by a likelihood per particle, ``log_lik`` (k, P), and
         resample each systematically (one uniform each from the bank's birth stream)."""
-        p = self.n_particles
-        for j, f in enumerate(np.asarray(slots, np.int64).tolist()):
-            lw = self.log_weight[f].astype(np.float64) + log_lik[j]
-            c = np.cumsum(np.exp(lw - lw.max()))
-            idx = np.minimum(np.searchsorted(c, (np.arange(p) + self.rng.random()) * (c[-1] / p)),
-                             p - 1)
-            self._s[:, f, :] = self._s[:, f, idx]
-            self.log_weight[f] = self._uniform_lw
-            self.uniform[f] = True
-        kernels.moments(self._s, self.log_weight, self.uniform, np.asarray(slots, np.int64),
-                        self.mean, self.cov, self.vel, True)
+        slots = np.ascontiguousarray(slots, dtype=np.int64)
+        kernels.reweight(self._s, self.log_weight, self.uniform, slots,
+                         np.ascontiguousarray(log_lik, dtype=np.float64),
+                         self.rng.random(slots.shape[0]), float(self._uniform_lw),
+                         self.mean, self.cov, self.vel)
 
     def update(
         self,

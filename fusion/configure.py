@@ -24,4 +24,7 @@ def camera_views(site: SiteConfig) -> dict[str, CameraView]:
 
 
 def tracker_from_site(site: SiteConfig) -> Tracker:
-    return Tracker(site.fusion, occlusion=OcclusionHold(camera_views(site), site.fusion.occlusion))
+    """The site's tracker; with the occlusion hold only when it is on (``hold_s`` > 0)."""
+    hold = site.fusion.occlusion
+    return Tracker(site.fusion, occlusion=OcclusionHold(camera_views(site), hold)
+                   if hold.hold_s > 0 else None)

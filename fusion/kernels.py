@@ -222,6 +222,34 @@ def _systematic(s: np.ndarray, f: int, c: np.ndarray, tot: float, u: float,
         x[:] = buf
 
 
+@njit(**_OPTS)
+def reweight(s: np.ndarray, lw: np.ndarray, uniform: np.ndarray, slots: np.ndarray,
+             log_lik: np.ndarray, u: np.ndarray, flat: float, mean: np.ndarray, cov: np.ndarray,
+             vel: np.ndarray) -> None:
+    """Weight filter ``slots[j]`` by a log likelihood per particle ``log_lik[j]`` and resample
+    it systematically with the uniform ``u[j]``; its weights become uniform (``flat``)."""
+    p = s.shape[2]
+    idx = np.empty(p, np.int64)
+    buf = np.empty(p, s.dtype)
+    w = np.empty(p)
+    c = np.empty(p)
+    for j in range(slots.shape[0]):
+        f = slots[j]
+        m = -math.inf
+        for i in range(p):
+            w[i] = lw[f, i] + log_lik[j, i]
+            if w[i] > m:
+                m = w[i]
+        tot = 0.0
+        for i in range(p):
+            tot += math.exp(w[i] - m)
+            c[i] = tot
+        _systematic(s, f, c, tot, u[j], idx, buf)
+        lw[f, :] = flat
+        uniform[f] = True
+        _put_moments(f, _uniform_moments(s, f), mean, cov, vel)
+
+
 @njit(inline="always")
 def _uniform_for(
     h: int, u: np.ndarray, s0: int, s1: int, s2: int, s3: int
@@ -602,5 +630,6 @@ def warm_up(dtype: type | np.dtype = np.float32) -> None:
     m, c, v = np.zeros((2, 2)), np.zeros((2, 2, 2)), np.zeros((2, 2))
     predict(s, lw, uni, sl, np.ones(2), 0.1, np.ones(3, dtype=dtype), st, m, c, v)
     moments(s, lw, uni, sl, m, c, v, True)
+    reweight(s, lw, uni, sl, np.zeros((2, 3)), np.full(2, 0.5), -math.log(3), m, c, v)
     update(s, lw, uni, sl, np.zeros((2, 2)), np.zeros(2), np.ones((2, 3)), np.zeros(2), np.zeros(2), True,
            np.zeros(0), st, 1.0, flags, flags.copy(), m, c, v)

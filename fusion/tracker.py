@@ -110,7 +110,7 @@ class Tracker:
                                p.deletion.log_lik_threshold) if updater is None else updater
         self.deleter = Deleter(p.deletion) if deleter is None else deleter
         self.initiator = Initiator(p.initiation, p.gate.sigma) if initiator is None else initiator
-        self.occlusion = occlusion  # None: no camera geometry, nobody is held
+        self.occlusion = occlusion  # None: nobody is held (off, or no camera geometry)
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
         self.horizon = -math.inf  # newest capture time processed
         self._frame: _Frame | None = None

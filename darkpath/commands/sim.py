@@ -80,8 +80,6 @@ def run(args: argparse.Namespace) -> int:
                 except ValueError:
                     raise ExperimentError(f"--image-size {args.image_size!r}: expected W,H "
                                           "pixels") from None
-                if w < 16 or h < 16:
-                    raise ExperimentError(f"--image-size {args.image_size!r}: at least 16,16")
                 size = (w, h)
             paths = [make_run(args.out, site=args.site, label=args.label, seed=args.seed,
                               duration_s=args.duration, fps=args.fps, site_seed=args.site_seed,

@@ -76,6 +76,9 @@ cameras:                          # one entry per camera; `darkpath edge --camer
       reject_sigma: 2.5           # training: a sample this many robust sigmas (MAD) off the
                                   # pixel's median is a passer-by, not background
       d_floor: 2.0                # D is at least this many grey levels
+      flutter_fraction: 0.2       # a second band where rejected training samples recur near one
+                                  # value in this share of samples (tape, leaves; 0: off)
+      flutter_runs: 4             # ... in at least this many separate runs (not a stander)
       gain_compensation: true     # divide out the camera's automatic gain
       gain_sample_step: 8         # gain measured on every 8th pixel and row
       band_quantile: 0.1          # N and M keep tracking this low/high quantile of background

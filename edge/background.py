@@ -11,9 +11,21 @@ first model comes from the first ``train_frames`` frames, so detection starts ea
 model is then fitted again from every ``train_stride``-th frame of a window ``train_stride``
 times as long, which outlasts a passer-by.
 
+Flutter (W4 has one band per pixel; the paper is silent): the rejection above also throws out
+what moves *in place* — barrier tape or a flag in the wind, leaves, a screen — which then stays
+foreground for good, a row of false blobs. So the samples a pixel rejected are looked at once
+more: where most of them lie near their own median (within ``FLUTTER_SPREAD`` grey levels), far
+from the pixel's median, in at least ``flutter_fraction`` of the samples and in at least
+``flutter_runs`` separate runs over the window, the pixel has a second, recurring appearance,
+and its range of those samples is a second band (with the same k·D margin). A person
+standing through the window is one run; people walking through a pixel look different from
+each other, so their samples do not gather near one value often enough.
+
 Foreground (the band form adopted in PAPER.md; eq. 1 as printed is inverted):
 
     I(x) < N(x) − k·D  or  I(x) > M(x) + k·D,      k = 4
+
+and, at a fluttering pixel, also outside its second band [N₂ − k·D, M₂ + k·D].
 
 D is either the pixel's own D(x) (``d_mode="pixel"``) or one global D, the median of D(x)
 over the image, per channel (``d_mode="global"``, W4's choice). Colour frames: the band is
@@ -80,12 +92,15 @@ class BackgroundError(ValueError):
 
 @dataclass
 class W4Stats:
-    """Per-pixel training statistics: min N, max M, max inter-frame difference D, mean I_b."""
+    """Per-pixel training statistics: min N, max M, max inter-frame difference D, mean I_b,
+    and the flutter band N₂, M₂ (N₂ = 255 > M₂ = 0 where a channel has none)."""
 
     N: np.ndarray  # uint8
     M: np.ndarray  # uint8
     D: np.ndarray  # uint8
     mean: np.ndarray  # float32
+    N2: np.ndarray  # uint8
+    M2: np.ndarray  # uint8
 
 
 def in_range_all(img: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -106,38 +121,65 @@ def in_range_all(img: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.nd
 GAIN_TOLERANCE = 0.02
 MAD_SIGMA = 1.4826  # σ of a normal distribution per median absolute deviation
 MIN_SPREAD = 2.0  # grey levels: a sample this near the median is always used (coding, rounding)
+FLUTTER_SPREAD = 24  # grey levels: a flutter appearance's samples lie this near their median
 
 
-def train_w4(stack: np.ndarray, reject_sigma: float = 2.5, rows_per_chunk: int = 8) -> W4Stats:
+def train_w4(stack: np.ndarray, reject_sigma: float = 2.5, flutter_fraction: float = 0.0,
+             flutter_runs: int = 4, rows_per_chunk: int = 8) -> W4Stats:
     """W4 statistics of a (T, H, W[, C]) uint8 stack of training frames.
 
     A sample is used where |I − median| ≤ max(reject_sigma · 1.4826 · MAD, 2); D(x) is the
-    largest |I_t − I_{t−1}| over consecutive samples that are both used. Worked in row chunks
-    so the float temporaries stay small.
+    largest |I_t − I_{t−1}| over consecutive samples that are both used. The flutter band
+    (module docstring) comes from the rejected samples within ``FLUTTER_SPREAD`` of their
+    (lower) median, where those are at least ``flutter_fraction`` of the T samples, in at least
+    ``flutter_runs`` runs, and their median is more than ``FLUTTER_SPREAD`` from the pixel's
+    (``flutter_fraction`` 0: none). Worked in row chunks so the temporaries stay small.
     """
     if stack.ndim not in (3, 4) or stack.dtype != np.uint8 or stack.shape[0] < 2:
         raise BackgroundError(f"training stack must be (T>=2, H, W[, C]) uint8, got "
                               f"{stack.shape} {stack.dtype}")
-    shape = stack.shape[1:]
+    T, shape = stack.shape[0], stack.shape[1:]
     N = np.empty(shape, np.uint8)
     M = np.empty(shape, np.uint8)
     D = np.empty(shape, np.uint8)
+    N2 = np.full(shape, 255, np.uint8)
+    M2 = np.zeros(shape, np.uint8)
     mean = np.empty(shape, np.float32)
     for r0 in range(0, shape[0], rows_per_chunk):
-        s = stack[:, r0:r0 + rows_per_chunk].astype(np.int16)
+        rows = slice(r0, r0 + rows_per_chunk)
+        s = stack[:, rows].astype(np.int16)
         med = np.median(s, axis=0)
         dev = np.abs(s - med)
         sigma = MAD_SIGMA * np.median(dev, axis=0)
         used = dev <= np.maximum(reject_sigma * sigma, MIN_SPREAD)
-        N[r0:r0 + rows_per_chunk] = np.where(used, s, 255).min(axis=0)
-        M[r0:r0 + rows_per_chunk] = np.where(used, s, 0).max(axis=0)
+        N[rows] = np.where(used, s, 255).min(axis=0)
+        M[rows] = np.where(used, s, 0).max(axis=0)
         both = used[1:] & used[:-1]
         d = np.where(both, np.abs(s[1:] - s[:-1]), 0).max(axis=0)
-        D[r0:r0 + rows_per_chunk] = d
+        D[rows] = d
         cnt = used.sum(axis=0)
-        mean[r0:r0 + rows_per_chunk] = (np.where(used, s, 0).sum(axis=0, dtype=np.float32)
-                                        / np.maximum(cnt, 1))
-    return W4Stats(N=N, M=M, D=D, mean=mean)
+        mean[rows] = (np.where(used, s, 0).sum(axis=0, dtype=np.float32) / np.maximum(cnt, 1))
+        if flutter_fraction > 0:
+            n2, m2 = _flutter_band(s, ~used, med, flutter_fraction * T, flutter_runs)
+            N2[rows], M2[rows] = n2, m2
+    return W4Stats(N=N, M=M, D=D, mean=mean, N2=N2, M2=M2)
+
+
+def _flutter_band(s: np.ndarray, rejected: np.ndarray, med: np.ndarray, min_count: float,
+                  min_runs: int) -> tuple[np.ndarray, np.ndarray]:
+    """N₂, M₂ of one row chunk (``train_w4``): the range of the rejected samples near their
+    median where they recur (empty, 255 > 0, elsewhere)."""
+    n_rej = rejected.sum(axis=0)
+    order = np.sort(np.where(rejected, s, np.int16(32767)), axis=0)
+    k = np.maximum(n_rej - 1, 0) // 2
+    m2 = np.take_along_axis(order, k[None], axis=0)[0]
+    near = rejected & (np.abs(s - m2) <= FLUTTER_SPREAD)
+    runs = near[0].astype(np.int32) + (near[1:] & ~near[:-1]).sum(axis=0)
+    ok = (near.sum(axis=0) >= min_count) & (runs >= min_runs) \
+        & (np.abs(m2 - med) > FLUTTER_SPREAD)
+    n2 = np.where(near & ok, s, 255).min(axis=0).astype(np.uint8)
+    m2_hi = np.where(near & ok, s, 0).max(axis=0).astype(np.uint8)
+    return n2, m2_hi
 
 
 def band_width(stats: W4Stats, d_mode: DMode, d_floor: float = 1.0) -> np.ndarray:
@@ -182,6 +224,7 @@ class BackgroundModel:
         self._lo_off: np.ndarray | None = None
         self._hi_off: np.ndarray | None = None
         self._fg_run: np.ndarray | None = None
+        self._flutter: tuple[tuple[slice, slice], np.ndarray, np.ndarray] | None = None
         self._absorbed: np.ndarray | None = None  # bool, pixels absorbed while refining
         self._big_run = 0
         self._frame_no = 0
@@ -279,8 +322,9 @@ class BackgroundModel:
         self.mean = self.lower = self.upper = self._lo_off = self._hi_off = self._fg_run = None
         for plane in ("_Dk", "_n_off", "_m_off"):
             self.__dict__.pop(plane, None)
-        stats = train_w4(stack, p.reject_sigma)
+        stats = train_w4(stack, p.reject_sigma, p.flutter_fraction, p.flutter_runs)
         self._Dk = p.k * band_width(stats, p.d_mode, p.d_floor)
+        self._flutter = self._flutter_bounds(stats)
         self._Dk_typical = p.k * band_width(stats, "global", p.d_floor).reshape(
             -1, *self._Dk.shape[2:])[0]
         self._shape = stack.shape[1:]
@@ -305,6 +349,39 @@ class BackgroundModel:
         self.gain = 1.0
         self._refresh()
         self.state = "running"
+
+    def _flutter_bounds(self, stats: W4Stats) -> tuple[tuple[slice, slice], np.ndarray,
+                                                       np.ndarray] | None:
+        """The flutter band's in-band range [N₂ − kD, M₂ + kD] over the smallest box holding
+        every fluttering pixel, or None where none flutters. At a fluttering colour pixel, a
+        channel without a flutter band keeps its own band there (the appearance must match in
+        every channel)."""
+        has = stats.N2 <= stats.M2
+        px = has if has.ndim == 2 else has.any(axis=2)
+        if not px.any():
+            return None
+        ys, xs = np.nonzero(px)
+        roi = (slice(int(ys.min()), int(ys.max()) + 1), slice(int(xs.min()), int(xs.max()) + 1))
+        n2, m2 = stats.N2[roi].astype(np.float32), stats.M2[roi].astype(np.float32)
+        if has.ndim == 3:
+            own = ~has[roi] & px[roi][..., None]
+            n2[own], m2[own] = stats.N[roi][own], stats.M[roi][own]
+        dk = self._Dk[roi]
+        half = np.float32(0.4999)
+        lower = np.clip(n2 - dk + half, 0, 255)
+        upper = np.clip(m2 + dk - half, 0, 255)
+        none = ~px[roi]
+        lower[none], upper[none] = 255, 0
+        return roi, np.rint(lower).astype(np.uint8), np.rint(upper).astype(np.uint8)
+
+    @property
+    def flutter_pixels(self) -> int:
+        """How many pixels have a flutter band (module docstring)."""
+        if self._flutter is None:
+            return 0
+        _, lower, upper = self._flutter
+        ok = lower <= upper
+        return int(np.count_nonzero(ok if ok.ndim == 2 else ok.any(axis=2)))
 
     def _offsets(self) -> None:
         # I < L for integer I and real L  ⇔  I < ceil(L): the in-band range is [ceil L, floor U];
@@ -339,9 +416,20 @@ class BackgroundModel:
 
     # ------------------------------------------------------------------ per frame
     def in_band(self, frame: np.ndarray) -> np.ndarray:
-        """uint8 mask, 255 where every channel lies inside its band (background)."""
+        """uint8 mask, 255 where every channel lies inside its band or, at a fluttering
+        pixel, inside its flutter band (background)."""
+        return self._in_bands(frame)[1]
+
+    def _in_bands(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The band's own in-band mask and the background (it or the flutter band)."""
         assert self.lower is not None and self.upper is not None, "the model is trained"
-        return in_range_all(frame, self.lower, self.upper)
+        own = in_range_all(frame, self.lower, self.upper)
+        if self._flutter is None:
+            return own, own
+        roi, lower, upper = self._flutter
+        bg = own.copy()
+        np.bitwise_or(bg[roi], in_range_all(frame[roi], lower, upper), out=bg[roi])
+        return own, bg
 
     def foreground(self, frame: np.ndarray) -> np.ndarray:
         """The band rule: 255 where I < N − kD or I > M + kD in any channel."""
@@ -360,9 +448,9 @@ class BackgroundModel:
         if self.params.gain_compensation:
             frame = self.compensate_gain(frame)
         self.last_input = frame
-        bg = self.in_band(frame)
+        own, bg = self._in_bands(frame)
         fg = cv2.bitwise_not(bg)
-        if self.maintain(frame, fg, bg):
+        if self.maintain(frame, fg, bg, own):
             return None
         if self._wide is not None:
             self.train_step(raw)
@@ -449,12 +537,16 @@ class BackgroundModel:
         cv2.min(n_off, 0.0, dst=n_off)
         cv2.max(m_off, 0.0, dst=m_off)
 
-    def maintain(self, frame: np.ndarray, fg: np.ndarray, bg: np.ndarray | None = None) -> bool:
+    def maintain(self, frame: np.ndarray, fg: np.ndarray, bg: np.ndarray | None = None,
+                 own: np.ndarray | None = None) -> bool:
         """Slow update, band upkeep, absorption and the retrain trigger; True when a retrain
-        started."""
+        started. ``own``: the pixels inside the band itself (default ``bg``); only they update
+        I_b, N and M (a flutter appearance must not pull the band to it)."""
         p = self.params
         if bg is None:
             bg = cv2.bitwise_not(fg)
+        if own is None:
+            own = bg
         self._frame_no += 1
         npix = fg.shape[0] * fg.shape[1]
         self.last_fraction = cv2.countNonZero(fg) / npix
@@ -475,10 +567,10 @@ class BackgroundModel:
         changed = False
         if p.update_rate > 0:
             a = 1.0 - (1.0 - p.update_rate) ** p.update_every
-            cv2.accumulateWeighted(frame, self.mean, a, mask=bg)
+            cv2.accumulateWeighted(frame, self.mean, a, mask=own)
             changed = True
         if p.band_step > 0:
-            self._track_band(frame, bg)
+            self._track_band(frame, own)
             changed = True
         absorb = cv2.compare(run, self.absorb_frames, cv2.CMP_GE)  # type: ignore[call-overload]  # cv2 stub: no scalar src2
         if cv2.countNonZero(absorb):

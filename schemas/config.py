@@ -186,6 +186,13 @@ class BackgroundConfig(_Edge):
         2.5, gt=0, description="training samples farther than this many robust sigmas (MAD) from "
         "the pixel's median are not background")
     d_floor: float = Field(2.0, ge=0, description="D is at least this many grey levels")
+    flutter_fraction: float = Field(
+        0.2, ge=0, le=0.5, description="a second band where the rejected training samples recur "
+        "near one value in at least this fraction of the samples (tape, leaves in the wind; "
+        "edge/background.py); 0: off")
+    flutter_runs: int = Field(
+        4, ge=2, description="... and come back in at least this many separate runs (a person "
+        "standing through training is one)")
     gain_compensation: bool = True
     gain_sample_step: int = Field(8, ge=1)
     band_quantile: float = Field(

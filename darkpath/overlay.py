@@ -2,7 +2,8 @@
 
 ``ReplayDiagnostics`` is handed each processed frame (``on_frame``) and each scored tracker
 cycle (``on_cycle``) by ``darkpath replay``. The overlay shows every camera, tiled: the frame,
-the foreground mask (red), the ignored polygons (yellow outline, darkened), the blobs (boxes
+the foreground mask (red), the pixels the background model learned as fluttering (cyan,
+edge/background.py), the ignored polygons (yellow outline, darkened), the blobs (boxes
 coloured by their flags), their foot points (circles) and the confirmed tracks' ids at their
 ground points projected into the camera. The CSV has one row per detection:
 t, camera, u, v, x, y, area_px, area_m2, flags (edge/pipeline.py's FLAG_NAMES, "|"-joined).
@@ -62,6 +63,9 @@ def draw_tile(name: str, t: float, img: np.ndarray, pipe: EdgePipeline, blobs: B
         red = out.copy()
         red[fg > 0] = (0, 0, 255)
         cv2.addWeighted(red, 0.45, out, 0.55, 0, dst=out)
+    flutter = pipe.model.flutter_mask()
+    if flutter is not None and flutter.shape == out.shape[:2]:
+        out[flutter > 0] = (out[flutter > 0] // 2 + np.array([128, 128, 0], np.uint8))
     for poly in pipe.params.ignore:
         pts = np.round(np.asarray(poly)).astype(np.int32)
         shade = out.copy()

@@ -356,8 +356,8 @@ class BackgroundModel:
         every fluttering pixel, or None where none flutters. At a fluttering colour pixel, a
         channel without a flutter band keeps its own band there (the appearance must match in
         every channel)."""
-        has = stats.N2 <= stats.M2
-        px = has if has.ndim == 2 else has.any(axis=2)
+        has: np.ndarray = np.less_equal(stats.N2, stats.M2)
+        px: np.ndarray = has if has.ndim == 2 else np.any(has, axis=2)
         if not px.any():
             return None
         ys, xs = np.nonzero(px)
@@ -374,14 +374,22 @@ class BackgroundModel:
         lower[none], upper[none] = 255, 0
         return roi, np.rint(lower).astype(np.uint8), np.rint(upper).astype(np.uint8)
 
+    def flutter_mask(self) -> np.ndarray | None:
+        """uint8 (H, W) mask, 255 at the pixels with a flutter band (module docstring); None
+        where none has one."""
+        if self._flutter is None or self._shape is None:
+            return None
+        roi, lower, upper = self._flutter
+        ok = lower <= upper
+        mask = np.zeros(self._shape[:2], np.uint8)
+        mask[roi] = np.where(ok if ok.ndim == 2 else ok.any(axis=2), 255, 0)
+        return mask
+
     @property
     def flutter_pixels(self) -> int:
-        """How many pixels have a flutter band (module docstring)."""
-        if self._flutter is None:
-            return 0
-        _, lower, upper = self._flutter
-        ok = lower <= upper
-        return int(np.count_nonzero(ok if ok.ndim == 2 else ok.any(axis=2)))
+        """How many pixels have a flutter band."""
+        mask = self.flutter_mask()
+        return 0 if mask is None else cv2.countNonZero(mask)
 
     def _offsets(self) -> None:
         # I < L for integer I and real L  ⇔  I < ceil(L): the in-band range is [ceil L, floor U];
@@ -634,6 +642,11 @@ class OpenCVBackground:
         return self.state == "running" and self._frame_no % self.params.update_every == 0
 
     refining = False
+    flutter_pixels = 0
+
+    def flutter_mask(self) -> np.ndarray | None:
+        """MOG2 and KNN model flutter as modes of their own: no separate mask."""
+        return None
 
     def absorb(self, region: np.ndarray) -> None:
         """The OpenCV models keep their own upkeep; nothing to do."""

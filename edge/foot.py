@@ -39,9 +39,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 
 from darkpath.edge.calibration import (
     CameraIntrinsics,
@@ -158,7 +160,8 @@ def shadow_extensions(bbox: np.ndarray, masks: list[np.ndarray], raw_fg: np.ndar
         cx0, cy0 = max(wx0 + fx - 2, wx0), max(wy0 + fy - 2, wy0)
         cx1, cy1 = min(wx0 + fx + fw + 2, wx1), min(wy0 + fy + fh + 2, wy1)
         win = cv2.morphologyEx(raw_fg[cy0:cy1, cx0:cx1], cv2.MORPH_CLOSE, _K3)
-        k, lab = cv2.connectedComponents(win, connectivity=8, ltype=cv2.CV_16U)
+        k, labels = cv2.connectedComponents(win, connectivity=8, ltype=cv2.CV_16U)
+        lab = cast("npt.NDArray[np.uint16]", labels)
         # the parts touching the blob's bottom rows (where it was cut from its legs)
         ry0, ry1, rx0, rx1 = max(wy0, cy0), min(y1, cy1), max(x0, cx0), min(x1, cx1)
         if ry1 <= ry0 or rx1 <= rx0:

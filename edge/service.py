@@ -188,6 +188,7 @@ class EdgeService(Service):
             "fps": round(fps, 2),
             "blobs_per_frame": round(float(np.mean(counts)), 2) if counts else 0.0,
             "model": str(self.pipeline.state),
+            "flutter_px": self.pipeline.model.flutter_pixels,
             "backlog": len(self.backlog),
             "backlog_bytes": self.backlog.nbytes,
             "backlog_dropped_full": self.backlog.dropped_full,

@@ -84,7 +84,7 @@ def track_sets(tracks_csv: Path, site: str, loops: int = 1000) -> Iterator[tuple
                 prev = last_xy.get(tid)
                 if prev is not None and tt > prev[0]:
                     vel[i] = (mean[i] - prev[1:]) / (tt - prev[0])
-                last_xy[tid] = (tt, *mean[i])
+                last_xy[tid] = (tt, float(mean[i, 0]), float(mean[i, 1]))
             n = len(ids)
             yield tt, TrackSet(
                 site=site, epoch=1, seq=seq, t=tt, ids=ids, status=np.ones(n, np.uint8), mean=mean,

@@ -36,6 +36,10 @@ def test_tape_moving_in_place_through_training_gets_a_flutter_band_and_stays_bac
     assert model.state == "running"
     x0, y0, x1, y1 = TAPE
     assert model.flutter_pixels >= 0.9 * (x1 - x0) * (y1 - y0)
+    mask = model.flutter_mask()
+    assert mask is not None
+    assert (mask[y0:y1, x0:x1] > 0).mean() > 0.9
+    assert np.count_nonzero(mask) < 1.1 * (x1 - x0) * (y1 - y0)  # the tape, not the floor
     for k in range(30, 60):
         fg = model.apply(_tape_frame(base, rng, k, _flutters(k)))
         assert fg is not None

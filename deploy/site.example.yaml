@@ -69,7 +69,7 @@ cameras:                          # one entry per camera; `darkpath edge --camer
       d_mode: pixel               # pixel (per-pixel D, measured better) or global (median of D(x))
       color: false                # segment in colour (all channels) instead of gray
       update_rate: 0.02           # per-frame blend of background pixels into the model
-      absorb_after_s: 30.0        # a blob still this long becomes background
+      absorb_after_s: 120.0       # a blob still this long becomes background (people wait)
       retrain_fraction: 0.6       # this much of the frame foreground at once: retrain
       retrain_after_frames: 2     # ... for this many frames in a row
       update_every: 8             # upkeep (update, band, ghosts) every n frames

@@ -178,7 +178,9 @@ class BackgroundConfig(_Edge):
     d_mode: Literal["global", "pixel"] = Field("pixel", description="per-pixel D measured better")
     color: bool = False
     update_rate: float = Field(0.02, ge=0, le=1, description="per-frame blend of background pixels")
-    absorb_after_s: float = Field(30.0, gt=0, description="a blob still this long becomes background")
+    absorb_after_s: float = Field(
+        120.0, gt=0, description="a blob still this long becomes background (people stand and "
+        "wait for minutes: a hider most of all)")
     retrain_fraction: float = Field(0.6, gt=0, le=1, description="this much foreground at once: retrain")
     retrain_after_frames: int = Field(2, ge=1)
     update_every: int = Field(8, ge=1, description="upkeep (update, band, ghosts) every n frames")

@@ -32,6 +32,7 @@ __all__ = [
     "beat_from_loop",
     "companion",
     "guard_actor",
+    "lingerer",
     "make_beat",
     "overt_intruder",
     "person_appearance",
@@ -392,6 +393,41 @@ def stander(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fps: f
                  start_heading=head)
     away.info.update({"stand_s": stand_s})
     return away
+
+
+def lingerer(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fps: float,
+             sides: dict, t_enter: float, stand_s: float) -> Actor:
+    """A walker who comes in from a random side at ``t_enter``, walks to a free spot, stands
+    there for ``stand_s`` seconds (longer than the background takes to absorb what stays still),
+    then walks off to another side and leaves."""
+    rng = np.random.default_rng(seed)
+    x0, x1, y0, y1 = grid.extent
+    p = nearest_free(inflate(grid, 0.6), np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)]),
+                     within=main_region(inflate(grid, ROUTE_CLEARANCE)))
+    names = sorted(sides)
+    a, b = rng.choice(len(names), 2, replace=False)
+
+    def pick(name: str) -> np.ndarray:
+        q0, q1 = (np.asarray(v, float) for v in sides[name])
+        return q0 + rng.uniform(0, 1) * (q1 - q0)
+
+    come = overt_intruder(actor_id, seed, grid, n_frames, fps, pick(names[a]), p, t_enter,
+                          role="walker")
+    tr = come.track
+    arrive = min(round(come.info["t_done"] * fps), n_frames)
+    k = max(min(round(stand_s * fps), n_frames - arrive), 0)
+    if k:
+        head = float(tr.heading[arrive - 1]) if arrive > 0 else 0.0
+        _fill_motion(tr, arrive, np.repeat(p[None], k, 0), fps, np.zeros(k, bool),
+                     start_heading=head)
+    away = overt_intruder(actor_id, seed + 1, grid, n_frames, fps, p, pick(names[b]),
+                          (arrive + k) / fps, role="walker")
+    on = away.track.present
+    for name in ("present", "x", "y", "heading", "crouched", "gait", "stride"):
+        getattr(tr, name)[on] = getattr(away.track, name)[on]
+    come.info.update({"t_stand": arrive / fps, "stand_s": k / fps,
+                      "t_done": away.info["t_done"]})
+    return come
 
 
 def companion(actor_id: int, seed: int, grid: OccupancyGrid, lead: Actor, fps: float,

@@ -23,6 +23,7 @@ from darkpath.sim.actors import (
     Actor,
     companion,
     guard_actor,
+    lingerer,
     overt_intruder,
     robot_actor,
     stander,
@@ -174,12 +175,14 @@ class Scenario:
 def simulate(site: Site, *, label: str, seed: int, duration_s: float | None = None,
              fps: float = 15.0, walkers: int = 0, standing_guards: int = 0, robots: int = 0,
              family: str = "plan", beat: np.ndarray | None = None, pairs: int = 0,
-             standers: int = 0) -> Scenario:
+             standers: int = 0, lingerers: int = 0) -> Scenario:
     """The actors of one run (no rendering): a guard who walks in after ~3 s (the first
     frames are empty, for background training, unless ``standers``) and patrols; then the
     intruder (the second entity to enter) from START to GOAL; optional others: ``pairs``
     walkers who each have a companion beside them, ``standers`` people in the scene from the
-    first frame who stand for 4-14 s (through the background's training) and then leave."""
+    first frame who stand for 4-14 s (through the background's training) and then leave,
+    ``lingerers`` walkers who come in during the first 15 s, stand at one spot for 40-70 s (past
+    the background's absorption time) and then leave."""
     if label not in LABELS:
         raise ExperimentError(f"label must be one of {LABELS}, got {label!r}")
     if family not in FAMILIES:
@@ -230,6 +233,10 @@ def simulate(site: Site, *, label: str, seed: int, duration_s: float | None = No
         actors.append(stander(nid, seed * 10 + 8 + 100 * i, st.grid, n_max, fps, sides,
                               float(rng.uniform(4.0, 14.0))))
         nid += 1
+    for i in range(lingerers):
+        actors.append(lingerer(nid, seed * 10 + 9 + 100 * i, st.grid, n_max, fps, sides,
+                               float(rng.uniform(t_guard, 15.0)), float(rng.uniform(40.0, 70.0))))
+        nid += 1
     for i in range(robots):
         actors.append(robot_actor(nid, seed * 10 + 5 + 100 * i, st.grid, n_max, fps, t_guard))
         nid += 1
@@ -242,7 +249,7 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
              walkers: int = 0, standing_guards: int = 0, robots: int = 0,
              progress: Callable[[float], None] | None = None, render: bool = True,
              family: str = "plan", tape: Tape | None = None, floor_trousers: bool = False,
-             pairs: int = 0, standers: int = 0,
+             pairs: int = 0, standers: int = 0, lingerers: int = 0,
              image_size: tuple[int, int] | None = None) -> Path:
     """Write one run folder: a patrolling guard and a ``label`` (covert | overt) intruder (the
     second entity to enter), optionally walkers, standing guards and robots. ``duration_s``
@@ -250,8 +257,8 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
     ground truth, map and run.json only (no videos, no truth_camera.csv): enough to score the
     true trajectories. ``tape``: a fluttering distractor (sim/render.py);
     ``floor_trousers``: every walker's trousers the floor's grey (a person split in two by the
-    background); ``pairs``, ``standers``: see ``simulate``; ``image_size`` (width, height):
-    every camera's frames at that size (same view), None: the site's. Returns ``out_dir``."""
+    background); ``pairs``, ``standers``, ``lingerers``: see ``simulate``; ``image_size``
+    (width, height): every camera's frames at that size (same view), None: the site's. Returns ``out_dir``."""
     if label not in LABELS:
         raise ExperimentError(f"label must be one of {LABELS}, got {label!r}")
     out = Path(out_dir)
@@ -259,7 +266,7 @@ def make_run(out_dir: Path, *, site: str = "arena", label: str, seed: int,
     st, renderers = _site_and_renderers(site, site_seed, image_size)
     sc = simulate(st, label=label, seed=seed, duration_s=duration_s, fps=fps, walkers=walkers,
                   standing_guards=standing_guards, robots=robots, family=family, pairs=pairs,
-                  standers=standers)
+                  standers=standers, lingerers=lingerers)
     actors, n, rng = sc.actors, sc.n_frames, sc.rng
     guard, intruder, start, goal = sc.guard, sc.intruder, sc.start, sc.goal
     gains = _lighting(rng, n, fps, len(renderers))

@@ -44,6 +44,9 @@ def add_parser(sub) -> None:
     r.add_argument("--standers", type=int, default=0,
                    help="people in view from the first frame who stand 4-14 s, then leave "
                         "(a background trained on a busy scene)")
+    r.add_argument("--lingerers", type=int, default=0,
+                   help="walkers who come in, stand at one spot for 40-70 s (longer than the "
+                        "background's absorb_after_s), then leave")
     r.add_argument("--image-size", default=None, metavar="W,H",
                    help="every camera's frames at W x H pixels, same view (default: the "
                         "site's, 640,480)")
@@ -86,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
                               walkers=args.walkers, standing_guards=args.standing_guards,
                               robots=args.robots, progress=show, family=args.family, tape=tape,
                               floor_trousers=args.floor_trousers, pairs=args.pairs,
-                              standers=args.standers, image_size=size)]
+                              standers=args.standers, lingerers=args.lingerers,
+                              image_size=size)]
             sys.stderr.write("\n")
     except (ExperimentError, ValueError) as exc:
         print(f"darkpath sim: {exc}", file=sys.stderr)

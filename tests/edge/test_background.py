@@ -152,6 +152,17 @@ def test_stopped_object_is_absorbed() -> None:
     assert np.abs(p.model.mean[90:140, 155:170] - 30.0).max() < 6  # it became background
 
 
+def test_a_person_standing_still_for_a_minute_stays_foreground_by_default() -> None:
+    rng = np.random.default_rng(9)
+    base = floor(9)
+    p = _pipeline()  # documented absorb_after_s
+    assert p.params.background.absorb_after_s >= 60.0
+    _train(p, base, rng, noise=1.0)
+    rect = (150, 80, 175, 150)
+    counts = [len(p.process(render(base, rng, rect=rect, noise=1.0))) for _ in range(600)]
+    assert counts == [1] * 600  # 60 s at 10 fps
+
+
 @pytest.mark.parametrize(("rate", "step", "expect_clean"),
                          [(0.05, 0.0, True), (0.0, 2.0, True), (0.0, 0.0, False)])
 def test_slow_local_light_drift_is_followed(rate: float, step: float, expect_clean: bool) -> None:

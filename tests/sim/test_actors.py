@@ -182,3 +182,24 @@ def test_pairs_walk_side_by_side_and_standers_stand_through_training(site, seed)
         assert np.ptp(tr.x[:k]) == 0 and np.ptp(tr.y[:k]) == 0
         v, _ = _speed(s)
         assert np.median(v[k:]) > 0.5  # then walks off
+
+
+def test_lingerers_walk_in_stand_past_absorption_and_leave(site):
+    sc = simulate(site, label="overt", seed=9, lingerers=2, duration_s=120.0, fps=7.0)
+    lingerers = [a for a in sc.actors if "t_stand" in a.info]
+    assert len(lingerers) == 2
+    for a in lingerers:
+        tr, fps = a.track, 7.0
+        k0 = round(a.info["t_stand"] * fps)
+        k1 = k0 + round(a.info["stand_s"] * fps)
+        assert not tr.present[0]  # not there while the background trains
+        assert 40.0 <= a.info["stand_s"] <= 70.0
+        assert tr.present[k0:k1].all()
+        assert np.ptp(tr.x[k0:k1]) == 0 and np.ptp(tr.y[k0:k1]) == 0
+        _, xy = _speed(a)
+        rc = site.grid.world_to_cell(xy)
+        assert site.clearance()[rc[:, 0], rc[:, 1]].min() >= 0.2 - site.grid.resolution
+        after = np.flatnonzero(tr.present[k1:])
+        assert after.size > 0  # then walks off
+        step = np.hypot(np.diff(tr.x[k1 + after]), np.diff(tr.y[k1 + after]))
+        assert np.median(step) * fps > 0.5

@@ -5,6 +5,7 @@ walking past and an object appearing later do not."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from darkpath.edge.background import BackgroundModel, train_w4
 from darkpath.schemas.config import BackgroundConfig
@@ -19,7 +20,7 @@ def _tape_frame(base: np.ndarray, rng: np.random.Generator, k: int, tape_on: boo
     f = render(base, rng, rect=None, noise=1.0).astype(np.float32)
     if tape_on:
         x0, y0, x1, y1 = TAPE
-        f[y0:y1, x0:x1] = 225.0 + rng.normal(0, 2.0, (y1 - y0, x1 - x0))
+        f[y0:y1, x0:x1] = 225.0 + rng.normal(0, 2.0, f[y0:y1, x0:x1].shape)
     return np.clip(f, 0, 255).astype(np.uint8)
 
 
@@ -27,10 +28,13 @@ def _flutters(k: int) -> bool:
     return k % 3 == 0  # on in one frame of three, off in the others: many short runs
 
 
-def test_tape_moving_in_place_through_training_gets_a_flutter_band_and_stays_background() -> None:
+@pytest.mark.parametrize("colour", [False, True])
+def test_tape_moving_in_place_through_training_gets_a_flutter_band_and_stays_background(
+        colour: bool) -> None:
     rng = np.random.default_rng(3)
-    base = floor(3)
-    model = BackgroundModel(BackgroundConfig(train_frames=30, train_stride=1), fps=10.0)
+    base = floor(3, colour)
+    model = BackgroundModel(BackgroundConfig(train_frames=30, train_stride=1, color=colour),
+                            fps=10.0)
     for k in range(30):
         assert model.apply(_tape_frame(base, rng, k, _flutters(k))) is None
     assert model.state == "running"

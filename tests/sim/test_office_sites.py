@@ -3,12 +3,14 @@ and runs on them have what their labels say."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from darkpath.sim.actors import ROUTE_CLEARANCE
+from darkpath.sim.covert import CovertParams, covert_intruder
 from darkpath.sim.experiment import simulate
 from darkpath.sim.planning import inflate, main_region
-from darkpath.sim.sites import MIN_ROOM_W, office
+from darkpath.sim.sites import MIN_ROOM_W, arena, office
 
 
 @pytest.mark.parametrize("seed", [7, 41])
@@ -37,8 +39,15 @@ def test_a_short_run_on_a_large_floor_has_its_labelled_intruder() -> None:
 
 
 def test_a_covert_intruder_far_from_his_goal_gets_the_time_to_creep_there() -> None:
-    # site 42 / seed 703: the goal was farther than a crouched intruder creeps within the
-    # planner's 60 s horizon ("goal ... unreachable within 60.0 s")
-    sc = simulate(office(42), label="covert", seed=703, duration_s=30)
-    assert sc.intruder.track.present[: sc.n_frames].any()
-    assert sc.intruder.info["t_done"] > 30.0
+    # office site 42 / seed 703 once failed so: "goal ... unreachable within 60.0 s", a crouched
+    # intruder cannot creep 30-40 m of corridor within the planner's horizon. The same on the
+    # arena with a horizon too short for its route (the office case takes minutes to plan)
+    sc = simulate(arena(), label="overt", seed=703, duration_s=60)
+    n, fps = sc.n_frames, 15.0
+    short = CovertParams(horizon_s=6.0)
+    assert np.hypot(*(sc.goal - sc.start)) > 2.0 * short.speed * short.horizon_s
+    a = covert_intruder(2, 7032, sc.site.grid, n, fps, sc.start, sc.goal, 4.0, sc.guard, short)
+    assert a.track.present[:n].any()
+    assert a.info["t_done"] - a.info["t_enter"] > short.horizon_s
+    last = np.flatnonzero(a.track.present)[-1]
+    assert np.hypot(a.track.x[last] - sc.goal[0], a.track.y[last] - sc.goal[1]) < 1.0

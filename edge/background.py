@@ -177,9 +177,9 @@ def _flutter_band(s: np.ndarray, rejected: np.ndarray, med: np.ndarray, min_coun
     runs = near[0].astype(np.int32) + (near[1:] & ~near[:-1]).sum(axis=0)
     ok = (near.sum(axis=0) >= min_count) & (runs >= min_runs) \
         & (np.abs(m2 - med) > FLUTTER_SPREAD)
-    n2 = np.where(near & ok, s, 255).min(axis=0).astype(np.uint8)
-    m2_hi = np.where(near & ok, s, 0).max(axis=0).astype(np.uint8)
-    return n2, m2_hi
+    near &= ok
+    return (np.where(near, s, 255).min(axis=0).astype(np.uint8),
+            np.where(near, s, 0).max(axis=0).astype(np.uint8))
 
 
 def band_width(stats: W4Stats, d_mode: DMode, d_floor: float = 1.0) -> np.ndarray:
@@ -374,22 +374,29 @@ class BackgroundModel:
         lower[none], upper[none] = 255, 0
         return roi, np.rint(lower).astype(np.uint8), np.rint(upper).astype(np.uint8)
 
+    def _flutter_in_roi(self) -> tuple[tuple[slice, slice], np.ndarray] | None:
+        """The flutter band's box and, within it, which pixels have the band (bool)."""
+        if self._flutter is None:
+            return None
+        roi, lower, upper = self._flutter
+        ok: np.ndarray = np.less_equal(lower, upper)
+        return roi, ok if ok.ndim == 2 else np.any(ok, axis=2)
+
     def flutter_mask(self) -> np.ndarray | None:
         """uint8 (H, W) mask, 255 at the pixels with a flutter band (module docstring); None
         where none has one."""
-        if self._flutter is None or self._shape is None:
+        got = self._flutter_in_roi()
+        if got is None or self._shape is None:
             return None
-        roi, lower, upper = self._flutter
-        ok = lower <= upper
         mask = np.zeros(self._shape[:2], np.uint8)
-        mask[roi] = np.where(ok if ok.ndim == 2 else ok.any(axis=2), 255, 0)
+        mask[got[0]] = np.where(got[1], 255, 0)
         return mask
 
     @property
     def flutter_pixels(self) -> int:
         """How many pixels have a flutter band."""
-        mask = self.flutter_mask()
-        return 0 if mask is None else cv2.countNonZero(mask)
+        got = self._flutter_in_roi()
+        return 0 if got is None else int(np.count_nonzero(got[1]))
 
     def _offsets(self) -> None:
         # I < L for integer I and real L  ⇔  I < ceil(L): the in-band range is [ceil L, floor U];

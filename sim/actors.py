@@ -7,7 +7,7 @@ cell closer than ``BODY_RADIUS`` to an obstacle (routes are planned on an inflat
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import cv2
 import numpy as np
@@ -362,17 +362,27 @@ def overt_intruder(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int,
                  {"speed": v0, "pauses": pauses, "t_done": t_enter + len(pos) / fps})
 
 
+def _side_point(sides: dict, name: str, rng: np.random.Generator) -> np.ndarray:
+    """A random point on side ``name`` (a segment p-q) of the site."""
+    p, q = (np.asarray(v, float) for v in sides[name])
+    return p + rng.uniform(0, 1) * (q - p)
+
+
+def _standing_spot(grid: OccupancyGrid, rng: np.random.Generator) -> np.ndarray:
+    """A random free spot with room to stand, in the floor's main region."""
+    x0, x1, y0, y1 = grid.extent
+    return nearest_free(inflate(grid, 0.6), np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)]),
+                        within=main_region(inflate(grid, ROUTE_CLEARANCE)))
+
+
 def walker(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fps: float,
            sides: dict, t_enter: float) -> Actor:
     """An ordinary walker crossing the site between two random sides."""
     rng = np.random.default_rng(seed)
     names = sorted(sides)
     a, b = rng.choice(len(names), 2, replace=False)
-    def pick(name: str) -> np.ndarray:
-        p, q = (np.asarray(v, float) for v in sides[name])
-        return p + rng.uniform(0, 1) * (q - p)
-    return overt_intruder(actor_id, seed, grid, n_frames, fps, pick(names[a]), pick(names[b]),
-                          t_enter, role="walker")
+    return overt_intruder(actor_id, seed, grid, n_frames, fps, _side_point(sides, names[a], rng),
+                          _side_point(sides, names[b], rng), t_enter, role="walker")
 
 
 def stander(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fps: float,
@@ -380,12 +390,10 @@ def stander(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fps: f
     """Somebody in the scene from the first frame (the background's training frames): stands
     at a free spot for ``stand_s`` seconds, then walks off to a random side and leaves."""
     rng = np.random.default_rng(seed)
-    x0, x1, y0, y1 = grid.extent
-    p = nearest_free(inflate(grid, 0.6), np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)]),
-                     within=main_region(inflate(grid, ROUTE_CLEARANCE)))
+    p = _standing_spot(grid, rng)
     names = sorted(sides)
-    q0, q1 = (np.asarray(v, float) for v in sides[names[int(rng.integers(len(names)))]])
-    away = overt_intruder(actor_id, seed, grid, n_frames, fps, p, q0 + rng.uniform() * (q1 - q0),
+    side = names[int(rng.integers(len(names)))]
+    away = overt_intruder(actor_id, seed, grid, n_frames, fps, p, _side_point(sides, side, rng),
                           stand_s, role="walker")
     k = min(round(stand_s * fps), n_frames)
     head = float(rng.uniform(-np.pi, np.pi))
@@ -401,18 +409,11 @@ def lingerer(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fps: 
     there for ``stand_s`` seconds (longer than the background takes to absorb what stays still),
     then walks off to another side and leaves."""
     rng = np.random.default_rng(seed)
-    x0, x1, y0, y1 = grid.extent
-    p = nearest_free(inflate(grid, 0.6), np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)]),
-                     within=main_region(inflate(grid, ROUTE_CLEARANCE)))
+    p = _standing_spot(grid, rng)
     names = sorted(sides)
     a, b = rng.choice(len(names), 2, replace=False)
-
-    def pick(name: str) -> np.ndarray:
-        q0, q1 = (np.asarray(v, float) for v in sides[name])
-        return q0 + rng.uniform(0, 1) * (q1 - q0)
-
-    come = overt_intruder(actor_id, seed, grid, n_frames, fps, pick(names[a]), p, t_enter,
-                          role="walker")
+    come = overt_intruder(actor_id, seed, grid, n_frames, fps, _side_point(sides, names[a], rng),
+                          p, t_enter, role="walker")
     tr = come.track
     arrive = min(round(come.info["t_done"] * fps), n_frames)
     k = max(min(round(stand_s * fps), n_frames - arrive), 0)
@@ -420,11 +421,11 @@ def lingerer(actor_id: int, seed: int, grid: OccupancyGrid, n_frames: int, fps: 
         head = float(tr.heading[arrive - 1]) if arrive > 0 else 0.0
         _fill_motion(tr, arrive, np.repeat(p[None], k, 0), fps, np.zeros(k, bool),
                      start_heading=head)
-    away = overt_intruder(actor_id, seed + 1, grid, n_frames, fps, p, pick(names[b]),
-                          (arrive + k) / fps, role="walker")
+    away = overt_intruder(actor_id, seed + 1, grid, n_frames, fps, p,
+                          _side_point(sides, names[b], rng), (arrive + k) / fps, role="walker")
     on = away.track.present
-    for name in ("present", "x", "y", "heading", "crouched", "gait", "stride"):
-        getattr(tr, name)[on] = getattr(away.track, name)[on]
+    for f in fields(Track):
+        getattr(tr, f.name)[on] = getattr(away.track, f.name)[on]
     come.info.update({"t_stand": arrive / fps, "stand_s": k / fps,
                       "t_done": away.info["t_done"]})
     return come

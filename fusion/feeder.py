@@ -36,7 +36,9 @@ batches per second of its capture time (``_RateBuckets``), so a backlog of secon
 at once passes while a flood (many batches stamped now, or one time over and over) is dropped
 ("over_rate"). Duplicates are found per (camera, epoch): a new epoch (the camera restarted,
 its seq starts over) is accepted at once. Every drop is counted per camera and reason
-(``drops``).
+(``drops``), and every batch that never arrived (``missing``: per camera, the sequence numbers
+of its last epochs below the highest one heard that have not come, dropped ones included as
+arrived) shows what the network lost.
 
 Without arrival times (``arrival=None``: offline, replays, tests) a batch arrives at its own
 capture time, so the site clock is the caller's ``now``, and "late" and "future" are judged
@@ -105,6 +107,8 @@ class _Camera:
     def __init__(self) -> None:
         self.rate = _RateBuckets()
         self.seen: dict[int, tuple[deque[int], set[int]]] = {}
+        self.highest: dict[int, int] = {}  # per epoch: the largest seq that arrived
+        self.missing = 0  # seqs below an epoch's highest that have not arrived
         self.newest_t = -math.inf
         self.arrival = -math.inf  # caller's time of the newest batch's arrival
         self.period = math.nan
@@ -113,9 +117,12 @@ class _Camera:
         self.late_dev = 0.0
 
     def duplicate(self, epoch: int, seq: int) -> bool:
+        """Whether (epoch, seq) arrived before; if not, it is remembered and its gap closed."""
         if epoch not in self.seen:
             if len(self.seen) >= _EPOCHS:
-                self.seen.pop(next(iter(self.seen)))
+                old = next(iter(self.seen))
+                self.seen.pop(old)
+                self.highest.pop(old, None)
             self.seen[epoch] = (deque(), set())
         order, members = self.seen[epoch]
         if seq in members:
@@ -124,6 +131,12 @@ class _Camera:
         members.add(seq)
         if len(order) > _SEEN:
             members.discard(order.popleft())
+        top = self.highest.get(epoch)
+        if top is None or seq > top:
+            self.missing += 0 if top is None else seq - top - 1
+            self.highest[epoch] = seq
+        else:
+            self.missing = max(0, self.missing - 1)
         return False
 
     def learn(self, t: float, arrival: float, late: float) -> None:
@@ -199,6 +212,11 @@ class Feeder:
                 self._offset = math.nan
                 self._rejoin, self._rejoin_until = {*self.cameras, camera}, wall + p.max_batch_age_s
             now = self.clock(wall)
+        cam = self.cameras.get(camera)
+        if cam is None:
+            cam = self.cameras[camera] = _Camera()
+        if cam.duplicate(batch.epoch, batch.seq):
+            return self._drop(camera, "duplicate")
         rejoin = (camera in self._rejoin and wall <= self._rejoin_until
                   and not batch.t < now - (p.max_future_s - AHEAD_S))
         if math.isfinite(now) and batch.t > now + p.max_future_s:
@@ -210,15 +228,10 @@ class Feeder:
             self.ahead.pop(camera, None)
         if math.isfinite(now) and batch.t < now - p.max_late_s:
             return self._drop(camera, "late")
-        cam = self.cameras.get(camera)
-        if cam is None:
-            cam = self.cameras[camera] = _Camera()
         if not cam.rate.admit(batch.t, p.max_camera_hz, now - p.max_late_s):
             return self._drop(camera, "over_rate")
         if len(self.pending) + len(self.late) >= p.max_pending:
             return self._drop(camera, "overflow")
-        if cam.duplicate(batch.epoch, batch.seq):
-            return self._drop(camera, "duplicate")
         if rejoin:
             self._rejoin.discard(camera)
             cam.newest_t = -math.inf  # its offset is set by this batch
@@ -232,6 +245,10 @@ class Feeder:
             self._offset = cam.newest_t - cam.arrival
         self.pending.append(batch)
         return None
+
+    def missing(self) -> dict[str, int]:
+        """Per camera: batches its edge sent that have not arrived (module docstring)."""
+        return {name: cam.missing for name, cam in self.cameras.items()}
 
     def take_late(self) -> list[Batch]:
         """The late batches kept since the last call, in capture-time order."""

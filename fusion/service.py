@@ -177,4 +177,5 @@ class FusionService(Service):
             msg.counters.update({f"tracker.{cam}.{why}": n for why, n in drops.items()})
         msg.counters.update({f"tracker.{cam}.to_history": n for cam, n in feeder.to_history.items()})
         msg.counters.update({f"tracker.{cam}.ahead_ms": round(1e3 * s) for cam, s in feeder.ahead.items()})
+        msg.counters.update({f"tracker.{cam}.missing": n for cam, n in feeder.missing().items()})
         return msg

@@ -88,6 +88,24 @@ def test_duplicates_are_per_camera_and_epoch_and_a_new_epoch_is_taken_at_once() 
     assert f.drops["a"]["malformed"] == 1
 
 
+def test_missing_batches_are_counted_until_they_arrive() -> None:
+    f = Feeder(FeederParams())
+    for seq in (3, 4, 9):  # heard first at 3: what came before is not missing
+        assert f.push(_batch("a", seq, 1.0 + 0.1 * seq), "a") is None
+    assert f.missing() == {"a": 4}  # 5..8
+    assert f.push(_batch("a", 10, 2.0), "a") is None
+    for seq in (5, 6):  # the backlog, after the newest one
+        assert f.push(_batch("a", seq, 1.0 + 0.1 * seq), "a") is None
+    assert f.push(_batch("a", 6, 1.6), "a") == "duplicate"
+    assert f.missing() == {"a": 2}  # 7, 8
+    assert f.push(_batch("a", 0, 3.0, epoch=1), "a") is None  # a restart: the old gaps stay
+    assert f.push(_batch("a", 2, 3.2, epoch=1), "a") is None
+    assert f.missing() == {"a": 3}
+    f.ready(3.1 + FeederParams().max_late_s + 1.0)
+    assert f.push(_batch("a", 1, 3.1, epoch=1), "a") == "late"  # arrived, so not missing
+    assert f.missing() == {"a": 2}
+
+
 def test_late_and_overflow_are_counted_per_camera() -> None:
     f = Feeder(FeederParams(max_batch_age_s=1.0, max_late_s=5.0, max_pending=3))
     f.ready(10.0)

@@ -1,4 +1,5 @@
-"""What the core host sees, as JSON lines: ``python -m tests.multihost.collect SITE OUT``.
+"""What the core host sees, as JSON lines: ``python -m tests.multihost.collect SITE OUT
+[--no-blobs]`` (without the blob batches the fusion is their only subscriber, as on a site).
 
 Lines: blob batches ``{"k": "b", "w": wall, "cam", "e": epoch, "s": seq, "t"}``, track sets
 ``{"k": "t", "w", "t", "x": [x of each confirmed track]}`` and statuses ``{"k": "s", "w",
@@ -22,7 +23,7 @@ from darkpath.schemas.config import load_site
 from darkpath.schemas.models import BlobBatch, ServiceStatus, TrackSet
 
 
-def main(site_path: str, out_path: str) -> int:
+def main(site_path: str, out_path: str, blobs: bool = True) -> int:
     site = load_site(site_path, cameras=())
     lock = threading.Lock()
     out = open(out_path, "a", buffering=1)  # noqa: SIM115 - closed at the end of main
@@ -58,9 +59,10 @@ def main(site_path: str, out_path: str) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     with open_session(site.zenoh) as session:
-        subs = [session.declare_subscriber(keys.all_blobs(site.site), on_blobs),
-                session.declare_subscriber(keys.tracks(site.site), on_tracks),
+        subs = [session.declare_subscriber(keys.tracks(site.site), on_tracks),
                 session.declare_subscriber(keys.all_status(site.site), on_status)]
+        if blobs:
+            subs.append(session.declare_subscriber(keys.all_blobs(site.site), on_blobs))
         write({"k": "ready", "w": time.time()})
         stop.wait()
         for sub in subs:
@@ -70,4 +72,4 @@ def main(site_path: str, out_path: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1], sys.argv[2]))
+    sys.exit(main(sys.argv[1], sys.argv[2], "--no-blobs" not in sys.argv[3:]))

@@ -55,6 +55,7 @@ class Deployment:
         self.start_at = time.time() + 3.0
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.seen = folder / "seen.jsonl"
+        self.collect_blobs = True
 
     def start(self, name: str) -> float:
         """Start ``router``, ``fusion``, ``collect`` or ``cam<i>``; returns the wall time."""
@@ -65,7 +66,9 @@ class Deployment:
                     "--start-at", str(self.start_at)]
             ns = self.net.cams[i]
         elif name == "collect":
-            argv, ns = [*PY, "tests.multihost.collect", str(self.core_site), str(self.seen)], self.net.core
+            argv = [*PY, "tests.multihost.collect", str(self.core_site), str(self.seen)]
+            argv += [] if self.collect_blobs else ["--no-blobs"]
+            ns = self.net.core
         else:
             argv = [*PY, "darkpath", name, "--site", str(self.core_site), "--id", "main"]
             ns = self.net.core
@@ -243,8 +246,12 @@ def test_edge_restart_is_tracked_within_2_s(site: Deployment) -> None:
 
 
 def test_router_down_10_s(site: Deployment) -> None:
+    # the fusion alone subscribes to the blobs, as on a site: with a second subscriber the
+    # edges' backlog goes out to whichever of the two is back first
+    site.collect_blobs = False
     all_up(site)
     time.sleep(2.0)
+    missing0 = site.fusion_counters()
     site.stop("router", signal.SIGKILL)
     down = time.time()
     time.sleep(10.0)
@@ -259,16 +266,20 @@ def test_router_down_10_s(site: Deployment) -> None:
     t = site.wait_tracked([0, 1], back, 20)
     time.sleep(2.0)
     edges = {r["id"]: r for r in site.rows("s") if r["svc"] == "edge" and r["w"] > back}
-    lost = {c: site.lost(c, down - 1.0, time.time()) for c in ("cam0", "cam1")}
+    c = site.fusion_counters()
+    lost = {cam: c.get(f"tracker.{cam}.missing", 0) - missing0.get(f"tracker.{cam}.missing", 0)
+            for cam in ("cam0", "cam1")}
     held = [(k, v["conn"], v["counters"].get("backlog_sent")) for k, v in edges.items()]
     print(f"router down 10 s: tracked {'never' if t is None else f'{t - back:.2f} s'} after its "
-          f"return; lost {lost}; edges (id, connection, batches sent from the backlog) {held}")
+          f"return; batches the fusion never got {lost}; edges (id, connection, batches sent "
+          f"from the backlog) {held}; batches the fusion dropped {site.dropped()}")
     assert set(edges) == {"cam0", "cam1"} and all(e["conn"] == "connected" for e in edges.values())
     assert all(e["counters"].get("connection.disconnected") == 1 for e in edges.values())
     assert t is not None and t - back <= 1.0, "tracks again within 1 s of the router's return"
     let_go = {k: int(v["info"].get("backlog_dropped_old", 0)) + int(v["info"].get("backlog_dropped_full", 0))
               for k, v in edges.items()}
     assert let_go == {"cam0": 0, "cam1": 0}, "the edges held the outage's batches"
+    assert all(v["counters"].get("backlog_sent", 0) > 0 for v in edges.values())
     # what is lost: the batches put between the router's death and the edge noticing it
     # (polled every CONNECTION_POLL_S = 0.1 s: at most a frame or two at 15 fps)
     assert all(n <= 2 for n in lost.values()), lost

@@ -177,6 +177,10 @@ fusion:                           # the tracker's settings (fusion/params.py); o
     tau: 10                       # deletion window τ (frames)
     log_lik_threshold: -4.0       # weak-likelihood threshold (log of the marginal)
     confirm_hits: 2               # tentative -> confirmed
+    stitch_birth_m: 0.5           # a track born this near a confirmed one is its child; when the
+                                  # parent is deleted as stale, a child born within
+    stitch_within_s: 5.0          # this long before and still within
+    stitch_keep_m: 1.0            # this distance goes on with its id (0 m birth: never)
   occlusion:                      # people hidden by people (fusion/occlusion.py); the geometry is
                                   # each camera's own calibration above (no calibration: no hold)
     hold_s: 0.0                   # a track hidden behind another tracked person's blob is kept

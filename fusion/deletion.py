@@ -13,6 +13,15 @@ cameras two filters can each win some of one person's measurements. A filter tha
 within ``merge_distance_m`` of an older filter, moving at a velocity within
 ``merge_speed_mps`` of it, for ``merge_frames`` frames in a row is deleted (crossing people
 differ in velocity, so they are kept apart).
+
+Identity stitching: one person's blob split in two (a part of the body, a person in front of
+tape or a reflection) leaves a measurement no filter takes, and a filter is born beside the
+person's track; the new one can then win the person's measurements while the old one starves
+and is deleted by the τ rule, and the person's identity (and a guard's marker evidence) would
+go with it. A filter born within ``stitch_birth_m`` of a confirmed track has it as its parent;
+when a confirmed track is deleted as stale, its nearest child born within ``stitch_within_s``
+and still within ``stitch_keep_m`` of it goes on with its id, start time and marker evidence
+(``stitch_birth_m`` 0 disables this).
 """
 
 from __future__ import annotations
@@ -109,10 +118,11 @@ class Deleter:
     def __init__(self, params: DeletionParams) -> None:
         self.params = params
 
-    def __call__(self, store: TrackStore, frame_lml: np.ndarray) -> tuple[np.ndarray, int]:
+    def __call__(self, store: TrackStore, frame_lml: np.ndarray) -> tuple[np.ndarray, int, int]:
         """Update the active tracks with this frame's best log marginal likelihoods
-        (``frame_lml``, -inf: no measurement); delete the stale and the duplicates. Returns
-        the surviving slots and how many were merged away."""
+        (``frame_lml``, -inf: no measurement); delete the stale and the duplicates, a stale
+        track's identity passed to its child (module docstring). Returns the surviving slots,
+        how many were merged away and how many identities went on in a child."""
         p = self.params
         r = store.rows
         slots = store.bank.slots()
@@ -128,6 +138,31 @@ class Deleter:
         merged = r.dup_count[slots] >= p.merge_frames
         stale = majority_below(store.misses, slots, r.status[slots] == TRACK_TENTATIVE, p)
         kill = merged | stale
+        heirs = self._heirs(store, slots, stale & ~merged & (r.status[slots] == TRACK_CONFIRMED), kill)
+        gone = [(int(r.ids[d]), int(r.status[d]), float(r.created[d]), float(store.friendly.alpha[d]),
+                 float(store.friendly.beta[d])) for d, _ in heirs]
         if np.any(kill):
             store.delete(slots[kill])
-        return slots[~kill], int(np.count_nonzero(merged))
+        for (_, heir), (ids, status, created, alpha, beta) in zip(heirs, gone, strict=True):
+            store.inherit(heir, ids, status, created, alpha, beta)
+        return slots[~kill], int(np.count_nonzero(merged)), len(heirs)
+
+    def _heirs(self, store: TrackStore, slots: np.ndarray, dying: np.ndarray, kill: np.ndarray
+               ) -> list[tuple[int, int]]:
+        """(dying slot, heir slot) pairs: each dying track's nearest surviving child born within
+        ``stitch_within_s`` of the dying track's time and within ``stitch_keep_m`` of it now."""
+        p = self.params
+        r, bank = store.rows, store.bank
+        if p.stitch_birth_m <= 0 or not dying.any():
+            return []
+        kids = slots[~kill & (r.parent[slots] >= 0)]
+        pairs: list[tuple[int, int]] = []
+        for d in slots[dying].tolist():
+            mine = kids[(r.parent[kids] == r.ids[d]) & (r.created[kids] >= bank.time[d] - p.stitch_within_s)]
+            if mine.shape[0] == 0:
+                continue
+            dist = np.hypot(*(bank.mean[mine, :2] - bank.mean[d, :2]).T)
+            j = int(dist.argmin())
+            if dist[j] <= p.stitch_keep_m and all(int(mine[j]) != h for _, h in pairs):
+                pairs.append((d, int(mine[j])))
+        return pairs

@@ -154,7 +154,8 @@ class InitiationParams:
 
 @dataclass(frozen=True)
 class DeletionParams:
-    """Confirmation, the τ-majority deletion rule and duplicate suppression (deletion.py)."""
+    """Confirmation, the τ-majority deletion rule, duplicate suppression and identity
+    stitching (deletion.py)."""
 
     __pydantic_config__ = _STRICT
 
@@ -165,6 +166,9 @@ class DeletionParams:
     merge_distance_m: float = 0.25
     merge_speed_mps: float = 0.5
     merge_frames: int = 5
+    stitch_birth_m: float = 0.5
+    stitch_keep_m: float = 1.0
+    stitch_within_s: float = 5.0
 
     def __post_init__(self) -> None:
         _need(self, self.tau >= 1, "tau", ">= 1")
@@ -173,6 +177,7 @@ class DeletionParams:
         _need(self, self.confirm_hits >= 1, "confirm_hits", ">= 1")
         _non_negative(self, "merge_distance_m", "merge_speed_mps")
         _need(self, self.merge_frames >= 1, "merge_frames", ">= 1")
+        _non_negative(self, "stitch_birth_m", "stitch_keep_m", "stitch_within_s")
 
 
 @dataclass(frozen=True)

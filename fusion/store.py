@@ -78,6 +78,9 @@ class TrackTable:
                    z(0, dtype=bool), z((0, 4)))
 
 
+_UNSET = ("ids", "parent")  # the columns whose empty rows hold -1
+
+
 @dataclass
 class _Rows:
     """The per-track columns (one row per slot); ``grow`` pads every field alike."""
@@ -88,6 +91,7 @@ class _Rows:
     created: np.ndarray
     last_update: np.ndarray
     dup_count: np.ndarray
+    parent: np.ndarray  # the confirmed track a filter was born beside (-1: none), deletion.py
     walk_velocity: np.ndarray  # random walk only: smoothed finite difference of the mean
     prev_mean: np.ndarray
     mean_t: np.ndarray
@@ -96,12 +100,13 @@ class _Rows:
     def zeros(cls, cap: int) -> _Rows:
         z = np.zeros
         return cls(np.full(cap, -1, dtype=np.int64), z(cap, dtype=np.uint8), z(cap, dtype=np.int64),
-                   z(cap), z(cap), z(cap, dtype=np.int64), z((cap, 2)), z((cap, 2)), z(cap))
+                   z(cap), z(cap), z(cap, dtype=np.int64), np.full(cap, -1, dtype=np.int64),
+                   z((cap, 2)), z((cap, 2)), z(cap))
 
     def grow(self, cap: int) -> None:
         for f in fields(self):
             a = getattr(self, f.name)
-            pad = np.full((cap - a.shape[0], *a.shape[1:]), -1 if f.name == "ids" else 0, a.dtype)
+            pad = np.full((cap - a.shape[0], *a.shape[1:]), -1 if f.name in _UNSET else 0, a.dtype)
             setattr(self, f.name, np.concatenate([a, pad]))
 
 
@@ -155,6 +160,7 @@ class TrackStore:
         r.created[slots] = t
         r.last_update[slots] = t
         r.dup_count[slots] = 0
+        r.parent[slots] = -1
         r.walk_velocity[slots] = 0.0
         r.prev_mean[slots] = self.bank.mean[slots]
         r.mean_t[slots] = t
@@ -165,15 +171,18 @@ class TrackStore:
         return ids
 
     def add_births(self, births: Births, k: int, sigma: float, speed_sigma_mps: float,
-                   confirm_hits: int) -> np.ndarray:
+                   confirm_hits: int, parent_m: float = 0.0) -> np.ndarray:
         """Start filters and tracks for the first ``k`` births (positions spread σ_m,
         velocities shrunk toward the walking prior; confirmed at once with ``confirm_hits``
         hits as candidates); their history is the cluster points from before the birth, then
-        the first filter sample. Returns the slots."""
+        the first filter sample. A birth within ``parent_m`` of a confirmed track has it as its
+        parent (the nearest). Returns the slots."""
+        parent = self._parents(births.xy[:k], parent_m)
         v, vstd = shrink_velocity(births.velocity[:k], births.baseline_s[:k], sigma, speed_sigma_mps)
         slots = self.bank.add(births.xy[:k], births.t[:k], pos_sigma=sigma, velocity=v, vel_sigma=vstd)
         self.start(slots, births.t[:k], births.hits[:k], births.hits[:k] >= confirm_hits,
                    births.marker_sum[:k], births.marker_count[:k])
+        self.rows.parent[slots] = parent
         if births.past_t is not None and births.past_xy is not None and births.past_n is not None:
             pt = births.past_t[:k]
             j = np.arange(pt.shape[1])
@@ -183,6 +192,33 @@ class TrackStore:
             self.hist.extend(slots, pt, births.past_xy[:k], sigma, n)
         self.sample(slots)
         return slots
+
+    def _parents(self, xy: np.ndarray, within_m: float) -> np.ndarray:
+        """(k,) id of the confirmed track nearest to each point within ``within_m``, else -1."""
+        out = np.full(xy.shape[0], -1, dtype=np.int64)
+        live = self.bank.slots()
+        live = live[self.rows.status[live] == TRACK_CONFIRMED]
+        if within_m <= 0 or live.shape[0] == 0 or xy.shape[0] == 0:
+            return out
+        d = np.hypot(*(xy[:, None, :] - self.bank.mean[live][None, :, :2]).transpose(2, 0, 1))
+        j = d.argmin(axis=1)
+        near = d[np.arange(xy.shape[0]), j] <= within_m
+        out[near] = self.rows.ids[live[j[near]]]
+        return out
+
+    def inherit(self, heir: int, ids: int, status: int, created: float, alpha: float,
+                beta: float) -> None:
+        """Slot ``heir`` goes on as the deleted track ``ids``: its id, confirmation, start time
+        and marker evidence (added to the heir's own)."""
+        r = self.rows
+        self._slot_of.pop(int(r.ids[heir]), None)
+        r.ids[heir] = ids
+        self._slot_of[int(ids)] = int(heir)
+        r.status[heir] = max(int(r.status[heir]), status)
+        r.created[heir] = min(float(r.created[heir]), created)
+        r.parent[heir] = -1
+        self.friendly.alpha[heir] += alpha
+        self.friendly.beta[heir] += beta
 
     def delete(self, slots: np.ndarray) -> None:
         self.bank.remove(slots)

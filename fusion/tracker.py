@@ -63,6 +63,7 @@ COUNTERS = (
     "tracks_started",
     "tracks_deleted",
     "tracks_merged",
+    "tracks_stitched",
     "tracks_held",
     "births_dropped",
     "cycles",
@@ -265,9 +266,10 @@ class Tracker:
         """The end of a paper frame: judge the tracks, sample them, start new ones."""
         n_before = self.bank.slots().shape[0]
         if n_before:
-            alive, merged = self.deleter(self.store, frame.lml)
+            alive, merged, stitched = self.deleter(self.store, frame.lml)
             self.counters["tracks_deleted"] += n_before - alive.shape[0]
             self.counters["tracks_merged"] += merged
+            self.counters["tracks_stitched"] += stitched
             self.store.sample(alive)
         self._initiate(frame.left)
 
@@ -298,7 +300,7 @@ class Tracker:
                 return
         p = self.params
         self.store.add_births(births, k, p.gate.sigma, p.initiation.speed_sigma_mps,
-                              p.deletion.confirm_hits)
+                              p.deletion.confirm_hits, p.deletion.stitch_birth_m)
         self.counters["tracks_started"] += k
 
     def _make_table(self) -> TrackTable:

@@ -7,7 +7,14 @@ import pytest
 
 from darkpath.fusion.errors import FusionInputError
 from darkpath.fusion.evaluation import evaluate
-from darkpath.fusion.params import FeederParams, FilterParams, GateParams, InitiationParams, TrackerParams
+from darkpath.fusion.params import (
+    DeletionParams,
+    FeederParams,
+    FilterParams,
+    GateParams,
+    InitiationParams,
+    TrackerParams,
+)
 from darkpath.fusion.synthetic import crossing_walkers, measure
 from darkpath.fusion.tracker import Tracker, UnknownTrackError
 from darkpath.schemas.tracks import TRACK_CONFIRMED
@@ -280,3 +287,27 @@ def test_a_burst_of_frames_hands_on_the_track_set_of_each() -> None:
     last = tr.cycle(35 / fps + 0.001, on_frame=lambda table: seen.append(float(table.last_update.max())))
     assert seen == pytest.approx([k / fps for k in range(30, 35)])
     assert float(last.last_update.max()) == pytest.approx(35 / fps)
+
+
+def _split_walker(params: TrackerParams) -> tuple[list[int], Tracker, float]:
+    """A marked walker along y = 0 (1 m/s, 10 Hz); from 4 s his blob splits, a second
+    measurement 0.35 m beside him; from 6 s only that one is seen (the split part is where he
+    is measured). Returns the confirmed ids at the end, the tracker and his friendly evidence."""
+    tr = Tracker(params)
+    for k in range(100):
+        t = k / 10.0
+        pts = [[t, 0.0]] if t < 4.0 else [[t, 0.0], [t, 0.35]] if t < 6.0 else [[t, 0.35]]
+        tr.push("a", k, t, np.array(pts), np.ones(len(pts)))
+        table = tr.cycle(t + 0.05)
+    confirmed = table.status == TRACK_CONFIRMED
+    return table.ids[confirmed].tolist(), tr, float(table.friendly[confirmed][0])
+
+
+def test_a_track_starved_by_its_split_blobs_child_goes_on_in_the_child() -> None:
+    ids, tr, friendly = _split_walker(TrackerParams(filter=FilterParams(seed=3)))
+    assert ids == [1], "the walker keeps his first id"
+    assert tr.counters["tracks_stitched"] == 1 and friendly > 0.9
+    # without stitching the child takes over under a new id (what the rule is for)
+    ids, tr, _ = _split_walker(TrackerParams(filter=FilterParams(seed=3),
+                                             deletion=DeletionParams(stitch_birth_m=0.0)))
+    assert ids != [1] and len(ids) == 1 and tr.counters["tracks_stitched"] == 0

@@ -59,6 +59,10 @@ frames, from the pixels classified background only:
   image's median D(x), for the band it had was the object's (a person swaying where he stood
   leaves a wide D, a blind spot); band upkeep then fits N and M to what is there. The strided
   refit keeps the absorbed pixels as they are (its samples are older than that knowledge);
+- an absorbed region then trains again, as the model did at its start: its box's next
+  ``train_frames`` samples, every ``train_stride``-th frame, give its I_b, band, D and flutter
+  band (what the object hid may flutter: tape behind a person who stood through the training
+  is foreground for good otherwise);
 - exposure (gain) compensation: cameras with automatic gain brighten or darken the whole frame
   when a large object enters; the frame's gain against the background, the median of
   I/I_b over a sparse grid of pixels, is divided out (a 256-entry lookup table)
@@ -122,6 +126,8 @@ GAIN_TOLERANCE = 0.02
 MAD_SIGMA = 1.4826  # σ of a normal distribution per median absolute deviation
 MIN_SPREAD = 2.0  # grey levels: a sample this near the median is always used (coding, rounding)
 FLUTTER_SPREAD = 24  # grey levels: a flutter appearance's samples lie this near their median
+LOCAL_FITS = 4  # absorbed regions training again at once, at most
+LOCAL_MAX_SHARE = 0.125  # of the frame: a larger absorbed region's box is not trained again
 
 
 def train_w4(stack: np.ndarray, reject_sigma: float = 2.5, flutter_fraction: float = 0.0,
@@ -193,6 +199,40 @@ def band_width(stats: W4Stats, d_mode: DMode, d_floor: float = 1.0) -> np.ndarra
     return np.full(D.shape, max(float(np.median(D)), d_floor), np.float32)
 
 
+def _fluttering(stats: W4Stats) -> np.ndarray:
+    """bool (H, W): pixels with a flutter band in some channel."""
+    has: np.ndarray = np.less_equal(stats.N2, stats.M2)
+    return has if has.ndim == 2 else np.any(has, axis=2)
+
+
+def _flutter_range(stats: W4Stats, roi: tuple[slice, slice], px: np.ndarray, dk: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The flutter band's in-band range [N₂ − kD, M₂ + kD] over ``roi`` of ``stats`` at the
+    pixels ``px`` (bool, the roi's shape; empty, 255 > 0, elsewhere), with ``dk`` (k·D over the
+    roi). At a fluttering colour pixel a channel without a flutter band keeps its own band
+    (the appearance must match in every channel)."""
+    n2, m2 = stats.N2[roi].astype(np.float32), stats.M2[roi].astype(np.float32)
+    if n2.ndim == 3:
+        own = ~np.less_equal(stats.N2[roi], stats.M2[roi]) & px[..., None]
+        n2[own], m2[own] = stats.N[roi][own], stats.M[roi][own]
+    half = np.float32(0.4999)
+    lower = np.clip(n2 - dk + half, 0, 255)
+    upper = np.clip(m2 + dk - half, 0, 255)
+    lower[~px], upper[~px] = 255, 0
+    return np.rint(lower).astype(np.uint8), np.rint(upper).astype(np.uint8)
+
+
+@dataclass
+class _LocalFit:
+    """An absorbed region training again: its box, its pixels (bool, the box's shape) and
+    the samples so far."""
+
+    roi: tuple[slice, slice]
+    where: np.ndarray
+    stack: np.ndarray
+    n: int = 0
+
+
 class BackgroundModel:
     """Band-rule foreground with training, slow update, absorption and global retrain.
 
@@ -226,6 +266,7 @@ class BackgroundModel:
         self._fg_run: np.ndarray | None = None
         self._flutter: tuple[tuple[slice, slice], np.ndarray, np.ndarray] | None = None
         self._absorbed: np.ndarray | None = None  # bool, pixels absorbed while refining
+        self._local: list[_LocalFit] = []  # absorbed regions training again
         self._big_run = 0
         self._frame_no = 0
         self.last_fraction = 0.0
@@ -337,6 +378,7 @@ class BackgroundModel:
         self._offsets()
         self._fg_run = np.zeros(self._shape[:2], np.uint16)
         self._absorbed = None
+        self._local = []
         self._big_run = 0
         step = p.gain_sample_step
         self._grid = (slice(step // 2, None, step), slice(step // 2, None, step))
@@ -356,23 +398,37 @@ class BackgroundModel:
         every fluttering pixel, or None where none flutters. At a fluttering colour pixel, a
         channel without a flutter band keeps its own band there (the appearance must match in
         every channel)."""
-        has: np.ndarray = np.less_equal(stats.N2, stats.M2)
-        px: np.ndarray = has if has.ndim == 2 else np.any(has, axis=2)
+        px = _fluttering(stats)
         if not px.any():
             return None
         ys, xs = np.nonzero(px)
         roi = (slice(int(ys.min()), int(ys.max()) + 1), slice(int(xs.min()), int(xs.max()) + 1))
-        n2, m2 = stats.N2[roi].astype(np.float32), stats.M2[roi].astype(np.float32)
-        if has.ndim == 3:
-            own = ~has[roi] & px[roi][..., None]
-            n2[own], m2[own] = stats.N[roi][own], stats.M[roi][own]
-        dk = self._Dk[roi]
-        half = np.float32(0.4999)
-        lower = np.clip(n2 - dk + half, 0, 255)
-        upper = np.clip(m2 + dk - half, 0, 255)
-        none = ~px[roi]
-        lower[none], upper[none] = 255, 0
-        return roi, np.rint(lower).astype(np.uint8), np.rint(upper).astype(np.uint8)
+        return (roi, *_flutter_range(stats, roi, px[roi], self._Dk[roi]))
+
+    def _merge_flutter(self, roi: tuple[slice, slice], where: np.ndarray, stats: W4Stats) -> None:
+        """The flutter band at ``where`` (bool, within ``roi``) from ``stats`` of ``roi``
+        (a local fit): pixels there that flutter get its range, the others lose theirs (it was
+        learned over what stood there); the band's box grows to hold them."""
+        whole = (slice(0, roi[0].stop - roi[0].start), slice(0, roi[1].stop - roi[1].start))
+        px = _fluttering(stats) & where
+        lower, upper = _flutter_range(stats, whole, px, self._Dk[roi])
+        old = self._flutter
+        if old is None and not px.any():
+            return
+        box = roi if old is None else (
+            slice(min(roi[0].start, old[0][0].start), max(roi[0].stop, old[0][0].stop)),
+            slice(min(roi[1].start, old[0][1].start), max(roi[1].stop, old[0][1].stop)))
+        shape = (box[0].stop - box[0].start, box[1].stop - box[1].start, *lower.shape[2:])
+        lo, hi = np.full(shape, 255, np.uint8), np.zeros(shape, np.uint8)
+
+        def at(r: tuple[slice, slice]) -> tuple[slice, slice]:
+            return (slice(r[0].start - box[0].start, r[0].stop - box[0].start),
+                    slice(r[1].start - box[1].start, r[1].stop - box[1].start))
+        if old is not None:
+            lo[at(old[0])], hi[at(old[0])] = old[1], old[2]
+        mine = at(roi)
+        lo[mine][where], hi[mine][where] = lower[where], upper[where]
+        self._flutter = (box, lo, hi)
 
     def _flutter_in_roi(self) -> tuple[tuple[slice, slice], np.ndarray] | None:
         """The flutter band's box and, within it, which pixels have the band (bool)."""
@@ -428,6 +484,7 @@ class BackgroundModel:
         self._n_wide = 0
         self._stack = None
         self._wide = None
+        self._local = []
 
     # ------------------------------------------------------------------ per frame
     def in_band(self, frame: np.ndarray) -> np.ndarray:
@@ -469,6 +526,8 @@ class BackgroundModel:
             return None
         if self._wide is not None:
             self.train_step(raw)
+        if self._local:
+            self._feed_local(frame)
         return fg
 
     def compensate_gain(self, frame: np.ndarray) -> np.ndarray:
@@ -517,6 +576,51 @@ class BackgroundModel:
         self._Dk[where] = self._Dk_typical
         self._offsets()
         self._note_absorbed(where)
+        self._start_local(frame, where)
+
+    def _start_local(self, frame: np.ndarray, where: np.ndarray) -> None:
+        """Train the absorbed pixels ``where`` again from the next frames (module docstring),
+        unless ``LOCAL_FITS`` are under way or their box is over ``LOCAL_MAX_SHARE`` of the
+        frame (a change that large is a retrain's)."""
+        if len(self._local) >= LOCAL_FITS:
+            return
+        ys, xs = np.nonzero(where)
+        roi = (slice(int(ys.min()), int(ys.max()) + 1), slice(int(xs.min()), int(xs.max()) + 1))
+        h, w = roi[0].stop - roi[0].start, roi[1].stop - roi[1].start
+        if h * w > LOCAL_MAX_SHARE * where.size:
+            return
+        stack = np.empty((self.params.train_frames, h, w, *frame.shape[2:]), np.uint8)
+        self._local.append(_LocalFit(roi, where[roi].copy(), stack))
+
+    def _feed_local(self, frame: np.ndarray) -> None:
+        """Every ``train_stride``-th frame is a sample of each local fit; a full one is fitted."""
+        if self._frame_no % self.params.train_stride:
+            return
+        done = []
+        for fit in self._local:
+            fit.stack[fit.n] = frame[fit.roi]
+            fit.n += 1
+            if fit.n == fit.stack.shape[0]:
+                done.append(fit)
+        for fit in done:
+            self._local.remove(fit)
+            self._fit_local(fit)
+
+    def _fit_local(self, fit: _LocalFit) -> None:
+        """W4 statistics of a local fit's samples replace the model at its pixels: I_b, the
+        band, D (per-pixel D only) and the flutter band."""
+        p = self.params
+        assert self.mean is not None
+        stats = train_w4(fit.stack, p.reject_sigma, p.flutter_fraction, p.flutter_runs)
+        roi, where = fit.roi, fit.where
+        self.mean[roi][where] = stats.mean[where]
+        self._n_off[roi][where] = stats.N[where].astype(np.float32) - stats.mean[where]
+        self._m_off[roi][where] = stats.M[where].astype(np.float32) - stats.mean[where]
+        if p.d_mode == "pixel":
+            self._Dk[roi][where] = p.k * band_width(stats, "pixel", p.d_floor)[where]
+        self._merge_flutter(roi, where, stats)
+        self._offsets()
+        self._refresh()
 
     def _note_absorbed(self, where: np.ndarray) -> None:
         if self._wide is None:

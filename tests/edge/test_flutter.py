@@ -84,3 +84,37 @@ def test_a_person_standing_or_people_walking_through_training_get_no_flutter_ban
     assert not has[y0:y1, x0:x1].any()  # one run, however long
     assert has[170:230].mean() < 0.01  # many runs, but no one appearance recurs
     assert has.mean() < 0.001  # sensor noise is not flutter
+
+
+def test_tape_hidden_by_a_person_through_training_is_learned_once_his_ghost_is_absorbed() -> None:
+    """A person stands over the tape through the whole training, then leaves: his ghost is
+    absorbed (as the pipeline's ghost test does) and that region trains again from the next
+    frames, flutter band included, so the tape there is background again."""
+    rng = np.random.default_rng(5)
+    base = floor(5)
+    p = BackgroundConfig(train_frames=30, train_stride=1, update_every=1)
+    model = BackgroundModel(p, fps=10.0)
+    x0, y0, x1, y1 = TAPE
+    person = (x0 - 10, y0 - 10, x1 + 10, y1 + 10)
+    for k in range(30):
+        f = _tape_frame(base, rng, k, _flutters(k))
+        f[person[1]:person[3], person[0]:person[2]] = 40
+        assert model.apply(f) is None
+    assert model.flutter_pixels == 0  # the tape was never seen
+    fg = model.apply(_tape_frame(base, rng, 30, True))
+    assert fg is not None
+    region = np.zeros_like(fg)
+    region[person[1]:person[3], person[0]:person[2]] = 255
+    model.absorb(region)  # the ghost
+    tape_fg = []
+    for k in range(31, 31 + 2 * p.train_frames):
+        fg = model.apply(_tape_frame(base, rng, k, _flutters(k)))
+        assert fg is not None
+        tape_fg.append(np.count_nonzero(fg[y0:y1, x0:x1]) / ((x1 - x0) * (y1 - y0)))
+    # while the region trains the tape is foreground when out (a third of the frames); after it, not
+    assert max(tape_fg[:p.train_frames - 1]) > 0.9
+    assert max(tape_fg[p.train_frames + 1:]) < 0.02
+    assert model.flutter_pixels >= 0.9 * (x1 - x0) * (y1 - y0)
+    # the floor around the tape, where the person stood, is background and has no flutter band
+    mask = model.flutter_mask()
+    assert mask is not None and np.count_nonzero(mask) < 1.1 * (x1 - x0) * (y1 - y0)

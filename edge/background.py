@@ -199,10 +199,20 @@ def band_width(stats: W4Stats, d_mode: DMode, d_floor: float = 1.0) -> np.ndarra
     return np.full(D.shape, max(float(np.median(D)), d_floor), np.float32)
 
 
+def _any_channel(ok: np.ndarray) -> np.ndarray:
+    """bool (H, W) of a per-channel (H, W[, C]) bool: true in some channel."""
+    return ok if ok.ndim == 2 else np.any(ok, axis=2)
+
+
 def _fluttering(stats: W4Stats) -> np.ndarray:
     """bool (H, W): pixels with a flutter band in some channel."""
-    has: np.ndarray = np.less_equal(stats.N2, stats.M2)
-    return has if has.ndim == 2 else np.any(has, axis=2)
+    return _any_channel(np.less_equal(stats.N2, stats.M2))
+
+
+def _box(mask: np.ndarray) -> tuple[slice, slice]:
+    """The smallest (rows, cols) box holding every true pixel of ``mask`` (some must be)."""
+    ys, xs = np.nonzero(mask)
+    return slice(int(ys.min()), int(ys.max()) + 1), slice(int(xs.min()), int(xs.max()) + 1)
 
 
 def _flutter_range(stats: W4Stats, roi: tuple[slice, slice], px: np.ndarray, dk: np.ndarray
@@ -401,14 +411,14 @@ class BackgroundModel:
         px = _fluttering(stats)
         if not px.any():
             return None
-        ys, xs = np.nonzero(px)
-        roi = (slice(int(ys.min()), int(ys.max()) + 1), slice(int(xs.min()), int(xs.max()) + 1))
+        roi = _box(px)
         return (roi, *_flutter_range(stats, roi, px[roi], self._Dk[roi]))
 
     def _merge_flutter(self, roi: tuple[slice, slice], where: np.ndarray, stats: W4Stats) -> None:
         """The flutter band at ``where`` (bool, within ``roi``) from ``stats`` of ``roi``
         (a local fit): pixels there that flutter get its range, the others lose theirs (it was
-        learned over what stood there); the band's box grows to hold them."""
+        learned over what stood there); the band's box is then the smallest holding every
+        pixel with a band (the per-frame test runs over it)."""
         whole = (slice(0, roi[0].stop - roi[0].start), slice(0, roi[1].stop - roi[1].start))
         px = _fluttering(stats) & where
         lower, upper = _flutter_range(stats, whole, px, self._Dk[roi])
@@ -428,15 +438,21 @@ class BackgroundModel:
             lo[at(old[0])], hi[at(old[0])] = old[1], old[2]
         mine = at(roi)
         lo[mine][where], hi[mine][where] = lower[where], upper[where]
-        self._flutter = (box, lo, hi)
+        has = _any_channel(np.less_equal(lo, hi))
+        if not has.any():
+            self._flutter = None
+            return
+        trim = _box(has)
+        self._flutter = ((slice(box[0].start + trim[0].start, box[0].start + trim[0].stop),
+                          slice(box[1].start + trim[1].start, box[1].start + trim[1].stop)),
+                         lo[trim].copy(), hi[trim].copy())
 
     def _flutter_in_roi(self) -> tuple[tuple[slice, slice], np.ndarray] | None:
         """The flutter band's box and, within it, which pixels have the band (bool)."""
         if self._flutter is None:
             return None
         roi, lower, upper = self._flutter
-        ok: np.ndarray = np.less_equal(lower, upper)
-        return roi, ok if ok.ndim == 2 else np.any(ok, axis=2)
+        return roi, _any_channel(np.less_equal(lower, upper))
 
     def flutter_mask(self) -> np.ndarray | None:
         """uint8 (H, W) mask, 255 at the pixels with a flutter band (module docstring); None
@@ -584,8 +600,7 @@ class BackgroundModel:
         frame (a change that large is a retrain's)."""
         if len(self._local) >= LOCAL_FITS:
             return
-        ys, xs = np.nonzero(where)
-        roi = (slice(int(ys.min()), int(ys.max()) + 1), slice(int(xs.min()), int(xs.max()) + 1))
+        roi = _box(where)
         h, w = roi[0].stop - roi[0].start, roi[1].stop - roi[1].start
         if h * w > LOCAL_MAX_SHARE * where.size:
             return

@@ -139,12 +139,10 @@ class Deleter:
         stale = majority_below(store.misses, slots, r.status[slots] == TRACK_TENTATIVE, p)
         kill = merged | stale
         heirs = self._heirs(store, slots, stale & ~merged & (r.status[slots] == TRACK_CONFIRMED), kill)
-        gone = [(int(r.ids[d]), int(r.status[d]), float(r.created[d]), float(store.friendly.alpha[d]),
-                 float(store.friendly.beta[d])) for d, _ in heirs]
+        for dying, heir in heirs:
+            store.inherit(heir, dying)
         if np.any(kill):
             store.delete(slots[kill])
-        for (_, heir), (ids, status, created, alpha, beta) in zip(heirs, gone, strict=True):
-            store.inherit(heir, ids, status, created, alpha, beta)
         return slots[~kill], int(np.count_nonzero(merged)), len(heirs)
 
     def _heirs(self, store: TrackStore, slots: np.ndarray, dying: np.ndarray, kill: np.ndarray

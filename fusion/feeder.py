@@ -36,9 +36,10 @@ batches per second of its capture time (``_RateBuckets``), so a backlog of secon
 at once passes while a flood (many batches stamped now, or one time over and over) is dropped
 ("over_rate"). Duplicates are found per (camera, epoch): a new epoch (the camera restarted,
 its seq starts over) is accepted at once. Every drop is counted per camera and reason
-(``drops``), and every batch that never arrived (``missing``: per camera, the sequence numbers
-of its last epochs below the highest one heard that have not come, dropped ones included as
-arrived) shows what the network lost.
+(``drops``), and every batch that never arrived (``missing``: per camera and epoch, the
+sequence numbers between the lowest and the highest heard that have not come, dropped ones
+included as arrived; the gaps of an epoch no longer remembered stay counted) shows what the
+network lost.
 
 Without arrival times (``arrival=None``: offline, replays, tests) a batch arrives at its own
 capture time, so the site clock is the caller's ``now``, and "late" and "future" are judged
@@ -107,8 +108,8 @@ class _Camera:
     def __init__(self) -> None:
         self.rate = _RateBuckets()
         self.seen: dict[int, tuple[deque[int], set[int]]] = {}
-        self.highest: dict[int, int] = {}  # per epoch: the largest seq that arrived
-        self.missing = 0  # seqs below an epoch's highest that have not arrived
+        self.span: dict[int, list[int]] = {}  # per epoch: lowest and highest seq, how many came
+        self.missing_before = 0  # seqs that never came in the epochs no longer remembered
         self.newest_t = -math.inf
         self.arrival = -math.inf  # caller's time of the newest batch's arrival
         self.period = math.nan
@@ -122,7 +123,8 @@ class _Camera:
             if len(self.seen) >= _EPOCHS:
                 old = next(iter(self.seen))
                 self.seen.pop(old)
-                self.highest.pop(old, None)
+                lo, hi, n = self.span.pop(old)
+                self.missing_before += hi - lo + 1 - n
             self.seen[epoch] = (deque(), set())
         order, members = self.seen[epoch]
         if seq in members:
@@ -131,13 +133,14 @@ class _Camera:
         members.add(seq)
         if len(order) > _SEEN:
             members.discard(order.popleft())
-        top = self.highest.get(epoch)
-        if top is None or seq > top:
-            self.missing += 0 if top is None else seq - top - 1
-            self.highest[epoch] = seq
-        else:
-            self.missing = max(0, self.missing - 1)
+        span = self.span.setdefault(epoch, [seq, seq, 0])
+        span[0], span[1], span[2] = min(span[0], seq), max(span[1], seq), span[2] + 1
         return False
+
+    @property
+    def missing(self) -> int:
+        """Seqs between the lowest and the highest heard of an epoch that have not come."""
+        return self.missing_before + sum(hi - lo + 1 - n for lo, hi, n in self.span.values())
 
     def learn(self, t: float, arrival: float, late: float) -> None:
         if t > self.newest_t:

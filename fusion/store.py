@@ -206,19 +206,19 @@ class TrackStore:
         out[near] = self.rows.ids[live[j[near]]]
         return out
 
-    def inherit(self, heir: int, ids: int, status: int, created: float, alpha: float,
-                beta: float) -> None:
-        """Slot ``heir`` goes on as the deleted track ``ids``: its id, confirmation, start time
-        and marker evidence (added to the heir's own)."""
+    def inherit(self, heir: int, dying: int) -> None:
+        """Slot ``heir`` goes on as the track in slot ``dying``, which is to be deleted next:
+        its id, confirmation, start time and marker evidence (added to the heir's own)."""
         r = self.rows
+        ids = int(r.ids[dying])
         self._slot_of.pop(int(r.ids[heir]), None)
-        r.ids[heir] = ids
-        self._slot_of[int(ids)] = int(heir)
-        r.status[heir] = max(int(r.status[heir]), status)
-        r.created[heir] = min(float(r.created[heir]), created)
+        r.ids[heir], r.ids[dying] = ids, -1  # deleting the dying slot then unmaps nothing
+        self._slot_of[ids] = int(heir)
+        r.status[heir] = max(r.status[heir], r.status[dying])
+        r.created[heir] = min(r.created[heir], r.created[dying])
         r.parent[heir] = -1
-        self.friendly.alpha[heir] += alpha
-        self.friendly.beta[heir] += beta
+        self.friendly.alpha[heir] += self.friendly.alpha[dying]
+        self.friendly.beta[heir] += self.friendly.beta[dying]
 
     def delete(self, slots: np.ndarray) -> None:
         self.bank.remove(slots)
